@@ -1,0 +1,339 @@
+"""The KUKA bin-grasping world and its grasp attempt, shared by both registered envs.
+
+A world is a simulator, a tray with a pool of objects (:class:`~g2v_envs.scene.BinScene`), the arm
+(:class:`~g2v_envs.robot.Kuka`) and two cameras: the scene camera over the shoulder and the outcome camera the arm
+presents a grasped object to. Physics runs only where contact matters (descending into the bin, closing, lifting);
+free-space arm motion is kinematic. See ``benchmarks/throughput.py`` for what that buys and
+``tests/test_grasping.py`` for the grasp success it keeps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from g2v_envs.cameras import OUTCOME_CAMERA, SCENE_CAMERA, CameraConfig
+from g2v_envs.objects import MESH_SCALE, ObjectSpec, mesh_vertices
+from g2v_envs.robot import CLOSED, OPEN, Kuka
+from g2v_envs.scene import OBJECT_MASS, BinScene, TrayConfig, random_quaternion
+from g2v_envs.sim import RenderResult, Simulator
+
+#: End-effector position (metres, world frame) where the arm presents what it holds to the outcome camera.
+PRESENT_POSITION = np.array([0.35, -0.44, 0.27])
+#: Where the arm waits out of the scene camera's view while arm-free scene images are rendered.
+AWAY_POSITION = np.array([-0.3, 0.2, 0.6])
+#: Gripper opening (sum of finger angles, rad) above which the gripper counts as holding something. Measured:
+#: a gripper that closed on nothing reads |opening| < 0.005; one holding an object reads 0.09 to 0.47.
+HOLDING_OPENING = 0.02
+#: Pool size above which the world is rebuilt with ``resetSimulation`` (frees every shape and texture).
+MAX_POOL = 80
+#: Horizontal reach (metres) of the open fingers around the end effector, with a margin.
+_FINGER_REACH = 0.09
+
+
+@dataclass(frozen=True)
+class GraspTiming:
+    """Substeps (of 1/240 s) of the physical phases of a grasp."""
+
+    close: int = 60
+    hold: int = 40
+    #: Physics lifts the gripper this far (metres) to test the grasp against gravity; the rest of the way to
+    #: the outcome camera is kinematic, carrying what the fingers hold.
+    lift: int = 150
+    lift_height: float = 0.10
+    #: The arm's speed under the anchor's motors (~0.7 mm per substep); slower descents waste substeps.
+    descend_per_substep: float = 0.0007
+    descend_extra: int = 20
+    #: Substeps of physics for one closed-loop step taken inside the contact zone (the anchor's 80 per step).
+    action_repeat: int = 60
+
+
+@dataclass(frozen=True)
+class GraspOutcome:
+    """What a grasp attempt produced.
+
+    Attributes:
+        grasp_success: the gripper holds something (from its finger opening, never from the scene graph).
+        grasped_object: object id of the held object (simulation truth, for evaluation), or -1.
+        outcome_image: ``(H, W, 3)`` uint8 image of the gripper presented to the outcome camera.
+        postgrasp_scene: ``(H, W, 3)`` uint8 arm-free scene image after the grasped object left the bin.
+    """
+
+    grasp_success: bool
+    grasped_object: int
+    outcome_image: np.ndarray
+    postgrasp_scene: np.ndarray
+
+
+class GraspWorld:
+    """One simulated bin-grasping cell.
+
+    Args:
+        objects: the objects bins are filled from.
+        image_size: side (pixels) of scene images.
+        outcome_size: side (pixels) of outcome and goal images.
+        use_gui: open a PyBullet window.
+        camera_randomization: the anchor's ``cameraRandom`` (0 = fixed camera).
+        timing: physics budget of a grasp.
+    """
+
+    def __init__(
+        self, objects: tuple[ObjectSpec, ...], image_size: int, outcome_size: int, use_gui: bool = False,
+        camera_randomization: float = 0.0, timing: GraspTiming | None = None,
+    ) -> None:
+        self.objects = objects
+        self._spec_by_id = {s.object_id: s for s in objects}
+        self.image_size = image_size
+        self.outcome_size = outcome_size
+        self.camera_randomization = camera_randomization
+        self.timing = timing or GraspTiming()
+        self.sim = Simulator(use_gui=use_gui)
+        self.scene_camera = SCENE_CAMERA
+        self._build()
+
+    def _build(self) -> None:
+        sim = self.sim
+        sim.load_urdf("table/table.urdf", (0.5, 0.0, -0.82))
+        self.scene = BinScene(sim, TrayConfig())
+        self.robot = Kuka(sim)
+        self.robot.teleport(np.array([0.6, 0.0, 0.2]), 0.0, OPEN)
+        self._grasp_offset = (self.grasp_point() - self.robot.end_effector_position())[:2]
+        self.robot.teleport(PRESENT_POSITION, 0.0, CLOSED)
+        self.outcome_camera = replace(OUTCOME_CAMERA, target=tuple(self.grasp_point()))
+        self._outcome_matrices = self._matrices(self.outcome_camera, self.outcome_size)
+        #: The outcome image of an empty, closed gripper (every failed grasp shows exactly this).
+        self.empty_outcome = self.render_outcome()
+        self.empty_outcome.setflags(write=False)
+        self.set_scene_camera(self.scene_camera)
+        self.robot.teleport(AWAY_POSITION, 0.0, OPEN)
+
+    def rebuild(self) -> None:
+        """Start a fresh world (frees all memory the engine holds); the bin is emptied."""
+        self.sim.reset_world()
+        self._build()
+
+    def close(self) -> None:
+        """Release the simulator."""
+        self.sim.close()
+
+    # ------------------------------------------------------------------------------------------------------
+    # geometry helpers
+    @property
+    def floor_z(self) -> float:
+        """Height of the tray floor (metres)."""
+        return self.scene.tray.floor_z
+
+    def grasp_point(self) -> np.ndarray:
+        """World point between the fingertips where a grasped object sits."""
+        lo_l, hi_l = self.sim.get_aabb(self.robot.body, 10)
+        lo_r, hi_r = self.sim.get_aabb(self.robot.body, 13)
+        centre = 0.25 * (lo_l + hi_l + lo_r + hi_r)
+        centre[2] = 0.5 * (min(lo_l[2], lo_r[2]) + max(hi_l[2], hi_r[2]))
+        return centre
+
+    def fingertip_drop(self) -> float:
+        """Height of the end-effector link above the lowest fingertip point (metres)."""
+        ee = self.robot.end_effector_position()
+        lo_l, _ = self.sim.get_aabb(self.robot.body, 10)
+        lo_r, _ = self.sim.get_aabb(self.robot.body, 13)
+        return float(ee[2] - min(lo_l[2], lo_r[2]))
+
+    def workspace(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) corners of the end-effector's x, y workspace (metres): the drop region, slightly grown."""
+        lo, hi = self.scene.tray.drop_region()
+        return lo - 0.02, hi + 0.02
+
+    # ------------------------------------------------------------------------------------------------------
+    # cameras
+    def _matrices(self, camera: CameraConfig, size: int) -> tuple[list[float], list[float]]:
+        view = self.sim.view_matrix(camera.target, camera.distance, camera.yaw, camera.pitch)
+        return view, self.sim.projection_matrix(camera.fov, 1.0, camera.near, camera.far)
+
+    def set_scene_camera(self, camera: CameraConfig) -> None:
+        """Use this scene camera until the next call."""
+        self.scene_camera = camera
+        self._scene_matrices = self._matrices(camera, self.image_size)
+
+    def render_scene(self) -> RenderResult:
+        """The scene camera's image (with the arm wherever it is)."""
+        view, proj = self._scene_matrices
+        return self.sim.render(self.image_size, self.image_size, view, proj)
+
+    def render_outcome(self) -> np.ndarray:
+        """The outcome camera's image."""
+        view, proj = self._outcome_matrices
+        return self.sim.render(self.outcome_size, self.outcome_size, view, proj).rgb
+
+    def arm_free_scene(self) -> RenderResult:
+        """A scene image with the arm out of view; the arm is put back where it was (kinematically)."""
+        r = self.robot
+        saved_position, saved_yaw = r.target_position.copy(), r.target_yaw
+        r.teleport(AWAY_POSITION, 0.0, None)
+        image = self.render_scene()
+        r.teleport(saved_position, saved_yaw, None)
+        return image
+
+    def object_mask(self, segmentation: np.ndarray) -> np.ndarray:
+        """Turn a body-id segmentation into object ids (int16, -1 where no object of the bin is)."""
+        mask = np.full(segmentation.shape, -1, dtype=np.int16)
+        for body, object_id in self.scene.object_of_body().items():
+            mask[segmentation == body] = object_id
+        return mask
+
+    # ------------------------------------------------------------------------------------------------------
+    # bins
+    def new_bin(self, object_ids: list[int], rng: np.random.Generator) -> int:
+        """Empty the bin and drop these objects in; returns the settle substeps."""
+        if self.scene.n_pooled + len(object_ids) > MAX_POOL:
+            self.rebuild()
+        self.scene.clear()
+        for object_id in object_ids:
+            self.scene.ensure_loaded(self._spec_by_id[object_id])
+        self.robot.teleport(AWAY_POSITION, 0.0, OPEN)
+        self.scene.drop(object_ids, rng)
+        n = self.scene.settle()
+        self.scene.drop_out_of_bin()
+        return n
+
+    def return_objects(self, object_ids: list[int], rng: np.random.Generator) -> None:
+        """Drop objects back into the bin (the collection protocol's 'drop it back')."""
+        if not object_ids:
+            return
+        self.robot.teleport(AWAY_POSITION, 0.0, OPEN)
+        self.scene.drop(object_ids, rng)
+        self.scene.settle()
+        self.scene.drop_out_of_bin()
+
+    # ------------------------------------------------------------------------------------------------------
+    # motion
+    def free_height(self, xy: np.ndarray) -> float:
+        """End-effector height (metres) above which a gripper over ``xy`` cannot touch anything in the bin: the
+        tops of the objects and walls within reach of its fingers, plus a margin."""
+        return self.scene.top_height_near(xy, _FINGER_REACH) + 0.02 + self.fingertip_drop_const
+
+    @property
+    def fingertip_drop_const(self) -> float:
+        """The end-effector-to-fingertip height measured at build time (metres)."""
+        if not hasattr(self, "_drop"):
+            self._drop = self.fingertip_drop()
+        return self._drop
+
+    def move_to(self, position: np.ndarray, yaw: float, n_substeps: int) -> None:
+        """Move the end effector: kinematically when start and goal are both clear of the bin, else with physics."""
+        start = self.robot.target_position
+        clear = max(self.free_height(start[:2]), self.free_height(position[:2]))
+        if start[2] >= clear and position[2] >= clear:
+            self.robot.teleport(position, yaw, None)
+        else:
+            self.robot.move(position, yaw, n_substeps)
+
+    def end_effector_for(self, x: float, y: float, yaw: float) -> np.ndarray:
+        """End-effector (x, y) that puts the middle of the fingertips over (x, y) at gripper ``yaw``: the fingers
+        sit ~2.4 cm off the wrist's axis, and the closing direction turns by -yaw (the gripper points down)."""
+        c, s = np.cos(-yaw), np.sin(-yaw)
+        ox, oy = self._grasp_offset
+        return np.array([x - (c * ox - s * oy), y - (s * ox + c * oy)])
+
+    def descend_and_grasp(self, x: float, y: float, yaw: float, tip_height: float) -> GraspOutcome:
+        """The open-loop primitive: approach above the grasp centre (x, y) kinematically, descend with physics
+        until the fingertips are ``tip_height`` above the floor, then :meth:`grasp`."""
+        x, y = self.end_effector_for(x, y, yaw)
+        clear = self.free_height(np.array([x, y]))
+        drop = self.fingertip_drop_const
+        bottom = np.array([x, y, self.floor_z + tip_height + drop])
+        if clear > bottom[2]:
+            self.robot.teleport(np.array([x, y, clear]), yaw, OPEN)
+            n = int(np.ceil((clear - bottom[2]) / self.timing.descend_per_substep))
+            self.robot.move(bottom, yaw, n + self.timing.descend_extra)
+        else:
+            self.robot.teleport(bottom, yaw, OPEN)
+        return self.grasp()
+
+    def grasp(self) -> GraspOutcome:
+        """Close the gripper where it is, lift, present the result to the outcome camera, and take the grasped
+        object out of the bin. The post-grasp scene is rendered with the arm out of view."""
+        t, r = self.timing, self.robot
+        r.move(r.target_position, r.target_yaw, t.close + t.hold, finger_angle=CLOSED, close_over=t.close)
+        bottoms = {o: self.sim.get_aabb(self.scene.body_of(o))[0][2] for o in self.scene.in_bin}
+        lift = r.target_position + np.array([0.0, 0.0, t.lift_height])
+        r.move(lift, r.target_yaw, t.lift)
+        grasp_success = r.finger_opening() > HOLDING_OPENING
+        held = self._held_objects(bottoms) if grasp_success else []
+        grasped = held[0] if held else -1
+        # Carry what the fingers hold through a kinematic move to the presentation pose.
+        gp, gq = r.gripper_pose()
+        carried = []
+        for object_id in held:
+            body = self.scene.body_of(object_id)
+            carried.append((body, *self.sim.relative_pose(gp, gq, *self.sim.get_pose(body))))
+        # An empty gripper is shown exactly closed, so that all empty outcomes look alike; a full one as it holds.
+        r.teleport(PRESENT_POSITION, 0.0, None if grasp_success else CLOSED)
+        gp, gq = r.gripper_pose()
+        for body, rel_p, rel_q in carried:
+            self.sim.set_pose(body, *self.sim.compose_pose(gp, gq, rel_p, rel_q))
+        outcome = self.render_outcome()
+        for object_id in held:
+            self.scene.park(object_id)
+        r.teleport(AWAY_POSITION, 0.0, OPEN)
+        self.scene.settle(max_substeps=240)
+        self.scene.drop_out_of_bin()
+        post = self.render_scene().rgb
+        return GraspOutcome(grasp_success, grasped, outcome, post)
+
+    def _held_objects(self, bottoms: dict[int, float]) -> list[int]:
+        # Simulation bookkeeping (which body to carry and report), not the success signal: objects touching the
+        # gripper that rose with the lift.
+        by_body = self.scene.object_of_body()
+        held = []
+        for body in sorted(self.robot.touching()):
+            object_id = by_body.get(body)
+            if object_id in bottoms and self.sim.get_aabb(body)[0][2] > bottoms[object_id] + 0.4 * self.timing.lift_height:
+                held.append(object_id)
+        return held
+
+    def render_held(self, object_id: int, rng: np.random.Generator) -> np.ndarray:
+        """An outcome-like image of an object held in the gripper in a random pose (a goal image).
+
+        The object is put between the open fingers at a random orientation, held static, and the fingers close on
+        it with physics, so the image shows the same gripper, view and finger contact as a real outcome. The object
+        and arm go back where they were.
+        """
+        body = self.scene.body_of(object_id)
+        saved_pose = self.sim.get_pose(body)
+        r = self.robot
+        saved_position, saved_yaw, saved_angle = r.target_position.copy(), r.target_yaw, r.finger_angle
+        r.teleport(PRESENT_POSITION, 0.0, OPEN)
+        self.sim.set_mass(body, 0.0)
+        orientation = random_quaternion(rng)
+        self.sim.set_pose(body, (0.0, 0.0, 0.0), orientation)
+        lo, hi = self.sim.get_aabb(body)  # the mesh origin is not its centre: centre the box on the grasp point
+        point = self.grasp_point() + np.array([0.0, 0.0, 0.01]) - 0.5 * (lo + hi)
+        self.sim.set_pose(body, point, orientation)
+        r.move(r.target_position, 0.0, 40, finger_angle=CLOSED, close_over=30)
+        r.teleport(PRESENT_POSITION, 0.0, None)  # undo any sag of the arm during the close; fingers stay
+        image = self.render_outcome()
+        self.sim.set_mass(body, OBJECT_MASS)
+        self.sim.set_pose(body, *saved_pose)
+        r.teleport(saved_position, saved_yaw, saved_angle)
+        return image
+
+    # ------------------------------------------------------------------------------------------------------
+    # privileged access (scripted graspers and evaluation only; learners never see this)
+    def grasp_pose_of(self, object_id: int) -> tuple[float, float, float, float]:
+        """A top-down grasp of one object from the simulation's truth: the centre (x, y) of its footprint, the
+        gripper yaw that closes the fingers across its narrowest horizontal direction, and its top height above
+        the floor (metres, radians)."""
+        body = self.scene.body_of(object_id)
+        pos, orn = self.sim.get_pose(body)
+        points = self.sim.transform_points(pos, orn, mesh_vertices(object_id) * MESH_SCALE)
+        xy = points[:, :2]
+        centre = 0.5 * (xy.min(axis=0) + xy.max(axis=0))
+        # Fingers close along the gripper's x axis: turn it onto the footprint's minor principal axis.
+        cov = np.cov((xy - xy.mean(axis=0)).T)
+        _, vectors = np.linalg.eigh(cov)
+        minor = vectors[:, 0]
+        # The gripper points down, so a positive wrist angle turns the fingers clockwise seen from above.
+        yaw = -float(np.arctan2(minor[1], minor[0]))
+        yaw = (yaw + np.pi / 2) % np.pi - np.pi / 2  # the gripper is symmetric: fold into [-pi/2, pi/2)
+        return float(centre[0]), float(centre[1]), yaw, float(points[:, 2].max() - self.floor_z)

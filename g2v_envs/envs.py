@@ -1,0 +1,366 @@
+"""The two registered envs: indiscriminate (``g2v/KukaBinGrasp-v0``) and goal-conditioned
+(``g2v/KukaInstanceGrasp-v0``) KUKA bin grasping.
+
+Example:
+    >>> import gymnasium as gym
+    >>> import g2v_envs  # noqa: F401  (registers the ids)
+    >>> env = gym.make("g2v/KukaBinGrasp-v0", control="pose", n_objects=3)
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape, obs.dtype
+    ((64, 64, 3), dtype('uint8'))
+    >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    >>> terminated, sorted(k for k in info if k.endswith("scene"))
+    (True, ['postgrasp_scene', 'pregrasp_scene'])
+    >>> env.close()
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from g2v_envs import controls
+from g2v_envs.cameras import SCENE_CAMERA
+from g2v_envs.core import GraspOutcome, GraspWorld
+from g2v_envs import objects as catalogue
+from g2v_envs.objects import OBJECT_SETS, SPLITS
+from g2v_envs.robot import OPEN
+
+_AFTER_GRASP = ("return", "remove")
+_RENDER_MODES = ("rgb_array", "human")
+#: Fingertip height above the floor (metres) where the closed-loop and pose-control grasps close.
+GRASP_TIP_HEIGHT = 0.02
+#: Fingertip height above the floor where closed-loop episodes start.
+START_TIP_HEIGHT = 0.32
+
+
+def _check_int(name: str, value: object, low: int, high: int | None = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name}={value!r}: expected an integer")
+    if value < low or (high is not None and value > high):
+        bound = f"in [{low}, {high}]" if high is not None else f">= {low}"
+        raise ValueError(f"{name}={value!r}: expected an integer {bound}")
+    return int(value)
+
+
+def _check_choice(name: str, value: object, choices: tuple[str, ...]) -> str:
+    if value not in choices:
+        raise ValueError(f"{name}={value!r}: expected one of {choices}")
+    return str(value)
+
+
+class KukaBinGraspEnv(gym.Env):
+    """Indiscriminate grasping: reward 1.0 when the gripper holds an object after a grasp attempt.
+
+    Observation: the scene camera's ``(image_size, image_size, 3)`` uint8 image (with the arm, in closed-loop
+    control; arm-free before the single step of ``control="pose"``).
+
+    A grasp attempt (a close command, the automatic descent reaching the bottom, or the pose action) closes the
+    gripper, lifts, presents the result to the outcome camera and ends the episode (``terminated``); reaching
+    ``max_steps`` without one truncates (``truncated``), after running the last step in full.
+
+    Args:
+        object_split: ``"train"`` (seen objects) or ``"test"`` (unseen objects).
+        n_objects: objects per bin (1 to 6 in the paper's setting; sampled without replacement).
+        image_size: side of the scene image (pixels).
+        outcome_size: side of the outcome (and goal) image (pixels); defaults to ``image_size``.
+        control: ``"continuous"``, ``"discrete"`` (closed loop) or ``"pose"`` (one top-down grasp).
+        auto_descend: in closed-loop control, descend ``dv`` every step and grasp at the bottom (the anchor's
+            height hack); otherwise the action has a vertical component and a close command.
+        max_steps: step limit of closed-loop episodes (8 with automatic descent, 20 without, by default).
+        object_set: ``"paper"`` (44 train / 15 test objects) or ``"procedural"`` (900 / 100).
+        camera_randomization: the anchor's per-episode camera jitter (0 = fixed camera).
+        after_grasp: ``"return"`` drops a grasped object back into the bin at the next ``reset`` that keeps the
+            bin, ``"remove"`` leaves it out.
+        episodes_per_bin: a new bin every this many episodes (the collection protocol grasps ~10 times per bin);
+            ``reset(options={"new_bin": True})`` forces one.
+        render_mode: ``"rgb_array"`` or ``"human"`` (a PyBullet window).
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": list(_RENDER_MODES), "render_fps": 4}
+
+    def __init__(
+        self,
+        object_split: str = "train",
+        n_objects: int = 5,
+        image_size: int = 64,
+        outcome_size: int | None = None,
+        control: str = "continuous",
+        auto_descend: bool = True,
+        max_steps: int | None = None,
+        object_set: str = "paper",
+        camera_randomization: float = 0.0,
+        after_grasp: str = "return",
+        episodes_per_bin: int = 1,
+        render_mode: str | None = None,
+        dv: float = 0.06,
+    ) -> None:
+        self.object_split = _check_choice("object_split", object_split, SPLITS)
+        self.object_set_name = _check_choice("object_set", object_set, OBJECT_SETS)
+        self.n_objects = _check_int("n_objects", n_objects, 1, 20)
+        self.image_size = _check_int("image_size", image_size, 16, 1024)
+        self.outcome_size = _check_int("outcome_size", outcome_size if outcome_size is not None else image_size,
+                                       16, 1024)
+        self.control = _check_choice("control", control, controls.CONTROLS)
+        if not isinstance(auto_descend, (bool, np.bool_)):
+            raise ValueError(f"auto_descend={auto_descend!r}: expected True or False")
+        self.auto_descend = bool(auto_descend)
+        default_steps = 1 if control == "pose" else (8 if self.auto_descend else 20)
+        self.max_steps = _check_int("max_steps", max_steps if max_steps is not None else default_steps, 1)
+        if not np.isfinite(camera_randomization) or camera_randomization < 0:
+            raise ValueError(f"camera_randomization={camera_randomization!r}: expected a finite value >= 0")
+        self.camera_randomization = float(camera_randomization)
+        self.after_grasp = _check_choice("after_grasp", after_grasp, _AFTER_GRASP)
+        self.episodes_per_bin = _check_int("episodes_per_bin", episodes_per_bin, 1)
+        if render_mode is not None:
+            _check_choice("render_mode", render_mode, _RENDER_MODES)
+        self.render_mode = render_mode
+        if not 0.0 < dv <= 0.2:
+            raise ValueError(f"dv={dv!r}: expected a step length in (0, 0.2] metres")
+        self.dv = float(dv)
+        self.objects = catalogue.object_set(self.object_set_name, self.object_split)
+        if self.n_objects > len(self.objects):
+            raise ValueError(f"n_objects={n_objects}: the {object_set!r} {object_split!r} split has only "
+                             f"{len(self.objects)} objects")
+
+        self.action_space = controls.action_space(self.control, self.auto_descend)
+        size = self.image_size
+        self.observation_space = self._make_observation_space(spaces.Box(0, 255, (size, size, 3), np.uint8))
+        self._world: GraspWorld | None = None
+        self._episodes_in_bin = 0
+        self._to_return: list[int] = []
+        self._n_steps = 0
+        self._done = True
+        self._pregrasp: tuple[np.ndarray, np.ndarray] | None = None
+
+    # ------------------------------------------------------------------------------------------------------
+    def _make_observation_space(self, scene: spaces.Box) -> spaces.Space:
+        return scene
+
+    @property
+    def world(self) -> GraspWorld:
+        """The simulated cell (started on first use, so that constructing an env starts no simulator)."""
+        if self._world is None:
+            self._world = GraspWorld(
+                self.objects, self.image_size, self.outcome_size, use_gui=self.render_mode == "human",
+                camera_randomization=self.camera_randomization,
+            )
+        return self._world
+
+    def __getstate__(self) -> dict[str, Any]:
+        raise TypeError(
+            f"{type(self).__name__} holds a live PyBullet world, which cannot be pickled; pickle the arguments "
+            "(env.spec, or gym.make kwargs) and create a new env from them instead"
+        )
+
+    def close(self) -> None:
+        """Release the simulator; calling it again is harmless."""
+        if self._world is not None:
+            self._world.close()
+            self._world = None
+
+    # ------------------------------------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        """Start an episode: a new bin every ``episodes_per_bin`` episodes (or with ``options={"new_bin": True}``),
+        otherwise the same bin goes on, with the last grasped object dropped back when ``after_grasp="return"``.
+        A ``seed`` always starts a new bin."""
+        super().reset(seed=seed)
+        options = options or {}
+        unknown = set(options) - {"new_bin"}
+        if unknown:
+            raise ValueError(f"reset options {sorted(unknown)}: expected only 'new_bin'")
+        w, rng = self.world, self.np_random
+        new_bin = (
+            seed is not None or bool(options.get("new_bin", False)) or self._episodes_in_bin >= self.episodes_per_bin
+            or not w.scene.in_bin or w.scene.n_pooled == 0
+        )
+        if new_bin:
+            ids = [int(i) for i in rng.choice([o.object_id for o in self.objects], self.n_objects, replace=False)]
+            w.new_bin(ids, rng)
+            self._episodes_in_bin = 0
+            self._to_return = []
+        else:
+            w.return_objects(self._to_return, rng)
+            self._to_return = []
+        if not w.scene.in_bin:  # every object fell out of the tray: try a fresh bin once more
+            ids = [int(i) for i in rng.choice([o.object_id for o in self.objects], self.n_objects, replace=False)]
+            w.new_bin(ids, rng)
+        self._episodes_in_bin += 1
+        w.set_scene_camera(SCENE_CAMERA.randomized(rng, self.camera_randomization))
+        self._n_steps = 0
+        self._done = False
+        self._on_new_episode(rng)
+        pre = w.arm_free_scene()
+        self._pregrasp = (pre.rgb, w.object_mask(pre.segmentation))
+        if self.control == "pose":
+            scene = pre.rgb
+        else:
+            lo, hi = w.workspace()
+            xy = 0.5 * (lo + hi)
+            w.robot.teleport(np.array([xy[0], xy[1], w.floor_z + START_TIP_HEIGHT + w.fingertip_drop_const]),
+                             0.0, OPEN)
+            scene = w.render_scene().rgb
+        return self._observation(scene, None), self._info(None)
+
+    def _on_new_episode(self, rng: np.random.Generator) -> None:
+        """Hook for subclasses (the instance env draws its goal here)."""
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """Apply one action; see the class docstring for when an episode ends."""
+        if self._done:
+            raise RuntimeError("step() called on a finished episode: call reset() first")
+        checked = controls.check_action(action, self.action_space, self.control)
+        w = self.world
+        self._n_steps += 1
+        outcome: GraspOutcome | None = None
+        if self.control == "pose":
+            assert isinstance(checked, np.ndarray)  # noqa: S101 - a Box space
+            lo, hi = w.workspace()
+            xy = lo + (checked[:2] + 1.0) * 0.5 * (hi - lo)
+            outcome = w.descend_and_grasp(float(xy[0]), float(xy[1]), float(checked[2]) * np.pi / 2,
+                                          GRASP_TIP_HEIGHT)
+        else:
+            outcome = self._closed_loop_step(checked)
+        terminated = outcome is not None
+        truncated = not terminated and self._n_steps >= self.max_steps
+        self._done = terminated or truncated
+        if outcome is not None:
+            if outcome.grasped_object >= 0 and self.after_grasp == "return":
+                self._to_return.append(outcome.grasped_object)
+            scene = outcome.postgrasp_scene if self.control == "pose" else w.render_scene().rgb
+        else:
+            scene = w.render_scene().rgb
+        info = self._info(outcome)
+        return self._observation(scene, outcome), float(self._reward(info)), terminated, truncated, info
+
+    def _closed_loop_step(self, action: np.ndarray | int) -> GraspOutcome | None:
+        w = self.world
+        cmd = controls.decode(action, self.control, self.auto_descend, self.dv, 0.25)
+        r = w.robot
+        lo, hi = w.workspace()
+        target = r.target_position + cmd.delta
+        target[:2] = np.clip(target[:2], lo, hi)
+        bottom = w.floor_z + GRASP_TIP_HEIGHT + w.fingertip_drop_const
+        top = w.floor_z + START_TIP_HEIGHT + w.fingertip_drop_const
+        target[2] = np.clip(target[2], bottom, top)
+        yaw = float(np.clip(r.target_yaw + cmd.delta_yaw, -np.pi / 2, np.pi / 2))
+        w.move_to(target, yaw, w.timing.action_repeat)
+        if cmd.close or (self.auto_descend and target[2] <= bottom + 1e-9):
+            return w.grasp()
+        return None
+
+    # ------------------------------------------------------------------------------------------------------
+    def _observation(self, scene: np.ndarray, outcome: GraspOutcome | None) -> Any:
+        return scene
+
+    def _reward(self, info: dict[str, Any]) -> float:
+        return 1.0 if info["grasp_success"] else 0.0
+
+    def _info(self, outcome: GraspOutcome | None) -> dict[str, Any]:
+        w = self.world
+        info: dict[str, Any] = {
+            "grasp_success": bool(outcome is not None and outcome.grasp_success),
+            "is_grasp_attempt": outcome is not None,
+            "grasped_object": -1 if outcome is None else int(outcome.grasped_object),
+            "object_ids": np.array(sorted(w.scene.in_bin + ([outcome.grasped_object] if outcome is not None
+                                                              and outcome.grasped_object >= 0 else [])),
+                                   dtype=np.int64),
+            "n_steps": self._n_steps,
+        }
+        info["is_success"] = self._is_success(info)
+        if outcome is not None and self._pregrasp is not None:
+            info["pregrasp_scene"] = self._pregrasp[0]
+            info["pregrasp_mask"] = self._pregrasp[1]
+            info["postgrasp_scene"] = outcome.postgrasp_scene
+            info["outcome_image"] = outcome.outcome_image
+        return info
+
+    def _is_success(self, info: dict[str, Any]) -> bool:
+        return bool(info["grasp_success"])
+
+    def render(self) -> np.ndarray | None:
+        """The scene camera's current image (``rgb_array``); ``human`` draws in the PyBullet window itself."""
+        if self.render_mode == "rgb_array":
+            return self.world.render_scene().rgb
+        return None
+
+
+class KukaInstanceGraspEnv(KukaBinGraspEnv):
+    """Goal-conditioned (instance) grasping: fetch the object shown in a goal image.
+
+    Observation: ``Dict(observation=scene image, desired_goal=goal image, achieved_goal=outcome image)``. The goal
+    image shows an object of the bin held in the gripper, in the outcome camera's view, at a random in-hand pose:
+    it looks like an outcome image, not like a clean render. Before a grasp, ``achieved_goal`` is the image of the
+    empty, closed gripper.
+
+    Reward (oracle, from the simulation's identities): 1.0 when the grasped object is the goal object.
+    :meth:`compute_reward` gives the same value from ``info`` and, when ``info`` carries no identities (as in SB3's
+    ``HerReplayBuffer``, which passes empty dicts), from the images alone: 1.0 where the achieved image equals
+    the desired one and is not the empty gripper, so relabeling a transition with its own outcome rewards exactly
+    the grasps that held something.
+
+    Args: as :class:`KukaBinGraspEnv`.
+    """
+
+    def _make_observation_space(self, scene: spaces.Box) -> spaces.Space:
+        size = self.outcome_size
+        goal = spaces.Box(0, 255, (size, size, 3), np.uint8)
+        return spaces.Dict({"observation": scene, "desired_goal": goal, "achieved_goal": goal})
+
+    def _on_new_episode(self, rng: np.random.Generator) -> None:
+        w = self.world
+        self._goal_object = int(rng.choice(w.scene.in_bin))
+        self._goal_image = w.render_held(self._goal_object, rng)
+
+    def _observation(self, scene: np.ndarray, outcome: GraspOutcome | None) -> Any:
+        achieved = self.world.empty_outcome if outcome is None else outcome.outcome_image
+        return {"observation": scene, "desired_goal": self._goal_image.copy(), "achieved_goal": achieved.copy()}
+
+    def _is_success(self, info: dict[str, Any]) -> bool:
+        info["goal_object"] = self._goal_object
+        return bool(info["grasp_success"] and info["grasped_object"] == self._goal_object)
+
+    def _reward(self, info: dict[str, Any]) -> float:
+        return 1.0 if info["is_success"] else 0.0
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray | float:
+        """Batched oracle reward; see the class docstring.
+
+        Args:
+            achieved_goal: ``(..., H, W, 3)`` or ``(..., 3, H, W)`` (as SB3's ``VecTransposeImage`` stores) images.
+            desired_goal: same shape.
+            info: a dict, or a sequence/array of dicts, one per item of the batch.
+
+        Returns:
+            float32 rewards of the batch shape (a Python float for a single, unbatched item).
+        """
+        achieved = np.asarray(achieved_goal)
+        desired = np.asarray(desired_goal)
+        if achieved.shape != desired.shape or achieved.ndim < 3:
+            raise ValueError(f"achieved_goal of shape {achieved.shape} and desired_goal of shape {desired.shape}: "
+                             "expected two image batches of the same shape (..., H, W, 3) or (..., 3, H, W)")
+        batch_shape = achieved.shape[:-3]
+        infos = [info] if isinstance(info, dict) else list(np.asarray(info, dtype=object).reshape(-1))
+        n = int(np.prod(batch_shape)) if batch_shape else 1
+        if len(infos) not in (n, 0):
+            raise ValueError(f"info of length {len(infos)}: expected one dict per goal ({n})")
+        flat_a = achieved.reshape(n, -1)
+        flat_d = desired.reshape(n, -1)
+        empty = self.world.empty_outcome
+        if achieved.shape[-1] != 3:
+            empty = np.moveaxis(empty, -1, 0)
+        flat_empty = empty.reshape(1, -1)
+        rewards = np.zeros(n, dtype=np.float32)
+        for k in range(n):
+            item = infos[k] if infos else {}
+            if isinstance(item, dict) and "grasped_object" in item and "goal_object" in item:
+                ok = bool(item.get("grasp_success", False)) and item["grasped_object"] == item["goal_object"]
+            else:
+                ok = bool(np.array_equal(flat_a[k], flat_d[k]) and not np.array_equal(flat_a[k], flat_empty[0]))
+            rewards[k] = 1.0 if ok else 0.0
+        if not batch_shape:
+            return float(rewards[0])
+        return rewards.reshape(batch_shape)

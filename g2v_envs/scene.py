@@ -1,0 +1,181 @@
+"""The bin: a tray, a pool of pre-loaded object bodies, and the drop-and-settle of a new bin.
+
+Bodies are loaded once and then moved (``resetBasePositionAndOrientation``): loading and removing bodies on every
+reset leaks memory in PyBullet and costs most of the anchor's reset time. Bodies out of the bin are parked far
+away with mass 0 (static), where they cost the physics nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from g2v_envs.objects import ObjectSpec, textured_urdf
+from g2v_envs.sim import Simulator
+
+OBJECT_MASS = 0.1
+
+
+@dataclass(frozen=True)
+class TrayConfig:
+    """The tray (metres, world frame): an open box whose floor top is at ``floor_z``."""
+
+    centre_x: float = 0.60
+    centre_y: float = 0.02
+    half_x: float = 0.17
+    half_y: float = 0.19
+    floor_z: float = -0.184
+    wall_height: float = 0.10
+    wall_thickness: float = 0.01
+    #: Objects are dropped this far (metres) inside the walls.
+    drop_margin: float = 0.05
+
+    def drop_region(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) corners in x, y of the area objects are dropped on."""
+        m = self.drop_margin
+        lo = np.array([self.centre_x - self.half_x + m, self.centre_y - self.half_y + m])
+        hi = np.array([self.centre_x + self.half_x - m, self.centre_y + self.half_y - m])
+        return lo, hi
+
+
+def random_quaternion(rng: np.random.Generator) -> np.ndarray:
+    """A uniformly random rotation as a quaternion (x, y, z, w) (Shoemake's method)."""
+    u1, u2, u3 = rng.random(3)
+    a, b = np.sqrt(1 - u1), np.sqrt(u1)
+    return np.array([a * np.sin(2 * np.pi * u2), a * np.cos(2 * np.pi * u2), b * np.sin(2 * np.pi * u3),
+                     b * np.cos(2 * np.pi * u3)])
+
+
+class BinScene:
+    """Tray plus object pool in one simulator.
+
+    Args:
+        sim: the env's simulator (the world must already hold nothing of this scene).
+        tray: tray geometry.
+    """
+
+    def __init__(self, sim: Simulator, tray: TrayConfig | None = None) -> None:
+        self.sim = sim
+        self.tray = tray or TrayConfig()
+        self.tray_body = self._build_tray()
+        self._pool: dict[int, int] = {}  # object id -> body id
+        self._park_slot: dict[int, int] = {}
+        #: Object ids now in the bin, in drop order.
+        self.in_bin: list[int] = []
+
+    def _build_tray(self) -> int:
+        t = self.tray
+        w, h = t.wall_thickness, t.wall_height
+        x, y, z = t.centre_x, t.centre_y, t.floor_z
+        return self.sim.create_boxes(
+            half_extents=[
+                (t.half_x + w, t.half_y + w, 0.01),
+                (w, t.half_y + w, h / 2), (w, t.half_y + w, h / 2),
+                (t.half_x + w, w, h / 2), (t.half_x + w, w, h / 2),
+            ],
+            positions=[
+                (x, y, z - 0.01),
+                (x - t.half_x - w, y, z + h / 2), (x + t.half_x + w, y, z + h / 2),
+                (x, y - t.half_y - w, z + h / 2), (x, y + t.half_y + w, z + h / 2),
+            ],
+            rgba=(0.55, 0.55, 0.57, 1.0),
+        )
+
+    # ------------------------------------------------------------------------------------------------------
+    @property
+    def n_pooled(self) -> int:
+        """Number of object bodies loaded in the world."""
+        return len(self._pool)
+
+    def body_of(self, object_id: int) -> int:
+        """Body id of a pooled object."""
+        return self._pool[object_id]
+
+    def object_of_body(self) -> dict[int, int]:
+        """Map body id -> object id of every pooled object."""
+        return {b: o for o, b in self._pool.items()}
+
+    def ensure_loaded(self, spec: ObjectSpec) -> int:
+        """Load an object into the pool (once) and return its body id, parked."""
+        if spec.object_id in self._pool:
+            return self._pool[spec.object_id]
+        urdf, png = textured_urdf(spec)
+        body = self.sim.load_urdf(str(urdf), (0.0, 0.0, -10.0))
+        self.sim.apply_texture(body, str(png))
+        self._pool[spec.object_id] = body
+        self._park_slot[spec.object_id] = len(self._park_slot)
+        self.park(spec.object_id)
+        return body
+
+    def park(self, object_id: int) -> None:
+        """Take an object out of the world's way (static, far from everything)."""
+        body = self._pool[object_id]
+        slot = self._park_slot[object_id]
+        self.sim.set_mass(body, 0.0)
+        self.sim.set_pose(body, (20.0 + 0.5 * (slot % 40), 20.0 + 0.5 * (slot // 40), 0.0), (0.0, 0.0, 0.0, 1.0))
+        if object_id in self.in_bin:
+            self.in_bin.remove(object_id)
+
+    def clear(self) -> None:
+        """Park every object of the bin."""
+        for object_id in list(self.in_bin):
+            self.park(object_id)
+
+    # ------------------------------------------------------------------------------------------------------
+    def drop(self, object_ids: list[int], rng: np.random.Generator) -> None:
+        """Drop objects into the bin at random poses (all at once, staggered in height where they would overlap);
+        call :meth:`settle` afterwards."""
+        lo, hi = self.tray.drop_region()
+        placed: list[tuple[np.ndarray, float]] = []  # (xy, top z) of objects dropped in this call
+        for object_id in object_ids:
+            body = self._pool[object_id]
+            xy = lo + (hi - lo) * rng.random(2)
+            orn = random_quaternion(rng)
+            z = self.tray.floor_z + 0.06
+            # Objects are up to ~10 cm: stack any that would overlap another's column.
+            for other_xy, other_top in placed:
+                if np.linalg.norm(xy - other_xy) < 0.10:
+                    z = max(z, other_top + 0.06)
+            self.sim.set_mass(body, OBJECT_MASS)
+            self.sim.set_pose(body, (float(xy[0]), float(xy[1]), float(z)), orn)
+            placed.append((xy, z + 0.05))
+            if object_id not in self.in_bin:
+                self.in_bin.append(object_id)
+
+    def settle(self, max_substeps: int = 1500, check_every: int = 10, speed: float = 0.02) -> int:
+        """Simulate until every object in the bin is at rest (or out of the tray); returns substeps used."""
+        bodies = [self._pool[o] for o in self.in_bin]
+        n = 0
+        while n < max_substeps:
+            self.sim.step(check_every)
+            n += check_every
+            if all(max(self.sim.get_speed(b)[0], 0.1 * self.sim.get_speed(b)[1]) < speed for b in bodies):
+                break
+        return n
+
+    def drop_out_of_bin(self) -> list[int]:
+        """Objects that left the tray (fell over a wall); they are parked and returned."""
+        t = self.tray
+        gone = []
+        for object_id in list(self.in_bin):
+            pos, _ = self.sim.get_pose(self._pool[object_id])
+            outside = abs(pos[0] - t.centre_x) > t.half_x or abs(pos[1] - t.centre_y) > t.half_y
+            if outside or pos[2] < t.floor_z - 0.05:
+                self.park(object_id)
+                gone.append(object_id)
+        return gone
+
+    def top_height_near(self, xy: np.ndarray, radius: float) -> float:
+        """Highest point (metres) of the objects and walls within ``radius`` of ``xy`` (the floor if none)."""
+        t = self.tray
+        top = t.floor_z
+        near_x = abs(xy[0] - t.centre_x) > t.half_x - radius
+        near_y = abs(xy[1] - t.centre_y) > t.half_y - radius
+        if near_x or near_y:
+            top = t.floor_z + t.wall_height
+        for object_id in self.in_bin:
+            lo, hi = self.sim.get_aabb(self._pool[object_id])
+            if lo[0] - radius <= xy[0] <= hi[0] + radius and lo[1] - radius <= xy[1] <= hi[1] + radius:
+                top = max(top, float(hi[2]))
+        return top

@@ -1,0 +1,269 @@
+"""The simulator adapter: the only module of the project that imports pybullet.
+
+Every env owns one :class:`Simulator`, which owns one ``BulletClient`` (never pybullet's global connection), so
+two envs in one process never share a world. The rest of the package talks to the engine only through this class,
+in metres, radians and the world frame, with quaternions as ``(x, y, z, w)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet
+import pybullet_data
+from pybullet_utils import bullet_client
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+
+#: Timestep of the physics (s): the anchor's 1/240 (1/120 halved the cost but lost grasp success).
+TIME_STEP = 1.0 / 240.0
+
+
+@dataclass(frozen=True)
+class RenderResult:
+    """One camera image.
+
+    Attributes:
+        rgb: ``(H, W, 3)`` uint8 colour image.
+        segmentation: ``(H, W)`` int32 body unique id per pixel (-1 for background).
+    """
+
+    rgb: np.ndarray
+    segmentation: np.ndarray
+
+
+class Simulator:
+    """A private PyBullet world.
+
+    Args:
+        use_gui: open a GUI window (``render_mode="human"``); DIRECT (headless) otherwise.
+        n_solver_iterations: constraint-solver iterations per substep (the anchor's 150 cost speed and bought no
+            measurable grasp success over 20).
+    """
+
+    def __init__(self, use_gui: bool = False, n_solver_iterations: int = 20) -> None:
+        mode = pybullet.GUI if use_gui else pybullet.DIRECT
+        self._client: bullet_client.BulletClient | None = bullet_client.BulletClient(connection_mode=mode)
+        self.use_gui = use_gui
+        self.data_path = pybullet_data.getDataPath()
+        self.n_solver_iterations = n_solver_iterations
+        self._configure()
+
+    # ----------------------------------------------------------------------------------------------------------
+    # lifetime
+    @property
+    def client(self) -> bullet_client.BulletClient:
+        """The live client; raises once the simulator is closed."""
+        if self._client is None:
+            raise RuntimeError("the simulator is closed: create a new env instead of reusing a closed one")
+        return self._client
+
+    @property
+    def is_connected(self) -> bool:
+        """Whether the world is still alive."""
+        return self._client is not None
+
+    def _configure(self) -> None:
+        c = self.client
+        c.setAdditionalSearchPath(self.data_path)
+        c.setTimeStep(TIME_STEP)
+        c.setGravity(0.0, 0.0, -10.0)
+        c.setPhysicsEngineParameter(numSolverIterations=self.n_solver_iterations, deterministicOverlappingPairs=1)
+        if self.use_gui:
+            c.configureDebugVisualizer(pybullet.COV_ENABLE_GUI, 0)
+
+    def reset_world(self) -> None:
+        """Empty the world, freeing every shape and texture (``removeBody`` alone leaks memory)."""
+        self.client.resetSimulation()
+        self._configure()
+
+    def close(self) -> None:
+        """Release the client; calling it again is harmless."""
+        if self._client is not None:
+            try:
+                self._client.disconnect()
+            finally:
+                self._client = None
+
+    # ----------------------------------------------------------------------------------------------------------
+    # bodies
+    def load_urdf(
+        self, file_name: str, position: Vec3 = (0.0, 0.0, 0.0), orientation: Quat = (0.0, 0.0, 0.0, 1.0),
+        use_fixed_base: bool = False,
+    ) -> int:
+        """Load a URDF file (path relative to ``pybullet_data`` or absolute) and return its body id."""
+        return int(self.client.loadURDF(file_name, position, orientation, useFixedBase=use_fixed_base))
+
+    def load_sdf(self, file_name: str) -> list[int]:
+        """Load an SDF file and return its body ids."""
+        return [int(b) for b in self.client.loadSDF(file_name)]
+
+    def create_boxes(
+        self, half_extents: Sequence[Vec3], positions: Sequence[Vec3], rgba: Sequence[float],
+        lateral_friction: float = 0.5,
+    ) -> int:
+        """A static body made of boxes (positions relative to the world origin); returns its body id."""
+        c = self.client
+        n = len(half_extents)
+        col = c.createCollisionShapeArray(
+            [pybullet.GEOM_BOX] * n, halfExtents=[list(h) for h in half_extents],
+            collisionFramePositions=[list(p) for p in positions],
+        )
+        vis = c.createVisualShapeArray(
+            [pybullet.GEOM_BOX] * n, halfExtents=[list(h) for h in half_extents],
+            visualFramePositions=[list(p) for p in positions], rgbaColors=[list(rgba)] * n,
+        )
+        body = int(c.createMultiBody(0.0, col, vis, [0.0, 0.0, 0.0]))
+        c.changeDynamics(body, -1, lateralFriction=lateral_friction)
+        return body
+
+    def apply_texture(self, body: int, png: str) -> None:
+        """Load a PNG texture and put it on a body's visual shape (white base colour, so the texture shows)."""
+        tex = self.client.loadTexture(png)
+        self.client.changeVisualShape(body, -1, textureUniqueId=tex, rgbaColor=[1.0, 1.0, 1.0, 1.0])
+
+    def set_mass(self, body: int, mass: float) -> None:
+        """Change a body's mass; 0 makes it static (parked bodies cost no simulation)."""
+        self.client.changeDynamics(body, -1, mass=mass)
+
+    def get_pose(self, body: int) -> tuple[np.ndarray, np.ndarray]:
+        """World position (3,) and quaternion (4,) of a body's base."""
+        pos, orn = self.client.getBasePositionAndOrientation(body)
+        return np.asarray(pos, dtype=np.float64), np.asarray(orn, dtype=np.float64)
+
+    def set_pose(self, body: int, position: Sequence[float], orientation: Sequence[float]) -> None:
+        """Teleport a body's base and zero its velocity."""
+        c = self.client
+        c.resetBasePositionAndOrientation(body, list(position), list(orientation))
+        c.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+
+    def relative_pose(
+        self, frame_pos: Sequence[float], frame_orn: Sequence[float], pos: Sequence[float], orn: Sequence[float],
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Express a world pose in a frame given by its world pose."""
+        inv_p, inv_q = self.client.invertTransform(list(frame_pos), list(frame_orn))
+        p, q = self.client.multiplyTransforms(inv_p, inv_q, list(pos), list(orn))
+        return np.asarray(p), np.asarray(q)
+
+    def compose_pose(
+        self, frame_pos: Sequence[float], frame_orn: Sequence[float], pos: Sequence[float], orn: Sequence[float],
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """World pose of a pose given in a frame."""
+        p, q = self.client.multiplyTransforms(list(frame_pos), list(frame_orn), list(pos), list(orn))
+        return np.asarray(p), np.asarray(q)
+
+    def transform_points(self, pos: Sequence[float], orn: Sequence[float], points: np.ndarray) -> np.ndarray:
+        """Map ``(N, 3)`` points from a body frame (given by its world pose) to the world frame."""
+        rot = np.asarray(self.client.getMatrixFromQuaternion(list(orn))).reshape(3, 3)
+        return points @ rot.T + np.asarray(pos)
+
+    def get_speed(self, body: int) -> tuple[float, float]:
+        """Linear (m/s) and angular (rad/s) speed of a body's base."""
+        lin, ang = self.client.getBaseVelocity(body)
+        return float(np.linalg.norm(lin)), float(np.linalg.norm(ang))
+
+    def get_aabb(self, body: int, link: int = -1) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned bounding box (min, max) in the world frame."""
+        lo, hi = self.client.getAABB(body, link)
+        return np.asarray(lo), np.asarray(hi)
+
+    def contact_bodies(self, body: int, link: int | None = None) -> set[int]:
+        """Ids of the bodies touching ``body`` (or one of its links)."""
+        if link is None:
+            pts = self.client.getContactPoints(bodyA=body)
+        else:
+            pts = self.client.getContactPoints(bodyA=body, linkIndexA=link)
+        return {int(p[2]) for p in pts}
+
+    # ----------------------------------------------------------------------------------------------------------
+    # articulated bodies
+    def n_joints(self, body: int) -> int:
+        """Number of joints of a body."""
+        return int(self.client.getNumJoints(body))
+
+    def joint_limits(self, body: int, joint: int) -> tuple[float, float]:
+        """Lower and upper limit of a joint."""
+        info = self.client.getJointInfo(body, joint)
+        return float(info[8]), float(info[9])
+
+    def joint_positions(self, body: int, joints: Sequence[int]) -> np.ndarray:
+        """Positions of some joints."""
+        return np.array([s[0] for s in self.client.getJointStates(body, list(joints))], dtype=np.float64)
+
+    def reset_joints(self, body: int, joints: Sequence[int], positions: Sequence[float]) -> None:
+        """Teleport joints (zero velocity) without simulating."""
+        c = self.client
+        for j, q in zip(joints, positions, strict=True):
+            c.resetJointState(body, j, float(q), 0.0)
+
+    def position_control(
+        self, body: int, joints: Sequence[int], targets: Sequence[float], forces: Sequence[float],
+        max_velocity: float | None = None, position_gain: float = 0.3, velocity_gain: float = 1.0,
+    ) -> None:
+        """Drive joints towards targets with PD position motors (one call per joint: pybullet's array form has no
+        max-velocity argument)."""
+        c = self.client
+        for j, q, f in zip(joints, targets, forces, strict=True):
+            kwargs = {} if max_velocity is None else {"maxVelocity": max_velocity}
+            c.setJointMotorControl2(
+                body, j, pybullet.POSITION_CONTROL, targetPosition=float(q), force=float(f),
+                positionGain=position_gain, velocityGain=velocity_gain, **kwargs,
+            )
+
+    def link_pose(self, body: int, link: int) -> tuple[np.ndarray, np.ndarray]:
+        """World position and quaternion of a link's frame."""
+        s = self.client.getLinkState(body, link, computeForwardKinematics=True)
+        return np.asarray(s[4], dtype=np.float64), np.asarray(s[5], dtype=np.float64)
+
+    def inverse_kinematics(
+        self, body: int, link: int, position: Sequence[float], orientation: Sequence[float],
+    ) -> np.ndarray:
+        """Joint positions (all movable joints) that put ``link``'s frame at the given pose, solved from the
+        current joint positions."""
+        q = self.client.calculateInverseKinematics(body, link, list(position), list(orientation))
+        return np.asarray(q, dtype=np.float64)
+
+    # ----------------------------------------------------------------------------------------------------------
+    # simulation and state
+    def step(self, n: int = 1) -> None:
+        """Advance the physics by ``n`` substeps of :data:`TIME_STEP`."""
+        step = self.client.stepSimulation
+        for _ in range(n):
+            step()
+
+    def save_state(self) -> int:
+        """Snapshot the world in memory; returns a handle for :meth:`restore_state`."""
+        return int(self.client.saveState())
+
+    def restore_state(self, state: int) -> None:
+        """Return to a snapshot."""
+        self.client.restoreState(stateId=state)
+
+    def remove_state(self, state: int) -> None:
+        """Free a snapshot."""
+        self.client.removeState(state)
+
+    # ----------------------------------------------------------------------------------------------------------
+    # cameras
+    def view_matrix(self, target: Vec3, distance: float, yaw: float, pitch: float, roll: float = 0.0) -> list[float]:
+        """OpenGL view matrix of a camera orbiting ``target`` (angles in degrees)."""
+        return list(self.client.computeViewMatrixFromYawPitchRoll(list(target), distance, yaw, pitch, roll, 2))
+
+    def projection_matrix(self, fov: float, aspect: float, near: float, far: float) -> list[float]:
+        """OpenGL projection matrix (vertical field of view in degrees)."""
+        return list(self.client.computeProjectionMatrixFOV(fov, aspect, near, far))
+
+    def render(self, width: int, height: int, view: Sequence[float], projection: Sequence[float]) -> RenderResult:
+        """Render RGB and segmentation with the CPU TinyRenderer (deterministic, headless)."""
+        _, _, rgba, _, seg = self.client.getCameraImage(
+            width, height, list(view), list(projection), renderer=pybullet.ER_TINY_RENDERER,
+            flags=pybullet.ER_NO_SEGMENTATION_MASK * 0, shadow=0,
+        )
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
+        segmentation = np.asarray(seg, dtype=np.int32).reshape(height, width)
+        # Pixels of link k of body b are encoded b + (k+1) << 24; keep the body id.
+        segmentation = np.where(segmentation >= 0, segmentation & ((1 << 24) - 1), -1).astype(np.int32)
+        return RenderResult(rgb=rgb, segmentation=segmentation)
