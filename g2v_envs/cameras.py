@@ -45,4 +45,4 @@ class CameraConfig:
 SCENE_CAMERA = CameraConfig(target=(0.23, 0.2, 0.54), distance=1.0, yaw=245.0, pitch=-56.0, fov=20.0)
 #: The camera the arm presents a grasped object to: it looks slightly upwards at the gripper, so that nothing of
 #: the bin is behind the object.
-OUTCOME_CAMERA = CameraConfig(target=(0.35, -0.42, 0.02), distance=0.35, yaw=180.0, pitch=10.0, fov=30.0)
+OUTCOME_CAMERA = CameraConfig(target=(0.35, -0.42, 0.02), distance=0.35, yaw=180.0, pitch=10.0, fov=36.0)

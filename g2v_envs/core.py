@@ -100,7 +100,8 @@ class GraspWorld:
         self.robot.teleport(np.array([0.6, 0.0, 0.2]), 0.0, OPEN)
         self._grasp_offset = (self.grasp_point() - self.robot.end_effector_position())[:2]
         self.robot.teleport(PRESENT_POSITION, 0.0, CLOSED)
-        self.outcome_camera = replace(OUTCOME_CAMERA, target=tuple(self.grasp_point()))
+        # Aim a little below the fingertips' middle: held objects hang from the tips.
+        self.outcome_camera = replace(OUTCOME_CAMERA, target=tuple(self.grasp_point() - np.array([0.0, 0.0, 0.03])))
         self._outcome_matrices = self._matrices(self.outcome_camera, self.outcome_size)
         #: The outcome image of an empty, closed gripper (every failed grasp shows exactly this).
         self.empty_outcome = self.render_outcome()

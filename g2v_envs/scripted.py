@@ -1,0 +1,60 @@
+"""A scripted grasper that reads object poses from the simulation (privileged): it chooses *where* to grasp, as a
+stand-in for a trained indiscriminate policy. It never feeds identities to a learner.
+
+Example:
+    >>> import gymnasium as gym
+    >>> import g2v_envs
+    >>> from g2v_envs.scripted import scripted_pose_action
+    >>> env = gym.make("g2v/KukaBinGrasp-v0", control="pose", n_objects=2)
+    >>> _ = env.reset(seed=1)
+    >>> action = scripted_pose_action(env)
+    >>> bool(env.action_space.contains(action))
+    True
+    >>> env.close()
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from g2v_envs.envs import KukaBinGraspEnv
+
+
+def _unwrap(env: gym.Env) -> KukaBinGraspEnv:
+    base = env.unwrapped
+    if not isinstance(base, KukaBinGraspEnv):
+        raise ValueError(f"env={env!r}: expected a g2v_envs KUKA grasping env")
+    return base
+
+
+def scripted_pose_action(env: gym.Env, object_id: int | None = None) -> np.ndarray:
+    """The ``control="pose"`` action that grasps one object of the bin.
+
+    Args:
+        env: a g2v_envs env with ``control="pose"`` (wrapped or not), after ``reset``.
+        object_id: the object to grasp; by default the instance env's goal object, else the highest object of the
+            bin (the least likely to be covered by another).
+
+    Returns:
+        float32 ``(3,)`` action in [-1, 1].
+    """
+    base = _unwrap(env)
+    if base.control != "pose":
+        raise ValueError(f"control={base.control!r}: scripted_pose_action needs control='pose'")
+    world = base.world
+    in_bin = world.scene.in_bin
+    if not in_bin:
+        raise ValueError("the bin is empty: reset the env first")
+    if object_id is None:
+        goal = getattr(base, "_goal_object", None)
+        if goal is not None and goal in in_bin:
+            object_id = goal
+        else:
+            object_id = max(in_bin, key=lambda o: world.grasp_pose_of(o)[3])
+    elif object_id not in in_bin:
+        raise ValueError(f"object_id={object_id}: expected one of the bin's objects {sorted(in_bin)}")
+    x, y, yaw, _ = world.grasp_pose_of(object_id)
+    lo, hi = world.workspace()
+    xy = 2.0 * (np.array([x, y]) - lo) / (hi - lo) - 1.0
+    return np.clip(np.array([xy[0], xy[1], yaw / (np.pi / 2)]), -1.0, 1.0).astype(np.float32)
