@@ -130,6 +130,7 @@ class KukaBinGraspEnv(gym.Env):
         size = self.image_size
         self.observation_space = self._make_observation_space(spaces.Box(0, 255, (size, size, 3), np.uint8))
         self._world: GraspWorld | None = None
+        self._world_used = False
         self._episodes_in_bin = 0
         self._to_return: list[int] = []
         self._n_steps = 0
@@ -161,6 +162,7 @@ class KukaBinGraspEnv(gym.Env):
         if self._world is not None:
             self._world.close()
             self._world = None
+            self._world_used = False
 
     # ------------------------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
@@ -173,6 +175,11 @@ class KukaBinGraspEnv(gym.Env):
         if unknown:
             raise ValueError(f"reset options {sorted(unknown)}: expected only 'new_bin'")
         w, rng = self.world, self.np_random
+        if seed is not None and self._world_used:
+            # Bullet keeps contact caches and solver warm starts across teleports: only a fresh world makes a
+            # seeded episode reproducible byte for byte.
+            w.rebuild()
+        self._world_used = True
         new_bin = (
             seed is not None or bool(options.get("new_bin", False)) or self._episodes_in_bin >= self.episodes_per_bin
             or not w.scene.in_bin or w.scene.n_pooled == 0
