@@ -28,6 +28,10 @@ AWAY_POSITION = np.array([-0.3, 0.2, 0.6])
 HOLDING_OPENING = 0.02
 #: Pool size above which the world is rebuilt with ``resetSimulation`` (frees every shape and texture).
 MAX_POOL = 80
+#: How far below the surface under the grasp centre the fingertips close (metres): 6-8 cm gave the best success.
+GRASP_DEPTH = 0.07
+#: The fingertips never go lower than this above the tray floor (metres).
+MIN_TIP_HEIGHT = 0.015
 #: Horizontal reach (metres) of the open fingers around the end effector, with a margin.
 _FINGER_REACH = 0.09
 
@@ -236,9 +240,25 @@ class GraspWorld:
         ox, oy = self._grasp_offset
         return np.array([x - (c * ox - s * oy), y - (s * ox + c * oy)])
 
-    def descend_and_grasp(self, x: float, y: float, yaw: float, tip_height: float) -> GraspOutcome:
+    def surface_height(self, x: float, y: float) -> float:
+        """Height above the floor (metres) of what lies under (x, y), as a wrist range finder measures it: the
+        highest of five downward rays within 1 cm of the point (the tray floor if nothing else)."""
+        offsets = np.array([[0, 0], [0.01, 0], [-0.01, 0], [0, 0.01], [0, -0.01]])
+        starts = np.column_stack([x + offsets[:, 0], y + offsets[:, 1], np.full(5, self.floor_z + 0.5)])
+        ends = starts.copy()
+        ends[:, 2] = self.floor_z - 0.01
+        heights = [p[2] for body, p in self.sim.ray_hits(starts, ends) if body not in (-1, self.robot.body)]
+        return max(max(heights, default=self.floor_z) - self.floor_z, 0.0)
+
+    def descend_and_grasp(self, x: float, y: float, yaw: float, tip_height: float | None = None) -> GraspOutcome:
         """The open-loop primitive: approach above the grasp centre (x, y) kinematically, descend with physics
-        until the fingertips are ``tip_height`` above the floor, then :meth:`grasp`."""
+        until the fingertips are ``tip_height`` above the floor, then :meth:`grasp`.
+
+        By default the depth comes from the wrist range finder (:meth:`surface_height`): the fingertips go
+        :data:`GRASP_DEPTH` below the surface under the grasp centre (the best depth measured here), but never
+        lower than 1.5 cm above the floor."""
+        if tip_height is None:
+            tip_height = max(MIN_TIP_HEIGHT, self.surface_height(x, y) - GRASP_DEPTH)
         x, y = self.end_effector_for(x, y, yaw)
         clear = self.free_height(np.array([x, y]))
         drop = self.fingertip_drop_const
@@ -277,7 +297,7 @@ class GraspWorld:
         for object_id in held:
             self.scene.park(object_id)
         r.teleport(AWAY_POSITION, 0.0, OPEN)
-        self.scene.settle(max_substeps=240)
+        self.scene.settle(max_substeps=120)
         self.scene.drop_out_of_bin()
         post = self.render_scene().rgb
         return GraspOutcome(grasp_success, grasped, outcome, post)

@@ -227,8 +227,7 @@ class KukaBinGraspEnv(gym.Env):
             assert isinstance(checked, np.ndarray)  # noqa: S101 - a Box space
             lo, hi = w.workspace()
             xy = lo + (checked[:2] + 1.0) * 0.5 * (hi - lo)
-            outcome = w.descend_and_grasp(float(xy[0]), float(xy[1]), float(checked[2]) * np.pi / 2,
-                                          GRASP_TIP_HEIGHT)
+            outcome = w.descend_and_grasp(float(xy[0]), float(xy[1]), float(checked[2]) * np.pi / 2)
         else:
             outcome = self._closed_loop_step(checked)
         terminated = outcome is not None

@@ -178,6 +178,11 @@ class Simulator:
             pts = self.client.getContactPoints(bodyA=body, linkIndexA=link)
         return {int(p[2]) for p in pts}
 
+    def ray_hits(self, starts: np.ndarray, ends: np.ndarray) -> list[tuple[int, np.ndarray]]:
+        """Cast rays (``(N, 3)`` starts and ends, metres); returns (body id or -1, hit point) per ray."""
+        results = self.client.rayTestBatch(starts.tolist(), ends.tolist())
+        return [(int(r[0]), np.asarray(r[3])) for r in results]
+
     # ----------------------------------------------------------------------------------------------------------
     # articulated bodies
     def n_joints(self, body: int) -> int:
@@ -233,6 +238,10 @@ class Simulator:
         step = self.client.stepSimulation
         for _ in range(n):
             step()
+
+    def set_time_step(self, dt: float) -> None:
+        """Change the substep length (s); :data:`TIME_STEP` is the default everything else assumes."""
+        self.client.setTimeStep(dt)
 
     def save_state(self) -> int:
         """Snapshot the world in memory; returns a handle for :meth:`restore_state`."""

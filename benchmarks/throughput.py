@@ -1,0 +1,203 @@
+"""Throughput of our envs against PyBullet's KukaDiverseObjectEnv, side by side in one run, on one core.
+
+Both run random actions with automatic descent, five objects, the same image sizes; the baseline runs behind a
+small compatibility shim (it was written for the old ``gym`` API). Prints episodes/s and env steps/s and the
+ratio, and the scripted grasp success of our physics (fast physics must still grasp), and writes
+``benchmarks/results/throughput.json``.
+
+    python benchmarks/throughput.py            # ~3 minutes
+    python benchmarks/throughput.py --seconds 5 --sizes 48   # a quick look
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+import types
+import warnings
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import g2v_envs
+from g2v_envs.scripted import scripted_pose_action
+
+RESULTS = Path(__file__).resolve().parent / "results" / "throughput.json"
+
+
+@dataclass
+class Args:
+    """Benchmark settings."""
+
+    seconds: float = 30.0
+    """wall-clock budget per (env, image size) measurement"""
+    sizes: tuple[int, ...] = (48, 64)
+    """image sizes to compare"""
+    n_objects: int = 5
+    """objects per bin"""
+    n_scripted: int = 60
+    """scripted grasps per split for the success check"""
+    seed: int = 0
+    out: Path = RESULTS
+
+
+def install_gym_shim() -> None:
+    """Let pybullet_envs (old gym API, pkg_resources) import against gymnasium on Python 3.11."""
+    if "gym" not in sys.modules:
+        gym_mod = types.ModuleType("gym")
+        gym_mod.Env = gym.Env  # type: ignore[attr-defined]
+        gym_mod.__version__ = "0.21.0"  # type: ignore[attr-defined]
+        gym_mod.spaces = gym.spaces  # type: ignore[attr-defined]
+        utils = types.ModuleType("gym.utils")
+        utils.seeding = gym.utils.seeding  # type: ignore[attr-defined]
+        envs = types.ModuleType("gym.envs")
+        registration = types.ModuleType("gym.envs.registration")
+        registration.registry = types.SimpleNamespace(env_specs={})  # type: ignore[attr-defined]
+        registration.register = lambda *a, **k: None  # type: ignore[attr-defined]
+        registration.make = registration.spec = None  # type: ignore[attr-defined]
+        envs.registration = registration  # type: ignore[attr-defined]
+        gym_mod.utils, gym_mod.envs = utils, envs  # type: ignore[attr-defined]
+        sys.modules.update({"gym": gym_mod, "gym.utils": utils, "gym.envs": envs, "gym.envs.registration": registration,
+                            "gym.spaces": gym.spaces, "gym.utils.seeding": gym.utils.seeding})
+    if "pkg_resources" not in sys.modules:
+        pkg = types.ModuleType("pkg_resources")
+        pkg.parse_version = lambda v: tuple(int(x) for x in v.split(".")[:3] if x.isdigit())  # type: ignore[attr-defined]
+        sys.modules["pkg_resources"] = pkg
+
+
+def make_baseline(size: int, n_objects: int):  # noqa: ANN201 - the baseline's own class
+    """PyBullet's KukaDiverseObjectEnv with its defaults (automatic descent, actionRepeat 80, 8 steps)."""
+    install_gym_shim()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        from pybullet_envs.bullet.kuka_diverse_object_gym_env import KukaDiverseObjectEnv
+    return KukaDiverseObjectEnv(renders=False, isDiscrete=False, width=size, height=size, numObjects=n_objects)
+
+
+@dataclass
+class Measurement:
+    """One throughput measurement."""
+
+    env: str
+    image_size: int
+    episodes: int
+    steps: int
+    seconds: float
+    episodes_per_s: float
+    steps_per_s: float
+    grasp_success_rate: float
+
+
+def measure_baseline(size: int, args: Args) -> Measurement:
+    """Random actions in [-1, 1]^3 on the baseline for ``args.seconds``."""
+    env = make_baseline(size, args.n_objects)
+    np.random.seed(args.seed)  # the baseline draws from the global generators
+    rng = np.random.default_rng(args.seed)
+    episodes = steps = successes = 0
+    env.reset()
+    start = time.perf_counter()
+    while time.perf_counter() - start < args.seconds:
+        _, reward, done, _ = env.step(rng.uniform(-1, 1, 3))
+        steps += 1
+        if done:
+            episodes += 1
+            successes += int(reward > 0)
+            env.reset()
+    seconds = time.perf_counter() - start
+    import pybullet
+
+    pybullet.disconnect()
+    return Measurement("KukaDiverseObjectEnv", size, episodes, steps, seconds, episodes / seconds, steps / seconds,
+                       successes / max(episodes, 1))
+
+
+def measure_ours(size: int, args: Args) -> Measurement:
+    """Random actions on g2v/KukaBinGrasp-v0 (continuous control, automatic descent) for ``args.seconds``."""
+    env = gym.make("g2v/KukaBinGrasp-v0", image_size=size, n_objects=args.n_objects, control="continuous")
+    env.action_space.seed(args.seed)
+    episodes = steps = successes = 0
+    env.reset(seed=args.seed)
+    start = time.perf_counter()
+    while time.perf_counter() - start < args.seconds:
+        _, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+        steps += 1
+        if terminated or truncated:
+            episodes += 1
+            successes += int(reward > 0)
+            env.reset()
+    seconds = time.perf_counter() - start
+    env.close()
+    return Measurement("g2v/KukaBinGrasp-v0", size, episodes, steps, seconds, episodes / seconds, steps / seconds,
+                       successes / max(episodes, 1))
+
+
+def scripted_success(split: str, args: Args) -> float:
+    """Success rate of the scripted grasper with pose control (privileged choice of where to grasp)."""
+    env = gym.make("g2v/KukaBinGrasp-v0", control="pose", object_split=split, n_objects=args.n_objects,
+                   episodes_per_bin=5)
+    env.reset(seed=args.seed)
+    wins = 0
+    for _ in range(args.n_scripted):
+        _, reward, _, _, _ = env.step(scripted_pose_action(env))
+        wins += int(reward)
+        env.reset()
+    env.close()
+    return wins / args.n_scripted
+
+
+def main(args: Args) -> dict:
+    """Run every measurement, print a table, write the JSON."""
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # one core: figures are per core
+    rows = []
+    for size in args.sizes:
+        for fn in (measure_baseline, measure_ours):
+            m = fn(size, args)
+            rows.append(m)
+            print(f"{m.env:24s} {size:3d}px  {m.episodes_per_s:6.2f} episodes/s  {m.steps_per_s:7.1f} steps/s  "
+                  f"({m.episodes} episodes, random-policy success {m.grasp_success_rate:.2f})", flush=True)
+    ratios = {}
+    for size in args.sizes:
+        base, ours = (next(r for r in rows if r.image_size == size and r.env == name)
+                      for name in ("KukaDiverseObjectEnv", "g2v/KukaBinGrasp-v0"))
+        ratios[str(size)] = {"episodes_per_s": ours.episodes_per_s / base.episodes_per_s,
+                             "steps_per_s": ours.steps_per_s / base.steps_per_s}
+        print(f"ratio at {size}px: {ratios[str(size)]['episodes_per_s']:.1f}x episodes/s, "
+              f"{ratios[str(size)]['steps_per_s']:.1f}x steps/s")
+    scripted = {split: scripted_success(split, args) for split in ("train", "test")}
+    print(f"scripted pose-control grasp success: train {scripted['train']:.2f}, test {scripted['test']:.2f}")
+    result = {
+        "measurements": [asdict(r) for r in rows],
+        "ratio_ours_over_baseline": ratios,
+        "scripted_grasp_success": scripted,
+        "settings": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(args).items()},
+        "machine": {"python": platform.python_version(), "processor": platform.processor(), "cores_used": 1},
+        "version": g2v_envs.__version__,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2))
+    print(f"wrote {args.out}")
+    return result
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    """Command-line flags for :class:`Args`."""
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--seconds", type=float, default=Args.seconds)
+    p.add_argument("--sizes", type=int, nargs="+", default=list(Args.sizes))
+    p.add_argument("--n-objects", type=int, default=Args.n_objects)
+    p.add_argument("--n-scripted", type=int, default=Args.n_scripted)
+    p.add_argument("--seed", type=int, default=Args.seed)
+    p.add_argument("--out", type=Path, default=RESULTS)
+    a = p.parse_args(argv)
+    return Args(a.seconds, tuple(a.sizes), a.n_objects, a.n_scripted, a.seed, a.out)
+
+
+if __name__ == "__main__":
+    main(parse_args())
