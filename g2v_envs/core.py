@@ -297,7 +297,7 @@ class GraspWorld:
         for object_id in held:
             self.scene.park(object_id)
         r.teleport(AWAY_POSITION, 0.0, OPEN)
-        self.scene.settle(max_substeps=120)
+        self.scene.settle(max_substeps=240)
         self.scene.drop_out_of_bin()
         post = self.render_scene().rgb
         return GraspOutcome(grasp_success, grasped, outcome, post)

@@ -143,7 +143,7 @@ class BinScene:
             if object_id not in self.in_bin:
                 self.in_bin.append(object_id)
 
-    def settle(self, max_substeps: int = 1500, check_every: int = 5, speed: float = 0.02) -> int:
+    def settle(self, max_substeps: int = 1500, check_every: int = 10, speed: float = 0.02) -> int:
         """Simulate until every object in the bin is at rest (or out of the tray); returns substeps used.
 
         (Settling at twice the substep length halved this cost but cost 5-10 points of scripted grasp success.)"""
