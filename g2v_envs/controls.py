@@ -20,7 +20,8 @@ CONTROLS = ("continuous", "discrete", "pose")
 @dataclass(frozen=True)
 class Command:
     """A decoded action: a displacement of the end-effector target (metres, world frame), a yaw change (rad), and
-    whether to close the gripper (attempt a grasp)."""
+    whether to close the gripper (attempt a grasp).
+    """
 
     delta: np.ndarray
     delta_yaw: float

@@ -214,7 +214,8 @@ class GraspWorld:
     # motion
     def free_height(self, xy: np.ndarray) -> float:
         """End-effector height (metres) above which a gripper over ``xy`` cannot touch anything in the bin: the
-        tops of the objects and walls within reach of its fingers, plus a margin."""
+        tops of the objects and walls within reach of its fingers, plus a margin.
+        """
         return self.scene.top_height_near(xy, _FINGER_REACH) + 0.02 + self.fingertip_drop_const
 
     @property
@@ -235,14 +236,16 @@ class GraspWorld:
 
     def end_effector_for(self, x: float, y: float, yaw: float) -> np.ndarray:
         """End-effector (x, y) that puts the middle of the fingertips over (x, y) at gripper ``yaw``: the fingers
-        sit ~2.4 cm off the wrist's axis, and the closing direction turns by -yaw (the gripper points down)."""
+        sit ~2.4 cm off the wrist's axis, and the closing direction turns by -yaw (the gripper points down).
+        """
         c, s = np.cos(-yaw), np.sin(-yaw)
         ox, oy = self._grasp_offset
         return np.array([x - (c * ox - s * oy), y - (s * ox + c * oy)])
 
     def surface_height(self, x: float, y: float) -> float:
         """Height above the floor (metres) of what lies under (x, y), as a wrist range finder measures it: the
-        highest of five downward rays within 1 cm of the point (the tray floor if nothing else)."""
+        highest of five downward rays within 1 cm of the point (the tray floor if nothing else).
+        """
         offsets = np.array([[0, 0], [0.01, 0], [-0.01, 0], [0, 0.01], [0, -0.01]])
         starts = np.column_stack([x + offsets[:, 0], y + offsets[:, 1], np.full(5, self.floor_z + 0.5)])
         ends = starts.copy()
@@ -256,7 +259,8 @@ class GraspWorld:
 
         By default the depth comes from the wrist range finder (:meth:`surface_height`): the fingertips go
         :data:`GRASP_DEPTH` below the surface under the grasp centre (the best depth measured here), but never
-        lower than 1.5 cm above the floor."""
+        lower than 1.5 cm above the floor.
+        """
         if tip_height is None:
             tip_height = max(MIN_TIP_HEIGHT, self.surface_height(x, y) - GRASP_DEPTH)
         x, y = self.end_effector_for(x, y, yaw)
@@ -273,7 +277,8 @@ class GraspWorld:
 
     def grasp(self) -> GraspOutcome:
         """Close the gripper where it is, lift, present the result to the outcome camera, and take the grasped
-        object out of the bin. The post-grasp scene is rendered with the arm out of view."""
+        object out of the bin. The post-grasp scene is rendered with the arm out of view.
+        """
         t, r = self.timing, self.robot
         r.move(r.target_position, r.target_yaw, t.close + t.hold, finger_angle=CLOSED, close_over=t.close)
         bottoms = {o: self.sim.get_aabb(self.scene.body_of(o))[0][2] for o in self.scene.in_bin}
@@ -309,7 +314,8 @@ class GraspWorld:
         held = []
         for body in sorted(self.robot.touching()):
             object_id = by_body.get(body)
-            if object_id in bottoms and self.sim.get_aabb(body)[0][2] > bottoms[object_id] + 0.4 * self.timing.lift_height:
+            rise = 0.4 * self.timing.lift_height
+            if object_id in bottoms and self.sim.get_aabb(body)[0][2] > bottoms[object_id] + rise:
                 held.append(object_id)
         return held
 
@@ -344,7 +350,8 @@ class GraspWorld:
     def grasp_pose_of(self, object_id: int) -> tuple[float, float, float, float]:
         """A top-down grasp of one object from the simulation's truth: the centre (x, y) of its footprint, the
         gripper yaw that closes the fingers across its narrowest horizontal direction, and its top height above
-        the floor (metres, radians)."""
+        the floor (metres, radians).
+        """
         body = self.scene.body_of(object_id)
         pos, orn = self.sim.get_pose(body)
         points = self.sim.transform_points(pos, orn, mesh_vertices(object_id) * MESH_SCALE)

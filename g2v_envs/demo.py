@@ -1,5 +1,6 @@
 """The main job until the embedding lands: run both envs on both object splits with the scripted grasper and write
-a picture of pre-grasp scenes, post-grasp scenes, outcome images and goal images (``g2v-demo --out out/``)."""
+a picture of pre-grasp scenes, post-grasp scenes, outcome images and goal images (``g2v-demo --out out/``).
+"""
 
 from __future__ import annotations
 
@@ -32,7 +33,7 @@ def run(out: Path, n_episodes: int, image_size: int, seed: int) -> dict[str, flo
             obs, _ = env.reset(seed=seed + episode)
             goal = obs["desired_goal"]
             obs, reward, _, _, info = env.step(scripted_pose_action(env))
-            n_success += int(reward)
+            n_success += int(float(reward))
             n_grasped += int(info["grasp_success"])
             if episode < 4:
                 scale = max(1, 128 // image_size)

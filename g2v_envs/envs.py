@@ -16,16 +16,16 @@ Example:
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from g2v_envs import controls
+from g2v_envs import objects as catalogue
 from g2v_envs.cameras import SCENE_CAMERA
 from g2v_envs.core import GraspOutcome, GraspWorld
-from g2v_envs import objects as catalogue
 from g2v_envs.objects import OBJECT_SETS, SPLITS
 from g2v_envs.robot import OPEN
 
@@ -80,7 +80,7 @@ class KukaBinGraspEnv(gym.Env):
         render_mode: ``"rgb_array"`` or ``"human"`` (a PyBullet window).
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": list(_RENDER_MODES), "render_fps": 4}
+    metadata = {"render_modes": list(_RENDER_MODES), "render_fps": 4}  # noqa: RUF012 - read-only
 
     def __init__(
         self,
@@ -168,7 +168,8 @@ class KukaBinGraspEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         """Start an episode: a new bin every ``episodes_per_bin`` episodes (or with ``options={"new_bin": True}``),
         otherwise the same bin goes on, with the last grasped object dropped back when ``after_grasp="return"``.
-        A ``seed`` always starts a new bin."""
+        A ``seed`` always starts a new bin.
+        """
         super().reset(seed=seed)
         options = options or {}
         unknown = set(options) - {"new_bin"}

@@ -88,7 +88,7 @@ def _read_vertices_faces(path: Path) -> tuple[np.ndarray, list[list[int]]]:
     return np.asarray(vertices, dtype=np.float64), faces
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def mesh_vertices(object_id: int) -> np.ndarray:
     """``(N, 3)`` vertices of an object's mesh in its own frame, unscaled (read-only)."""
     vertices, _ = _read_vertices_faces(_mesh_path(object_id))
@@ -96,7 +96,7 @@ def mesh_vertices(object_id: int) -> np.ndarray:
     return vertices
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def mesh_extents(object_id: int) -> tuple[float, float, float]:
     """Sizes (metres) of the mesh's bounding box along its own axes, sorted ascending."""
     vertices = mesh_vertices(object_id)
@@ -105,7 +105,7 @@ def mesh_extents(object_id: int) -> tuple[float, float, float]:
     return a, b, c
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def object_set(name: str = "paper", split: str = "train") -> tuple[ObjectSpec, ...]:
     """The objects of one split of a set.
 
@@ -150,7 +150,7 @@ def make_texture(object_id: int, is_white: bool = False, size: int = _TEXTURE_SI
         for k, h in enumerate(hues):
             sat = rng.uniform(120, 255) if k != 1 else rng.uniform(30, 255)
             val = rng.uniform(90, 255)
-            hsv = np.uint8([[[h, sat, val]]])
+            hsv = np.array([[[h, sat, val]]], dtype=np.uint8)
             colours.append(cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)[0, 0].astype(np.float64))
     n = len(colours)
     yy, xx = np.mgrid[0:size, 0:size] / size
@@ -203,7 +203,8 @@ def _textured_obj(vertices: np.ndarray, faces: list[list[int]]) -> str:
 
 def textured_urdf(spec: ObjectSpec) -> tuple[Path, Path]:
     """Paths of the object's URDF (textured visual mesh, original collision mesh) and of its texture PNG,
-    writing them to :func:`asset_dir` the first time."""
+    writing them to :func:`asset_dir` the first time.
+    """
     folder = asset_dir() / spec.name
     urdf, png = folder / f"{spec.name}.urdf", folder / f"{spec.name}.png"
     if urdf.exists() and png.exists():

@@ -80,7 +80,8 @@ class Kuka:
     def teleport(self, position: np.ndarray, yaw: float, finger_angle: float | None = OPEN) -> None:
         """Put the end effector at ``position`` with gripper ``yaw`` without simulating, and hold it there.
 
-        ``finger_angle=None`` leaves the fingers as they are (holding whatever they hold)."""
+        ``finger_angle=None`` leaves the fingers as they are (holding whatever they hold).
+        """
         position = np.asarray(position, dtype=np.float64)
         # IK is iterative and starts from the current joints: solving from the home pose every time makes a
         # teleport a function of its target alone (reproducible), and two refinements bring it within ~0.1 mm.
@@ -116,7 +117,8 @@ class Kuka:
         close_over: int = 0,
     ) -> None:
         """Drive to the target with physics for ``n_substeps``; optionally ramp the fingers to ``finger_angle``
-        over the first ``close_over`` substeps, and move the target linearly from where it was."""
+        over the first ``close_over`` substeps, and move the target linearly from where it was.
+        """
         start = self.target_position.copy()
         goal = np.asarray(position, dtype=np.float64)
         start_angle = self.finger_angle
@@ -145,7 +147,8 @@ class Kuka:
 
     def finger_opening(self) -> float:
         """How far apart the two fingers stand, as the sum of their joint angles (rad): the gripper's own sense of
-        whether something is between its fingers."""
+        whether something is between its fingers.
+        """
         left, right = self.sim.joint_positions(self.body, [_LEFT_FINGER, _RIGHT_FINGER])
         return float(right - left)
 

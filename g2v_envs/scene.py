@@ -125,7 +125,8 @@ class BinScene:
     # ------------------------------------------------------------------------------------------------------
     def drop(self, object_ids: list[int], rng: np.random.Generator) -> None:
         """Drop objects into the bin at random poses (all at once, staggered in height where they would overlap);
-        call :meth:`settle` afterwards."""
+        call :meth:`settle` afterwards.
+        """
         lo, hi = self.tray.drop_region()
         placed: list[tuple[np.ndarray, float]] = []  # (xy, top z) of objects dropped in this call
         for object_id in object_ids:
@@ -146,7 +147,8 @@ class BinScene:
     def settle(self, max_substeps: int = 1500, check_every: int = 10, speed: float = 0.02) -> int:
         """Simulate until every object in the bin is at rest (or out of the tray); returns substeps used.
 
-        (Settling at twice the substep length halved this cost but cost 5-10 points of scripted grasp success.)"""
+        (Settling at twice the substep length halved this cost but cost 5-10 points of scripted grasp success.)
+        """
         bodies = [self._pool[o] for o in self.in_bin]
         n = 0
         while n < max_substeps:
@@ -161,9 +163,10 @@ class BinScene:
         t = self.tray
         gone = []
         for object_id in list(self.in_bin):
-            pos, _ = self.sim.get_pose(self._pool[object_id])
+            lo, hi = self.sim.get_aabb(self._pool[object_id])
+            pos = 0.5 * (lo + hi)  # the mesh origin is not its centre
             outside = abs(pos[0] - t.centre_x) > t.half_x or abs(pos[1] - t.centre_y) > t.half_y
-            if outside or pos[2] < t.floor_z - 0.05:
+            if outside or hi[2] < t.floor_z:
                 self.park(object_id)
                 gone.append(object_id)
         return gone

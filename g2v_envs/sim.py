@@ -15,6 +15,8 @@ import pybullet
 import pybullet_data
 from pybullet_utils import bullet_client
 
+#: A point, vector or quaternion: a sequence or an array of floats.
+Floats = Sequence[float] | np.ndarray
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 
@@ -102,7 +104,7 @@ class Simulator:
         return [int(b) for b in self.client.loadSDF(file_name)]
 
     def create_boxes(
-        self, half_extents: Sequence[Vec3], positions: Sequence[Vec3], rgba: Sequence[float],
+        self, half_extents: Sequence[Vec3], positions: Sequence[Vec3], rgba: Floats,
         lateral_friction: float = 0.5,
     ) -> int:
         """A static body made of boxes (positions relative to the world origin); returns its body id."""
@@ -134,14 +136,14 @@ class Simulator:
         pos, orn = self.client.getBasePositionAndOrientation(body)
         return np.asarray(pos, dtype=np.float64), np.asarray(orn, dtype=np.float64)
 
-    def set_pose(self, body: int, position: Sequence[float], orientation: Sequence[float]) -> None:
+    def set_pose(self, body: int, position: Floats, orientation: Floats) -> None:
         """Teleport a body's base and zero its velocity."""
         c = self.client
         c.resetBasePositionAndOrientation(body, list(position), list(orientation))
         c.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
 
     def relative_pose(
-        self, frame_pos: Sequence[float], frame_orn: Sequence[float], pos: Sequence[float], orn: Sequence[float],
+        self, frame_pos: Floats, frame_orn: Floats, pos: Floats, orn: Floats,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Express a world pose in a frame given by its world pose."""
         inv_p, inv_q = self.client.invertTransform(list(frame_pos), list(frame_orn))
@@ -149,13 +151,13 @@ class Simulator:
         return np.asarray(p), np.asarray(q)
 
     def compose_pose(
-        self, frame_pos: Sequence[float], frame_orn: Sequence[float], pos: Sequence[float], orn: Sequence[float],
+        self, frame_pos: Floats, frame_orn: Floats, pos: Floats, orn: Floats,
     ) -> tuple[np.ndarray, np.ndarray]:
         """World pose of a pose given in a frame."""
         p, q = self.client.multiplyTransforms(list(frame_pos), list(frame_orn), list(pos), list(orn))
         return np.asarray(p), np.asarray(q)
 
-    def transform_points(self, pos: Sequence[float], orn: Sequence[float], points: np.ndarray) -> np.ndarray:
+    def transform_points(self, pos: Floats, orn: Floats, points: np.ndarray) -> np.ndarray:
         """Map ``(N, 3)`` points from a body frame (given by its world pose) to the world frame."""
         rot = np.asarray(self.client.getMatrixFromQuaternion(list(orn))).reshape(3, 3)
         return points @ rot.T + np.asarray(pos)
@@ -198,18 +200,19 @@ class Simulator:
         """Positions of some joints."""
         return np.array([s[0] for s in self.client.getJointStates(body, list(joints))], dtype=np.float64)
 
-    def reset_joints(self, body: int, joints: Sequence[int], positions: Sequence[float]) -> None:
+    def reset_joints(self, body: int, joints: Sequence[int], positions: Floats) -> None:
         """Teleport joints (zero velocity) without simulating."""
         c = self.client
         for j, q in zip(joints, positions, strict=True):
             c.resetJointState(body, j, float(q), 0.0)
 
     def position_control(
-        self, body: int, joints: Sequence[int], targets: Sequence[float], forces: Sequence[float],
+        self, body: int, joints: Sequence[int], targets: Floats, forces: Floats,
         max_velocity: float | None = None, position_gain: float = 0.3, velocity_gain: float = 1.0,
     ) -> None:
         """Drive joints towards targets with PD position motors (one call per joint: pybullet's array form has no
-        max-velocity argument)."""
+        max-velocity argument).
+        """
         c = self.client
         for j, q, f in zip(joints, targets, forces, strict=True):
             kwargs = {} if max_velocity is None else {"maxVelocity": max_velocity}
@@ -224,10 +227,11 @@ class Simulator:
         return np.asarray(s[4], dtype=np.float64), np.asarray(s[5], dtype=np.float64)
 
     def inverse_kinematics(
-        self, body: int, link: int, position: Sequence[float], orientation: Sequence[float],
+        self, body: int, link: int, position: Floats, orientation: Floats,
     ) -> np.ndarray:
         """Joint positions (all movable joints) that put ``link``'s frame at the given pose, solved from the
-        current joint positions."""
+        current joint positions.
+        """
         q = self.client.calculateInverseKinematics(body, link, list(position), list(orientation))
         return np.asarray(q, dtype=np.float64)
 
@@ -265,7 +269,7 @@ class Simulator:
         """OpenGL projection matrix (vertical field of view in degrees)."""
         return list(self.client.computeProjectionMatrixFOV(fov, aspect, near, far))
 
-    def render(self, width: int, height: int, view: Sequence[float], projection: Sequence[float]) -> RenderResult:
+    def render(self, width: int, height: int, view: Floats, projection: Floats) -> RenderResult:
         """Render RGB and segmentation with the CPU TinyRenderer (deterministic, headless)."""
         _, _, rgba, _, seg = self.client.getCameraImage(
             width, height, list(view), list(projection), renderer=pybullet.ER_TINY_RENDERER,

@@ -1,0 +1,92 @@
+"""Physics that grasps: scripted success per split, grasp_success from the gripper, the bin protocol, triplets."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from g2v_envs.scripted import scripted_pose_action
+
+
+@pytest.mark.parametrize("split", ["train", "test"])
+def test_scripted_grasp_on_the_privileged_pose_succeeds_70_percent(split: str) -> None:
+    env = gym.make("g2v/KukaBinGrasp-v0", control="pose", object_split=split, episodes_per_bin=4)
+    env.reset(seed=0)
+    n, wins, agree = 100, 0, 0
+    for _ in range(n):
+        _, reward, terminated, _, info = env.step(scripted_pose_action(env))
+        assert terminated
+        wins += int(reward)
+        # The gripper's own signal agrees with the simulation's truth about what was lifted.
+        agree += int(info["grasp_success"] == (info["grasped_object"] >= 0))
+        env.reset()
+    env.close()
+    assert wins / n >= 0.70, f"scripted success {wins / n:.2f} on {split}"
+    assert agree / n >= 0.90
+
+
+def test_random_pose_grasps_mostly_miss_and_misses_show_the_empty_gripper() -> None:
+    env = gym.make("g2v/KukaInstanceGrasp-v0", control="pose", n_objects=3, image_size=32)
+    rng = np.random.default_rng(0)
+    env.reset(seed=0)
+    misses = 0
+    for _ in range(12):
+        obs, reward, _, _, info = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
+        if not info["grasp_success"]:
+            misses += 1
+            assert reward == 0.0
+            assert obs["achieved_goal"].tobytes() == env.unwrapped.world.empty_outcome.tobytes()
+        else:
+            assert obs["achieved_goal"].tobytes() != env.unwrapped.world.empty_outcome.tobytes()
+        env.reset()
+    env.close()
+    assert misses >= 6
+
+
+def test_triplet_is_consistent_and_the_goal_is_in_the_bin() -> None:
+    env = gym.make("g2v/KukaInstanceGrasp-v0", control="pose", n_objects=4)
+    found = 0
+    for seed in range(8):
+        obs, info = env.reset(seed=seed)
+        goal = env.unwrapped._goal_object
+        assert goal in info["object_ids"]
+        _, reward, _, _, info = env.step(scripted_pose_action(env))
+        mask = info["pregrasp_mask"]
+        assert mask.shape == info["pregrasp_scene"].shape[:2]
+        assert set(np.unique(mask)) - {-1} <= set(info["object_ids"].tolist())
+        if info["grasp_success"]:
+            found += 1
+            grasped = info["grasped_object"]
+            assert (mask == grasped).sum() > 0, "the grasped object was visible before the grasp"
+            assert grasped not in env.unwrapped.world.scene.in_bin, "it left the bin for the post-grasp scene"
+            assert info["pregrasp_scene"].tobytes() != info["postgrasp_scene"].tobytes()
+            assert reward == float(grasped == goal)
+    env.close()
+    assert found >= 4
+
+
+@pytest.mark.parametrize("after_grasp", ["return", "remove"])
+def test_the_same_bin_goes_on_for_ten_grasps(after_grasp: str) -> None:
+    env = gym.make("g2v/KukaBinGrasp-v0", control="pose", n_objects=6, episodes_per_bin=10, after_grasp=after_grasp)
+    _, info = env.reset(seed=3)
+    first = set(info["object_ids"].tolist())
+    assert len(first) == 6
+    n_grasped = 0
+    for _ in range(9):  # the tenth reset starts a new bin
+        _, _, _, _, info = env.step(scripted_pose_action(env))
+        grasped = info["grasped_object"]
+        _, info = env.reset()
+        now = set(info["object_ids"].tolist())
+        if after_grasp == "remove" and grasped >= 0:
+            n_grasped += 1
+            assert grasped not in now
+        if not now:
+            break
+        assert now <= first, "a kept bin only ever holds its own objects"
+    if after_grasp == "return":
+        # Objects that were grasped came back (only objects that fell over a wall may be missing).
+        assert len(now) >= 5
+    else:
+        assert n_grasped >= 3
+    env.close()
