@@ -171,13 +171,13 @@ class GraspWorld:
         return self.sim.render(self.outcome_size, self.outcome_size, view, proj).rgb
 
     def arm_free_scene(self) -> RenderResult:
-        """A scene image with the arm out of view; the arm is put back where it was (kinematically)."""
-        r = self.robot
-        saved_position, saved_yaw = r.target_position.copy(), r.target_yaw
-        r.teleport(AWAY_POSITION, 0.0, None)
-        image = self.render_scene()
-        r.teleport(saved_position, saved_yaw, None)
-        return image
+        """A scene image without the arm: the arm is hidden for the render (it shows nothing of the arm's own
+        pixels and does not move anything)."""
+        self.sim.set_visible(self.robot.body, False)
+        try:
+            return self.render_scene()
+        finally:
+            self.sim.set_visible(self.robot.body, True)
 
     def object_mask(self, segmentation: np.ndarray) -> np.ndarray:
         """Turn a body-id segmentation into object ids (int16, -1 where no object of the bin is)."""
@@ -304,7 +304,7 @@ class GraspWorld:
         r.teleport(AWAY_POSITION, 0.0, OPEN)
         self.scene.settle(max_substeps=240)
         self.scene.drop_out_of_bin()
-        post = self.render_scene().rgb
+        post = self.arm_free_scene().rgb
         return GraspOutcome(grasp_success, grasped, outcome, post)
 
     def _held_objects(self, bottoms: dict[int, float]) -> list[int]:

@@ -15,6 +15,8 @@ from g2v_envs.objects import ObjectSpec, textured_urdf
 from g2v_envs.sim import Simulator
 
 OBJECT_MASS = 0.1
+#: Linear and angular damping of objects while a bin settles (see :meth:`BinScene.settle`).
+SETTLE_DAMPING = (2.0, 10.0)
 
 
 @dataclass(frozen=True)
@@ -113,6 +115,7 @@ class BinScene:
         body = self._pool[object_id]
         slot = self._park_slot[object_id]
         self.sim.set_mass(body, 0.0)
+        self.sim.set_visible(body, False)
         self.sim.set_pose(body, (20.0 + 0.5 * (slot % 40), 20.0 + 0.5 * (slot // 40), 0.0), (0.0, 0.0, 0.0, 1.0))
         if object_id in self.in_bin:
             self.in_bin.remove(object_id)
@@ -124,38 +127,51 @@ class BinScene:
 
     # ------------------------------------------------------------------------------------------------------
     def drop(self, object_ids: list[int], rng: np.random.Generator) -> None:
-        """Drop objects into the bin at random poses (all at once, staggered in height where they would overlap);
-        call :meth:`settle` afterwards.
-        """
-        lo, hi = self.tray.drop_region()
-        placed: list[tuple[np.ndarray, float]] = []  # (xy, top z) of objects dropped in this call
+        """Drop objects into the bin at random poses; call :meth:`settle` afterwards.
+
+        Each object starts just above whatever lies under its bounding box (the floor, or an object dropped
+        before it in this call), so that objects fall millimetres, not the anchor's 33 cm one at a time, and
+        settling takes a fraction of the substeps. They still bounce onto each other where they overlap."""
+        lo_xy, hi_xy = self.tray.drop_region()
+        placed: list[tuple[np.ndarray, np.ndarray]] = []  # AABBs of objects dropped in this call
         for object_id in object_ids:
             body = self._pool[object_id]
-            xy = lo + (hi - lo) * rng.random(2)
+            xy = lo_xy + (hi_xy - lo_xy) * rng.random(2)
             orn = random_quaternion(rng)
-            z = self.tray.floor_z + 0.06
-            # Objects are up to ~10 cm: stack any that would overlap another's column.
-            for other_xy, other_top in placed:
-                if np.linalg.norm(xy - other_xy) < 0.10:
-                    z = max(z, other_top + 0.06)
+            self.sim.set_pose(body, (float(xy[0]), float(xy[1]), 1.0), orn)
+            lo, hi = self.sim.get_aabb(body)
+            base = self.tray.floor_z
+            for other_lo, other_hi in placed:
+                if lo[0] < other_hi[0] and other_lo[0] < hi[0] and lo[1] < other_hi[1] and other_lo[1] < hi[1]:
+                    base = max(base, float(other_hi[2]))
+            dz = base + 0.005 - lo[2]
             self.sim.set_mass(body, OBJECT_MASS)
-            self.sim.set_pose(body, (float(xy[0]), float(xy[1]), float(z)), orn)
-            placed.append((xy, z + 0.05))
+            self.sim.set_visible(body, True)
+            self.sim.set_pose(body, (float(xy[0]), float(xy[1]), 1.0 + dz), orn)
+            placed.append((lo + [0, 0, dz], hi + [0, 0, dz]))
             if object_id not in self.in_bin:
                 self.in_bin.append(object_id)
 
-    def settle(self, max_substeps: int = 1500, check_every: int = 10, speed: float = 0.02) -> int:
+    def settle(self, max_substeps: int = 400, check_every: int = 10, speed: float = 0.02) -> int:
         """Simulate until every object in the bin is at rest (or out of the tray); returns substeps used.
 
         (Settling at twice the substep length halved this cost but cost 5-10 points of scripted grasp success.)
         """
         bodies = [self._pool[o] for o in self.in_bin]
+        # Heavy damping while objects come to rest: tumbling and rocking die out in a fraction of the time;
+        # grasping runs with Bullet's default damping.
+        for b in bodies:
+            self.sim.set_damping(b, SETTLE_DAMPING[0], SETTLE_DAMPING[1])
         n = 0
-        while n < max_substeps:
-            self.sim.step(check_every)
-            n += check_every
-            if all(max(self.sim.get_speed(b)[0], 0.1 * self.sim.get_speed(b)[1]) < speed for b in bodies):
-                break
+        try:
+            while n < max_substeps:
+                self.sim.step(check_every)
+                n += check_every
+                if all(max(self.sim.get_speed(b)[0], 0.1 * self.sim.get_speed(b)[1]) < speed for b in bodies):
+                    break
+        finally:
+            for b in bodies:
+                self.sim.set_damping(b, 0.04, 0.04)
         return n
 
     def drop_out_of_bin(self) -> list[int]:

@@ -49,6 +49,7 @@ class Simulator:
     def __init__(self, use_gui: bool = False, n_solver_iterations: int = 20) -> None:
         mode = pybullet.GUI if use_gui else pybullet.DIRECT
         self._client: bullet_client.BulletClient | None = bullet_client.BulletClient(connection_mode=mode)
+        self._colours: dict[int, list[tuple[int, tuple[float, ...]]]] = {}
         self.use_gui = use_gui
         self.data_path = pybullet_data.getDataPath()
         self.n_solver_iterations = n_solver_iterations
@@ -80,6 +81,7 @@ class Simulator:
     def reset_world(self) -> None:
         """Empty the world, freeing every shape and texture (``removeBody`` alone leaks memory)."""
         self.client.resetSimulation()
+        self._colours.clear()
         self._configure()
 
     def close(self) -> None:
@@ -126,6 +128,19 @@ class Simulator:
         """Load a PNG texture and put it on a body's visual shape (white base colour, so the texture shows)."""
         tex = self.client.loadTexture(png)
         self.client.changeVisualShape(body, -1, textureUniqueId=tex, rgbaColor=[1.0, 1.0, 1.0, 1.0])
+        self._colours.pop(body, None)
+
+    def set_visible(self, body: int, visible: bool) -> None:
+        """Show or hide a body in camera images. Hidden shapes (alpha 0) cost TinyRenderer nothing, where parked
+        or out-of-view ones still cost ~0.05 ms (an object) to ~2 ms (the arm) a render."""
+        if body not in self._colours:
+            self._colours[body] = [(int(d[1]), tuple(d[7])) for d in self.client.getVisualShapeData(body)]
+        for link, rgba in self._colours[body]:
+            self.client.changeVisualShape(body, link, rgbaColor=[*rgba[:3], rgba[3] if visible else 0.0])
+
+    def set_damping(self, body: int, linear: float, angular: float) -> None:
+        """Velocity damping of a body's base (Bullet's default is 0.04 for both)."""
+        self.client.changeDynamics(body, -1, linearDamping=linear, angularDamping=angular)
 
     def set_mass(self, body: int, mass: float) -> None:
         """Change a body's mass; 0 makes it static (parked bodies cost no simulation)."""
