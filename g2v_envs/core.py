@@ -32,6 +32,8 @@ MAX_POOL = 80
 GRASP_DEPTH = 0.07
 #: The fingertips never go lower than this above the tray floor (metres).
 MIN_TIP_HEIGHT = 0.015
+#: The shortest physics segment of a closed-loop step (substeps).
+_MIN_PHYSICS_SUBSTEPS = 20
 #: Horizontal reach (metres) of the open fingers around the end effector, with a margin.
 _FINGER_REACH = 0.09
 
@@ -98,7 +100,7 @@ class GraspWorld:
 
     def _build(self) -> None:
         sim = self.sim
-        sim.load_urdf("table/table.urdf", (0.5, 0.0, -0.82))
+        self.table_body = sim.load_urdf("table/table.urdf", (0.5, 0.0, -0.82))
         self.scene = BinScene(sim, TrayConfig())
         self.robot = Kuka(sim)
         self.robot.teleport(np.array([0.6, 0.0, 0.2]), 0.0, OPEN)
@@ -165,10 +167,20 @@ class GraspWorld:
         view, proj = self._scene_matrices
         return self.sim.render(self.image_size, self.image_size, view, proj)
 
-    def render_outcome(self) -> np.ndarray:
-        """The outcome camera's image."""
-        view, proj = self._outcome_matrices
-        return self.sim.render(self.outcome_size, self.outcome_size, view, proj).rgb
+    def render_outcome(self, keep: tuple[int, ...] = ()) -> np.ndarray:
+        """The outcome camera's image. The table, the tray and the bin's objects (but those in ``keep``) lie
+        outside its view; hiding them for the render leaves the image as it is and saves their vertex work."""
+        hidden = [self.table_body, self.scene.tray_body] + [
+            self.scene.body_of(o) for o in self.scene.in_bin if self.scene.body_of(o) not in keep
+        ]
+        for body in hidden:
+            self.sim.set_visible(body, False)
+        try:
+            view, proj = self._outcome_matrices
+            return self.sim.render(self.outcome_size, self.outcome_size, view, proj).rgb
+        finally:
+            for body in hidden:
+                self.sim.set_visible(body, True)
 
     def arm_free_scene(self) -> RenderResult:
         """A scene image without the arm: the arm is hidden for the render (it shows nothing of the arm's own
@@ -226,13 +238,19 @@ class GraspWorld:
         return self._drop
 
     def move_to(self, position: np.ndarray, yaw: float, n_substeps: int) -> None:
-        """Move the end effector: kinematically when start and goal are both clear of the bin, else with physics."""
+        """Move the end effector: kinematically while it is clear of the bin, with physics for the part of the
+        motion where the gripper could touch something (``n_substeps`` for a whole motion, pro rata for a part)."""
         start = self.robot.target_position
         clear = max(self.free_height(start[:2]), self.free_height(position[:2]))
         if start[2] >= clear and position[2] >= clear:
             self.robot.teleport(position, yaw, None)
-        else:
-            self.robot.move(position, yaw, n_substeps)
+            return
+        if start[2] > clear:
+            # Free-space part first: straight down the same line to where contact becomes possible.
+            frac = (start[2] - clear) / (start[2] - position[2])
+            self.robot.teleport(start + frac * (position - start), yaw, None)
+            n_substeps = max(_MIN_PHYSICS_SUBSTEPS, int(np.ceil(n_substeps * (1.0 - frac))))
+        self.robot.move(position, yaw, n_substeps)
 
     def end_effector_for(self, x: float, y: float, yaw: float) -> np.ndarray:
         """End-effector (x, y) that puts the middle of the fingertips over (x, y) at gripper ``yaw``: the fingers
@@ -298,7 +316,7 @@ class GraspWorld:
         gp, gq = r.gripper_pose()
         for body, rel_p, rel_q in carried:
             self.sim.set_pose(body, *self.sim.compose_pose(gp, gq, rel_p, rel_q))
-        outcome = self.render_outcome()
+        outcome = self.render_outcome(keep=tuple(self.scene.body_of(o) for o in held))
         for object_id in held:
             self.scene.park(object_id)
         r.teleport(AWAY_POSITION, 0.0, OPEN)
@@ -339,7 +357,7 @@ class GraspWorld:
         self.sim.set_pose(body, point, orientation)
         r.move(r.target_position, 0.0, 40, finger_angle=CLOSED, close_over=30)
         r.teleport(PRESENT_POSITION, 0.0, None)  # undo any sag of the arm during the close; fingers stay
-        image = self.render_outcome()
+        image = self.render_outcome(keep=(body,))
         self.sim.set_mass(body, OBJECT_MASS)
         self.sim.set_pose(body, *saved_pose)
         r.teleport(saved_position, saved_yaw, saved_angle)

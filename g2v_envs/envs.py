@@ -237,7 +237,8 @@ class KukaBinGraspEnv(gym.Env):
         if outcome is not None:
             if outcome.grasped_object >= 0 and self.after_grasp == "return":
                 self._to_return.append(outcome.grasped_object)
-            scene = outcome.postgrasp_scene if self.control == "pose" else w.render_scene().rgb
+            # After a grasp the arm is out of view, presenting: the observation is the post-grasp scene.
+            scene = outcome.postgrasp_scene
         else:
             scene = w.render_scene().rgb
         info = self._info(outcome)

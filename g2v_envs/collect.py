@@ -1,0 +1,715 @@
+"""Grasp-triplet collection: the paper's bin protocol, a scripted and a policy-driven collector, parallel workers
+(processes or Ray) writing one HDF5 shard each, and the ``g2v-collect`` command.
+
+The protocol (Jang et al. 2018, appendix): fill a bin with objects, grasp up to ``grasps_per_bin`` times (a grasped
+object is removed, ``after_grasp="remove"``, or dropped back, ``"return"``), record a triplet for every grasp whose
+``grasp_success`` (the gripper's own signal) is true, count the failures. A bin ends early when it is empty.
+
+Seed contract: bin ``b`` of worker ``k`` starts with ``env.reset(seed=bin_seed(seed, k, b))``, and a seeded reset
+makes everything after it reproducible, so a bin's triplets depend only on ``(seed, k, b)`` and the configuration,
+never on timing, scheduling or restarts. Worker ``k`` of ``K`` collects ``N // K`` triplets, one more when
+``k < N % K``, bin after bin, stopping inside a bin when its share is reached. A rerun resumes each shard from its
+last complete bin. The same arguments (the number of workers included) give the same triplets, byte for byte; a
+larger ``--n-grasps`` extends a collection with exactly the triplets a fresh run of that size would hold.
+
+Example:
+    >>> import gymnasium as gym, g2v_envs
+    >>> from g2v_envs.collect import ScriptedGrasper, collect_bin
+    >>> env = gym.make("g2v/KukaBinGrasp-v0", control="pose", n_objects=3, image_size=32, episodes_per_bin=10)
+    >>> attempts = list(collect_bin(env, ScriptedGrasper(env), bin_seed=7, grasps_per_bin=2))
+    >>> len(attempts), attempts[0].grasp
+    (2, 0)
+    >>> env.close()
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import time
+import traceback
+from collections.abc import Callable, Generator
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple, Protocol
+
+import gymnasium as gym
+import numpy as np
+
+import g2v_envs  # noqa: F401  (registers the ids)
+from g2v_envs.data import (
+    SHARD_GLOB,
+    BinRecord,
+    ShardError,
+    ShardWriter,
+    Triplet,
+    TripletShapes,
+    check_same_config,
+    read_shard_info,
+    shard_path,
+)
+from g2v_envs.envs import KukaBinGraspEnv
+from g2v_envs.scripted import scripted_pose_action
+
+ENV_ID = "g2v/KukaBinGrasp-v0"
+BACKENDS = ("local", "ray")
+#: Built-in policies by name; any other name is ``"package.module:factory"``, a callable ``factory(env) -> policy``.
+POLICIES = ("scripted", "random")
+
+
+class Policy(Protocol):
+    """A grasping policy: ``policy(observation) -> action``.
+
+    Two optional methods let a policy follow the bin protocol: ``start_bin(rng)``, called after each bin's seeded
+    reset with a generator derived from the bin's seed (per-bin state, exploration), and ``end_episode(info) ->
+    bool``, called with the last ``info`` of every episode; returning True gives up on the bin (ends it early).
+    """
+
+    def __call__(self, observation: Any) -> Any:
+        """The action for an observation."""
+        ...
+
+
+PolicyFactory = Callable[[gym.Env], Policy]
+
+
+class ScriptedGrasper:
+    """Indiscriminate scripted grasping for ``control="pose"``: it reads object poses from the simulation only to
+    choose *where* to grasp (a stand-in for a trained indiscriminate policy).
+
+    It aims at the object of the bin it has tried least often in this bin, the highest first: a failed grasp
+    leaves the bin as it was, so the same grasp would fail again, and spreading attempts over the bin gives
+    triplets of more objects when grasped objects are dropped back. A retry of an object is jittered; after a
+    failure it gives up on the bin once every object in it has failed ``max_failures`` times.
+
+    Args:
+        env: a ``g2v_envs`` env with ``control="pose"`` (wrapped or not).
+        max_failures: failed grasps per object after which an object counts as ungraspable.
+        retry_shift: largest shift (metres) of a retried grasp's centre, in x and y.
+        retry_turn: largest turn (radians) of a retried grasp's yaw.
+    """
+
+    def __init__(self, env: gym.Env, max_failures: int = 2, retry_shift: float = 0.015,
+                 retry_turn: float = 0.3) -> None:
+        base = env.unwrapped
+        if not isinstance(base, KukaBinGraspEnv) or base.control != "pose":
+            raise ValueError(f"env={env!r}: the scripted grasper needs a g2v_envs env with control='pose'")
+        if max_failures < 1:
+            raise ValueError(f"max_failures={max_failures}: expected >= 1")
+        self._env, self._base = env, base
+        self.max_failures, self.retry_shift, self.retry_turn = max_failures, retry_shift, retry_turn
+        self._attempts: dict[int, int] = {}
+        self._failures: dict[int, int] = {}
+        self._target: int | None = None
+        self._rng = np.random.default_rng(0)
+
+    def start_bin(self, rng: np.random.Generator) -> None:
+        """Forget the previous bin; draw retry jitter from ``rng``."""
+        self._attempts.clear()
+        self._failures.clear()
+        self._target = None
+        self._rng = rng
+
+    def __call__(self, observation: Any) -> np.ndarray:
+        """The pose action at the chosen object (the observation is not needed: the poses are privileged)."""
+        world = self._base.world
+        target = min(world.scene.in_bin, key=lambda o: (self._attempts.get(o, 0), -world.grasp_pose_of(o)[3], o))
+        action = scripted_pose_action(self._env, target)
+        if self._attempts.get(target, 0) > 0:
+            lo, hi = world.workspace()
+            shift = self._rng.uniform(-self.retry_shift, self.retry_shift, 2) * 2.0 / (hi - lo)
+            turn = self._rng.uniform(-self.retry_turn, self.retry_turn) / (np.pi / 2)
+            action = np.clip(action + np.array([shift[0], shift[1], turn]), -1.0, 1.0).astype(np.float32)
+        self._attempts[target] = self._attempts.get(target, 0) + 1
+        self._target = target
+        return action
+
+    def end_episode(self, info: dict[str, Any]) -> bool:
+        """Count a failure; give up when every object of the bin has failed ``max_failures`` times."""
+        if info.get("grasp_success", False) or self._target is None:
+            return False
+        self._failures[self._target] = self._failures.get(self._target, 0) + 1
+        # After a failure nothing left the bin (bar objects that fell out): in_bin is the whole bin.
+        in_bin = self._base.world.scene.in_bin
+        return all(self._failures.get(o, 0) >= self.max_failures for o in in_bin)
+
+
+class RandomPolicy:
+    """Uniformly random actions of the env's action space, seeded per bin (a floor for success rates)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        self._space = env.action_space
+
+    def start_bin(self, rng: np.random.Generator) -> None:
+        """Seed the action space from the bin's generator."""
+        self._space.seed(int(rng.integers(2**31)))
+
+    def __call__(self, observation: Any) -> Any:
+        """A random action."""
+        return self._space.sample()
+
+
+def resolve_policy(name: str) -> PolicyFactory:
+    """The policy factory of a name: ``"scripted"``, ``"random"`` or ``"package.module:factory"``."""
+    if name == "scripted":
+        return ScriptedGrasper
+    if name == "random":
+        return RandomPolicy
+    module, _, attr = name.partition(":")
+    if not module or not attr:
+        raise ValueError(f"policy={name!r}: expected one of {POLICIES} or 'package.module:factory'")
+    try:
+        factory = getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as e:
+        raise ValueError(f"policy={name!r}: cannot import it ({e})") from e
+    if not callable(factory):
+        raise ValueError(f"policy={name!r}: {attr} is not callable; expected factory(env) -> policy")
+    return factory
+
+
+# --------------------------------------------------------------------------------------------------------------
+# the bin protocol
+
+
+class GraspAttempt(NamedTuple):
+    """One episode of a bin: a grasp attempt (or a closed-loop episode that ended without one).
+
+    Attributes:
+        episode: bin index.
+        grasp: index of the attempt in the bin.
+        is_grasp_attempt: the episode ended with a grasp (False: truncated without one, a failure).
+        grasp_success: the gripper holds something.
+        triplet: the triplet when ``grasp_success``, else None.
+    """
+
+    episode: int
+    grasp: int
+    is_grasp_attempt: bool
+    grasp_success: bool
+    triplet: Triplet | None
+
+
+def bin_seed(seed: int, worker: int, bin_index: int) -> int:
+    """The ``reset`` seed of one bin: a function of the global seed, worker index and bin index alone."""
+    state = np.random.SeedSequence(seed, spawn_key=(worker, bin_index)).generate_state(1, dtype=np.uint64)
+    return int(state[0])
+
+
+def collect_bin(
+    env: gym.Env, policy: Policy, bin_seed: int, grasps_per_bin: int = 10, episode: int = 0,
+) -> Generator[GraspAttempt, None, None]:
+    """Run the paper's protocol on one bin: a seeded reset, then up to ``grasps_per_bin`` episodes with ``policy``
+    (any control mode: each episode steps until terminated or truncated); stops early when the bin is empty or
+    the policy gives up on it (see :class:`Policy`).
+
+    Args:
+        env: ``g2v/KukaBinGrasp-v0`` (or the instance env) with ``episodes_per_bin >= grasps_per_bin``.
+        policy: ``policy(observation) -> action``; its ``start_bin(rng)``, if any, is called after the reset.
+        bin_seed: seed of the bin's reset (see :func:`bin_seed`).
+        grasps_per_bin: most grasp attempts in the bin.
+        episode: the bin index recorded in the triplets.
+
+    Yields:
+        One :class:`GraspAttempt` per episode, as it finishes.
+    """
+    base = env.unwrapped
+    if not isinstance(base, KukaBinGraspEnv):
+        raise ValueError(f"env={env!r}: expected a g2v_envs KUKA grasping env")
+    if grasps_per_bin < 1 or base.episodes_per_bin < grasps_per_bin:
+        raise ValueError(f"grasps_per_bin={grasps_per_bin}: expected 1 <= grasps_per_bin <= the env's "
+                         f"episodes_per_bin ({base.episodes_per_bin}), so that the env keeps the bin")
+    obs, _ = env.reset(seed=bin_seed)
+    start_bin, end_episode = getattr(policy, "start_bin", None), getattr(policy, "end_episode", None)
+    if callable(start_bin):
+        start_bin(np.random.default_rng(np.random.SeedSequence(bin_seed, spawn_key=(1,))))
+    for grasp in range(grasps_per_bin):
+        if grasp > 0:
+            obs, _ = env.reset()
+        terminated = truncated = False
+        info: dict[str, Any] = {}
+        while not (terminated or truncated):
+            obs, _, terminated, truncated, info = env.step(policy(obs))
+        is_attempt = bool(info.get("is_grasp_attempt", False))
+        success = is_attempt and bool(info["grasp_success"])
+        triplet = None
+        if success:
+            triplet = Triplet(
+                np.array(info["pregrasp_scene"], dtype=np.uint8), np.array(info["postgrasp_scene"], dtype=np.uint8),
+                np.array(info["outcome_image"], dtype=np.uint8), np.array(info["pregrasp_mask"], dtype=np.int16),
+                int(info["grasped_object"]), base.object_split, episode, grasp,
+                np.asarray(info["object_ids"], dtype=np.int64),
+            )
+        gives_up = bool(end_episode(info)) if callable(end_episode) else False
+        yield GraspAttempt(episode, grasp, is_attempt, success, triplet)
+        # info["object_ids"] lists the bin with the grasped object; without it, an empty bin would make the env's
+        # next reset draw an unseeded new bin.
+        if gives_up or not set(np.asarray(info["object_ids"]).tolist()) - {int(info["grasped_object"])}:
+            return
+
+
+# --------------------------------------------------------------------------------------------------------------
+# configuration and one worker
+
+
+@dataclass(frozen=True)
+class CollectConfig:
+    """A collection: everything its triplets depend on (stored in every shard and checked when resuming).
+
+    Attributes:
+        n_grasps: successful grasps (triplets) to collect over all workers.
+        object_split: ``"train"`` (seen objects) or ``"test"`` (unseen).
+        n_workers: workers; worker ``k`` writes ``shard-0000k.h5`` (part of the seed contract).
+        seed: global seed.
+        n_objects: objects per bin (the paper: up to 6).
+        image_size: scene image side (pixels).
+        outcome_size: outcome image side (pixels); None: ``image_size``.
+        object_set: ``"paper"`` (44/15 objects) or ``"procedural"`` (900/100).
+        after_grasp: ``"remove"`` the grasped object or ``"return"`` it to the bin (the paper drops it back).
+        grasps_per_bin: grasp attempts per bin (the paper: 10).
+        control: the env's control mode (the scripted policy needs ``"pose"``).
+        policy: ``"scripted"``, ``"random"`` or ``"package.module:factory"``.
+    """
+
+    n_grasps: int
+    object_split: str = "train"
+    n_workers: int = 1
+    seed: int = 0
+    n_objects: int = 6
+    image_size: int = 64
+    outcome_size: int | None = None
+    object_set: str = "paper"
+    after_grasp: str = "remove"
+    grasps_per_bin: int = 10
+    control: str = "pose"
+    policy: str = "scripted"
+
+    def __post_init__(self) -> None:
+        for name, low in (("n_grasps", 1), ("n_workers", 1), ("seed", 0), ("grasps_per_bin", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+                raise ValueError(f"{name}={value!r}: expected an integer >= {low}")
+        if self.policy == "scripted" and self.control != "pose":
+            raise ValueError(f"control={self.control!r}: the scripted policy needs control='pose'")
+
+    def env_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of ``gym.make(ENV_ID, ...)``."""
+        return {"object_split": self.object_split, "n_objects": self.n_objects, "image_size": self.image_size,
+                "outcome_size": self.outcome_size, "object_set": self.object_set, "after_grasp": self.after_grasp,
+                "episodes_per_bin": self.grasps_per_bin, "control": self.control}
+
+    def shapes(self) -> TripletShapes:
+        """Array sizes of the shards."""
+        return TripletShapes(self.image_size, self.outcome_size or self.image_size, self.n_objects)
+
+    def share(self, worker: int) -> int:
+        """Triplets worker ``worker`` collects: ``N // K``, plus one for the first ``N % K`` workers."""
+        if not 0 <= worker < self.n_workers:
+            raise ValueError(f"worker={worker}: expected an index in [0, {self.n_workers})")
+        return self.n_grasps // self.n_workers + int(worker < self.n_grasps % self.n_workers)
+
+    def shard_config(self, worker: int) -> dict[str, Any]:
+        """What a shard stores and a resume must match: everything but ``n_grasps`` (a larger count extends)."""
+        config = {k: v for k, v in asdict(self).items() if k != "n_grasps"}
+        config.update(env_id=ENV_ID, worker=worker, outcome_size=self.outcome_size or self.image_size)
+        return config
+
+
+class _Sink(Protocol):
+    def put(self, item: Any) -> None: ...
+
+
+@dataclass(frozen=True)
+class WorkerSummary:
+    """What one worker did in this run.
+
+    Attributes:
+        worker: its index.
+        shard: its shard file.
+        n_triplets: triplets in the shard now.
+        n_new: triplets this run added.
+        n_dropped: triplets of an unfinished bin dropped on resume (collected again).
+        n_attempts: grasp attempts this run made.
+        seconds: wall-clock time of this run.
+    """
+
+    worker: int
+    shard: str
+    n_triplets: int
+    n_new: int
+    n_dropped: int
+    n_attempts: int
+    seconds: float
+
+
+def run_worker(
+    out: str | Path, config: CollectConfig, worker: int, progress: _Sink | None = None,
+    time_limit_s: float | None = None,
+) -> WorkerSummary:
+    """Collect worker ``worker``'s share of ``config`` into its shard of ``out``, resuming what is there.
+
+    Args:
+        out: the collection folder.
+        config: the collection.
+        worker: this worker's index.
+        progress: receives ``("start", worker, n_triplets)`` once and ``("grasp", worker, success)`` per attempt.
+        time_limit_s: stop after this long (the shard stays resumable); None: run to the share.
+
+    Raises:
+        ShardError: the shard is unreadable, foreign, written with other arguments, or holds more than the share.
+    """
+    start = time.perf_counter()
+    share = config.share(worker)
+    factory = resolve_policy(config.policy)
+    with ShardWriter.open(shard_path(out, worker), config.shard_config(worker), config.shapes()) as shard:
+        n_before = shard.n_triplets
+        if n_before > share:
+            raise ShardError(f"{shard.path}: holds {n_before} triplets, more than this run's share of {share} "
+                             f"(--n-grasps {config.n_grasps} is smaller than before); use another folder")
+        next_bin = shard.drop_incomplete_bins() if n_before < share else 0
+        n_kept = shard.n_triplets
+        if progress is not None:
+            progress.put(("start", worker, n_kept))
+        n_attempts = 0
+        if n_kept < share:
+            env = gym.make(ENV_ID, **config.env_kwargs())
+            try:
+                policy = factory(env)
+                bin_index = next_bin
+                while shard.n_triplets < share:
+                    if time_limit_s is not None and time.perf_counter() - start > time_limit_s:
+                        break
+                    n_attempts += _run_one_bin(env, policy, config, worker, bin_index, shard, share, start,
+                                               time_limit_s, progress)
+                    bin_index += 1
+            finally:
+                env.close()
+        return WorkerSummary(worker, str(shard.path), shard.n_triplets, shard.n_triplets - n_kept,
+                             n_before - n_kept if n_before < share else 0, n_attempts, time.perf_counter() - start)
+
+
+def _run_one_bin(
+    env: gym.Env, policy: Policy, config: CollectConfig, worker: int, bin_index: int, shard: ShardWriter,
+    share: int, start: float, time_limit_s: float | None, progress: _Sink | None,
+) -> int:
+    attempts = collect_bin(env, policy, bin_seed(config.seed, worker, bin_index), config.grasps_per_bin, bin_index)
+    n_attempts = n_triplets = 0
+    is_complete = True
+    for attempt in attempts:
+        n_attempts += 1
+        if attempt.triplet is not None:
+            shard.append(attempt.triplet)
+            n_triplets += 1
+        if progress is not None:
+            progress.put(("grasp", worker, attempt.grasp_success))
+        out_of_time = time_limit_s is not None and time.perf_counter() - start > time_limit_s
+        if shard.n_triplets >= share or out_of_time:
+            is_complete = False
+            break
+    attempts.close()
+    shard.append_bin(BinRecord(bin_index, n_attempts, n_triplets, is_complete))
+    return n_attempts
+
+
+# --------------------------------------------------------------------------------------------------------------
+# running the workers
+
+
+@dataclass(frozen=True)
+class CollectSummary:
+    """What a collection run did.
+
+    Attributes:
+        out: the folder.
+        config: the collection.
+        workers: one summary per worker.
+        seconds: wall-clock time.
+    """
+
+    out: str
+    config: CollectConfig
+    workers: tuple[WorkerSummary, ...]
+    seconds: float
+    n_triplets: int = field(init=False)
+    n_new: int = field(init=False)
+    n_attempts: int = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "n_triplets", sum(w.n_triplets for w in self.workers))
+        object.__setattr__(self, "n_new", sum(w.n_new for w in self.workers))
+        object.__setattr__(self, "n_attempts", sum(w.n_attempts for w in self.workers))
+
+    @property
+    def success_rate(self) -> float:
+        """Triplets per grasp attempt in this run."""
+        return self.n_new / self.n_attempts if self.n_attempts else 0.0
+
+
+class _Progress:
+    """The progress display: a tqdm bar when tqdm is importable, else a line every few seconds (stderr)."""
+
+    def __init__(self, total: int, enabled: bool, every_s: float = 5.0) -> None:
+        self.total, self.enabled, self.every_s = total, enabled, every_s
+        self.n = self.n_attempts = self.n_success = 0
+        self._start = self._last = time.perf_counter()
+        self._bar: Any = None
+        if enabled:
+            try:
+                from tqdm import tqdm
+
+                self._bar = tqdm(total=total, unit="triplet", desc="g2v-collect", dynamic_ncols=True)
+            except ImportError:
+                self._bar = None
+
+    def put(self, item: Any) -> None:
+        kind, _, value = item
+        if kind == "start":
+            self.n += int(value)
+            delta = int(value)
+        else:
+            self.n_attempts += 1
+            self.n_success += int(bool(value))
+            self.n += int(bool(value))
+            delta = int(bool(value))
+        if not self.enabled:
+            return
+        elapsed = max(time.perf_counter() - self._start, 1e-9)
+        rate = self.n_success / self.n_attempts if self.n_attempts else 0.0
+        postfix = f"{self.n_attempts / elapsed:.2f} grasps/s, success {rate:.2f}"
+        if self._bar is not None:
+            self._bar.set_postfix_str(postfix, refresh=False)
+            self._bar.update(delta)
+        elif time.perf_counter() - self._last >= self.every_s or self.n >= self.total:
+            self._last = time.perf_counter()
+            print(f"g2v-collect: {self.n}/{self.total} triplets, {postfix}", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def _process_main(out: str, config: CollectConfig, worker: int, queue: Any, time_limit_s: float | None) -> None:
+    # Entry point of a spawned worker process: report the result (or the error) through the queue.
+    try:
+        queue.put(("done", worker, run_worker(out, config, worker, queue, time_limit_s)))
+    except BaseException as e:  # noqa: BLE001 - reported to the parent, which raises
+        error: BaseException = e if isinstance(e, ShardError) else RuntimeError(
+            f"worker {worker} failed: {type(e).__name__}: {e}\n{traceback.format_exc()}")
+        queue.put(("error", worker, error))
+
+
+def _run_local(out: Path, config: CollectConfig, progress: _Progress,
+               time_limit_s: float | None) -> list[WorkerSummary]:
+    if config.n_workers == 1:
+        return [run_worker(out, config, 0, progress, time_limit_s)]
+    import multiprocessing as mp
+    import queue as queue_module
+
+    ctx = mp.get_context("spawn")  # never fork a live PyBullet client (nor anything else)
+    q = ctx.Queue()
+    procs = [ctx.Process(target=_process_main, args=(str(out), config, k, q, time_limit_s), daemon=True,
+                         name=f"g2v-collect-{k}") for k in range(config.n_workers)]
+    for p in procs:
+        p.start()
+    results: dict[int, WorkerSummary] = {}
+    try:
+        while len(results) < len(procs):
+            try:
+                kind, worker, value = q.get(timeout=0.5)
+            except queue_module.Empty:
+                dead = [k for k, p in enumerate(procs) if k not in results and p.exitcode is not None]
+                if dead and q.empty():
+                    k = dead[0]
+                    raise RuntimeError(f"worker {k} exited with code {procs[k].exitcode} without a result; rerun "
+                                       "with the same arguments to resume") from None
+                continue
+            if kind == "done":
+                results[worker] = value
+            elif kind == "error":
+                raise value
+            else:
+                progress.put((kind, worker, value))
+    finally:
+        for p in procs:
+            if p.is_alive() and len(results) < len(procs):
+                p.terminate()
+            p.join(timeout=10)
+    return [results[k] for k in range(config.n_workers)]
+
+
+def _run_ray(out: Path, config: CollectConfig, progress: _Progress, time_limit_s: float | None,
+             address: str | None) -> list[WorkerSummary]:
+    try:
+        import ray
+        from ray.util.queue import Empty, Queue
+    except ImportError as e:
+        raise RuntimeError("--backend ray needs Ray: pip install ray (or pip install 'grasp2vec-gym[ray]')") from e
+    started = not ray.is_initialized()
+    if started:
+        if address is None:  # a local cluster of one CPU per worker
+            ray.init(num_cpus=config.n_workers, include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(address=address, log_to_driver=False)
+    try:
+        q = Queue()
+        # A retried task resumes its shard, so retries are safe.
+        task: Any = ray.remote(num_cpus=1, max_retries=2)(run_worker)
+        pending = [task.remote(str(out), config, k, q, time_limit_s) for k in range(config.n_workers)]
+        refs = list(pending)
+        while pending:
+            _, pending = ray.wait(pending, num_returns=len(pending), timeout=0.5)
+            while True:
+                try:
+                    progress.put(q.get_nowait())
+                except Empty:
+                    break
+        try:
+            results = ray.get(refs)
+        except ray.exceptions.RayTaskError as e:
+            cause = getattr(e, "cause", None)
+            if isinstance(cause, ShardError):
+                raise ShardError(str(cause)) from None
+            raise RuntimeError(f"a Ray worker failed: {e}") from None
+        while not q.empty():
+            progress.put(q.get_nowait())
+        return list(results)
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def check_folder(out: str | Path, config: CollectConfig) -> None:
+    """Check the shards already in ``out`` before any worker starts: each must be readable, ours, and written with
+    ``config`` (and by one of its workers).
+
+    Raises:
+        ShardError: naming the first shard that is not.
+    """
+    for path in sorted(Path(out).glob(SHARD_GLOB)):
+        info = read_shard_info(path)
+        worker = info.config.get("worker")
+        if not isinstance(worker, int) or not 0 <= worker < config.n_workers or path != shard_path(out, worker):
+            raise ShardError(f"{path}: a shard of worker {worker!r} of {info.config.get('n_workers')!r}, but this "
+                             f"run has {config.n_workers} workers; rerun with --workers "
+                             f"{info.config.get('n_workers')} to resume, or collect into another folder")
+        check_same_config(path, info.config, config.shard_config(worker))
+
+
+def collect(
+    out: str | Path, config: CollectConfig, backend: str = "local", show_progress: bool = True,
+    time_limit_s: float | None = None, ray_address: str | None = None,
+) -> CollectSummary:
+    """Collect ``config.n_grasps`` triplets into ``out`` with ``config.n_workers`` workers (resuming what is there).
+
+    Args:
+        out: the collection folder (one ``shard-*.h5`` per worker).
+        config: the collection.
+        backend: ``"local"`` (spawned processes; one worker runs in this process) or ``"ray"`` (Ray tasks, on a
+            local cluster or on ``ray_address``; the folder must then be shared by the nodes).
+        show_progress: show a progress bar (tqdm if installed, else a periodic line).
+        time_limit_s: each worker stops after this long (rerun to go on).
+        ray_address: address of a running Ray cluster (``"auto"``); None starts a local one.
+
+    Raises:
+        ValueError: on invalid arguments.
+        ShardError: a shard is unreadable, foreign or was written with other arguments.
+        RuntimeError: a worker failed.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend={backend!r}: expected one of {BACKENDS}")
+    resolve_policy(config.policy)
+    gym.make(ENV_ID, **config.env_kwargs()).close()  # the env checks its arguments (it starts no simulator)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    check_folder(out, config)
+    start = time.perf_counter()
+    progress = _Progress(config.n_grasps, show_progress)
+    try:
+        if backend == "ray":
+            workers = _run_ray(out, config, progress, time_limit_s, ray_address)
+        else:
+            workers = _run_local(out, config, progress, time_limit_s)
+    finally:
+        progress.close()
+    return CollectSummary(str(out), config, tuple(workers), time.perf_counter() - start)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# command line
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="g2v-collect", description="Collect grasp triplets (pre-grasp scene, post-grasp scene, outcome image) "
+        "into HDF5 shards, one per worker. A rerun with the same arguments resumes.",
+    )
+    p.add_argument("--out", required=True, type=Path, help="collection folder")
+    p.add_argument("--n-grasps", required=True, type=int, help="successful grasps (triplets) to collect in all")
+    p.add_argument("--split", default="train", choices=["train", "test"], help="object split")
+    p.add_argument("--workers", default=1, type=int, help="parallel workers (one shard each; part of the seed)")
+    p.add_argument("--seed", default=0, type=int, help="global seed (>= 0)")
+    p.add_argument("--backend", default="local", choices=list(BACKENDS), help="local processes or Ray tasks")
+    p.add_argument("--ray-address", default=None, help="a running Ray cluster (default: start a local one)")
+    p.add_argument("--image-size", default=64, type=int, help="scene image side (pixels)")
+    p.add_argument("--outcome-size", default=None, type=int, help="outcome image side (default: --image-size)")
+    p.add_argument("--n-objects", default=CollectConfig.n_objects, type=int, help="objects per bin")
+    p.add_argument("--object-set", default="paper", choices=["paper", "procedural"])
+    p.add_argument("--after-grasp", default=CollectConfig.after_grasp, choices=["remove", "return"],
+                   help="remove a grasped object or drop it back into the bin")
+    p.add_argument("--grasps-per-bin", default=10, type=int, help="grasp attempts per bin")
+    p.add_argument("--policy", default="scripted", help="'scripted', 'random' or 'package.module:factory'")
+    p.add_argument("--control", default="pose", choices=["pose", "continuous", "discrete"])
+    p.add_argument("--time-limit", default=None, type=float, help="stop each worker after this many seconds")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def _summary_text(s: CollectSummary) -> str:
+    c = s.config
+    if s.n_attempts == 0:
+        return f"g2v-collect: {s.n_triplets}/{c.n_grasps} triplets in {s.out}: already complete, nothing to do"
+    dropped = sum(w.n_dropped for w in s.workers)
+    lines = [
+        f"g2v-collect: {s.n_triplets}/{c.n_grasps} triplets in {s.out} ({s.n_new} new"
+        + (f", {s.n_triplets - s.n_new} kept from an earlier run" if s.n_triplets > s.n_new else "")
+        + (f", {dropped} of them again: their bins were cut short" if dropped else "") + ")",
+        f"  {s.n_attempts} grasp attempts, {s.n_attempts - s.n_new} failures, success rate "
+        f"{s.success_rate:.2f}; {s.seconds:.1f} s, "
+        f"{3600 * s.n_new / max(s.seconds, 1e-9) / c.n_workers:.0f} triplets per hour per worker",
+    ]
+    lines += [f"  {Path(w.shard).name}: {w.n_triplets} triplets ({w.n_new} new, {w.n_attempts} attempts)"
+              for w in s.workers]
+    return "\n".join(lines)
+
+
+def cli(argv: list[str] | None = None) -> None:
+    """Console entry point ``g2v-collect``."""
+    parser = _parser()
+    a = parser.parse_args(argv)
+    if a.n_grasps < 1:
+        parser.error(f"--n-grasps={a.n_grasps}: expected at least 1")
+    if a.workers < 1:
+        parser.error(f"--workers={a.workers}: expected at least 1")
+    if a.time_limit is not None and a.time_limit <= 0:
+        parser.error(f"--time-limit={a.time_limit}: expected a positive number of seconds")
+    try:
+        config = CollectConfig(
+            n_grasps=a.n_grasps, object_split=a.split, n_workers=a.workers, seed=a.seed, n_objects=a.n_objects,
+            image_size=a.image_size, outcome_size=a.outcome_size, object_set=a.object_set,
+            after_grasp=a.after_grasp, grasps_per_bin=a.grasps_per_bin, control=a.control, policy=a.policy,
+        )
+        resolve_policy(config.policy)
+        gym.make(ENV_ID, **config.env_kwargs()).close()
+    except ValueError as e:
+        parser.error(str(e))
+    try:
+        summary = collect(a.out, config, a.backend, not a.no_progress, a.time_limit, a.ray_address)
+    except ShardError as e:
+        parser.exit(2, f"g2v-collect: error: {e}\n")
+    except (RuntimeError, ValueError) as e:
+        parser.exit(1, f"g2v-collect: error: {e}\n")
+    print(_summary_text(summary))
+
+
+if __name__ == "__main__":
+    cli()
