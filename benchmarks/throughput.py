@@ -117,9 +117,12 @@ def measure_baseline(size: int, args: Args) -> Measurement:
                        successes / max(episodes, 1))
 
 
-def measure_ours(size: int, args: Args) -> Measurement:
-    """Random actions on g2v/KukaBinGrasp-v0 (continuous control, automatic descent) for ``args.seconds``."""
-    env = gym.make("g2v/KukaBinGrasp-v0", image_size=size, n_objects=args.n_objects, control="continuous")
+def measure_ours(size: int, args: Args, episodes_per_bin: int = 1) -> Measurement:
+    """Random actions on g2v/KukaBinGrasp-v0 (continuous control, automatic descent) for ``args.seconds``; with
+    ``episodes_per_bin > 1`` a bin goes on across episodes, as in the paper's collection protocol.
+    """
+    env = gym.make("g2v/KukaBinGrasp-v0", image_size=size, n_objects=args.n_objects, control="continuous",
+                   episodes_per_bin=episodes_per_bin)
     env.action_space.seed(args.seed)
     episodes = steps = successes = 0
     env.reset(seed=args.seed)
@@ -133,8 +136,16 @@ def measure_ours(size: int, args: Args) -> Measurement:
             env.reset()
     seconds = time.perf_counter() - start
     env.close()
-    return Measurement("g2v/KukaBinGrasp-v0", size, episodes, steps, seconds, episodes / seconds, steps / seconds,
+    name = "g2v/KukaBinGrasp-v0" + ("" if episodes_per_bin == 1 else f" ({episodes_per_bin} episodes/bin)")
+    return Measurement(name, size, episodes, steps, seconds, episodes / seconds, steps / seconds,
                        successes / max(episodes, 1))
+
+
+def measure_ours_bin_protocol(size: int, args: Args) -> Measurement:
+    """As :func:`measure_ours`, ten episodes per bin (not part of the 10x target: the baseline resets every
+    episode).
+    """
+    return measure_ours(size, args, episodes_per_bin=10)
 
 
 def scripted_success(split: str, args: Args) -> float:
@@ -157,19 +168,21 @@ def main(args: Args) -> dict:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # one core: figures are per core
     rows = []
     for size in args.sizes:
-        for fn in (measure_baseline, measure_ours):
+        for fn in (measure_baseline, measure_ours, measure_ours_bin_protocol):
             m = fn(size, args)
             rows.append(m)
-            print(f"{m.env:24s} {size:3d}px  {m.episodes_per_s:6.2f} episodes/s  {m.steps_per_s:7.1f} steps/s  "
+            print(f"{m.env:40s} {size:3d}px  {m.episodes_per_s:6.2f} episodes/s  {m.steps_per_s:7.1f} steps/s  "
                   f"({m.episodes} episodes, random-policy success {m.grasp_success_rate:.2f})", flush=True)
     ratios = {}
     for size in args.sizes:
-        base, ours = (next(r for r in rows if r.image_size == size and r.env == name)
-                      for name in ("KukaDiverseObjectEnv", "g2v/KukaBinGrasp-v0"))
+        base, ours, kept = (next(r for r in rows if r.image_size == size and r.env.startswith(name))
+                            for name in ("KukaDiverseObjectEnv", "g2v/KukaBinGrasp-v0", "g2v/KukaBinGrasp-v0 ("))
         ratios[str(size)] = {"episodes_per_s": ours.episodes_per_s / base.episodes_per_s,
-                             "steps_per_s": ours.steps_per_s / base.steps_per_s}
+                             "steps_per_s": ours.steps_per_s / base.steps_per_s,
+                             "episodes_per_s_10_per_bin": kept.episodes_per_s / base.episodes_per_s}
         print(f"ratio at {size}px: {ratios[str(size)]['episodes_per_s']:.1f}x episodes/s, "
-              f"{ratios[str(size)]['steps_per_s']:.1f}x steps/s")
+              f"{ratios[str(size)]['steps_per_s']:.1f}x steps/s "
+              f"({ratios[str(size)]['episodes_per_s_10_per_bin']:.1f}x episodes/s with 10 episodes per bin)")
     scripted = {split: scripted_success(split, args) for split in ("train", "test")}
     print(f"scripted pose-control grasp success: train {scripted['train']:.2f}, test {scripted['test']:.2f}")
     result = {

@@ -80,19 +80,17 @@ class GraspWorld:
         image_size: side (pixels) of scene images.
         outcome_size: side (pixels) of outcome and goal images.
         use_gui: open a PyBullet window.
-        camera_randomization: the anchor's ``cameraRandom`` (0 = fixed camera).
         timing: physics budget of a grasp.
     """
 
     def __init__(
         self, objects: tuple[ObjectSpec, ...], image_size: int, outcome_size: int, use_gui: bool = False,
-        camera_randomization: float = 0.0, timing: GraspTiming | None = None,
+        timing: GraspTiming | None = None,
     ) -> None:
         self.objects = objects
         self._spec_by_id = {s.object_id: s for s in objects}
         self.image_size = image_size
         self.outcome_size = outcome_size
-        self.camera_randomization = camera_randomization
         self.timing = timing or GraspTiming()
         self.sim = Simulator(use_gui=use_gui)
         self.scene_camera = SCENE_CAMERA
@@ -105,10 +103,12 @@ class GraspWorld:
         self.robot = Kuka(sim)
         self.robot.teleport(np.array([0.6, 0.0, 0.2]), 0.0, OPEN)
         self._grasp_offset = (self.grasp_point() - self.robot.end_effector_position())[:2]
+        #: Height of the end-effector link above the lowest fingertip point (metres).
+        self.fingertip_drop = self._measure_fingertip_drop()
         self.robot.teleport(PRESENT_POSITION, 0.0, CLOSED)
         # Aim a little below the fingertips' middle: held objects hang from the tips.
         self.outcome_camera = replace(OUTCOME_CAMERA, target=tuple(self.grasp_point() - np.array([0.0, 0.0, 0.03])))
-        self._outcome_matrices = self._matrices(self.outcome_camera, self.outcome_size)
+        self._outcome_matrices = self._matrices(self.outcome_camera)
         #: The outcome image of an empty, closed gripper (every failed grasp shows exactly this).
         self.empty_outcome = self.render_outcome()
         self.empty_outcome.setflags(write=False)
@@ -139,8 +139,7 @@ class GraspWorld:
         centre[2] = 0.5 * (min(lo_l[2], lo_r[2]) + max(hi_l[2], hi_r[2]))
         return centre
 
-    def fingertip_drop(self) -> float:
-        """Height of the end-effector link above the lowest fingertip point (metres)."""
+    def _measure_fingertip_drop(self) -> float:
         ee = self.robot.end_effector_position()
         lo_l, _ = self.sim.get_aabb(self.robot.body, 10)
         lo_r, _ = self.sim.get_aabb(self.robot.body, 13)
@@ -153,14 +152,14 @@ class GraspWorld:
 
     # ------------------------------------------------------------------------------------------------------
     # cameras
-    def _matrices(self, camera: CameraConfig, size: int) -> tuple[list[float], list[float]]:
+    def _matrices(self, camera: CameraConfig) -> tuple[list[float], list[float]]:
         view = self.sim.view_matrix(camera.target, camera.distance, camera.yaw, camera.pitch)
         return view, self.sim.projection_matrix(camera.fov, 1.0, camera.near, camera.far)
 
     def set_scene_camera(self, camera: CameraConfig) -> None:
         """Use this scene camera until the next call."""
         self.scene_camera = camera
-        self._scene_matrices = self._matrices(camera, self.image_size)
+        self._scene_matrices = self._matrices(camera)
 
     def render_scene(self) -> RenderResult:
         """The scene camera's image (with the arm wherever it is)."""
@@ -169,7 +168,8 @@ class GraspWorld:
 
     def render_outcome(self, keep: tuple[int, ...] = ()) -> np.ndarray:
         """The outcome camera's image. The table, the tray and the bin's objects (but those in ``keep``) lie
-        outside its view; hiding them for the render leaves the image as it is and saves their vertex work."""
+        outside its view; hiding them for the render leaves the image as it is and saves their vertex work.
+        """
         hidden = [self.table_body, self.scene.tray_body] + [
             self.scene.body_of(o) for o in self.scene.in_bin if self.scene.body_of(o) not in keep
         ]
@@ -184,7 +184,8 @@ class GraspWorld:
 
     def arm_free_scene(self) -> RenderResult:
         """A scene image without the arm: the arm is hidden for the render (it shows nothing of the arm's own
-        pixels and does not move anything)."""
+        pixels and does not move anything).
+        """
         self.sim.set_visible(self.robot.body, False)
         try:
             return self.render_scene()
@@ -228,18 +229,12 @@ class GraspWorld:
         """End-effector height (metres) above which a gripper over ``xy`` cannot touch anything in the bin: the
         tops of the objects and walls within reach of its fingers, plus a margin.
         """
-        return self.scene.top_height_near(xy, _FINGER_REACH) + 0.02 + self.fingertip_drop_const
-
-    @property
-    def fingertip_drop_const(self) -> float:
-        """The end-effector-to-fingertip height measured at build time (metres)."""
-        if not hasattr(self, "_drop"):
-            self._drop = self.fingertip_drop()
-        return self._drop
+        return self.scene.top_height_near(xy, _FINGER_REACH) + 0.02 + self.fingertip_drop
 
     def move_to(self, position: np.ndarray, yaw: float, n_substeps: int) -> None:
         """Move the end effector: kinematically while it is clear of the bin, with physics for the part of the
-        motion where the gripper could touch something (``n_substeps`` for a whole motion, pro rata for a part)."""
+        motion where the gripper could touch something (``n_substeps`` for a whole motion, pro rata for a part).
+        """
         start = self.robot.target_position
         clear = max(self.free_height(start[:2]), self.free_height(position[:2]))
         if start[2] >= clear and position[2] >= clear:
@@ -283,7 +278,7 @@ class GraspWorld:
             tip_height = max(MIN_TIP_HEIGHT, self.surface_height(x, y) - GRASP_DEPTH)
         x, y = self.end_effector_for(x, y, yaw)
         clear = self.free_height(np.array([x, y]))
-        drop = self.fingertip_drop_const
+        drop = self.fingertip_drop
         bottom = np.array([x, y, self.floor_z + tip_height + drop])
         if clear > bottom[2]:
             self.robot.teleport(np.array([x, y, clear]), yaw, OPEN)

@@ -147,7 +147,6 @@ class KukaBinGraspEnv(gym.Env):
         if self._world is None:
             self._world = GraspWorld(
                 self.objects, self.image_size, self.outcome_size, use_gui=self.render_mode == "human",
-                camera_randomization=self.camera_randomization,
             )
         return self._world
 
@@ -208,7 +207,7 @@ class KukaBinGraspEnv(gym.Env):
         else:
             lo, hi = w.workspace()
             xy = 0.5 * (lo + hi)
-            w.robot.teleport(np.array([xy[0], xy[1], w.floor_z + START_TIP_HEIGHT + w.fingertip_drop_const]),
+            w.robot.teleport(np.array([xy[0], xy[1], w.floor_z + START_TIP_HEIGHT + w.fingertip_drop]),
                              0.0, OPEN)
             scene = w.render_scene().rgb
         return self._observation(scene, None), self._info(None)
@@ -251,8 +250,8 @@ class KukaBinGraspEnv(gym.Env):
         lo, hi = w.workspace()
         target = r.target_position + cmd.delta
         target[:2] = np.clip(target[:2], lo, hi)
-        bottom = w.floor_z + GRASP_TIP_HEIGHT + w.fingertip_drop_const
-        top = w.floor_z + START_TIP_HEIGHT + w.fingertip_drop_const
+        bottom = w.floor_z + GRASP_TIP_HEIGHT + w.fingertip_drop
+        top = w.floor_z + START_TIP_HEIGHT + w.fingertip_drop
         target[2] = np.clip(target[2], bottom, top)
         yaw = float(np.clip(r.target_yaw + cmd.delta_yaw, -np.pi / 2, np.pi / 2))
         w.move_to(target, yaw, w.timing.action_repeat)
@@ -277,6 +276,7 @@ class KukaBinGraspEnv(gym.Env):
                                                               and outcome.grasped_object >= 0 else [])),
                                    dtype=np.int64),
             "n_steps": self._n_steps,
+            **self._task_info(),
         }
         info["is_success"] = self._is_success(info)
         if outcome is not None and self._pregrasp is not None:
@@ -285,6 +285,9 @@ class KukaBinGraspEnv(gym.Env):
             info["postgrasp_scene"] = outcome.postgrasp_scene
             info["outcome_image"] = outcome.outcome_image
         return info
+
+    def _task_info(self) -> dict[str, Any]:
+        return {}
 
     def _is_success(self, info: dict[str, Any]) -> bool:
         return bool(info["grasp_success"])
@@ -327,8 +330,17 @@ class KukaInstanceGraspEnv(KukaBinGraspEnv):
         achieved = self.world.empty_outcome if outcome is None else outcome.outcome_image
         return {"observation": scene, "desired_goal": self._goal_image.copy(), "achieved_goal": achieved.copy()}
 
+    @property
+    def goal_object(self) -> int:
+        """Object id of this episode's goal (simulation truth: for evaluation and scripted policies only); -1
+        before the first reset.
+        """
+        return getattr(self, "_goal_object", -1)
+
+    def _task_info(self) -> dict[str, Any]:
+        return {"goal_object": self._goal_object}
+
     def _is_success(self, info: dict[str, Any]) -> bool:
-        info["goal_object"] = self._goal_object
         return bool(info["grasp_success"] and info["grasped_object"] == self._goal_object)
 
     def _reward(self, info: dict[str, Any]) -> float:

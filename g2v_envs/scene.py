@@ -7,7 +7,9 @@ away with mass 0 (static), where they cost the physics nothing.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -41,6 +43,68 @@ class TrayConfig:
         return lo, hi
 
 
+#: Resting orientations computed per object (see :func:`stable_orientations`).
+N_STABLE_ORIENTATIONS = 12
+
+
+def stable_orientations(urdf: Path, object_id: int) -> np.ndarray:
+    """``(N_STABLE_ORIENTATIONS, 4)`` quaternions in which the object comes to rest on a flat floor.
+
+    Each is found by dropping the object alone, from a random orientation (seeded by the object id), onto a
+    plane in a scratch world and letting it settle; the result is cached beside the object's URDF. Bins drop
+    objects in one of these orientations turned by a random yaw, so that a new bin settles in a fraction of the
+    substeps a free tumble takes, while objects that land on each other still bounce and slide.
+    """
+    cache = urdf.with_name(f"stable_orientations_{N_STABLE_ORIENTATIONS}.npy")
+    if cache.exists():
+        try:
+            return np.load(cache)
+        except (OSError, ValueError):
+            pass  # a torn write by a parallel worker: recompute
+    rng = np.random.default_rng([2018, 11, object_id])
+    sim = Simulator()
+    try:
+        sim.create_boxes([(1.0, 1.0, 0.01)], [(0.0, 0.0, -0.01)], (1.0, 1.0, 1.0, 1.0))
+        body = sim.load_urdf(str(urdf), (0.0, 0.0, 0.3))
+        sim.set_damping(body, *SETTLE_DAMPING)
+        found = []
+        for _ in range(N_STABLE_ORIENTATIONS):
+            orn = random_quaternion(rng)
+            sim.set_pose(body, (0.0, 0.0, 0.0), orn)
+            lo, _ = sim.get_aabb(body)
+            sim.set_pose(body, (0.0, 0.0, 0.005 - lo[2]), orn)
+            for _ in range(200):
+                sim.step(10)
+                lin, ang = sim.get_speed(body)
+                if lin < 0.005 and ang < 0.05:
+                    break
+            found.append(sim.get_pose(body)[1])
+    finally:
+        sim.close()
+    result = np.asarray(found)
+    tmp = cache.with_name(f".{cache.name}.{os.getpid()}.tmp.npy")
+    np.save(tmp, result)
+    os.replace(tmp, cache)
+    return result
+
+
+def yaw_quaternion(yaw: float) -> np.ndarray:
+    """Quaternion (x, y, z, w) of a turn by ``yaw`` (radians) about the world's vertical."""
+    return np.array([0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2)])
+
+
+def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product ``a * b`` of (x, y, z, w) quaternions (``b`` applied first)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array([
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    ])
+
+
 def random_quaternion(rng: np.random.Generator) -> np.ndarray:
     """A uniformly random rotation as a quaternion (x, y, z, w) (Shoemake's method)."""
     u1, u2, u3 = rng.random(3)
@@ -62,6 +126,7 @@ class BinScene:
         self.tray = tray or TrayConfig()
         self.tray_body = self._build_tray()
         self._pool: dict[int, int] = {}  # object id -> body id
+        self._stable: dict[int, np.ndarray] = {}  # object id -> resting orientations
         self._park_slot: dict[int, int] = {}
         #: Object ids now in the bin, in drop order.
         self.in_bin: list[int] = []
@@ -103,6 +168,7 @@ class BinScene:
         if spec.object_id in self._pool:
             return self._pool[spec.object_id]
         urdf, png = textured_urdf(spec)
+        self._stable[spec.object_id] = stable_orientations(urdf, spec.object_id)
         body = self.sim.load_urdf(str(urdf), (0.0, 0.0, -10.0))
         self.sim.apply_texture(body, str(png))
         self._pool[spec.object_id] = body
@@ -131,13 +197,15 @@ class BinScene:
 
         Each object starts just above whatever lies under its bounding box (the floor, or an object dropped
         before it in this call), so that objects fall millimetres, not the anchor's 33 cm one at a time, and
-        settling takes a fraction of the substeps. They still bounce onto each other where they overlap."""
+        settling takes a fraction of the substeps. They still bounce onto each other where they overlap.
+        """
         lo_xy, hi_xy = self.tray.drop_region()
         placed: list[tuple[np.ndarray, np.ndarray]] = []  # AABBs of objects dropped in this call
         for object_id in object_ids:
             body = self._pool[object_id]
             xy = lo_xy + (hi_xy - lo_xy) * rng.random(2)
-            orn = random_quaternion(rng)
+            resting = self._stable[object_id]
+            orn = quaternion_multiply(yaw_quaternion(rng.uniform(-np.pi, np.pi)), resting[rng.integers(len(resting))])
             self.sim.set_pose(body, (float(xy[0]), float(xy[1]), 1.0), orn)
             lo, hi = self.sim.get_aabb(body)
             base = self.tray.floor_z

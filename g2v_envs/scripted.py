@@ -47,8 +47,8 @@ def scripted_pose_action(env: gym.Env, object_id: int | None = None) -> np.ndarr
     if not in_bin:
         raise ValueError("the bin is empty: reset the env first")
     if object_id is None:
-        goal = getattr(base, "_goal_object", None)
-        if goal is not None and goal in in_bin:
+        goal = getattr(base, "goal_object", -1)
+        if goal in in_bin:
             object_id = goal
         else:
             object_id = max(in_bin, key=lambda o: world.grasp_pose_of(o)[3])

@@ -132,7 +132,8 @@ class Simulator:
 
     def set_visible(self, body: int, visible: bool) -> None:
         """Show or hide a body in camera images. Hidden shapes (alpha 0) cost TinyRenderer nothing, where parked
-        or out-of-view ones still cost ~0.05 ms (an object) to ~2 ms (the arm) a render."""
+        or out-of-view ones still cost ~0.05 ms (an object) to ~2 ms (the arm) a render.
+        """
         if body not in self._colours:
             self._colours[body] = [(int(d[1]), tuple(d[7])) for d in self.client.getVisualShapeData(body)]
         for link, rgba in self._colours[body]:
@@ -287,8 +288,7 @@ class Simulator:
     def render(self, width: int, height: int, view: Floats, projection: Floats) -> RenderResult:
         """Render RGB and segmentation with the CPU TinyRenderer (deterministic, headless)."""
         _, _, rgba, _, seg = self.client.getCameraImage(
-            width, height, list(view), list(projection), renderer=pybullet.ER_TINY_RENDERER,
-            flags=pybullet.ER_NO_SEGMENTATION_MASK * 0, shadow=0,
+            width, height, list(view), list(projection), renderer=pybullet.ER_TINY_RENDERER, shadow=0,
         )
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
         segmentation = np.asarray(seg, dtype=np.int32).reshape(height, width)

@@ -49,7 +49,7 @@ def test_triplet_is_consistent_and_the_goal_is_in_the_bin() -> None:
     found = 0
     for seed in range(8):
         obs, info = env.reset(seed=seed)
-        goal = env.unwrapped._goal_object
+        goal = env.unwrapped.goal_object
         assert goal in info["object_ids"]
         _, reward, _, _, info = env.step(scripted_pose_action(env))
         mask = info["pregrasp_mask"]
@@ -70,23 +70,23 @@ def test_triplet_is_consistent_and_the_goal_is_in_the_bin() -> None:
 def test_the_same_bin_goes_on_for_ten_grasps(after_grasp: str) -> None:
     env = gym.make("g2v/KukaBinGrasp-v0", control="pose", n_objects=6, episodes_per_bin=10, after_grasp=after_grasp)
     _, info = env.reset(seed=3)
-    first = set(info["object_ids"].tolist())
-    assert len(first) == 6
+    remaining = set(info["object_ids"].tolist())
+    assert len(remaining) == 6
     n_grasped = 0
     for _ in range(9):  # the tenth reset starts a new bin
         _, _, _, _, info = env.step(scripted_pose_action(env))
         grasped = info["grasped_object"]
+        n_grasped += int(grasped >= 0)
+        if after_grasp == "remove" and grasped >= 0:
+            remaining.discard(grasped)
         _, info = env.reset()
         now = set(info["object_ids"].tolist())
-        if after_grasp == "remove" and grasped >= 0:
-            n_grasped += 1
-            assert grasped not in now
-        if not now:
-            break
-        assert now <= first, "a kept bin only ever holds its own objects"
-    if after_grasp == "return":
-        # Objects that were grasped came back (only objects that fell over a wall may be missing).
-        assert len(now) >= 5
-    else:
-        assert n_grasped >= 3
+        if not remaining:
+            break  # an emptied bin is followed by a new one
+        # A kept bin holds its own objects (less any that fell over a wall), without the removed ones.
+        assert now <= remaining
+        if after_grasp == "return":
+            assert len(now) >= 5
+        remaining = now
     env.close()
+    assert n_grasped >= 4
