@@ -162,6 +162,10 @@ def scripted_success(split: str, args: Args) -> float:
     return wins / args.n_scripted
 
 
+def _ratio(ours: float, base: float) -> float:
+    return ours / base if base > 0 else float("nan")  # a budget too short for one baseline episode
+
+
 def main(args: Args) -> dict:
     """Run every measurement, print a table, write the JSON."""
     if hasattr(os, "sched_setaffinity"):
@@ -177,9 +181,9 @@ def main(args: Args) -> dict:
     for size in args.sizes:
         base, ours, kept = (next(r for r in rows if r.image_size == size and r.env.startswith(name))
                             for name in ("KukaDiverseObjectEnv", "g2v/KukaBinGrasp-v0", "g2v/KukaBinGrasp-v0 ("))
-        ratios[str(size)] = {"episodes_per_s": ours.episodes_per_s / base.episodes_per_s,
-                             "steps_per_s": ours.steps_per_s / base.steps_per_s,
-                             "episodes_per_s_10_per_bin": kept.episodes_per_s / base.episodes_per_s}
+        ratios[str(size)] = {"episodes_per_s": _ratio(ours.episodes_per_s, base.episodes_per_s),
+                             "steps_per_s": _ratio(ours.steps_per_s, base.steps_per_s),
+                             "episodes_per_s_10_per_bin": _ratio(kept.episodes_per_s, base.episodes_per_s)}
         print(f"ratio at {size}px: {ratios[str(size)]['episodes_per_s']:.1f}x episodes/s, "
               f"{ratios[str(size)]['steps_per_s']:.1f}x steps/s "
               f"({ratios[str(size)]['episodes_per_s_10_per_bin']:.1f}x episodes/s with 10 episodes per bin)")
