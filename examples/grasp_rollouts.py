@@ -1,6 +1,6 @@
 """Roll out random and scripted grasps on the registered envs, as third-party RL code would see them.
 
-    python examples/grasp_rollouts.py --episodes 20
+Usage: ``python examples/grasp_rollouts.py --episodes 20``
 """
 
 from __future__ import annotations
