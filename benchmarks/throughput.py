@@ -110,9 +110,7 @@ def measure_baseline(size: int, args: Args) -> Measurement:
             successes += int(reward > 0)
             env.reset()
     seconds = time.perf_counter() - start
-    import pybullet
-
-    pybullet.disconnect()
+    del env  # its __del__ disconnects the global pybullet client it used
     return Measurement("KukaDiverseObjectEnv", size, episodes, steps, seconds, episodes / seconds, steps / seconds,
                        successes / max(episodes, 1))
 
@@ -149,9 +147,10 @@ def measure_ours_bin_protocol(size: int, args: Args) -> Measurement:
 
 
 def scripted_success(split: str, args: Args) -> float:
-    """Success rate of the scripted grasper with pose control (privileged choice of where to grasp)."""
-    env = gym.make("g2v/KukaBinGrasp-v0", control="pose", object_split=split, n_objects=args.n_objects,
-                   episodes_per_bin=5)
+    """Success rate of the scripted grasper with pose control (privileged choice of where to grasp), a fresh
+    bin for every grasp.
+    """
+    env = gym.make("g2v/KukaBinGrasp-v0", control="pose", object_split=split, n_objects=args.n_objects)
     env.reset(seed=args.seed)
     wins = 0
     for _ in range(args.n_scripted):

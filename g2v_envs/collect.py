@@ -3,7 +3,8 @@
 
 The protocol (Jang et al. 2018, appendix): fill a bin with objects, grasp up to ``grasps_per_bin`` times (a grasped
 object is removed, ``after_grasp="remove"``, or dropped back, ``"return"``), record a triplet for every grasp whose
-``grasp_success`` (the gripper's own signal) is true, count the failures. A bin ends early when it is empty.
+``grasp_success`` (the gripper's own signal) is true, count the failures. A bin ends early when it is empty or
+the policy gives up on it.
 
 Seed contract: bin ``b`` of worker ``k`` starts with ``env.reset(seed=bin_seed(seed, k, b))``, and a seeded reset
 makes everything after it reproducible, so a bin's triplets depend only on ``(seed, k, b)`` and the configuration,
@@ -16,7 +17,7 @@ Example:
     >>> import gymnasium as gym, g2v_envs
     >>> from g2v_envs.collect import ScriptedGrasper, collect_bin
     >>> env = gym.make("g2v/KukaBinGrasp-v0", control="pose", n_objects=3, image_size=32, episodes_per_bin=10)
-    >>> attempts = list(collect_bin(env, ScriptedGrasper(env), bin_seed=7, grasps_per_bin=2))
+    >>> attempts = list(collect_bin(env, ScriptedGrasper(env), seed=7, grasps_per_bin=2))
     >>> len(attempts), attempts[0].grasp
     (2, 0)
     >>> env.close()
@@ -81,7 +82,8 @@ class ScriptedGrasper:
     It aims at the object of the bin it has tried least often in this bin, the highest first: a failed grasp
     leaves the bin as it was, so the same grasp would fail again, and spreading attempts over the bin gives
     triplets of more objects when grasped objects are dropped back. A retry of an object is jittered; after a
-    failure it gives up on the bin once every object in it has failed ``max_failures`` times.
+    failure it gives up on the bin once every object in it has failed ``max_failures`` times (see
+    :meth:`end_episode`).
 
     Args:
         env: a ``g2v_envs`` env with ``control="pose"`` (wrapped or not).
@@ -126,8 +128,14 @@ class ScriptedGrasper:
         return action
 
     def end_episode(self, info: dict[str, Any]) -> bool:
-        """Count a failure; give up when every object of the bin has failed ``max_failures`` times."""
-        if info.get("grasp_success", False) or self._target is None:
+        """Count a failure; give up when every object of the bin has failed ``max_failures`` times.
+
+        A grasp whose gripper reports success while the simulation saw nothing lifted (fingers stopped by a wall,
+        ``grasped_object == -1``) is still recorded by the protocol, but counts as a failure here: retrying it
+        would only add more such triplets.
+        """
+        lifted = bool(info.get("grasp_success", False)) and int(info.get("grasped_object", -1)) >= 0
+        if lifted or self._target is None:
             return False
         self._failures[self._target] = self._failures.get(self._target, 0) + 1
         # After a failure nothing left the bin (bar objects that fell out): in_bin is the whole bin.
@@ -197,7 +205,7 @@ def bin_seed(seed: int, worker: int, bin_index: int) -> int:
 
 
 def collect_bin(
-    env: gym.Env, policy: Policy, bin_seed: int, grasps_per_bin: int = 10, episode: int = 0,
+    env: gym.Env, policy: Policy, seed: int, grasps_per_bin: int = 10, episode: int = 0,
 ) -> Generator[GraspAttempt, None, None]:
     """Run the paper's protocol on one bin: a seeded reset, then up to ``grasps_per_bin`` episodes with ``policy``
     (any control mode: each episode steps until terminated or truncated); stops early when the bin is empty or
@@ -206,7 +214,7 @@ def collect_bin(
     Args:
         env: ``g2v/KukaBinGrasp-v0`` (or the instance env) with ``episodes_per_bin >= grasps_per_bin``.
         policy: ``policy(observation) -> action``; its ``start_bin(rng)``, if any, is called after the reset.
-        bin_seed: seed of the bin's reset (see :func:`bin_seed`).
+        seed: seed of the bin's reset (see :func:`bin_seed`).
         grasps_per_bin: most grasp attempts in the bin.
         episode: the bin index recorded in the triplets.
 
@@ -219,15 +227,17 @@ def collect_bin(
     if grasps_per_bin < 1 or base.episodes_per_bin < grasps_per_bin:
         raise ValueError(f"grasps_per_bin={grasps_per_bin}: expected 1 <= grasps_per_bin <= the env's "
                          f"episodes_per_bin ({base.episodes_per_bin}), so that the env keeps the bin")
-    obs, _ = env.reset(seed=bin_seed)
+    obs, info = env.reset(seed=seed)
     start_bin, end_episode = getattr(policy, "start_bin", None), getattr(policy, "end_episode", None)
     if callable(start_bin):
-        start_bin(np.random.default_rng(np.random.SeedSequence(bin_seed, spawn_key=(1,))))
+        start_bin(np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1,))))
     for grasp in range(grasps_per_bin):
         if grasp > 0:
-            obs, _ = env.reset()
+            obs, info = env.reset()
+        in_bin = np.asarray(info["object_ids"], dtype=np.int64)  # before the grasp (objects may fall out in it)
+        if in_bin.size == 0:  # every object fell out of the tray: nothing to grasp
+            return
         terminated = truncated = False
-        info: dict[str, Any] = {}
         while not (terminated or truncated):
             obs, _, terminated, truncated, info = env.step(policy(obs))
         is_attempt = bool(info.get("is_grasp_attempt", False))
@@ -237,8 +247,7 @@ def collect_bin(
             triplet = Triplet(
                 np.array(info["pregrasp_scene"], dtype=np.uint8), np.array(info["postgrasp_scene"], dtype=np.uint8),
                 np.array(info["outcome_image"], dtype=np.uint8), np.array(info["pregrasp_mask"], dtype=np.int16),
-                int(info["grasped_object"]), base.object_split, episode, grasp,
-                np.asarray(info["object_ids"], dtype=np.int64),
+                int(info["grasped_object"]), base.object_split, episode, grasp, in_bin,
             )
         gives_up = bool(end_episode(info)) if callable(end_episode) else False
         yield GraspAttempt(episode, grasp, is_attempt, success, triplet)
@@ -289,6 +298,7 @@ class CollectConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
                 raise ValueError(f"{name}={value!r}: expected an integer >= {low}")
+            object.__setattr__(self, name, int(value))  # numpy integers do not serialise to JSON
         if self.policy == "scripted" and self.control != "pose":
             raise ValueError(f"control={self.control!r}: the scripted policy needs control='pose'")
 
@@ -512,23 +522,34 @@ def _run_local(out: Path, config: CollectConfig, progress: _Progress,
     for p in procs:
         p.start()
     results: dict[int, WorkerSummary] = {}
+
+    def handle(message: tuple[str, int, Any]) -> None:
+        kind, worker, value = message
+        if kind == "done":
+            results[worker] = value
+        elif kind == "error":
+            raise value
+        else:
+            progress.put(message)
+
     try:
         while len(results) < len(procs):
             try:
-                kind, worker, value = q.get(timeout=0.5)
+                handle(q.get(timeout=0.5))
             except queue_module.Empty:
-                dead = [k for k, p in enumerate(procs) if k not in results and p.exitcode is not None]
-                if dead and q.empty():
-                    k = dead[0]
-                    raise RuntimeError(f"worker {k} exited with code {procs[k].exitcode} without a result; rerun "
-                                       "with the same arguments to resume") from None
-                continue
-            if kind == "done":
-                results[worker] = value
-            elif kind == "error":
-                raise value
-            else:
-                progress.put((kind, worker, value))
+                pass
+            dead = [k for k, p in enumerate(procs) if k not in results and p.exitcode is not None]
+            if dead:  # it may have reported before it exited: read what it left in the queue, then judge
+                deadline = time.monotonic() + 2.0
+                while time.monotonic() < deadline and any(k not in results for k in dead):
+                    try:
+                        handle(q.get(timeout=0.2))
+                    except queue_module.Empty:
+                        break
+                for k in dead:
+                    if k not in results:
+                        raise RuntimeError(f"worker {k} exited with code {procs[k].exitcode} without a result; "
+                                           "rerun with the same arguments to resume")
     finally:
         for p in procs:
             if p.is_alive() and len(results) < len(procs):
@@ -579,8 +600,8 @@ def _run_ray(out: Path, config: CollectConfig, progress: _Progress, time_limit_s
 
 
 def check_folder(out: str | Path, config: CollectConfig) -> None:
-    """Check the shards already in ``out`` before any worker starts: each must be readable, ours, and written with
-    ``config`` (and by one of its workers).
+    """Check the shards already in ``out`` before any worker starts: each must be readable, ours, written with
+    ``config`` by one of its workers, and hold at most that worker's share.
 
     Raises:
         ShardError: naming the first shard that is not.
@@ -593,6 +614,10 @@ def check_folder(out: str | Path, config: CollectConfig) -> None:
                              f"run has {config.n_workers} workers; rerun with --workers "
                              f"{info.config.get('n_workers')} to resume, or collect into another folder")
         check_same_config(path, info.config, config.shard_config(worker))
+        if info.n_triplets > config.share(worker):
+            raise ShardError(f"{path}: holds {info.n_triplets} triplets, more than this run's share of "
+                             f"{config.share(worker)} (--n-grasps {config.n_grasps} is smaller than before); use "
+                             "another folder")
 
 
 def collect(

@@ -47,6 +47,7 @@ class GraspTiming:
     #: Physics lifts the gripper this far (metres) to test the grasp against gravity; the rest of the way to
     #: the outcome camera is kinematic, carrying what the fingers hold.
     lift: int = 150
+    settle_after_lift: int = 20
     lift_height: float = 0.10
     #: The arm's speed under the anchor's motors (~0.7 mm per substep); slower descents waste substeps.
     descend_per_substep: float = 0.0007
@@ -297,6 +298,9 @@ class GraspWorld:
         bottoms = {o: self.sim.get_aabb(self.scene.body_of(o))[0][2] for o in self.scene.in_bin}
         lift = r.target_position + np.array([0.0, 0.0, t.lift_height])
         r.move(lift, r.target_yaw, t.lift)
+        # The arm lags its target: a short hold lets it arrive, and lets fingers that a wall or the floor kept
+        # open close on nothing, so the opening below means something is held.
+        r.move(lift, r.target_yaw, t.settle_after_lift)
         grasp_success = r.finger_opening() > HOLDING_OPENING
         held = self._held_objects(bottoms) if grasp_success else []
         grasped = held[0] if held else -1

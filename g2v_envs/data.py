@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections import OrderedDict
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from importlib import metadata
@@ -57,6 +58,8 @@ _IMAGES = ("pregrasp", "postgrasp", "outcome")
 _PER_TRIPLET = (*_IMAGES, "mask", "object_id", "split", "episode", "grasp", "bin_objects")
 _BIN_FIELDS = ("episode", "n_attempts", "n_triplets", "is_complete")
 _SPLIT_DTYPE = "S5"
+#: Most shard files a reader keeps open at once.
+MAX_OPEN_FILES = 64
 
 
 class ShardError(ValueError):
@@ -424,6 +427,7 @@ class _ShardReader:
         self.object_id = np.asarray(f["object_id"][:n], dtype=np.int64)
         self.split = np.asarray(f["split"][:n]).astype(str)
         self.shapes = (f["pregrasp"].shape[1:], f["outcome"].shape[1:], f["bin_objects"].shape[1:])
+        self.close()  # reopened on first read: a folder of a thousand shards must not hold a thousand files open
 
     @property
     def file(self) -> h5py.File:
@@ -505,6 +509,7 @@ class TripletDataset:
         shard = np.concatenate([np.full(s.info.n_triplets, k, np.int64) for k, s in enumerate(self._shards)])
         row = np.concatenate([np.arange(s.info.n_triplets, dtype=np.int64) for s in self._shards])
         self._index = (shard, row)
+        self._open: OrderedDict[int, None] = OrderedDict()  # shards with an open file, least recently used first
         if split is not None or object_ids is not None:
             self._index = self._select(split, object_ids)
 
@@ -533,6 +538,7 @@ class TripletDataset:
         view = object.__new__(TripletDataset)
         view._shards = self._shards
         view._index = self._index
+        view._open = self._open
         view._index = view._select(split, object_ids)
         return view
 
@@ -569,7 +575,7 @@ class TripletDataset:
             raise IndexError(f"index {i}: the dataset has {n} triplets")
         i = int(i) % n
         shard, row = int(self._index[0][i]), int(self._index[1][i])
-        d = self._shards[shard].read(np.array([row]))
+        d = self._read(shard, np.array([row]))
         return _item(TripletBatch(**d), 0)
 
     def __iter__(self) -> Iterator[Triplet]:
@@ -590,7 +596,7 @@ class TripletDataset:
         for k in np.unique(shard):
             positions = np.flatnonzero(shard == k)
             rows, inverse = np.unique(row[positions], return_inverse=True)
-            d = self._shards[int(k)].read(rows)
+            d = self._read(int(k), rows)
             for name in parts:
                 parts[name].append(d[name][inverse])
             order.append(positions)
@@ -607,6 +613,13 @@ class TripletDataset:
             np.zeros(0, np.int64), np.zeros((0, *objects), np.int64),
         )
 
+    def _read(self, shard: int, rows: np.ndarray) -> dict[str, np.ndarray]:
+        self._open[shard] = None
+        self._open.move_to_end(shard)
+        while len(self._open) > MAX_OPEN_FILES:
+            self._shards[self._open.popitem(last=False)[0]].close()
+        return self._shards[shard].read(rows)
+
     def iter_chunks(self, chunk_size: int = 256) -> Iterator[TripletBatch]:
         """Consecutive batches of at most ``chunk_size`` triplets, in dataset order (one chunk in memory)."""
         if chunk_size < 1:
@@ -618,6 +631,7 @@ class TripletDataset:
         """Close every shard file (they reopen on the next access)."""
         for s in self._shards:
             s.close()
+        self._open.clear()
 
     def __enter__(self) -> TripletDataset:
         return self

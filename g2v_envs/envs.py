@@ -136,6 +136,8 @@ class KukaBinGraspEnv(gym.Env):
         self._n_steps = 0
         self._done = True
         self._pregrasp: tuple[np.ndarray, np.ndarray] | None = None
+        self._is_new_bin = False
+        self._episode_objects = np.zeros(0, dtype=np.int64)
 
     # ------------------------------------------------------------------------------------------------------
     def _make_observation_space(self, scene: spaces.Box) -> spaces.Space:
@@ -182,20 +184,17 @@ class KukaBinGraspEnv(gym.Env):
         self._world_used = True
         new_bin = (
             seed is not None or bool(options.get("new_bin", False)) or self._episodes_in_bin >= self.episodes_per_bin
-            or not w.scene.in_bin or w.scene.n_pooled == 0
+            or w.scene.n_pooled == 0 or not (w.scene.in_bin or self._to_return)
         )
-        if new_bin:
-            ids = [int(i) for i in rng.choice([o.object_id for o in self.objects], self.n_objects, replace=False)]
-            w.new_bin(ids, rng)
-            self._episodes_in_bin = 0
-            self._to_return = []
-        else:
+        if not new_bin:
             w.return_objects(self._to_return, rng)
             self._to_return = []
-        if not w.scene.in_bin:  # every object fell out of the tray: try a fresh bin once more
-            ids = [int(i) for i in rng.choice([o.object_id for o in self.objects], self.n_objects, replace=False)]
-            w.new_bin(ids, rng)
+            new_bin = not w.scene.in_bin  # every object fell out of the tray
+        if new_bin:
+            self._new_bin(rng)
         self._episodes_in_bin += 1
+        self._is_new_bin = new_bin
+        self._episode_objects = np.array(sorted(w.scene.in_bin), dtype=np.int64)
         w.set_scene_camera(SCENE_CAMERA.randomized(rng, self.camera_randomization))
         self._n_steps = 0
         self._done = False
@@ -211,6 +210,16 @@ class KukaBinGraspEnv(gym.Env):
                              0.0, OPEN)
             scene = w.render_scene().rgb
         return self._observation(scene, None), self._info(None)
+
+    def _new_bin(self, rng: np.random.Generator) -> None:
+        w = self.world
+        for _ in range(3):  # a bin whose every object fell out of the tray is drawn again
+            ids = [int(i) for i in rng.choice([o.object_id for o in self.objects], self.n_objects, replace=False)]
+            w.new_bin(ids, rng)
+            if w.scene.in_bin:
+                break
+        self._episodes_in_bin = 0
+        self._to_return = []
 
     def _on_new_episode(self, rng: np.random.Generator) -> None:
         """Hook for subclasses (the instance env draws its goal here)."""
@@ -267,14 +276,12 @@ class KukaBinGraspEnv(gym.Env):
         return 1.0 if info["grasp_success"] else 0.0
 
     def _info(self, outcome: GraspOutcome | None) -> dict[str, Any]:
-        w = self.world
         info: dict[str, Any] = {
             "grasp_success": bool(outcome is not None and outcome.grasp_success),
             "is_grasp_attempt": outcome is not None,
             "grasped_object": -1 if outcome is None else int(outcome.grasped_object),
-            "object_ids": np.array(sorted(w.scene.in_bin + ([outcome.grasped_object] if outcome is not None
-                                                              and outcome.grasped_object >= 0 else [])),
-                                   dtype=np.int64),
+            "object_ids": self._episode_objects.copy(),
+            "new_bin": self._is_new_bin and self._n_steps == 0,
             "n_steps": self._n_steps,
             **self._task_info(),
         }
@@ -320,6 +327,16 @@ class KukaInstanceGraspEnv(KukaBinGraspEnv):
         size = self.outcome_size
         goal = spaces.Box(0, 255, (size, size, 3), np.uint8)
         return spaces.Dict({"observation": scene, "desired_goal": goal, "achieved_goal": goal})
+
+    def _new_bin(self, rng: np.random.Generator) -> None:
+        w = self.world
+        for _ in range(3):  # a bin whose every object fell out of the tray is drawn again
+            ids = [int(i) for i in rng.choice([o.object_id for o in self.objects], self.n_objects, replace=False)]
+            w.new_bin(ids, rng)
+            if w.scene.in_bin:
+                break
+        self._episodes_in_bin = 0
+        self._to_return = []
 
     def _on_new_episode(self, rng: np.random.Generator) -> None:
         w = self.world

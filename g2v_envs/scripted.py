@@ -15,6 +15,8 @@ Example:
 
 from __future__ import annotations
 
+from collections.abc import Collection
+
 import gymnasium as gym
 import numpy as np
 
@@ -28,13 +30,17 @@ def _unwrap(env: gym.Env) -> KukaBinGraspEnv:
     return base
 
 
-def scripted_pose_action(env: gym.Env, object_id: int | None = None) -> np.ndarray:
+def scripted_pose_action(env: gym.Env, object_id: int | None = None, exclude: Collection[int] = ()) -> np.ndarray:
     """The ``control="pose"`` action that grasps one object of the bin.
+
+    The world is deterministic: in a kept bin, the same action after a failed grasp fails the same way again, so
+    a caller that keeps bins should ``exclude`` the objects it already failed on.
 
     Args:
         env: a g2v_envs env with ``control="pose"`` (wrapped or not), after ``reset``.
         object_id: the object to grasp; by default the instance env's goal object, else the highest object of the
-            bin (the least likely to be covered by another).
+            bin (the least likely to be covered by another) that is not in ``exclude``.
+        exclude: objects the default choice skips (all of them excluded: the choice ignores ``exclude``).
 
     Returns:
         float32 ``(3,)`` action in [-1, 1].
@@ -51,7 +57,8 @@ def scripted_pose_action(env: gym.Env, object_id: int | None = None) -> np.ndarr
         if goal in in_bin:
             object_id = goal
         else:
-            object_id = max(in_bin, key=lambda o: world.grasp_pose_of(o)[3])
+            candidates = [o for o in in_bin if o not in exclude] or in_bin
+            object_id = max(candidates, key=lambda o: world.grasp_pose_of(o)[3])
     elif object_id not in in_bin:
         raise ValueError(f"object_id={object_id}: expected one of the bin's objects {sorted(in_bin)}")
     x, y, yaw, _ = world.grasp_pose_of(object_id)

@@ -11,7 +11,9 @@ from g2v_envs.scripted import scripted_pose_action
 
 @pytest.mark.parametrize("split", ["train", "test"])
 def test_scripted_grasp_on_the_privileged_pose_succeeds_70_percent(split: str) -> None:
-    env = gym.make("g2v/KukaBinGrasp-v0", control="pose", object_split=split, episodes_per_bin=4)
+    # A fresh bin per grasp: in a kept bin a failed grasp of the same object repeats identically (the world is
+    # deterministic), which measures one bin many times over.
+    env = gym.make("g2v/KukaBinGrasp-v0", control="pose", object_split=split)
     env.reset(seed=0)
     n, wins, agree = 100, 0, 0
     for _ in range(n):
