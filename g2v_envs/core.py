@@ -43,7 +43,7 @@ class GraspTiming:
     """Substeps (of 1/240 s) of the physical phases of a grasp."""
 
     close: int = 60
-    hold: int = 40
+    hold: int = 10
     #: Physics lifts the gripper this far (metres) to test the grasp against gravity; the rest of the way to
     #: the outcome camera is kinematic, carrying what the fingers hold.
     lift: int = 150

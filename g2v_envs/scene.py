@@ -212,7 +212,7 @@ class BinScene:
             for other_lo, other_hi in placed:
                 if lo[0] < other_hi[0] and other_lo[0] < hi[0] and lo[1] < other_hi[1] and other_lo[1] < hi[1]:
                     base = max(base, float(other_hi[2]))
-            dz = base + 0.005 - lo[2]
+            dz = base + 0.002 - lo[2]
             self.sim.set_mass(body, OBJECT_MASS)
             self.sim.set_visible(body, True)
             self.sim.set_pose(body, (float(xy[0]), float(xy[1]), 1.0 + dz), orn)

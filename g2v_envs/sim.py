@@ -7,44 +7,13 @@ in metres, radians and the world frame, with quaternions as ``(x, y, z, w)``.
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
-import os
-import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-
-_LIBC = ctypes.CDLL(None)
-
-
-@contextlib.contextmanager
-def _quiet_c_stdout() -> Iterator[None]:
-    """Send the C library's stdout to /dev/null: pybullet prints its build time on import and ``argv[0]=`` on
-    every connection, one line per worker process otherwise.
-    """
-    sys.stdout.flush()
-    try:
-        saved = os.dup(1)
-    except OSError:  # no file descriptor 1 (an embedded interpreter): nothing to silence
-        yield
-        return
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 1)
-        yield
-    finally:
-        _LIBC.fflush(None)  # C stdio buffers what it printed: flush it into /dev/null, not into our stdout later
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(devnull)
-
-
-with _quiet_c_stdout():
-    import pybullet
-import pybullet_data  # noqa: E402
-from pybullet_utils import bullet_client  # noqa: E402
+import pybullet
+import pybullet_data
+from pybullet_utils import bullet_client
 
 #: A point, vector or quaternion: a sequence or an array of floats.
 Floats = Sequence[float] | np.ndarray
@@ -79,8 +48,7 @@ class Simulator:
 
     def __init__(self, use_gui: bool = False, n_solver_iterations: int = 20) -> None:
         mode = pybullet.GUI if use_gui else pybullet.DIRECT
-        with _quiet_c_stdout():
-            self._client: bullet_client.BulletClient | None = bullet_client.BulletClient(connection_mode=mode)
+        self._client: bullet_client.BulletClient | None = bullet_client.BulletClient(connection_mode=mode)
         self._colours: dict[int, list[tuple[int, tuple[float, ...]]]] = {}
         self.use_gui = use_gui
         self.data_path = pybullet_data.getDataPath()

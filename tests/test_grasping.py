@@ -75,10 +75,17 @@ def test_the_same_bin_goes_on_for_ten_grasps(after_grasp: str) -> None:
     remaining = set(info["object_ids"].tolist())
     assert len(remaining) == 6
     n_grasped = 0
+    failed: set[int] = set()
     for _ in range(9):  # the tenth reset starts a new bin
-        _, _, _, _, info = env.step(scripted_pose_action(env))
+        # A failed grasp would repeat identically in the deterministic world: aim elsewhere next time.
+        world = env.unwrapped.world
+        candidates = [o for o in world.scene.in_bin if o not in failed] or world.scene.in_bin
+        target = max(candidates, key=lambda o: world.grasp_pose_of(o)[3])
+        _, _, _, _, info = env.step(scripted_pose_action(env, target))
         grasped = info["grasped_object"]
         n_grasped += int(grasped >= 0)
+        if grasped != target:
+            failed.add(target)
         if after_grasp == "remove" and grasped >= 0:
             remaining.discard(grasped)
         _, info = env.reset()
@@ -92,3 +99,18 @@ def test_the_same_bin_goes_on_for_ten_grasps(after_grasp: str) -> None:
         remaining = now
     env.close()
     assert n_grasped >= 4
+
+
+def test_scripted_action_aims_at_the_highest_object_not_excluded() -> None:
+    env = gym.make("g2v/KukaBinGrasp-v0", control="pose", n_objects=4)
+    env.reset(seed=2)
+    world = env.unwrapped.world
+    by_height = sorted(world.scene.in_bin, key=lambda o: world.grasp_pose_of(o)[3], reverse=True)
+    first = scripted_pose_action(env)
+    np.testing.assert_array_equal(first, scripted_pose_action(env, by_height[0]))
+    np.testing.assert_array_equal(scripted_pose_action(env, exclude={by_height[0]}),
+                                  scripted_pose_action(env, by_height[1]))
+    np.testing.assert_array_equal(scripted_pose_action(env, exclude=set(by_height)), first)
+    with pytest.raises(ValueError, match="object_id=-5"):
+        scripted_pose_action(env, -5)
+    env.close()
