@@ -328,16 +328,6 @@ class KukaInstanceGraspEnv(KukaBinGraspEnv):
         goal = spaces.Box(0, 255, (size, size, 3), np.uint8)
         return spaces.Dict({"observation": scene, "desired_goal": goal, "achieved_goal": goal})
 
-    def _new_bin(self, rng: np.random.Generator) -> None:
-        w = self.world
-        for _ in range(3):  # a bin whose every object fell out of the tray is drawn again
-            ids = [int(i) for i in rng.choice([o.object_id for o in self.objects], self.n_objects, replace=False)]
-            w.new_bin(ids, rng)
-            if w.scene.in_bin:
-                break
-        self._episodes_in_bin = 0
-        self._to_return = []
-
     def _on_new_episode(self, rng: np.random.Generator) -> None:
         w = self.world
         self._goal_object = int(rng.choice(w.scene.in_bin))
