@@ -220,10 +220,12 @@ class BinScene:
             if object_id not in self.in_bin:
                 self.in_bin.append(object_id)
 
-    def settle(self, max_substeps: int = 400, check_every: int = 10, speed: float = 0.02) -> int:
+    def settle(self, max_substeps: int = 400, check_every: int = 10, speed: float = 0.04) -> int:
         """Simulate until every object in the bin is at rest (or out of the tray); returns substeps used.
 
-        (Settling at twice the substep length halved this cost but cost 5-10 points of scripted grasp success.)
+        At rest means below ``speed`` m/s and ten times that in rad/s (0.04 stopped ~20 substeps earlier than 0.02
+        with the same grasp success; settling at twice the substep length halved this cost but cost 5-10 points
+        of scripted grasp success).
         """
         bodies = [self._pool[o] for o in self.in_bin]
         # Heavy damping while objects come to rest: tumbling and rocking die out in a fraction of the time;
