@@ -259,22 +259,6 @@ class Simulator:
         for _ in range(n):
             step()
 
-    def set_time_step(self, dt: float) -> None:
-        """Change the substep length (s); :data:`TIME_STEP` is the default everything else assumes."""
-        self.client.setTimeStep(dt)
-
-    def save_state(self) -> int:
-        """Snapshot the world in memory; returns a handle for :meth:`restore_state`."""
-        return int(self.client.saveState())
-
-    def restore_state(self, state: int) -> None:
-        """Return to a snapshot."""
-        self.client.restoreState(stateId=state)
-
-    def remove_state(self, state: int) -> None:
-        """Free a snapshot."""
-        self.client.removeState(state)
-
     # ----------------------------------------------------------------------------------------------------------
     # cameras
     def view_matrix(self, target: Vec3, distance: float, yaw: float, pitch: float, roll: float = 0.0) -> list[float]:
