@@ -548,6 +548,13 @@ class TripletDataset:
         return self._column("object_id")
 
     @property
+    def shard(self) -> np.ndarray:
+        """``[len]`` int64 index (into :attr:`shards`) of the shard that holds each triplet: with ``episode`` it
+        names the triplet's bin.
+        """
+        return self._index[0].copy()
+
+    @property
     def split(self) -> np.ndarray:
         """``[len]`` str object split of every triplet."""
         return self._column("split")

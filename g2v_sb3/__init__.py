@@ -1,8 +1,36 @@
 """The learned part of grasp2vec-gym (PyTorch, Stable-Baselines3 extensions).
 
-This package depends on ``g2v_envs`` only through the public env contracts. Its public names (``Grasp2Vec``,
-``grasp2vec_loss``, ``Grasp2VecReward``, ``GoalRelabelingReplayBuffer``, ``QTOpt``) land with the embedding and
-SB3 issues; until then it exports nothing.
+This package depends on ``g2v_envs`` only through the public env contracts. Its public names load lazily, so that
+``import g2v_sb3`` stays cheap and the embedding works without Stable-Baselines3 imported:
+
+- ``Grasp2Vec``, ``Grasp2VecConfig``: the embedding (:mod:`g2v_sb3.embedding`);
+- ``grasp2vec_loss``: its n-pairs objective (:mod:`g2v_sb3.losses`);
+- ``Grasp2VecReward``: the reward wrapper (:mod:`g2v_sb3.rewards`);
+- ``GoalRelabelingReplayBuffer``: the relabeling buffer (:mod:`g2v_sb3.relabel`);
+- ``QTOpt``: the algorithm (:mod:`g2v_sb3.qtopt`).
 """
 
-__all__: list[str] = []
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_PUBLIC = {
+    "Grasp2Vec": "g2v_sb3.embedding",
+    "Grasp2VecConfig": "g2v_sb3.embedding",
+    "grasp2vec_loss": "g2v_sb3.losses",
+    "Grasp2VecReward": "g2v_sb3.rewards",
+    "GoalRelabelingReplayBuffer": "g2v_sb3.relabel",
+    "QTOpt": "g2v_sb3.qtopt",
+}
+__all__ = sorted(_PUBLIC)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _PUBLIC:
+        raise AttributeError(f"module 'g2v_sb3' has no attribute {name!r}")
+    return getattr(importlib.import_module(_PUBLIC[name]), name)
+
+
+def __dir__() -> list[str]:
+    return __all__

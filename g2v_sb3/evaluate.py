@@ -1,0 +1,146 @@
+"""Evaluation of a grasp2vec model (``g2v-eval-embedding``): the paper's Table 1 metrics on seen and novel objects.
+
+*Seen* = triplets of the ``train`` object split; those from the model's own training shards count only when their
+bin was held out (the checkpoint records which), so no evaluation scene was trained on. *Novel* = the ``test``
+split. Prints a table, writes JSON, and with ``--pictures DIR`` draws heatmaps (Figure 5) and retrievals
+(Appendix A) as PNG.
+
+Example:
+    ``g2v-eval-embedding --model out/grasp2vec.pt --data out/data/train out/data/test --out out/eval.json``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from g2v_envs.data import TripletDataset
+from g2v_sb3.embedding import CheckpointError, Grasp2Vec
+from g2v_sb3.metrics import (
+    embed_triplets,
+    heatmap_pixels,
+    heatmaps,
+    localisation_hits,
+    outcome_neighbour_accuracy,
+    retrieval_accuracy,
+    retrieve,
+)
+from g2v_sb3.triplets import Triplets, load_triplets
+
+SIMILARITIES = ("dot", "cosine", "l2")
+
+
+def evaluation_sets(folders: Sequence[str | Path], training: dict[str, Any] | None = None,
+                    max_triplets: int | None = None) -> dict[str, Triplets]:
+    """The ``seen`` and ``novel`` evaluation sets of some collections (either may be empty and is then left out).
+
+    Args:
+        folders: collection folders.
+        training: a checkpoint's training summary; train-split triplets from its training shards are kept only
+            when their bin is in its ``heldout_bins``.
+        max_triplets: at most this many triplets a set.
+
+    Raises:
+        ValueError: no triplet of either split (after dropping trained-on bins).
+    """
+    trained = {str(s) for s in (training or {}).get("sources", [])}
+    heldout = np.asarray((training or {}).get("heldout_bins", []), dtype=str)
+    out: dict[str, Triplets] = {}
+    for name, split in (("seen", "train"), ("novel", "test")):
+        with TripletDataset(folders) as d:
+            if not (d.split == split).any():
+                continue
+        data = load_triplets(folders, split=split)
+        keep = ~np.isin(data.source, list(trained)) | np.isin(data.bin_key, heldout)
+        data = data.take(np.flatnonzero(keep)[:max_triplets])
+        if len(data):
+            out[name] = data
+    if not out:
+        raise ValueError(f"{list(map(str, folders))}: no triplet to evaluate on (every train-split bin was trained "
+                         "on and there is no test split): collect evaluation data with another --seed")
+    return out
+
+
+def evaluate_model(model: Grasp2Vec, data: Triplets) -> dict[str, Any]:
+    """Retrieval (per similarity), outcome-neighbour and localisation accuracy of ``model`` on ``data``."""
+    model.eval()
+    emb = embed_triplets(model, data)
+    anchors = emb.pregrasp - emb.postgrasp
+    ids = data.object_id
+    maps = heatmaps(model, data)
+    pixels = heatmap_pixels(maps, data.pregrasp.shape[1:3])
+    hits = localisation_hits(pixels, data.mask, ids)
+    return {
+        "n_triplets": len(data),
+        "n_objects": int(np.unique(ids).size),
+        "retrieval": retrieval_accuracy(anchors, emb.outcome, ids, "dot"),
+        "retrieval_by": {s: retrieval_accuracy(anchors, emb.outcome, ids, s) for s in SIMILARITIES},
+        "outcome_neighbour": outcome_neighbour_accuracy(emb.outcome, ids),
+        "localisation": float(hits.mean()),
+        # what chance gives: the grasped object's share of the pixels of its scene
+        "localisation_chance": float(np.mean([(m == i).mean() for m, i in zip(data.mask, ids, strict=True)])),
+    }
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """The command line of ``g2v-eval-embedding``."""
+    p = argparse.ArgumentParser(prog="g2v-eval-embedding", description=__doc__.split("\n\n")[0])
+    p.add_argument("--model", required=True, help="checkpoint (.pt) from g2v-train-embedding, or 'pretrained'")
+    p.add_argument("--data", nargs="+", required=True, help="collection folder(s) from g2v-collect")
+    p.add_argument("--out", default=None, help="JSON file to write (default: MODEL without suffix + _eval.json)")
+    p.add_argument("--pictures", default=None, help="folder for heatmap and retrieval PNGs")
+    p.add_argument("--max-triplets", type=int, default=None, help="at most this many triplets a set")
+    p.add_argument("--threads", type=int, default=0)
+    return p.parse_args(argv)
+
+
+def main(args: argparse.Namespace) -> dict[str, Any]:
+    """Evaluate, print, write JSON (and pictures); returns the results."""
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    if args.model == "pretrained":
+        from g2v_sb3.embedding import PRETRAINED_PATH
+
+        args.model = str(PRETRAINED_PATH)
+    model, meta = Grasp2Vec.load_with_meta(args.model)
+    sets = evaluation_sets(args.data, meta.training, args.max_triplets)
+    results: dict[str, Any] = {"model": str(args.model), "data": [str(d) for d in args.data], "sets": {}}
+    for name, data in sets.items():
+        results["sets"][name] = evaluate_model(model, data)
+        r = results["sets"][name]
+        print(f"{name:6s} {r['n_triplets']:5d} grasps of {r['n_objects']:2d} objects: retrieval {r['retrieval']:.3f} "
+              f"(cosine {r['retrieval_by']['cosine']:.3f}, l2 {r['retrieval_by']['l2']:.3f}), outcome neighbour "
+              f"{r['outcome_neighbour']:.3f}, localisation {r['localisation']:.3f} "
+              f"(chance {r['localisation_chance']:.3f})")
+        if args.pictures:
+            from g2v_sb3.pictures import save_heatmaps, save_retrievals
+
+            folder = Path(args.pictures)
+            emb = embed_triplets(model, data)
+            picks = np.random.default_rng(0).choice(len(data), size=min(8, len(data)), replace=False)
+            save_heatmaps(folder / f"heatmaps_{name}.png", data.take(picks), heatmaps(model, data.take(picks)))
+            retrieved = retrieve(emb.pregrasp - emb.postgrasp, emb.outcome)
+            save_retrievals(folder / f"retrievals_{name}.png", data, picks, retrieved[picks])
+    out = Path(args.out) if args.out else Path(args.model).with_name(Path(args.model).stem + "_eval.json")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(results, indent=1))
+    print(f"g2v-eval-embedding: wrote {out}")
+    return results
+
+
+def cli(argv: Sequence[str] | None = None) -> None:
+    """Entry point of ``g2v-eval-embedding``."""
+    try:
+        main(parse_args(argv))
+    except (ValueError, FileNotFoundError, CheckpointError) as e:
+        raise SystemExit(f"g2v-eval-embedding: {e}") from None
+
+
+if __name__ == "__main__":
+    cli()

@@ -1,0 +1,294 @@
+"""Training of the grasp2vec embedding (``g2v-train-embedding``).
+
+Reads a triplet collection into memory, holds out a fraction of its bins for validation, and minimises the
+symmetric n-pairs loss with Adam on random batches of augmented triplets. Writes a checkpoint of the model and the
+optimiser every ``checkpoint_every`` steps (``OUT.resume.pt``; a rerun with ``--resume`` goes on from it, drawing the
+same batches as an uninterrupted run would), TensorBoard scalars (loss, its parts, images/s, validation retrieval),
+and the final model to ``OUT``.
+
+Example:
+    ``g2v-train-embedding --data out/data/train --out out/grasp2vec.pt --steps 8000``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch
+
+from g2v_sb3.embedding import Grasp2Vec, Grasp2VecConfig, to_float_images
+from g2v_sb3.losses import REG_LAMBDA, grasp2vec_loss_terms
+from g2v_sb3.metrics import embed_triplets, retrieval_accuracy
+from g2v_sb3.triplets import Triplets, augment_triplets, load_triplets, split_by_bin
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Settings of a training run (the defaults are the paper's where it gives them).
+
+    Attributes:
+        data: collection folders (``g2v-collect --out``); only their ``train`` split is used.
+        out: the final model's path; ``OUT.resume.pt`` holds the resumable checkpoint, ``OUT.json`` the summary.
+        arch: ``"small"`` (CPU default) or ``"resnet50"`` (the paper's towers).
+        steps: optimiser steps.
+        batch_size: grasps per n-pairs batch (the paper's 16).
+        lr: Adam learning rate (the paper's 1e-4).
+        reg_lambda: weight of the squared-norm regulariser (the paper's 0.0005).
+        augment: the authors' random crops and flips.
+        val_fraction: fraction of bins held out for validation (and the "seen objects" evaluation).
+        val_every: steps between validation passes (0: only at the end).
+        checkpoint_every: steps between resumable checkpoints.
+        seed: seeds the initialisation, the held-out bins, the batches and the augmentations.
+        threads: torch intra-op threads (0: leave torch's default).
+        log_dir: TensorBoard folder (None: no TensorBoard logs).
+        max_triplets: read at most this many triplets (a quick run).
+        time_limit_s: stop (and save) after this many seconds of training.
+        progress: show a progress bar.
+    """
+
+    data: tuple[str, ...]
+    out: str
+    arch: str = "small"
+    steps: int = 8000
+    batch_size: int = 16
+    lr: float = 1e-4
+    reg_lambda: float = REG_LAMBDA
+    augment: bool = True
+    val_fraction: float = 0.05
+    val_every: int = 1000
+    checkpoint_every: int = 500
+    seed: int = 0
+    threads: int = 0
+    log_dir: str | None = None
+    max_triplets: int | None = None
+    time_limit_s: float | None = None
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("steps", "batch_size", "checkpoint_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}={getattr(self, name)}: expected >= 1")
+        if self.batch_size < 2:
+            raise ValueError(f"batch_size={self.batch_size}: the n-pairs loss needs >= 2 grasps a batch")
+        if self.lr <= 0:
+            raise ValueError(f"lr={self.lr}: expected > 0")
+        if not 0.0 <= self.val_fraction < 1.0:
+            raise ValueError(f"val_fraction={self.val_fraction}: expected 0 <= val_fraction < 1")
+
+
+class TrainResult(NamedTuple):
+    """What a run made."""
+
+    model: Grasp2Vec
+    summary: dict[str, Any]
+
+
+def _resume_path(out: Path) -> Path:
+    return out.with_name(out.name + ".resume.pt")
+
+
+def _batch(model: Grasp2Vec, data: Triplets, idx: np.ndarray, augment: bool, g: torch.Generator
+           ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    pre = to_float_images(data.pregrasp[idx])
+    post = to_float_images(data.postgrasp[idx])
+    outcome = to_float_images(data.outcome[idx])
+    if augment:
+        pre, post, outcome = augment_triplets(pre, post, outcome, g)
+    fmt = torch.channels_last
+    return pre.contiguous(memory_format=fmt), post.contiguous(memory_format=fmt), outcome.contiguous(memory_format=fmt)
+
+
+def validate(model: Grasp2Vec, data: Triplets) -> float:
+    """Retrieval accuracy on ``data`` (the model is put back in training mode after)."""
+    was_training = model.training
+    model.eval()
+    emb = embed_triplets(model, data)
+    model.train(was_training)
+    return retrieval_accuracy(emb.pregrasp - emb.postgrasp, emb.outcome, data.object_id)
+
+
+@torch.no_grad()
+def recalibrate_batch_norm(model: Grasp2Vec, data: Triplets, batch_size: int, seed: int, n_batches: int = 100
+                           ) -> None:
+    """Replace the batch-norm running statistics by their exact average over ``n_batches`` training batches (not
+    augmented, pre and post together as in training): the running averages of a short run lag the weights.
+    """
+    bns = [m for m in model.modules() if isinstance(m, torch.nn.BatchNorm2d)]
+    momenta = [m.momentum for m in bns]
+    for m in bns:
+        m.reset_running_stats()
+        m.momentum = None  # a cumulative average
+    model.train()
+    rng = np.random.default_rng(seed + 1)
+    g = torch.Generator().manual_seed(seed + 1)
+    for _ in range(n_batches):
+        model(*_batch(model, data, rng.integers(0, len(data), batch_size), False, g))
+    for m, momentum in zip(bns, momenta, strict=True):
+        m.momentum = momentum
+
+
+def train(config: TrainConfig, resume: bool = False) -> TrainResult:
+    """Train a model as ``config`` says (see :class:`TrainConfig`); with ``resume``, go on from ``OUT.resume.pt``.
+
+    Raises:
+        FileNotFoundError: a data folder has no shards, or ``resume`` without a checkpoint.
+        ValueError: the data holds fewer training triplets than a batch.
+    """
+    out = Path(config.out)
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    data = load_triplets(config.data, split="train", max_triplets=config.max_triplets)
+    train_idx, val_idx = split_by_bin(data, config.val_fraction, config.seed)
+    if train_idx.size < config.batch_size:
+        raise ValueError(f"{train_idx.size} training triplets in {list(config.data)}: expected at least a batch "
+                         f"({config.batch_size})")
+    train_data, val_data = data.take(train_idx), data.take(val_idx)
+    torch.manual_seed(config.seed)
+    size = int(data.pregrasp.shape[1])
+    model = Grasp2Vec(Grasp2VecConfig.named(config.arch, size, int(data.outcome.shape[1])))
+    model.train()
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    g = torch.Generator().manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    step, elapsed, history = 0, 0.0, []
+    if resume:
+        path = _resume_path(out)
+        if not path.is_file():
+            raise FileNotFoundError(f"--resume: no checkpoint at {path}")
+        ck = torch.load(path, map_location="cpu", weights_only=False)
+        model.load_state_dict(ck["model"])
+        optimizer.load_state_dict(ck["optimizer"])
+        g.set_state(ck["generator"])
+        rng.bit_generator.state = ck["rng"]
+        step, elapsed, history = ck["step"], ck["elapsed"], ck["history"]
+    writer = None
+    if config.log_dir:
+        from torch.utils.tensorboard import SummaryWriter
+
+        writer = SummaryWriter(config.log_dir)
+    bar = None
+    if config.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=config.steps, initial=step, desc="grasp2vec", file=sys.stderr, dynamic_ncols=True)
+    summary_base = {"train_triplets": int(train_idx.size), "val_triplets": int(val_idx.size),
+                    "data": [str(Path(p).resolve()) for p in config.data],
+                    "sources": np.unique(data.source).tolist(), "heldout_bins": np.unique(val_data.bin_key).tolist()}
+    t_window, n_window = time.perf_counter(), 0
+    start = time.perf_counter() - elapsed
+    while step < config.steps:
+        idx = rng.integers(0, len(train_data), config.batch_size)
+        pre, post, outcome = _batch(model, train_data, idx, config.augment, g)
+        emb = model(pre, post, outcome)
+        terms = grasp2vec_loss_terms(emb.pregrasp, emb.postgrasp, emb.outcome, config.reg_lambda)
+        optimizer.zero_grad(set_to_none=True)
+        terms.loss.backward()
+        optimizer.step()
+        step += 1
+        n_window += 1
+        if step % 50 == 0 or step == config.steps:
+            now = time.perf_counter()
+            images_per_s = 3 * config.batch_size * n_window / (now - t_window)
+            t_window, n_window = now, 0
+            record = {"step": step, "loss": terms.loss.item(), "anchor_to_outcome": terms.anchor_to_outcome.item(),
+                      "outcome_to_anchor": terms.outcome_to_anchor.item(), "regularizer": terms.regularizer.item(),
+                      "images_per_s": images_per_s, "wall_s": now - start}
+            if config.val_every and step % config.val_every == 0 and len(val_data):
+                record["val_retrieval"] = validate(model, val_data)
+            history.append(record)
+            if writer is not None:
+                for k, v in record.items():
+                    if k != "step":
+                        writer.add_scalar(f"train/{k}", v, step)
+            if bar is not None:
+                bar.set_postfix(loss=f"{record['loss']:.3f}", img_s=f"{images_per_s:.0f}",
+                                **({"val": f"{record['val_retrieval']:.2f}"} if "val_retrieval" in record else {}))
+        if bar is not None:
+            bar.update(1)
+        is_late = config.time_limit_s is not None and time.perf_counter() - start > config.time_limit_s
+        if step % config.checkpoint_every == 0 or step == config.steps or is_late:
+            _save_resume(out, model, optimizer, g, rng, step, time.perf_counter() - start, history)
+        if is_late:
+            break
+    if bar is not None:
+        bar.close()
+    wall = time.perf_counter() - start
+    recalibrate_batch_norm(model, train_data, config.batch_size, config.seed)
+    model.eval()
+    summary = {**summary_base, "config": asdict(config), "steps": step,
+               "wall_s": wall, "images_per_s": 3 * config.batch_size * step / max(wall, 1e-9),
+               "threads": torch.get_num_threads(), "final_loss": history[-1]["loss"] if history else None,
+               "val_retrieval": validate(model, val_data) if len(val_data) else None, "history": history[-40:]}
+    if writer is not None:
+        if summary["val_retrieval"] is not None:
+            writer.add_scalar("val/retrieval", summary["val_retrieval"], step)
+        writer.close()
+    model.save(out, training=summary)
+    out.with_name(out.name + ".json").write_text(json.dumps(summary, indent=1))
+    return TrainResult(model, summary)
+
+
+def _save_resume(out: Path, model: Grasp2Vec, optimizer: torch.optim.Optimizer, g: torch.Generator,
+                 rng: np.random.Generator, step: int, elapsed: float, history: list[dict[str, Any]]) -> None:
+    path = _resume_path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save({"model": model.state_dict(), "optimizer": optimizer.state_dict(), "generator": g.get_state(),
+                "rng": rng.bit_generator.state, "step": step, "elapsed": elapsed, "history": history}, tmp)
+    os.replace(tmp, path)
+
+
+def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, bool]:
+    """The command line of ``g2v-train-embedding``."""
+    p = argparse.ArgumentParser(prog="g2v-train-embedding", description=__doc__.split("\n\n")[0])
+    p.add_argument("--data", nargs="+", required=True, help="collection folder(s) from g2v-collect")
+    p.add_argument("--out", required=True, help="model file to write (.pt)")
+    d = TrainConfig(data=(), out="")
+    p.add_argument("--arch", choices=["small", "resnet50"], default=d.arch)
+    p.add_argument("--steps", type=int, default=d.steps)
+    p.add_argument("--batch-size", type=int, default=d.batch_size)
+    p.add_argument("--lr", type=float, default=d.lr)
+    p.add_argument("--reg-lambda", type=float, default=d.reg_lambda)
+    p.add_argument("--no-augment", action="store_true")
+    p.add_argument("--val-fraction", type=float, default=d.val_fraction)
+    p.add_argument("--val-every", type=int, default=d.val_every)
+    p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every)
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--threads", type=int, default=d.threads, help="torch threads (0: torch's default)")
+    p.add_argument("--log-dir", default=None, help="TensorBoard folder (default: OUT without suffix + _tb)")
+    p.add_argument("--max-triplets", type=int, default=None)
+    p.add_argument("--time-limit", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--resume", action="store_true", help="go on from OUT.resume.pt")
+    p.add_argument("--no-progress", action="store_true")
+    a = p.parse_args(argv)
+    log_dir = a.log_dir if a.log_dir is not None else str(Path(a.out).with_suffix("")) + "_tb"
+    config = TrainConfig(tuple(a.data), a.out, a.arch, a.steps, a.batch_size, a.lr, a.reg_lambda, not a.no_augment,
+                         a.val_fraction, a.val_every, a.checkpoint_every, a.seed, a.threads, log_dir,
+                         a.max_triplets, a.time_limit, not a.no_progress)
+    return config, bool(a.resume)
+
+
+def cli(argv: Sequence[str] | None = None) -> None:
+    """Entry point of ``g2v-train-embedding``."""
+    try:
+        config, resume = parse_args(argv)
+        result = train(config, resume)
+    except (ValueError, FileNotFoundError) as e:
+        raise SystemExit(f"g2v-train-embedding: {e}") from None
+    s = result.summary
+    print(f"g2v-train-embedding: {s['steps']} steps in {s['wall_s']:.0f} s ({s['images_per_s']:.0f} images/s, "
+          f"{s['threads']} threads); final loss {s['final_loss']:.3f}; validation retrieval "
+          f"{s['val_retrieval'] if s['val_retrieval'] is None else round(s['val_retrieval'], 3)} "
+          f"on {s['val_triplets']} held-out grasps -> {config.out}")
+
+
+__all__ = ["TrainConfig", "TrainResult", "cli", "train"]

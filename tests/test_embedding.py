@@ -1,0 +1,202 @@
+"""The grasp2vec embedding: loss against a numpy reference, heatmaps, checkpoints, metrics, and a real (tiny)
+training run on collected triplets."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from g2v_envs.collect import CollectConfig, collect
+from g2v_sb3 import Grasp2Vec, grasp2vec_loss
+from g2v_sb3.embedding import CheckpointError, Grasp2VecConfig, heatmap_argmax
+from g2v_sb3.losses import grasp2vec_loss_terms, npairs_loss
+from g2v_sb3.metrics import (
+    embed_triplets,
+    localisation_hits,
+    outcome_neighbour_accuracy,
+    retrieval_accuracy,
+)
+from g2v_sb3.resnet import RESNET50, ResNetTrunk
+from g2v_sb3.train import TrainConfig, train
+from g2v_sb3.triplets import _shift, load_triplets, split_by_bin
+
+
+def _np_npairs(a: np.ndarray, p: np.ndarray, lam: float) -> float:
+    """Slow reference: a loop over anchors of -log softmax, plus lam * mean squared norms."""
+    total = 0.0
+    for i in range(a.shape[0]):
+        logits = np.array([a[i] @ p[j] for j in range(p.shape[0])])
+        m = logits.max()
+        total += -(logits[i] - m - np.log(np.exp(logits - m).sum()))
+    reg = np.mean([x @ x for x in a]) + np.mean([x @ x for x in p])
+    return total / a.shape[0] + lam * reg
+
+
+def test_loss_matches_a_numpy_reference_in_both_directions() -> None:
+    rng = np.random.default_rng(0)
+    pre, post, out = (rng.uniform(0, 2, (16, 32)) for _ in range(3))
+    t = [torch.tensor(x) for x in (pre, post, out)]
+    terms = grasp2vec_loss_terms(*t)
+    a = pre - post
+    assert float(terms.anchor_to_outcome) + float(terms.regularizer) == pytest.approx(_np_npairs(a, out, 5e-4))
+    assert float(terms.outcome_to_anchor) + float(terms.regularizer) == pytest.approx(_np_npairs(out, a, 5e-4))
+    assert float(terms.regularizer) == pytest.approx(5e-4 * ((a**2).sum(1).mean() + (out**2).sum(1).mean()))
+    expected = _np_npairs(a, out, 5e-4) + _np_npairs(out, a, 5e-4)
+    assert float(grasp2vec_loss(*t)) == pytest.approx(expected)
+    assert float(npairs_loss(t[0] - t[1], t[2])) == pytest.approx(_np_npairs(a, out, 5e-4))
+    # the two directions differ on random data (the loss is not one softmax counted twice)
+    assert abs(float(terms.anchor_to_outcome) - float(terms.outcome_to_anchor)) > 1e-3
+
+
+def test_loss_rejects_mismatched_shapes() -> None:
+    with pytest.raises(ValueError, match="expected one"):
+        grasp2vec_loss(torch.zeros(4, 8), torch.zeros(4, 8), torch.zeros(4, 9))
+    with pytest.raises(ValueError, match=r"\[batch, dim\]"):
+        grasp2vec_loss(torch.zeros(4), torch.zeros(4), torch.zeros(4))
+
+
+def test_resnet50_towers_have_the_papers_shape() -> None:
+    # blocks 1-3 of ResNet-50 v2 at 472 px give 30 x 30 x 1024 (the authors' code); 1/16 of any input
+    trunk = ResNetTrunk(RESNET50).eval()
+    assert trunk(torch.zeros(1, 3, 96, 96)).shape == (1, 1024, 6, 6)
+    n_params = sum(p.numel() for p in trunk.parameters())
+    assert 8.0e6 < n_params < 9.0e6  # ResNet-50's stem + conv2_x..conv4_x hold ~8.5 M weights
+
+
+def test_heatmap_is_the_dot_product_per_cell_and_argmax_maps_to_that_cells_pixels() -> None:
+    model = Grasp2Vec().eval()
+    rng = np.random.default_rng(1)
+    scenes = rng.integers(0, 255, (3, 64, 64, 3), dtype=np.uint8)
+    outcomes = rng.integers(0, 255, (3, 64, 64, 3), dtype=np.uint8)
+    with torch.no_grad():
+        h = model.heatmap(outcomes, scenes)
+        q, s = model.embed_outcome(outcomes), model.scene_spatial(scenes)
+    assert h.shape == (3, 16, 16)
+    assert torch.allclose(h[1, 5, 7], (q[1] * s[1, :, 5, 7]).sum(), rtol=1e-5)
+    assert (model.embed_scene(scenes) >= 0).all()  # post-ReLU: non-negative, not normalised
+    # a hand-built map with one hot cell (i, j) of a 16 x 16 map over 64 px: the argmax lies in pixels 4i..4i+3
+    for i, j in [(0, 0), (5, 11), (15, 15)]:
+        hm = torch.zeros(1, 16, 16)
+        hm[0, i, j] = 1.0
+        r, c = heatmap_argmax(hm, (64, 64))[0]
+        assert 4 * i <= r < 4 * i + 4 and 4 * j <= c < 4 * j + 4
+    # non-square images and maps: rows and columns are not swapped
+    hm = torch.zeros(1, 4, 8)
+    hm[0, 3, 1] = 1.0
+    r, c = heatmap_argmax(hm, (16, 32))[0]
+    assert 12 <= r < 16 and 4 <= c < 8
+
+
+def test_save_load_round_trip_gives_identical_embeddings(tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    model = Grasp2Vec().eval()
+    x = np.random.default_rng(2).integers(0, 255, (2, 64, 64, 3), dtype=np.uint8)
+    path = model.save(tmp_path / "m.pt", training={"steps": 3})
+    again, meta = Grasp2Vec.load_with_meta(path)
+    assert meta.training == {"steps": 3} and meta.config == model.config
+    with torch.no_grad():
+        assert torch.equal(model.embed_scene(x), again.embed_scene(x))
+        assert torch.equal(model.embed_outcome(x), again.embed_outcome(x))
+
+
+def test_checkpoint_errors_name_the_problem(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match="no grasp2vec checkpoint"):
+        Grasp2Vec.load(tmp_path / "missing.pt")
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="not a readable"):
+        Grasp2Vec.load(tmp_path / "junk.pt")
+    torch.save({"weights": 1}, tmp_path / "foreign.pt")
+    with pytest.raises(CheckpointError, match="not a grasp2vec checkpoint"):
+        Grasp2Vec.load(tmp_path / "foreign.pt")
+    path = Grasp2Vec().save(tmp_path / "m.pt")
+    blob = torch.load(path, weights_only=True)
+    blob["config"] = Grasp2VecConfig.named("resnet50").to_dict()  # weights of the small towers, config of another
+    torch.save(blob, tmp_path / "mismatch.pt")
+    with pytest.raises(CheckpointError, match="do not fit"):
+        Grasp2Vec.load(tmp_path / "mismatch.pt")
+    blob["version"] = 99
+    torch.save(blob, tmp_path / "future.pt")
+    with pytest.raises(CheckpointError, match="version 99"):
+        Grasp2Vec.load(tmp_path / "future.pt")
+
+
+def test_image_inputs_are_checked() -> None:
+    model = Grasp2Vec()
+    with pytest.raises(ValueError, match="expected uint8"):
+        model.embed_scene(np.zeros((1, 64, 64, 3), np.float32))
+    with pytest.raises(ValueError, match=r"\[B, H, W, 3\]"):
+        model.embed_scene(np.zeros((1, 3, 64, 64), np.uint8))
+
+
+def test_metrics_on_hand_made_embeddings() -> None:
+    ids = np.array([1, 2, 1, 3])
+    outcomes = np.array([[1.0, 0, 0], [0, 1.0, 0], [0.9, 0.1, 0], [0, 0, 1.0]])
+    # anchors 0-2 point at outcomes of their object; anchor 3 points at object 2's outcome: 3 of 4 right
+    anchors = np.array([[2.0, 0, 0], [0, 1.0, 0], [0.1, 0, 0], [0, 1.0, 0.5]])
+    assert retrieval_accuracy(anchors, outcomes, ids) == 0.75
+    # by dot product anchor 2 still retrieves outcome 0 (object 1): correct; by L2 it is nearest outcome 0 too
+    assert retrieval_accuracy(anchors, outcomes, ids, "l2") == 0.75
+    # outcome neighbours: 0 <-> 2 share object 1; 1 and 3 have no same-object neighbour
+    assert outcome_neighbour_accuracy(outcomes, ids) == 0.5
+    masks = np.full((2, 4, 4), -1, np.int16)
+    masks[0, 1, 2] = 7
+    masks[1, 0, 0] = 9
+    hits = localisation_hits(np.array([[1, 2], [3, 3]]), masks, np.array([7, 9]))
+    assert hits.tolist() == [True, False]
+
+
+def test_random_crop_shifts_with_replicated_borders() -> None:
+    x = torch.arange(2 * 1 * 6 * 6, dtype=torch.float32).reshape(2, 1, 6, 6)
+    y = _shift(x, torch.tensor([1, -2]), torch.tensor([0, 3]))
+    ref0 = np.pad(x[0, 0].numpy(), 4, mode="edge")[4 + 1:4 + 1 + 6, 4:4 + 6]
+    ref1 = np.pad(x[1, 0].numpy(), 4, mode="edge")[4 - 2:4 - 2 + 6, 4 + 3:4 + 3 + 6]
+    assert np.array_equal(y[0, 0].numpy(), ref0) and np.array_equal(y[1, 0].numpy(), ref1)
+
+
+@pytest.fixture(scope="module")
+def triplets_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("triplets")
+    collect(out, CollectConfig(n_grasps=12, seed=3, image_size=32, n_objects=4, grasps_per_bin=4),
+            show_progress=False)
+    return out
+
+
+def test_a_tiny_training_run_learns_retrieval_on_its_triplets(triplets_dir: Path, tmp_path: Path) -> None:
+    data = load_triplets(triplets_dir)
+    assert len(data) == 12 and len(np.unique(data.object_id)) >= 6
+    untrained = Grasp2Vec(Grasp2VecConfig(image_size=32, outcome_size=32)).eval()
+    e0 = embed_triplets(untrained, data)
+    before = retrieval_accuracy(e0.pregrasp - e0.postgrasp, e0.outcome, data.object_id)
+    config = TrainConfig(data=(str(triplets_dir),), out=str(tmp_path / "m.pt"), steps=120, batch_size=12, lr=1e-3,
+                         augment=False, val_fraction=0.0, val_every=0, checkpoint_every=1000, threads=2,
+                         progress=False)
+    result = train(config)
+    e = embed_triplets(result.model, data)
+    after = retrieval_accuracy(e.pregrasp - e.postgrasp, e.outcome, data.object_id)
+    assert after == 1.0 and before < 0.7
+    assert result.summary["final_loss"] < 0.5 * 2 * np.log(12)
+    assert Grasp2Vec.load(tmp_path / "m.pt").config.image_size == 32
+
+
+def test_training_is_seeded_and_resumes_to_the_same_weights(triplets_dir: Path, tmp_path: Path) -> None:
+    kw = dict(data=(str(triplets_dir),), batch_size=4, val_fraction=0.25, val_every=0, checkpoint_every=3,
+              threads=1, progress=False)
+    full = train(TrainConfig(out=str(tmp_path / "a.pt"), steps=6, **kw))  # type: ignore[arg-type]
+    again = train(TrainConfig(out=str(tmp_path / "b.pt"), steps=6, **kw))  # type: ignore[arg-type]
+    train(TrainConfig(out=str(tmp_path / "c.pt"), steps=3, **kw))  # type: ignore[arg-type]
+    resumed = train(TrainConfig(out=str(tmp_path / "c.pt"), steps=6, **kw), resume=True)  # type: ignore[arg-type]
+    for other in (again, resumed):
+        for (k, v), w in zip(full.model.state_dict().items(), other.model.state_dict().values(), strict=True):
+            assert torch.equal(v, w), k
+    held = full.summary["heldout_bins"]
+    assert held and full.summary["val_triplets"] > 0
+    train_idx, val_idx = split_by_bin(load_triplets(triplets_dir), 0.25, 0)
+    assert len(set(train_idx) & set(val_idx)) == 0 and len(train_idx) + len(val_idx) == 12
+
+
+def test_a_folder_without_triplets_is_a_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match="no shard"):
+        train(TrainConfig(data=(str(tmp_path),), out=str(tmp_path / "m.pt"), progress=False))
