@@ -20,7 +20,8 @@ cmd=${1:-help}
 shift || true
 case "$cmd" in
   demo)
-    g2v-demo "$@" ;;
+    g2v-demo "$@"
+    python -m g2v_sb3.demo ;;
   test)
     ruff check .
     mypy g2v_envs g2v_sb3

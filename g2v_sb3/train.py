@@ -44,6 +44,8 @@ class TrainConfig:
         lr: Adam learning rate (the paper's 1e-4).
         reg_lambda: weight of the squared-norm regulariser (the paper's 0.0005).
         augment: the authors' random crops and flips.
+        flip_scenes_together: pre and post share their random flips (see
+            :func:`g2v_sb3.triplets.augment_triplets`; False is the authors' independent flips).
         val_fraction: fraction of bins held out for validation (and the "seen objects" evaluation).
         val_every: steps between validation passes (0: only at the end).
         checkpoint_every: steps between resumable checkpoints.
@@ -63,6 +65,7 @@ class TrainConfig:
     lr: float = 1e-4
     reg_lambda: float = REG_LAMBDA
     augment: bool = True
+    flip_scenes_together: bool = True
     val_fraction: float = 0.05
     val_every: int = 1000
     checkpoint_every: int = 500
@@ -96,13 +99,13 @@ def _resume_path(out: Path) -> Path:
     return out.with_name(out.name + ".resume.pt")
 
 
-def _batch(model: Grasp2Vec, data: Triplets, idx: np.ndarray, augment: bool, g: torch.Generator
-           ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def _batch(model: Grasp2Vec, data: Triplets, idx: np.ndarray, augment: bool, g: torch.Generator,
+           flip_scenes_together: bool = True) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     pre = to_float_images(data.pregrasp[idx])
     post = to_float_images(data.postgrasp[idx])
     outcome = to_float_images(data.outcome[idx])
     if augment:
-        pre, post, outcome = augment_triplets(pre, post, outcome, g)
+        pre, post, outcome = augment_triplets(pre, post, outcome, g, flip_scenes_together)
     fmt = torch.channels_last
     return pre.contiguous(memory_format=fmt), post.contiguous(memory_format=fmt), outcome.contiguous(memory_format=fmt)
 
@@ -187,7 +190,7 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
     start = time.perf_counter() - elapsed
     while step < config.steps:
         idx = rng.integers(0, len(train_data), config.batch_size)
-        pre, post, outcome = _batch(model, train_data, idx, config.augment, g)
+        pre, post, outcome = _batch(model, train_data, idx, config.augment, g, config.flip_scenes_together)
         emb = model(pre, post, outcome)
         terms = grasp2vec_loss_terms(emb.pregrasp, emb.postgrasp, emb.outcome, config.reg_lambda)
         optimizer.zero_grad(set_to_none=True)
@@ -259,6 +262,7 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, bool]:
     p.add_argument("--lr", type=float, default=d.lr)
     p.add_argument("--reg-lambda", type=float, default=d.reg_lambda)
     p.add_argument("--no-augment", action="store_true")
+    p.add_argument("--authors-flips", action="store_true", help="flip pre and post scenes independently")
     p.add_argument("--val-fraction", type=float, default=d.val_fraction)
     p.add_argument("--val-every", type=int, default=d.val_every)
     p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every)
@@ -271,9 +275,13 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, bool]:
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
     log_dir = a.log_dir if a.log_dir is not None else str(Path(a.out).with_suffix("")) + "_tb"
-    config = TrainConfig(tuple(a.data), a.out, a.arch, a.steps, a.batch_size, a.lr, a.reg_lambda, not a.no_augment,
-                         a.val_fraction, a.val_every, a.checkpoint_every, a.seed, a.threads, log_dir,
-                         a.max_triplets, a.time_limit, not a.no_progress)
+    config = TrainConfig(
+        data=tuple(a.data), out=a.out, arch=a.arch, steps=a.steps, batch_size=a.batch_size, lr=a.lr,
+        reg_lambda=a.reg_lambda, augment=not a.no_augment, flip_scenes_together=not a.authors_flips,
+        val_fraction=a.val_fraction, val_every=a.val_every, checkpoint_every=a.checkpoint_every, seed=a.seed,
+        threads=a.threads, log_dir=log_dir, max_triplets=a.max_triplets, time_limit_s=a.time_limit,
+        progress=not a.no_progress,
+    )
     return config, bool(a.resume)
 
 

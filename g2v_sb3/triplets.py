@@ -115,27 +115,37 @@ def _shift(x: torch.Tensor, dy: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
     return out.permute(0, 3, 1, 2)
 
 
-def _flip(x: torch.Tensor, g: torch.Generator) -> torch.Tensor:
-    """Independent random left-right and up-down flips per image."""
-    lr = torch.rand(x.shape[0], generator=g) < 0.5
-    ud = torch.rand(x.shape[0], generator=g) < 0.5
-    x = torch.where(lr[:, None, None, None], x.flip(3), x)
-    return torch.where(ud[:, None, None, None], x.flip(2), x)
+def _draw_flips(n: int, g: torch.Generator) -> torch.Tensor:
+    return torch.rand(2, n, generator=g) < 0.5  # [left-right, up-down] per image
 
 
-def augment_triplets(pre: torch.Tensor, post: torch.Tensor, outcome: torch.Tensor, g: torch.Generator
-                     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def _flip(x: torch.Tensor, flips: torch.Tensor) -> torch.Tensor:
+    """Left-right (``flips[0]``) and up-down (``flips[1]``) flips per image."""
+    x = torch.where(flips[0][:, None, None, None], x.flip(3), x)
+    return torch.where(flips[1][:, None, None, None], x.flip(2), x)
+
+
+def augment_triplets(pre: torch.Tensor, post: torch.Tensor, outcome: torch.Tensor, g: torch.Generator,
+                     flip_scenes_together: bool = True) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The authors' training augmentation: a random crop shared by pre and post and another for the outcome, then
-    a random flip (left-right, up-down) drawn for every image separately (harmless: the embedding is mean-pooled).
+    random flips (left-right, up-down).
+
+    The authors drew the flips for every image separately, pre and post included. Here pre and post share their
+    flips by default: the towers' features are not flip-invariant, so separately flipped scenes leave a difference
+    of background features in ``phi_s(pre) - phi_s(post)``, and at 64 px, where an object covers ~1 % of the scene,
+    that difference is larger than the object's own. ``flip_scenes_together=False`` is the authors' scheme.
 
     Args:
         pre: ``[B, 3, H, W]`` float pre-grasp scenes.
         post: ``[B, 3, H, W]`` post-grasp scenes.
         outcome: ``[B, 3, h, w]`` outcome images.
         g: the generator every draw comes from.
+        flip_scenes_together: one flip draw for a grasp's pre and post scenes.
     """
     b = pre.shape[0]
     d = torch.randint(-SHIFT, SHIFT + 1, (4, b), generator=g)
     pre, post = _shift(pre, d[0], d[1]), _shift(post, d[0], d[1])
     outcome = _shift(outcome, d[2], d[3])
-    return _flip(pre, g), _flip(post, g), _flip(outcome, g)
+    pre_flips = _draw_flips(b, g)
+    post_flips = pre_flips if flip_scenes_together else _draw_flips(b, g)
+    return _flip(pre, pre_flips), _flip(post, post_flips), _flip(outcome, _draw_flips(b, g))

@@ -200,3 +200,15 @@ def test_training_is_seeded_and_resumes_to_the_same_weights(triplets_dir: Path, 
 def test_a_folder_without_triplets_is_a_clear_error(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match="no shard"):
         train(TrainConfig(data=(str(tmp_path),), out=str(tmp_path / "m.pt"), progress=False))
+
+
+def test_augmentation_moves_and_flips_a_grasps_two_scenes_together() -> None:
+    from g2v_sb3.triplets import augment_triplets
+
+    g = torch.Generator().manual_seed(0)
+    scenes = torch.rand(32, 3, 16, 16, generator=g)
+    pre, post, out = augment_triplets(scenes, scenes.clone(), scenes.clone(), g)
+    assert torch.equal(pre, post)  # identical scenes stay identical: the background cancels in pre - post
+    assert not torch.equal(pre, out)  # the outcome has its own crop and flips
+    pre, post, _ = augment_triplets(scenes, scenes.clone(), scenes.clone(), g, flip_scenes_together=False)
+    assert not torch.equal(pre, post)  # the authors' independent flips

@@ -1,0 +1,70 @@
+"""The embedding's command lines end to end, as a user runs them: collect, train, evaluate, the Table 1 benchmark."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from g2v_sb3.embedding import Grasp2Vec
+
+ROOT = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+
+
+def _run(*args: str, ok: bool = True) -> subprocess.CompletedProcess[str]:
+    out = subprocess.run(list(args), cwd=ROOT, capture_output=True, text=True, timeout=600)
+    if ok:
+        assert out.returncode == 0, out.stderr[-3000:]
+    return out
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("e2e")
+    common = ["--image-size", "32", "--n-objects", "4", "--grasps-per-bin", "3", "--no-progress"]
+    _run(str(BIN / "g2v-collect"), "--out", str(root / "train"), "--n-grasps", "12", "--seed", "4", *common)
+    _run(str(BIN / "g2v-collect"), "--out", str(root / "test"), "--split", "test", "--n-grasps", "6", "--seed", "5",
+         *common)
+    _run(str(BIN / "g2v-train-embedding"), "--data", str(root / "train"), "--out", str(root / "m.pt"), "--steps",
+         "8", "--batch-size", "4", "--val-fraction", "0.3", "--threads", "1", "--no-progress")
+    return root
+
+
+def test_eval_cli_evaluates_held_out_bins_and_test_objects_and_draws(workdir: Path) -> None:
+    out = _run(str(BIN / "g2v-eval-embedding"), "--model", str(workdir / "m.pt"), "--data", str(workdir / "train"),
+               str(workdir / "test"), "--out", str(workdir / "eval.json"), "--pictures", str(workdir / "pics"))
+    assert "seen" in out.stdout and "novel" in out.stdout
+    result = json.loads((workdir / "eval.json").read_text())
+    meta = Grasp2Vec.load_with_meta(workdir / "m.pt")[1].training
+    # only the held-out bins of the training collection count as "seen": no trained-on scene is evaluated
+    assert result["sets"]["seen"]["n_triplets"] == meta["val_triplets"] > 0
+    assert result["sets"]["novel"]["n_triplets"] == 6
+    for r in result["sets"].values():
+        assert 0.0 <= r["retrieval"] <= 1.0 and 0.0 <= r["localisation"] <= 1.0
+        assert 0.0 < r["localisation_chance"] < 0.2  # an object covers a small share of a scene
+    for name in ("heatmaps_seen.png", "heatmaps_novel.png", "retrievals_seen.png", "retrievals_novel.png"):
+        assert (workdir / "pics" / name).stat().st_size > 1000
+
+
+def test_eval_cli_errors_are_one_clear_line(workdir: Path, tmp_path: Path) -> None:
+    out = _run(str(BIN / "g2v-eval-embedding"), "--model", str(tmp_path / "none.pt"), "--data", str(workdir / "test"),
+               ok=False)
+    assert out.returncode != 0 and "no grasp2vec checkpoint" in out.stderr and "Traceback" not in out.stderr
+    out = _run(str(BIN / "g2v-train-embedding"), "--data", str(tmp_path), "--out", str(tmp_path / "m.pt"), ok=False)
+    assert out.returncode != 0 and "no shard-*.h5 files" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_embedding_table_benchmark_writes_json_and_markdown(workdir: Path) -> None:
+    out = workdir / "table.json"
+    _run(sys.executable, "benchmarks/embedding_table.py", "--model", str(workdir / "m.pt"), "--data",
+         str(workdir / "train"), str(workdir / "test"), "--ae-steps", "3", "--ae-model", str(workdir / "ae.pt"),
+         "--threads", "1", "--out", str(out))
+    result = json.loads(out.read_text())
+    assert set(result["rows"]) == {"grasp2vec", "untrained", "autoencoder"}
+    assert result["paper"]["retrieval"]["seen"] == 0.88
+    table = out.with_suffix(".md").read_text()
+    assert "Retrieval (paper) | 88% | 64%" in table and "ImageNet" in table
