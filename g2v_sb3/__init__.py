@@ -7,7 +7,8 @@ This package depends on ``g2v_envs`` only through the public env contracts. Its 
 - ``grasp2vec_loss``: its n-pairs objective (:mod:`g2v_sb3.losses`);
 - ``Grasp2VecReward``: the reward wrapper (:mod:`g2v_sb3.rewards`);
 - ``GoalRelabelingReplayBuffer``: the relabeling buffer (:mod:`g2v_sb3.relabel`);
-- ``QTOpt``: the algorithm (:mod:`g2v_sb3.qtopt`).
+- ``QTOpt``: the algorithm (:mod:`g2v_sb3.qtopt`);
+- ``OutcomeEmbedder``: the Protocol the reward wrapper and the buffer need of an embedding (:mod:`g2v_sb3.protocols`).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ _PUBLIC = {
     "Grasp2VecReward": "g2v_sb3.rewards",
     "GoalRelabelingReplayBuffer": "g2v_sb3.relabel",
     "QTOpt": "g2v_sb3.qtopt",
+    "OutcomeEmbedder": "g2v_sb3.protocols",
 }
 __all__ = sorted(_PUBLIC)
 

@@ -1,0 +1,302 @@
+"""The QT-Opt policy: two critics, their target networks, and action selection by the cross-entropy method."""
+
+from __future__ import annotations
+
+import copy
+from typing import Any, NamedTuple
+
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.preprocessing import is_image_space, preprocess_obs
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from torch import nn
+
+from g2v_sb3.protocols import OutcomeEmbedder
+from g2v_sb3.qtopt.cem import CEMResult, cem_maximize, check_cem_settings
+from g2v_sb3.qtopt.networks import QNetwork
+
+GOAL_CONDITIONING = ("image", "embedding")
+Q_ACTIVATIONS = ("sigmoid", "none")
+
+
+class SplitObs(NamedTuple):
+    """An observation batch as the critics take it.
+
+    Attributes:
+        scene: ``[B, C, H, W]`` float scene images in [0, 1].
+        goal: ``[B, C, H, W]`` goal images (``"image"``), ``[B, D]`` frozen embeddings (``"embedding"``), or
+            None (no goal).
+    """
+
+    scene: torch.Tensor
+    goal: torch.Tensor | None
+
+
+class QTOptPolicy(BasePolicy):
+    """Goal-conditioned QT-Opt critics ``Q(s, a, g)`` with CEM action selection, for Box image observations
+    (no goal: indiscriminate grasping) or Dict observations with a scene image and a goal (``MultiInputPolicy``).
+
+    ``q_net1``/``q_net2`` are the online critics, ``q_net1_target``/``q_net2_target`` their target networks; the
+    optimizer holds only the online critics (never a frozen embedder). Actions here are scaled to [-1, 1] (as SB3
+    stores them in the buffer); ``squash_output=True`` makes :meth:`predict` unscale them to the env's box.
+
+    Args:
+        observation_space: a Box image space (channels first, as SB3's ``VecTransposeImage`` gives it), or a Dict
+            with image keys ``scene_key`` and ``goal_key``.
+        action_space: a bounded Box.
+        lr_schedule: learning-rate schedule (from the algorithm).
+        goal_conditioning: for Dict observations, ``"image"`` (the goal image goes through each critic's own CNN)
+            or ``"embedding"`` (through the frozen ``embedder``'s ``embed_outcome``); None picks ``"embedding"``
+            when an embedder is given, else ``"image"``. Must be None for Box observations.
+        embedder: a frozen :class:`g2v_sb3.protocols.OutcomeEmbedder` (an ``nn.Module``); it is put in eval mode
+            with gradients off, and saved with the model.
+        scene_key: key of the scene image in a Dict observation.
+        goal_key: key of the goal image in a Dict observation.
+        n_channels: convolution width of the critics.
+        n_hidden: FC width of the critics.
+        q_activation: ``"sigmoid"`` (Q in [0, 1], trained by cross-entropy, as QT-Opt for 0/1 rewards) or
+            ``"none"`` (a plain Q trained by a Huber loss, for rewards outside [0, 1]).
+        cem_samples: CEM samples per iteration.
+        cem_elites: CEM elites.
+        cem_iterations: CEM iterations.
+        cem_seed: seed of the CEM's torch generator (the algorithm reseeds it from its own seed).
+        normalize_images: divide uint8 images by 255.
+        optimizer_class: optimizer of the online critics.
+        optimizer_kwargs: its keyword arguments, besides the learning rate.
+
+    Raises:
+        ValueError: for unsupported spaces or settings, naming the value and what is expected.
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        lr_schedule: Schedule,
+        goal_conditioning: str | None = None,
+        embedder: nn.Module | None = None,
+        scene_key: str = "observation",
+        goal_key: str = "desired_goal",
+        n_channels: int = 32,
+        n_hidden: int = 64,
+        q_activation: str = "sigmoid",
+        cem_samples: int = 64,
+        cem_elites: int = 6,
+        cem_iterations: int = 2,
+        cem_seed: int = 0,
+        normalize_images: bool = True,
+        optimizer_class: type[torch.optim.Optimizer] = torch.optim.Adam,
+        optimizer_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__(
+            observation_space, action_space, normalize_images=normalize_images, optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs, squash_output=True,
+        )
+        if not isinstance(action_space, spaces.Box) or not (action_space.is_bounded() and action_space.shape):
+            raise ValueError(f"action_space={action_space}: expected a bounded Box (CEM searches a box)")
+        if q_activation not in Q_ACTIVATIONS:
+            raise ValueError(f"q_activation={q_activation!r}: expected one of {Q_ACTIVATIONS}")
+        check_cem_settings(cem_samples, cem_elites, cem_iterations)
+        self.goal_conditioning = self._check_spaces(observation_space, goal_conditioning, embedder, scene_key,
+                                                    goal_key)
+        self.embedder = embedder
+        if embedder is not None:
+            embedder.requires_grad_(False)
+            embedder.eval()
+        self.scene_key, self.goal_key = scene_key, goal_key
+        self.n_channels, self.n_hidden = n_channels, n_hidden
+        self.q_activation = q_activation
+        self.cem_samples, self.cem_elites, self.cem_iterations = cem_samples, cem_elites, cem_iterations
+        self.cem_seed = int(cem_seed)
+        self._cem_generator: torch.Generator | None = None
+        self._build(lr_schedule)
+
+    @staticmethod
+    def _check_spaces(observation_space: spaces.Space, goal_conditioning: str | None, embedder: nn.Module | None,
+                      scene_key: str, goal_key: str) -> str | None:
+        if isinstance(observation_space, spaces.Dict):
+            missing = [k for k in (scene_key, goal_key) if k not in observation_space.spaces]
+            if missing:
+                raise ValueError(f"Dict observation with keys {sorted(observation_space.spaces)}: expected the "
+                                 f"scene key {scene_key!r} and the goal key {goal_key!r} (see scene_key/goal_key)")
+            for key in (scene_key, goal_key):
+                if not is_image_space(observation_space.spaces[key], check_channels=True):
+                    raise ValueError(f"observation {key!r} of space {observation_space.spaces[key]}: expected a "
+                                     "channels-first uint8 image (SB3 transposes HWC images itself)")
+            if goal_conditioning is None:
+                goal_conditioning = "embedding" if embedder is not None else "image"
+            if goal_conditioning not in GOAL_CONDITIONING:
+                raise ValueError(f"goal_conditioning={goal_conditioning!r}: expected one of {GOAL_CONDITIONING}")
+            if goal_conditioning == "embedding" and not isinstance(embedder, OutcomeEmbedder):
+                raise ValueError(f"goal_conditioning='embedding' with embedder={type(embedder).__name__}: expected "
+                                 "an nn.Module with embed_outcome(x) and embedding_dim (e.g. g2v_sb3.Grasp2Vec)")
+            if goal_conditioning == "image" and embedder is not None:
+                raise ValueError("an embedder with goal_conditioning='image': the embedder would be unused")
+            return goal_conditioning
+        if not is_image_space(observation_space, check_channels=True):
+            raise ValueError(f"observation_space={observation_space}: expected a channels-first uint8 image Box, "
+                             "or a Dict with a scene image and a goal image")
+        if goal_conditioning is not None or embedder is not None:
+            raise ValueError(f"goal_conditioning={goal_conditioning!r} for a Box observation: a Box observation has "
+                             "no goal; expected None and no embedder")
+        return None
+
+    def _make_q_net(self) -> QNetwork:
+        obs_space = self.observation_space
+        if isinstance(obs_space, spaces.Dict):
+            scene_shape = obs_space.spaces[self.scene_key].shape
+            goal_shape = obs_space.spaces[self.goal_key].shape
+        else:
+            scene_shape, goal_shape = obs_space.shape, None
+        assert scene_shape is not None and isinstance(self.action_space, spaces.Box)  # noqa: S101 - checked above
+        action_dim = int(self.action_space.shape[0])
+        if self.goal_conditioning == "image":
+            assert goal_shape is not None  # noqa: S101 - checked above
+            return QNetwork(tuple(scene_shape), action_dim, goal_image_shape=tuple(goal_shape),  # type: ignore[arg-type]
+                            n_channels=self.n_channels, n_hidden=self.n_hidden)
+        goal_dim = 0
+        if self.goal_conditioning == "embedding":
+            assert isinstance(self.embedder, OutcomeEmbedder)  # noqa: S101 - checked in __init__
+            goal_dim = int(self.embedder.embedding_dim)
+        return QNetwork(tuple(scene_shape), action_dim, goal_vector_dim=goal_dim,  # type: ignore[arg-type]
+                        n_channels=self.n_channels, n_hidden=self.n_hidden)
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        self.q_net1: nn.Module = self._make_q_net()
+        self.q_net2: nn.Module = self._make_q_net()
+        self.q_net1_target: nn.Module = copy.deepcopy(self.q_net1)
+        self.q_net2_target: nn.Module = copy.deepcopy(self.q_net2)
+        for target in (self.q_net1_target, self.q_net2_target):
+            target.requires_grad_(False)
+        params = [*self.q_net1.parameters(), *self.q_net2.parameters()]
+        self.optimizer = self.optimizer_class(params, lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            lr_schedule=self._dummy_schedule, goal_conditioning=self.goal_conditioning, embedder=self.embedder,
+            scene_key=self.scene_key, goal_key=self.goal_key, n_channels=self.n_channels, n_hidden=self.n_hidden,
+            q_activation=self.q_activation, cem_samples=self.cem_samples, cem_elites=self.cem_elites,
+            cem_iterations=self.cem_iterations, cem_seed=self.cem_seed, optimizer_class=self.optimizer_class,
+            optimizer_kwargs=self.optimizer_kwargs,
+        )
+        return data
+
+    def train(self, mode: bool = True) -> QTOptPolicy:
+        """Train or eval mode for the online critics; the targets and the frozen embedder always stay in eval."""
+        if mode == self.training and not self.q_net1_target.training:
+            return self  # nothing to change: skip walking the module tree (this runs at every predict)
+        super().train(mode)
+        for module in (self.q_net1_target, self.q_net2_target, self.embedder):
+            if module is not None:
+                module.eval()
+        return self
+
+    def set_cem_seed(self, seed: int) -> None:
+        """Restart the CEM's torch generator from ``seed``."""
+        self.cem_seed = int(seed)
+        self._cem_generator = None
+
+    @property
+    def cem_generator(self) -> torch.Generator:
+        """The CEM's generator, on the policy's device (made from ``cem_seed`` on first use)."""
+        device = self.device
+        if self._cem_generator is None or self._cem_generator.device != device:
+            self._cem_generator = torch.Generator(device=device).manual_seed(self.cem_seed)
+        return self._cem_generator
+
+    # -- Q-values ------------------------------------------------------------------------------------------------
+    def split_obs(self, obs: PyTorchObs) -> SplitObs:
+        """Normalise an observation batch and compute the goal input (the frozen embedding, once per batch)."""
+        x = preprocess_obs(obs, self.observation_space, normalize_images=self.normalize_images)
+        if not isinstance(x, dict):
+            return SplitObs(x.float(), None)
+        scene, goal = x[self.scene_key].float(), x[self.goal_key].float()
+        if self.goal_conditioning == "embedding":
+            assert self.embedder is not None  # noqa: S101 - checked in __init__
+            with torch.no_grad():
+                goal = self.embedder.embed_outcome(goal).float()  # type: ignore[operator]
+        return SplitObs(scene, goal)
+
+    def activation(self, outputs: torch.Tensor) -> torch.Tensor:
+        """Q-values from the critics' raw outputs (sigmoid, or identity)."""
+        return torch.sigmoid(outputs) if self.q_activation == "sigmoid" else outputs
+
+    def cem_argmax(self, q_net: nn.Module, obs: SplitObs, features: torch.Tensor | None = None) -> CEMResult:
+        """The CEM's best scaled action under ``q_net`` for each state.
+
+        Args:
+            q_net: a critic (:class:`~g2v_sb3.qtopt.networks.QNetwork` or anything with ``encode``/``head``).
+            obs: the states.
+            features: ``q_net.encode(obs.scene, obs.goal)`` if already computed; the state tower runs once per
+                state either way, and the CEM's samples share it.
+
+        Returns:
+            Best action ``[B, d]`` and its raw critic output ``[B]``.
+        """
+        if features is None:
+            features = q_net.encode(obs.scene, obs.goal)  # type: ignore[operator]
+        low = -torch.ones(int(self.action_space.shape[0]), device=obs.scene.device)  # type: ignore[index]
+        return cem_maximize(
+            lambda actions: q_net.head(features, actions),  # type: ignore[operator]
+            obs.scene.shape[0], low, -low, self.cem_generator, self.cem_samples, self.cem_elites,
+            self.cem_iterations,
+        )
+
+    def target_q(self, next_obs: PyTorchObs, rewards: torch.Tensor, dones: torch.Tensor,
+                 discounts: torch.Tensor | float) -> torch.Tensor:
+        """Clipped double-Q Bellman targets ``r + gamma * (1 - done) * min(Q1', Q2')(s', a')``.
+
+        ``a' = argmax_a Q1'(s', a)`` by CEM over the *first target* critic (as in QT-Opt, where the target policy
+        is CEM over the Polyak-averaged critic): the targets then depend on the online critics only through the
+        slowly moving target weights. Next states of finished transitions are not evaluated at all (with one-step
+        pose-control episodes that skips the CEM entirely). With a sigmoid Q the targets are clamped to [0, 1].
+
+        Args:
+            next_obs: next observations of the batch.
+            rewards: ``[B, 1]``.
+            dones: ``[B, 1]`` (1 where the episode terminated; SB3 already zeroes it at time-limit ends).
+            discounts: ``[B, 1]`` or a float (gamma, or gamma**n for n-step returns).
+
+        Returns:
+            ``[B, 1]`` targets.
+        """
+        values = torch.zeros_like(rewards)
+        live = dones.reshape(-1) < 0.5
+        if bool(live.any()):
+            split = self.split_obs(next_obs)
+            idx = live.nonzero()[:, 0]
+            sub = SplitObs(split.scene[idx], None if split.goal is None else split.goal[idx])
+            best = self.cem_argmax(self.q_net1_target, sub)  # action [b, d], value [b] = Q1' output there
+            q1 = self.activation(best.value)
+            features2 = self.q_net2_target.encode(sub.scene, sub.goal)  # type: ignore[operator]
+            q2 = self.activation(self.q_net2_target.head(features2, best.action[:, None]))[:, 0]  # type: ignore[operator]
+            values[idx] = torch.minimum(q1, q2)[:, None]
+        targets = rewards + (1.0 - dones) * discounts * values
+        return targets.clamp(0.0, 1.0) if self.q_activation == "sigmoid" else targets
+
+    def critic_outputs(self, obs: PyTorchObs, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Raw ``[B]`` outputs of the two online critics for ``[B, d]`` scaled actions."""
+        split = self.split_obs(obs)
+        return (self.q_net1(split.scene, actions, split.goal), self.q_net2(split.scene, actions, split.goal))
+
+    def q_values(self, obs: PyTorchObs, actions: torch.Tensor) -> torch.Tensor:
+        """Q-values ``[B]`` of the first online critic for ``[B, d]`` scaled actions."""
+        split = self.split_obs(obs)
+        return self.activation(self.q_net1(split.scene, actions, split.goal))
+
+    # -- acting --------------------------------------------------------------------------------------------------
+    def forward(self, obs: PyTorchObs, deterministic: bool = True) -> torch.Tensor:
+        """Greedy scaled actions ``[B, d]`` (CEM over the first online critic)."""
+        return self._predict(obs, deterministic)
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> torch.Tensor:
+        # The CEM is the greedy policy whether or not `deterministic`: exploration is the algorithm's epsilon.
+        del deterministic
+        return self.cem_argmax(self.q_net1, self.split_obs(observation)).action
+
+
+#: SB3-style aliases: the same class handles Box and Dict observations.
+CnnPolicy = QTOptPolicy
+MultiInputPolicy = QTOptPolicy
