@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -41,7 +42,8 @@ class TrainConfig:
         arch: ``"small"`` (CPU default) or ``"resnet50"`` (the paper's towers).
         steps: optimiser steps.
         batch_size: grasps per n-pairs batch (the paper's 16).
-        lr: Adam learning rate (the paper's 1e-4).
+        lr: Adam learning rate (the paper's 1e-4); with ``lr_schedule="cosine"`` the rate of the first step.
+        lr_schedule: ``"constant"`` (the paper's) or ``"cosine"`` (annealed from ``lr`` to 0 over ``steps``).
         reg_lambda: weight of the squared-norm regulariser (the paper's 0.0005).
         augment: the authors' random crops and flips.
         flip_scenes_together: pre and post share their random flips (see
@@ -63,6 +65,7 @@ class TrainConfig:
     steps: int = 8000
     batch_size: int = 16
     lr: float = 1e-4
+    lr_schedule: str = "constant"
     reg_lambda: float = REG_LAMBDA
     augment: bool = True
     flip_scenes_together: bool = True
@@ -84,6 +87,8 @@ class TrainConfig:
             raise ValueError(f"batch_size={self.batch_size}: the n-pairs loss needs >= 2 grasps a batch")
         if self.lr <= 0:
             raise ValueError(f"lr={self.lr}: expected > 0")
+        if self.lr_schedule not in ("constant", "cosine"):
+            raise ValueError(f"lr_schedule={self.lr_schedule!r}: expected 'constant' or 'cosine'")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction={self.val_fraction}: expected 0 <= val_fraction < 1")
 
@@ -190,6 +195,9 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
     start = time.perf_counter() - elapsed
     while step < config.steps:
         idx = rng.integers(0, len(train_data), config.batch_size)
+        if config.lr_schedule == "cosine":
+            for group in optimizer.param_groups:
+                group["lr"] = config.lr * 0.5 * (1.0 + math.cos(math.pi * step / config.steps))
         pre, post, outcome = _batch(model, train_data, idx, config.augment, g, config.flip_scenes_together)
         emb = model(pre, post, outcome)
         terms = grasp2vec_loss_terms(emb.pregrasp, emb.postgrasp, emb.outcome, config.reg_lambda)
@@ -260,6 +268,7 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, bool]:
     p.add_argument("--steps", type=int, default=d.steps)
     p.add_argument("--batch-size", type=int, default=d.batch_size)
     p.add_argument("--lr", type=float, default=d.lr)
+    p.add_argument("--lr-schedule", choices=["constant", "cosine"], default=d.lr_schedule)
     p.add_argument("--reg-lambda", type=float, default=d.reg_lambda)
     p.add_argument("--no-augment", action="store_true")
     p.add_argument("--authors-flips", action="store_true", help="flip pre and post scenes independently")
@@ -277,7 +286,8 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, bool]:
     log_dir = a.log_dir if a.log_dir is not None else str(Path(a.out).with_suffix("")) + "_tb"
     config = TrainConfig(
         data=tuple(a.data), out=a.out, arch=a.arch, steps=a.steps, batch_size=a.batch_size, lr=a.lr,
-        reg_lambda=a.reg_lambda, augment=not a.no_augment, flip_scenes_together=not a.authors_flips,
+        lr_schedule=a.lr_schedule, reg_lambda=a.reg_lambda, augment=not a.no_augment,
+        flip_scenes_together=not a.authors_flips,
         val_fraction=a.val_fraction, val_every=a.val_every, checkpoint_every=a.checkpoint_every, seed=a.seed,
         threads=a.threads, log_dir=log_dir, max_triplets=a.max_triplets, time_limit_s=a.time_limit,
         progress=not a.no_progress,

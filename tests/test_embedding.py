@@ -212,3 +212,10 @@ def test_augmentation_moves_and_flips_a_grasps_two_scenes_together() -> None:
     assert not torch.equal(pre, out)  # the outcome has its own crop and flips
     pre, post, _ = augment_triplets(scenes, scenes.clone(), scenes.clone(), g, flip_scenes_together=False)
     assert not torch.equal(pre, post)  # the authors' independent flips
+
+
+def test_train_config_rejects_bad_settings(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="lr_schedule='linear'"):
+        TrainConfig(data=(str(tmp_path),), out=str(tmp_path / "m.pt"), lr_schedule="linear")
+    with pytest.raises(ValueError, match="batch_size=1"):
+        TrainConfig(data=(str(tmp_path),), out=str(tmp_path / "m.pt"), batch_size=1)
