@@ -15,7 +15,6 @@ Example:
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -274,11 +273,6 @@ def heatmap_argmax(heatmap: torch.Tensor, image_size: tuple[int, int]) -> np.nda
 def cosine_similarity(a: torch.Tensor, b: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
     """Row-wise cosine similarity of two ``[B, D]`` batches (0 where either is the zero vector)."""
     return (a * b).sum(1) / (a.norm(dim=1) * b.norm(dim=1)).clamp_min(eps)
-
-
-def file_digest(path: str | Path) -> str:
-    """The SHA-256 of a file (checkpoints are recorded by it)."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 __all__ = ["CheckpointError", "Embeddings", "Grasp2Vec", "Grasp2VecConfig", "cosine_similarity",

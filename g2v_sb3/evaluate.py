@@ -20,7 +20,6 @@ from typing import Any
 import numpy as np
 import torch
 
-from g2v_envs.data import TripletDataset
 from g2v_sb3.embedding import CheckpointError, Grasp2Vec
 from g2v_sb3.metrics import (
     embed_triplets,
@@ -53,10 +52,10 @@ def evaluation_sets(folders: Sequence[str | Path], training: dict[str, Any] | No
     heldout = np.asarray((training or {}).get("heldout_bins", []), dtype=str)
     out: dict[str, Triplets] = {}
     for name, split in (("seen", "train"), ("novel", "test")):
-        with TripletDataset(folders) as d:
-            if not (d.split == split).any():
-                continue
-        data = load_triplets(folders, split=split)
+        try:
+            data = load_triplets(folders, split=split)
+        except ValueError:  # no triplet of this split in the folders
+            continue
         keep = ~np.isin(data.source, list(trained)) | np.isin(data.bin_key, heldout)
         data = data.take(np.flatnonzero(keep)[:max_triplets])
         if len(data):

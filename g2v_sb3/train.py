@@ -104,7 +104,7 @@ def _resume_path(out: Path) -> Path:
     return out.with_name(out.name + ".resume.pt")
 
 
-def _batch(model: Grasp2Vec, data: Triplets, idx: np.ndarray, augment: bool, g: torch.Generator,
+def _batch(data: Triplets, idx: np.ndarray, augment: bool, g: torch.Generator,
            flip_scenes_together: bool = True) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     pre = to_float_images(data.pregrasp[idx])
     post = to_float_images(data.postgrasp[idx])
@@ -139,7 +139,7 @@ def recalibrate_batch_norm(model: Grasp2Vec, data: Triplets, batch_size: int, se
     rng = np.random.default_rng(seed + 1)
     g = torch.Generator().manual_seed(seed + 1)
     for _ in range(n_batches):
-        model(*_batch(model, data, rng.integers(0, len(data), batch_size), False, g))
+        model(*_batch(data, rng.integers(0, len(data), batch_size), False, g))
     for m, momentum in zip(bns, momenta, strict=True):
         m.momentum = momentum
 
@@ -198,7 +198,7 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
         if config.lr_schedule == "cosine":
             for group in optimizer.param_groups:
                 group["lr"] = config.lr * 0.5 * (1.0 + math.cos(math.pi * step / config.steps))
-        pre, post, outcome = _batch(model, train_data, idx, config.augment, g, config.flip_scenes_together)
+        pre, post, outcome = _batch(train_data, idx, config.augment, g, config.flip_scenes_together)
         emb = model(pre, post, outcome)
         terms = grasp2vec_loss_terms(emb.pregrasp, emb.postgrasp, emb.outcome, config.reg_lambda)
         optimizer.zero_grad(set_to_none=True)
