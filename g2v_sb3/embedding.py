@@ -193,7 +193,7 @@ class Grasp2Vec(nn.Module):
         (see :func:`heatmap_argmax`).
         """
         x = to_float_images(scene, self.device)
-        return heatmap_argmax(self.heatmap(outcome, x), (x.shape[2], x.shape[3]))
+        return heatmap_argmax(self.heatmap(outcome, x), (x.shape[2], x.shape[3]), self.config.scene.stride)
 
     # -- checkpoints -------------------------------------------------------------------------------------------
     def save(self, path: str | Path, training: dict[str, Any] | None = None) -> Path:
@@ -252,20 +252,50 @@ class Grasp2Vec(nn.Module):
         return cls.load(PRETRAINED_PATH, map_location)
 
 
-def heatmap_argmax(heatmap: torch.Tensor, image_size: tuple[int, int]) -> np.ndarray:
-    """The pixel of each heatmap's maximum, after bilinear upsampling to the image (cell centres map to the centres
-    of the pixel blocks they cover, ``align_corners=False``).
+def upsample_heatmap(heatmap: torch.Tensor, image_size: tuple[int, int], stride: int | None = None) -> torch.Tensor:
+    """Heatmaps on the image's pixel grid: ``[B, H, W]``.
+
+    Every convolution of the towers pads by half its kernel, so cell ``(i, j)`` of a stride-``s`` map is centred
+    on pixel ``(s * i, s * j)`` (not on the middle of the ``s x s`` block it covers: that reading puts every
+    argmax ``(s - 1) / 2`` px too far down and right, 1.5 px at stride 4, which halved localisation on small
+    objects). Pixels between cell centres are interpolated bicubically (so a peak can fall between two cells);
+    pixels past the last centre repeat the last row or column.
 
     Args:
         heatmap: ``[B, h, w]``.
         image_size: (H, W) of the images the heatmaps were computed on.
+        stride: the map's stride in pixels; None: ``round(H / h)``.
+
+    Raises:
+        ValueError: not a ``[B, h, w]`` map, or a map that does not fit the image at that stride.
+    """
+    if heatmap.ndim != 3:
+        raise ValueError(f"heatmap of shape {tuple(heatmap.shape)}: expected [B, h, w]")
+    (_, h, w), (height, width) = heatmap.shape, image_size
+    s = stride if stride is not None else max(1, round(height / h))
+    span_h, span_w = (h - 1) * s + 1, (w - 1) * s + 1
+    if span_h > height or span_w > width or h * s < height or w * s < width:
+        raise ValueError(f"a {h} x {w} heatmap at stride {s} does not cover a {height} x {width} image")
+    x = heatmap[:, None].float()
+    if h > 1 and w > 1:
+        x = F.interpolate(x, size=(span_h, span_w), mode="bicubic", align_corners=True)
+    else:
+        x = F.interpolate(x, size=(span_h, span_w), mode="nearest")
+    return F.pad(x, (0, width - span_w, 0, height - span_h), mode="replicate")[:, 0]
+
+
+def heatmap_argmax(heatmap: torch.Tensor, image_size: tuple[int, int], stride: int | None = None) -> np.ndarray:
+    """The pixel of each heatmap's maximum on the image grid (:func:`upsample_heatmap`).
+
+    Args:
+        heatmap: ``[B, h, w]``.
+        image_size: (H, W) of the images the heatmaps were computed on.
+        stride: the map's stride in pixels; None: ``round(H / h)``.
 
     Returns:
         ``[B, 2]`` int64 (row, column).
     """
-    if heatmap.ndim != 3:
-        raise ValueError(f"heatmap of shape {tuple(heatmap.shape)}: expected [B, h, w]")
-    up = F.interpolate(heatmap[:, None].float(), size=image_size, mode="bilinear", align_corners=False)[:, 0]
+    up = upsample_heatmap(heatmap, image_size, stride)
     flat = up.flatten(1).argmax(1).cpu().numpy()
     return np.stack([flat // image_size[1], flat % image_size[1]], axis=1).astype(np.int64)
 
@@ -276,4 +306,4 @@ def cosine_similarity(a: torch.Tensor, b: torch.Tensor, eps: float = 1e-8) -> to
 
 
 __all__ = ["CheckpointError", "Embeddings", "Grasp2Vec", "Grasp2VecConfig", "cosine_similarity",
-           "heatmap_argmax", "to_float_images"]
+           "heatmap_argmax", "to_float_images", "upsample_heatmap"]

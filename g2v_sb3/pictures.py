@@ -9,7 +9,9 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import torch
 
+from g2v_sb3.embedding import upsample_heatmap
 from g2v_sb3.metrics import heatmap_pixels
 from g2v_sb3.triplets import Triplets
 
@@ -47,6 +49,7 @@ def save_heatmaps(path: str | Path, data: Triplets, maps: np.ndarray) -> Path:
     """
     size = data.pregrasp.shape[1:3]
     pixels = heatmap_pixels(maps, size)
+    on_pixels = upsample_heatmap(torch.from_numpy(maps), size).numpy()
     rows = []
     for k in range(len(data)):
         scene = _big(data.pregrasp[k])
@@ -54,9 +57,9 @@ def save_heatmaps(path: str | Path, data: Triplets, maps: np.ndarray) -> Path:
         hit = data.mask[k, r, c] == data.object_id[k]
         marked = scene.copy()
         cv2.circle(marked, (int(c) * SCALE + SCALE // 2, int(r) * SCALE + SCALE // 2), 6, GREEN if hit else RED, 2)
-        m = maps[k]
+        m = on_pixels[k]
         norm = ((m - m.min()) / max(float(m.max() - m.min()), 1e-12) * 255).astype(np.uint8)
-        heat = cv2.applyColorMap(cv2.resize(norm, (scene.shape[1], scene.shape[0]), interpolation=cv2.INTER_LINEAR),
+        heat = cv2.applyColorMap(cv2.resize(norm, None, fx=SCALE, fy=SCALE, interpolation=cv2.INTER_NEAREST),
                                  cv2.COLORMAP_JET)
         overlay = cv2.addWeighted(scene, 0.45, heat, 0.55, 0)
         mask = np.where((data.mask[k] == data.object_id[k])[..., None], 255, 40).astype(np.uint8).repeat(3, 2)

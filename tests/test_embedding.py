@@ -11,7 +11,7 @@ import torch
 
 from g2v_envs.collect import CollectConfig, collect
 from g2v_sb3 import Grasp2Vec, grasp2vec_loss
-from g2v_sb3.embedding import CheckpointError, Grasp2VecConfig, heatmap_argmax
+from g2v_sb3.embedding import CheckpointError, Grasp2VecConfig, heatmap_argmax, upsample_heatmap
 from g2v_sb3.losses import grasp2vec_loss_terms, npairs_loss
 from g2v_sb3.metrics import (
     embed_triplets,
@@ -19,7 +19,7 @@ from g2v_sb3.metrics import (
     outcome_neighbour_accuracy,
     retrieval_accuracy,
 )
-from g2v_sb3.resnet import RESNET50, ResNetTrunk
+from g2v_sb3.resnet import RESNET50, SMALL, ResNetConfig, ResNetTrunk
 from g2v_sb3.train import TrainConfig, train
 from g2v_sb3.triplets import _shift, load_triplets, split_by_bin
 
@@ -77,17 +77,57 @@ def test_heatmap_is_the_dot_product_per_cell_and_argmax_maps_to_that_cells_pixel
     assert h.shape == (3, 16, 16)
     assert torch.allclose(h[1, 5, 7], (q[1] * s[1, :, 5, 7]).sum(), rtol=1e-5)
     assert (model.embed_scene(scenes) >= 0).all()  # post-ReLU: non-negative, not normalised
-    # a hand-built map with one hot cell (i, j) of a 16 x 16 map over 64 px: the argmax lies in pixels 4i..4i+3
+    # a hand-built map with one hot cell (i, j) of a 16 x 16 map over 64 px: the argmax is that cell's centre,
+    # pixel (4i, 4j) (see the receptive-field test below)
     for i, j in [(0, 0), (5, 11), (15, 15)]:
         hm = torch.zeros(1, 16, 16)
         hm[0, i, j] = 1.0
-        r, c = heatmap_argmax(hm, (64, 64))[0]
-        assert 4 * i <= r < 4 * i + 4 and 4 * j <= c < 4 * j + 4
+        assert tuple(heatmap_argmax(hm, (64, 64))[0]) == (4 * i, 4 * j)
     # non-square images and maps: rows and columns are not swapped
     hm = torch.zeros(1, 4, 8)
     hm[0, 3, 1] = 1.0
-    r, c = heatmap_argmax(hm, (16, 32))[0]
-    assert 12 <= r < 16 and 4 <= c < 8
+    assert tuple(heatmap_argmax(hm, (16, 32))[0]) == (12, 4)
+    # two equal neighbours: the peak lies halfway between their centres
+    hm = torch.zeros(1, 16, 16)
+    hm[0, 6, 6] = hm[0, 6, 7] = 1.0
+    assert tuple(heatmap_argmax(hm, (64, 64))[0]) == (24, 26)
+    # upsampled maps agree with the cells at their centres
+    hm = torch.rand(2, 16, 16)
+    up = upsample_heatmap(hm, (64, 64))
+    assert up.shape == (2, 64, 64) and torch.allclose(up[:, ::4, ::4], hm, atol=1e-5)
+    with pytest.raises(ValueError, match="does not cover"):
+        upsample_heatmap(hm, (64, 64), stride=2)
+
+
+@pytest.mark.parametrize("config", [
+    SMALL,
+    # the paper's stem (7 x 7 convolution, max pooling) and bottleneck strides, narrow so that it runs quickly
+    ResNetConfig(stem_channels=4, stem_kernel=7, stem_pool=True, bottleneck=True, widths=(4, 4, 4), blocks=(1, 1, 1),
+                 strides=(1, 2, 2)),
+])
+def test_a_heatmap_cell_is_centred_on_the_pixel_the_argmax_reports(config: ResNetConfig) -> None:
+    # With positive weights (no cancellation) and identity batch norm, the input gradient of one output cell is a
+    # blob symmetric about the cell's receptive-field centre (up to which input max pooling picks: random inputs,
+    # averaged over a batch): its centroid must be the pixel heatmap_argmax maps that cell to.
+    trunk = ResNetTrunk(config).eval()
+    with torch.no_grad():
+        for m in trunk.modules():
+            if isinstance(m, torch.nn.Conv2d):
+                m.weight.fill_(1.0 / m.weight[0].numel())
+    s = config.stride
+    size = 24 * s
+    torch.manual_seed(0)
+    x = (0.25 + 0.5 * torch.rand(16, 3, size, size)).requires_grad_()
+    out = trunk(x)
+    i, j = 9, 14
+    out[:, :, i, j].sum().backward()
+    g = x.grad.abs().sum((0, 1))
+    rows, cols = torch.meshgrid(torch.arange(size), torch.arange(size), indexing="ij")
+    centroid = ((g * rows).sum() / g.sum()).item(), ((g * cols).sum() / g.sum()).item()
+    hm = torch.zeros(1, *out.shape[2:])
+    hm[0, i, j] = 1.0
+    r, c = heatmap_argmax(hm, (size, size), stride=s)[0]
+    assert abs(centroid[0] - r) < 0.25 and abs(centroid[1] - c) < 0.25, (centroid, (r, c))
 
 
 def test_save_load_round_trip_gives_identical_embeddings(tmp_path: Path) -> None:
