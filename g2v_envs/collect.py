@@ -165,6 +165,7 @@ class CollectConfig:
         grasps_per_bin: grasp attempts per bin (the paper: 10).
         control: the env's control mode (the scripted policy needs ``"pose"``).
         policy: ``"scripted"``, ``"random"`` or ``"package.module:factory"``.
+        scene_camera: the env's scene camera, ``"tray"`` or ``"anchor"``.
     """
 
     n_grasps: int
@@ -179,6 +180,7 @@ class CollectConfig:
     grasps_per_bin: int = 10
     control: str = "pose"
     policy: str = "scripted"
+    scene_camera: str = "tray"
 
     def __post_init__(self) -> None:
         for name, low in (("n_grasps", 1), ("n_workers", 1), ("seed", 0), ("grasps_per_bin", 1)):
@@ -193,7 +195,8 @@ class CollectConfig:
         """Keyword arguments of ``gym.make(ENV_ID, ...)``."""
         return {"object_split": self.object_split, "n_objects": self.n_objects, "image_size": self.image_size,
                 "outcome_size": self.outcome_size, "object_set": self.object_set, "after_grasp": self.after_grasp,
-                "episodes_per_bin": self.grasps_per_bin, "control": self.control}
+                "episodes_per_bin": self.grasps_per_bin, "control": self.control,
+                "scene_camera": self.scene_camera}
 
     def shapes(self) -> TripletShapes:
         """Array sizes of the shards."""
@@ -571,6 +574,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--grasps-per-bin", default=10, type=int, help="grasp attempts per bin")
     p.add_argument("--policy", default="scripted", help="'scripted', 'random' or 'package.module:factory'")
     p.add_argument("--control", default="pose", choices=["pose", "continuous", "discrete"])
+    p.add_argument("--scene-camera", default=CollectConfig.scene_camera, choices=["tray", "anchor"],
+                   help="scene camera: framed on the tray, or the anchor env's wider view")
     p.add_argument("--time-limit", default=None, type=float, help="stop each worker after this many seconds")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
@@ -609,6 +614,7 @@ def cli(argv: list[str] | None = None) -> None:
             n_grasps=a.n_grasps, object_split=a.split, n_workers=a.workers, seed=a.seed, n_objects=a.n_objects,
             image_size=a.image_size, outcome_size=a.outcome_size, object_set=a.object_set,
             after_grasp=a.after_grasp, grasps_per_bin=a.grasps_per_bin, control=a.control, policy=a.policy,
+            scene_camera=a.scene_camera,
         )
         resolve_policy(config.policy)
         gym.make(ENV_ID, **config.env_kwargs()).close()

@@ -1,7 +1,7 @@
 """The KUKA bin-grasping world and its grasp attempt, shared by both registered envs.
 
 A world is a simulator, a tray with a pool of objects (:class:`~g2v_envs.scene.BinScene`), the arm
-(:class:`~g2v_envs.robot.Kuka`) and two cameras: the scene camera over the shoulder and the outcome camera the arm
+(:class:`~g2v_envs.robot.Kuka`) and two cameras: the scene camera framed on the tray and the outcome camera the arm
 presents a grasped object to. Physics runs only where contact matters (descending into the bin, closing, lifting);
 free-space arm motion is kinematic. See ``benchmarks/throughput.py`` for what that buys and
 ``tests/test_grasping.py`` for the grasp success it keeps.

@@ -24,7 +24,7 @@ from gymnasium import spaces
 
 from g2v_envs import controls
 from g2v_envs import objects as catalogue
-from g2v_envs.cameras import SCENE_CAMERA
+from g2v_envs.cameras import SCENE_CAMERAS
 from g2v_envs.core import GraspOutcome, GraspWorld
 from g2v_envs.objects import OBJECT_SETS, SPLITS
 from g2v_envs.robot import OPEN
@@ -73,6 +73,8 @@ class KukaBinGraspEnv(gym.Env):
         max_steps: step limit of closed-loop episodes (8 with automatic descent, 20 without, by default).
         object_set: ``"paper"`` (44 train / 15 test objects) or ``"procedural"`` (900 / 100).
         camera_randomization: the anchor's per-episode camera jitter (0 = fixed camera).
+        scene_camera: ``"tray"`` (framed on the tray, the default) or ``"anchor"`` (KukaDiverseObjectEnv's view,
+            where the tray fills ~60 % of the image): see :mod:`g2v_envs.cameras`.
         after_grasp: ``"return"`` drops a grasped object back into the bin at the next ``reset`` that keeps the
             bin, ``"remove"`` leaves it out.
         episodes_per_bin: a new bin every this many episodes (the collection protocol grasps ~10 times per bin);
@@ -93,6 +95,7 @@ class KukaBinGraspEnv(gym.Env):
         max_steps: int | None = None,
         object_set: str = "paper",
         camera_randomization: float = 0.0,
+        scene_camera: str = "tray",
         after_grasp: str = "return",
         episodes_per_bin: int = 1,
         render_mode: str | None = None,
@@ -113,6 +116,7 @@ class KukaBinGraspEnv(gym.Env):
         if not np.isfinite(camera_randomization) or camera_randomization < 0:
             raise ValueError(f"camera_randomization={camera_randomization!r}: expected a finite value >= 0")
         self.camera_randomization = float(camera_randomization)
+        self.scene_camera = SCENE_CAMERAS[_check_choice("scene_camera", scene_camera, tuple(SCENE_CAMERAS))]
         self.after_grasp = _check_choice("after_grasp", after_grasp, _AFTER_GRASP)
         self.episodes_per_bin = _check_int("episodes_per_bin", episodes_per_bin, 1)
         if render_mode is not None:
@@ -195,7 +199,7 @@ class KukaBinGraspEnv(gym.Env):
         self._episodes_in_bin += 1
         self._is_new_bin = new_bin
         self._episode_objects = np.array(sorted(w.scene.in_bin), dtype=np.int64)
-        w.set_scene_camera(SCENE_CAMERA.randomized(rng, self.camera_randomization))
+        w.set_scene_camera(self.scene_camera.randomized(rng, self.camera_randomization))
         self._n_steps = 0
         self._done = False
         self._on_new_episode(rng)

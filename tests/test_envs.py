@@ -158,12 +158,29 @@ def test_bad_actions_raise_value_error(control: str, action: object, match: str)
         ({"render_mode": "ansi"}, "render_mode='ansi'"),
         ({"after_grasp": "keep"}, "after_grasp='keep'"),
         ({"camera_randomization": -1.0}, "camera_randomization"),
+        ({"scene_camera": "overhead"}, "scene_camera='overhead'"),
     ],
 )
 def test_bad_kwargs_raise_value_error(kwargs: dict, match: str) -> None:
     kwargs = {"object_split": "test", **kwargs}
     with pytest.raises(ValueError, match=match):
         gym.make("g2v/KukaBinGrasp-v0", **kwargs)
+
+
+def test_the_tray_camera_shows_every_object_larger_than_the_anchors_view() -> None:
+    # The same seeded bin seen by both scene cameras: the default, framed on the tray, shows every object of the bin
+    # and gives the objects together at least 1.7x the pixels of KukaDiverseObjectEnv's wider view.
+    pixels = {}
+    for camera in ("tray", "anchor"):
+        env = gym.make("g2v/KukaBinGrasp-v0", control="pose", n_objects=5, scene_camera=camera,
+                       camera_randomization=1.0)
+        env.reset(seed=3)
+        _, _, _, _, info = env.step(np.zeros(3, np.float32))
+        mask, ids = info["pregrasp_mask"], info["object_ids"]
+        assert set(np.unique(mask).tolist()) - {-1} == set(ids.tolist()), f"{camera}: an object of the bin is hidden"
+        pixels[camera] = int((mask >= 0).sum())
+        env.close()
+    assert pixels["tray"] >= 1.7 * pixels["anchor"], pixels
 
 
 def test_bad_reset_option_raises() -> None:
