@@ -64,6 +64,10 @@ def markdown(rows: dict[str, dict[str, dict[str, float]]], sizes: dict[str, int]
             seen, novel = sets.get("seen", {}), sets.get("novel", {})
             lines.append(f"| {label} ({name}) | {_pct(seen.get(metric))} | {_pct(novel.get(metric))} |")
         lines.append(f"| {label} (ImageNet) | n/a | n/a |")
+        if metric == "retrieval":  # the headline is by cosine similarity; the loss ranks by dot product
+            for name, sets in rows.items():
+                dot = [sets.get(k, {}).get("retrieval_by", {}).get("dot") for k in ("seen", "novel")]
+                lines.append(f"| {label} by dot product ({name}) | {_pct(dot[0])} | {_pct(dot[1])} |")
     lines.append("")
     lines.append(f"Grasps evaluated: {sizes.get('seen', 0)} seen (held-out bins of training objects), "
                  f"{sizes.get('novel', 0)} novel (test objects). ImageNet: {IMAGENET_NOTE}.")

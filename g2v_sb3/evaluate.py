@@ -78,7 +78,7 @@ def evaluate_model(model: Grasp2Vec, data: Triplets) -> dict[str, Any]:
     return {
         "n_triplets": len(data),
         "n_objects": int(np.unique(ids).size),
-        "retrieval": retrieval_accuracy(anchors, emb.outcome, ids, "dot"),
+        "retrieval": retrieval_accuracy(anchors, emb.outcome, ids, "cosine"),
         "retrieval_by": {s: retrieval_accuracy(anchors, emb.outcome, ids, s) for s in SIMILARITIES},
         "outcome_neighbour": outcome_neighbour_accuracy(emb.outcome, ids),
         "localisation": float(hits.mean()),
@@ -114,7 +114,7 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
         results["sets"][name] = evaluate_model(model, data)
         r = results["sets"][name]
         print(f"{name:6s} {r['n_triplets']:5d} grasps of {r['n_objects']:2d} objects: retrieval {r['retrieval']:.3f} "
-              f"(cosine {r['retrieval_by']['cosine']:.3f}, l2 {r['retrieval_by']['l2']:.3f}), outcome neighbour "
+              f"(by cosine; dot {r['retrieval_by']['dot']:.3f}, l2 {r['retrieval_by']['l2']:.3f}), outcome neighbour "
               f"{r['outcome_neighbour']:.3f}, localisation {r['localisation']:.3f} "
               f"(chance {r['localisation_chance']:.3f})")
         if args.pictures:

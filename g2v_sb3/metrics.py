@@ -6,9 +6,10 @@
 - *Localisation*: the argmax of ``phi_o(o) . phi_spatial(pre)``, upsampled to image pixels, lies on the grasped
   object in the pre-grasp segmentation mask.
 
-"Nearest" is the largest dot product, the score the n-pairs loss trains the embedding to rank by (the embeddings
-are not normalised, so Euclidean distance ranks differently); ``similarity="cosine"`` and ``"l2"`` (Euclidean) are
-options. Pure maths on arrays: no drawing, no logging.
+"Nearest" is the largest cosine similarity by default: the paper compares embeddings by cosine everywhere outside
+the loss (its ES reward, its 0.7 threshold for a grasped goal), and one outcome with a large norm cannot capture
+the queries (with raw dot products, the score the n-pairs loss ranks by, it can). ``similarity="dot"`` and
+``"l2"`` (Euclidean) are options; evaluations report all three. Pure maths on arrays: no drawing, no logging.
 
 Example:
     >>> import numpy as np
@@ -75,12 +76,12 @@ def similarity_matrix(queries: Array, keys: Array, similarity: str = "dot") -> n
     raise ValueError(f"similarity={similarity!r}: expected 'l2', 'dot' or 'cosine'")
 
 
-def retrieve(anchors: Array, outcomes: Array, similarity: str = "dot") -> np.ndarray:
+def retrieve(anchors: Array, outcomes: Array, similarity: str = "cosine") -> np.ndarray:
     """``[N]`` index of the outcome nearest to each anchor."""
     return similarity_matrix(anchors, outcomes, similarity).argmax(1)
 
 
-def retrieval_accuracy(anchors: Array, outcomes: Array, object_ids: Array, similarity: str = "dot") -> float:
+def retrieval_accuracy(anchors: Array, outcomes: Array, object_ids: Array, similarity: str = "cosine") -> float:
     """Fraction of grasps whose nearest outcome (to the scene difference) shows the grasped object.
 
     Args:

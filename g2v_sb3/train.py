@@ -116,12 +116,14 @@ def _batch(data: Triplets, idx: np.ndarray, augment: bool, g: torch.Generator,
 
 
 def validate(model: Grasp2Vec, data: Triplets) -> float:
-    """Retrieval accuracy on ``data`` (the model is put back in training mode after)."""
+    """Retrieval accuracy on ``data`` by dot product, the score the loss ranks by (the model is put back in
+    training mode after).
+    """
     was_training = model.training
     model.eval()
     emb = embed_triplets(model, data)
     model.train(was_training)
-    return retrieval_accuracy(emb.pregrasp - emb.postgrasp, emb.outcome, data.object_id)
+    return retrieval_accuracy(emb.pregrasp - emb.postgrasp, emb.outcome, data.object_id, "dot")
 
 
 @torch.no_grad()

@@ -177,8 +177,14 @@ def test_metrics_on_hand_made_embeddings() -> None:
     # anchors 0-2 point at outcomes of their object; anchor 3 points at object 2's outcome: 3 of 4 right
     anchors = np.array([[2.0, 0, 0], [0, 1.0, 0], [0.1, 0, 0], [0, 1.0, 0.5]])
     assert retrieval_accuracy(anchors, outcomes, ids) == 0.75
-    # by dot product anchor 2 still retrieves outcome 0 (object 1): correct; by L2 it is nearest outcome 0 too
+    # by cosine and by dot product anchor 2 retrieves outcome 0 (object 1): correct; by L2 it is nearest outcome 0 too
+    assert retrieval_accuracy(anchors, outcomes, ids, "dot") == 0.75
     assert retrieval_accuracy(anchors, outcomes, ids, "l2") == 0.75
+    # an outcome with a large norm captures dot-product queries; cosine similarity ranks by direction only
+    hub = np.array([[10.0, 0.0], [0.5, 1.0]])
+    queries = np.array([[1.0, 0.0], [0.3, 1.0]])  # dot with hub: [10, 0.5], [3, 1.15]
+    assert retrieval_accuracy(queries, hub, np.array([1, 2]), "dot") == 0.5
+    assert retrieval_accuracy(queries, hub, np.array([1, 2])) == 1.0
     # outcome neighbours: 0 <-> 2 share object 1; 1 and 3 have no same-object neighbour
     assert outcome_neighbour_accuracy(outcomes, ids) == 0.5
     masks = np.full((2, 4, 4), -1, np.int16)
