@@ -349,8 +349,10 @@ def test_q_network_shapes():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="measured: 0.33 after 2,000 and 0.34 after 4,000 steps against random 0.25 "
-                   "(150 episodes each): above random, but not by the 0.15 this test asks")
+@pytest.mark.xfail(strict=False, reason="measured with the anchor camera: 0.33 after 2,000 and 0.34 after 4,000 "
+                   "steps against random 0.25; with the tray camera 0.29 after a 2,000-step run against 0.25, and "
+                   "0.45 / 0.33 at 2,000 / 4,000 steps of one 4,000-step run against 0.19 (150 episodes each): above "
+                   "random every time, by 0.05 to 0.25, not reliably by the 0.15 this test asks")
 def test_qtopt_beats_random_on_indiscriminate_pose_grasping():
     import g2v_envs  # noqa: F401
 
