@@ -3,7 +3,7 @@
 The paper's towers are the first three blocks of ResNet-50 v2: a 7x7/2 stem, a 3x3/2 max pool, bottleneck blocks
 [3, 4, 6] with strides [1, 2, 2], 1024 output channels at 1/16 of the input resolution. ``RESNET50`` is that
 network; ``SMALL`` is the CPU default (basic blocks, narrower, and a stride of 4 so that a 64 px scene gives a
-16 x 16 spatial map: objects in the bin are only ~8-12 px across). The trunk returns the last block's output *before*
+16 x 16 spatial map: objects in the bin are only ~10 px across). The trunk returns the last block's output *before*
 the v2 network's final batch norm and ReLU, as the authors' ``block_layer3`` endpoint does; the embedding applies
 the ReLU.
 
