@@ -1,0 +1,96 @@
+"""Does a learned pose-control grasping policy read the scene, or grasp at one place whatever the bin shows?
+
+Trains QT-Opt on ``g2v/KukaBinGrasp-v0`` with one-step pose control (the learning-curve benchmark's settings),
+then, on the same evaluation bins, compares:
+
+- the greedy policy;
+- one fixed action, the mean of the policy's greedy actions over those bins (a policy that ignores the image);
+- uniform random actions.
+
+It also reports how far the greedy action moves across bins (its standard deviation per action dimension, in the
+[-1, 1] action units). A policy that reads the scene moves its grasp with the objects and beats its own mean
+action; one that learned only where objects usually lie does not.
+
+Usage: ``python benchmarks/policy_image_use.py --steps 1000 --episodes 60``
+Writes ``benchmarks/results/policy_image_use.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+import g2v_envs  # noqa: F401  (registers the ids)
+from g2v_sb3 import QTOpt
+
+RESULTS = Path(__file__).resolve().parent / "results"
+EVAL_SEED = 10_000
+
+
+def rollout(env: gym.Env, act: Any, n: int) -> tuple[float, np.ndarray]:
+    """Success rate and ``[n, d]`` actions of ``act(obs)`` on ``n`` one-step episodes from the evaluation seed."""
+    obs, _ = env.reset(seed=EVAL_SEED)
+    wins, actions = 0.0, []
+    for _ in range(n):
+        action = np.asarray(act(obs), dtype=np.float32)
+        actions.append(action)
+        _, reward, *_ = env.step(action)
+        wins += float(reward)
+        obs, _ = env.reset()
+    return wins / n, np.array(actions)
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Train, compare the three policies, print and write JSON."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--steps", type=int, default=1000, help="env steps (grasps) of QT-Opt training")
+    p.add_argument("--episodes", type=int, default=60, help="evaluation bins")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=RESULTS / "policy_image_use.json")
+    args = p.parse_args(argv)
+    if args.steps < 100 or args.episodes < 2:
+        p.error(f"--steps={args.steps}, --episodes={args.episodes}: expected at least 100 steps and 2 episodes")
+    torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    env = gym.make("g2v/KukaBinGrasp-v0", control="pose")
+    model = QTOpt("CnnPolicy", env, buffer_size=max(args.steps, 100), learning_starts=min(300, args.steps // 4),
+                  exploration_fraction=0.4, seed=args.seed)
+    model.learn(args.steps)
+    train_s = time.perf_counter() - t0
+    eval_env = gym.make("g2v/KukaBinGrasp-v0", control="pose")
+    greedy, actions = rollout(eval_env, lambda o: model.predict(o, deterministic=True)[0], args.episodes)
+    mean_action = actions.mean(0)
+    fixed, _ = rollout(eval_env, lambda o: mean_action, args.episodes)
+    rng = np.random.default_rng(args.seed)
+    space = eval_env.action_space
+    random, _ = rollout(eval_env, lambda o: rng.uniform(space.low, space.high), args.episodes)
+    result = {
+        "settings": {"steps": args.steps, "episodes": args.episodes, "seed": args.seed},
+        "success": {"greedy": greedy, "fixed_mean_action": fixed, "random": random},
+        "greedy_action_mean": mean_action.round(4).tolist(),
+        "greedy_action_std_across_bins": actions.std(0).round(4).tolist(),
+        "action_dims": ["x", "y", "yaw"],
+        "train_wall_s": train_s,
+        "wall_s": time.perf_counter() - t0,
+        "machine": {"platform": platform.platform(), "python": platform.python_version(),
+                    "torch": torch.__version__},
+    }
+    print(f"QT-Opt pose after {args.steps} grasps, {args.episodes} evaluation bins: greedy {greedy:.3f}, "
+          f"its mean action for every bin {fixed:.3f}, random {random:.3f}; greedy action std across bins "
+          f"(x, y, yaw) {np.round(actions.std(0), 3).tolist()}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=1))
+    print(f"wrote {args.out}")
+    return result
+
+
+if __name__ == "__main__":
+    main()
