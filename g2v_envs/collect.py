@@ -38,6 +38,7 @@ import gymnasium as gym
 import numpy as np
 
 import g2v_envs  # noqa: F401  (registers the ids)
+from g2v_envs.cameras import SCENE_CAMERAS
 from g2v_envs.data import (
     SHARD_GLOB,
     BinRecord,
@@ -574,7 +575,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--grasps-per-bin", default=10, type=int, help="grasp attempts per bin")
     p.add_argument("--policy", default="scripted", help="'scripted', 'random' or 'package.module:factory'")
     p.add_argument("--control", default="pose", choices=["pose", "continuous", "discrete"])
-    p.add_argument("--scene-camera", default=CollectConfig.scene_camera, choices=["tray", "anchor"],
+    p.add_argument("--scene-camera", default=CollectConfig.scene_camera, choices=list(SCENE_CAMERAS),
                    help="scene camera: framed on the tray, or the anchor env's wider view")
     p.add_argument("--time-limit", default=None, type=float, help="stop each worker after this many seconds")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

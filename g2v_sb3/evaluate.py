@@ -75,11 +75,12 @@ def evaluate_model(model: Grasp2Vec, data: Triplets) -> dict[str, Any]:
     maps = heatmaps(model, data)
     pixels = heatmap_pixels(maps, data.pregrasp.shape[1:3])
     hits = localisation_hits(pixels, data.mask, ids)
+    retrieval_by = {s: retrieval_accuracy(anchors, emb.outcome, ids, s) for s in SIMILARITIES}
     return {
         "n_triplets": len(data),
         "n_objects": int(np.unique(ids).size),
-        "retrieval": retrieval_accuracy(anchors, emb.outcome, ids, "cosine"),
-        "retrieval_by": {s: retrieval_accuracy(anchors, emb.outcome, ids, s) for s in SIMILARITIES},
+        "retrieval": retrieval_by["cosine"],
+        "retrieval_by": retrieval_by,
         "outcome_neighbour": outcome_neighbour_accuracy(emb.outcome, ids),
         "localisation": float(hits.mean()),
         # what chance gives: the grasped object's share of the pixels of its scene
