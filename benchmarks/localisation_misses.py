@@ -1,0 +1,98 @@
+"""Where a grasp2vec model's localisation misses land, and what the cell-to-pixel mapping does to the figure.
+
+For each evaluation set (as ``g2v-eval-embedding`` builds them): the hit rate, the share of grasps whose argmax
+lands on another object or on the tray, how far misses are from the grasped object (px), false-positive triplets
+(the gripper read "holding" while nothing rose: no pixel can be right), and the hit rate under three mappings of the
+heatmap to pixels: the block-middle reading (bilinear, ``align_corners=False``, what the project first used),
+bilinear between the cells' real centres, and bicubic between them (the shipped :func:`upsample_heatmap`).
+
+Usage: ``python benchmarks/localisation_misses.py --data out/data/train out/data/test``
+Writes ``benchmarks/results/localisation_misses.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F  # noqa: N812 - the usual torch alias
+
+from g2v_sb3.embedding import PRETRAINED_PATH, Grasp2Vec, upsample_heatmap
+from g2v_sb3.evaluate import evaluation_sets
+from g2v_sb3.metrics import heatmaps
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def argmax_pixels(up: torch.Tensor) -> np.ndarray:
+    """``[B, 2]`` (row, column) of each ``[B, H, W]`` map's maximum."""
+    flat = up.flatten(1).argmax(1).numpy()
+    return np.stack([flat // up.shape[2], flat % up.shape[2]], axis=1)
+
+
+def mappings(maps: np.ndarray, size: tuple[int, int], stride: int) -> dict[str, np.ndarray]:
+    """Argmax pixels under each cell-to-pixel mapping."""
+    t = torch.from_numpy(maps)[:, None].float()
+    h, w = maps.shape[1:]
+    span = ((h - 1) * stride + 1, (w - 1) * stride + 1)
+    pad = (0, size[1] - span[1], 0, size[0] - span[0])
+    centres_bilinear = F.pad(F.interpolate(t, size=span, mode="bilinear", align_corners=True), pad, mode="replicate")
+    return {
+        "block_middle_bilinear": argmax_pixels(F.interpolate(t, size=size, mode="bilinear", align_corners=False)[:, 0]),
+        "centres_bilinear": argmax_pixels(centres_bilinear[:, 0]),
+        "centres_bicubic": argmax_pixels(upsample_heatmap(torch.from_numpy(maps), size, stride)),
+    }
+
+
+def analyse(model: Grasp2Vec, data) -> dict:  # noqa: ANN001 - a Triplets
+    """The figures of one evaluation set."""
+    maps = heatmaps(model, data)
+    size = data.pregrasp.shape[1:3]
+    n, ids = np.arange(len(data)), data.object_id
+    by_mapping = mappings(maps, size, model.config.scene.stride)
+    px = by_mapping["centres_bicubic"]
+    label = data.mask[n, px[:, 0], px[:, 1]]
+    hit = label == ids
+    dist = []
+    for i in np.flatnonzero(~hit & (ids >= 0)):
+        on = (data.mask[i] == ids[i]).astype(np.uint8)
+        if on.any():
+            dist.append(float(cv2.distanceTransform(1 - on, cv2.DIST_L2, 3)[px[i, 0], px[i, 1]]))
+    return {
+        "n_triplets": len(data),
+        "false_positive_triplets": int((ids < 0).sum()),
+        "hit": float(hit.mean()),
+        "miss_on_other_object": float((~hit & (label >= 0)).mean()),
+        "miss_on_tray_or_floor": float((~hit & (label < 0)).mean()),
+        "miss_distance_px_quartiles": np.percentile(dist, [25, 50, 75]).round(2).tolist() if dist else [],
+        "hit_by_mapping": {k: float((data.mask[n, v[:, 0], v[:, 1]] == ids).mean()) for k, v in by_mapping.items()},
+    }
+
+
+def main(argv: list[str] | None = None) -> dict:
+    """Analyse every evaluation set, print and write JSON."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--model", default=str(PRETRAINED_PATH))
+    p.add_argument("--data", nargs="+", default=["out/data/train", "out/data/test"])
+    p.add_argument("--out", type=Path, default=RESULTS / "localisation_misses.json")
+    args = p.parse_args(argv)
+    model, meta = Grasp2Vec.load_with_meta(args.model)
+    result = {"model": args.model, "data": args.data, "sets": {}}
+    for name, data in evaluation_sets(args.data, meta.training).items():
+        r = result["sets"][name] = analyse(model.eval(), data)
+        print(f"{name:6s} {r['n_triplets']} grasps: hit {r['hit']:.3f}; misses on another object "
+              f"{r['miss_on_other_object']:.3f}, on the tray {r['miss_on_tray_or_floor']:.3f}; miss distance "
+              f"quartiles {r['miss_distance_px_quartiles']} px; false positives {r['false_positive_triplets']}; by "
+              "mapping " + ", ".join(f"{k} {v:.3f}" for k, v in r["hit_by_mapping"].items()))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=1))
+    print(f"wrote {args.out}")
+    return result
+
+
+if __name__ == "__main__":
+    main()
