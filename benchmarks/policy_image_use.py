@@ -29,7 +29,8 @@ import numpy as np
 import torch
 
 import g2v_envs  # noqa: F401  (registers the ids)
-from g2v_sb3 import QTOpt
+from g2v_sb3 import Grasp2Vec, QTOpt
+from g2v_sb3.qtopt.networks import ACTION_READOUTS
 
 RESULTS = Path(__file__).resolve().parent / "results"
 EVAL_SEED = 10_000
@@ -54,6 +55,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--steps", type=int, default=1000, help="env steps (grasps) of QT-Opt training")
     p.add_argument("--episodes", type=int, default=60, help="evaluation bins")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--readout", choices=ACTION_READOUTS, default="dense",
+                   help="the critics' action readout (QTOptPolicy's action_readout)")
+    p.add_argument("--scene-features", choices=("own", "grasp2vec"), default="own",
+                   help="the critics' own image tower, or the shipped grasp2vec scene tower's frozen phi_spatial")
     p.add_argument("--out", type=Path, default=RESULTS / "policy_image_use.json")
     args = p.parse_args(argv)
     if args.steps < 100 or args.episodes < 2:
@@ -61,8 +66,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     env = gym.make("g2v/KukaBinGrasp-v0", control="pose")
+    policy_kwargs: dict[str, Any] = {"action_readout": args.readout}
+    if args.scene_features == "grasp2vec":
+        policy_kwargs["scene_encoder"] = Grasp2Vec.pretrained()
     model = QTOpt("CnnPolicy", env, buffer_size=max(args.steps, 100), learning_starts=min(300, args.steps // 4),
-                  exploration_fraction=0.4, seed=args.seed)
+                  exploration_fraction=0.4, seed=args.seed, policy_kwargs=policy_kwargs)
     model.learn(args.steps)
     train_s = time.perf_counter() - t0
     eval_env = gym.make("g2v/KukaBinGrasp-v0", control="pose")
@@ -73,7 +81,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     space = eval_env.action_space
     random, _ = rollout(eval_env, lambda o: rng.uniform(space.low, space.high), args.episodes)
     result = {
-        "settings": {"steps": args.steps, "episodes": args.episodes, "seed": args.seed},
+        "settings": {"steps": args.steps, "episodes": args.episodes, "seed": args.seed, "readout": args.readout,
+                     "scene_features": args.scene_features},
         "success": {"greedy": greedy, "fixed_mean_action": fixed, "random": random},
         "greedy_action_mean": mean_action.round(4).tolist(),
         "greedy_action_std_across_bins": actions.std(0).round(4).tolist(),
@@ -83,7 +92,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "machine": {"platform": platform.platform(), "python": platform.python_version(),
                     "torch": torch.__version__},
     }
-    print(f"QT-Opt pose after {args.steps} grasps, {args.episodes} evaluation bins: greedy {greedy:.3f}, "
+    print(f"QT-Opt ({args.readout} readout, {args.scene_features} scene features) pose after {args.steps} grasps, "
+          f"{args.episodes} evaluation bins: "
+          f"greedy {greedy:.3f}, "
           f"its mean action for every bin {fixed:.3f}, random {random:.3f}; greedy action std across bins "
           f"(x, y, yaw) {np.round(actions.std(0), 3).tolist()}")
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -100,6 +100,20 @@ class TinyEmbedder(nn.Module):
         return x.mean(dim=(2, 3)) * self.scale
 
 
+class PooledPixels(nn.Module):
+    """A frozen stand-in for grasp2vec's scene tower: 4 x 4 average pooling, so ``scene_spatial`` is [B, 3, H/4, W/4]
+    (one learnable scale so that freezing can be checked)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.scale = nn.Parameter(torch.ones(1))
+        self.calls = 0
+
+    def scene_spatial(self, x: torch.Tensor) -> torch.Tensor:
+        self.calls += 1
+        return nn.functional.avg_pool2d(x, 4) * self.scale
+
+
 def success_rate(model, env, n: int, seed: int) -> float:
     env.reset(seed=seed)
     wins = 0.0
@@ -249,6 +263,27 @@ def test_embedding_goal_uses_the_frozen_embedder_and_optimises_only_the_critics(
     assert not torch.isclose(q[0], q[1])
 
 
+def test_frozen_scene_encoder_feeds_the_critics_and_they_learn_from_it():
+    env = MarkerBandit(size=32, radius=0.3)
+    encoder = PooledPixels()
+    model = QTOpt("CnnPolicy", env, seed=0, buffer_size=1000, learning_starts=200, learning_rate=1e-3,
+                  exploration_fraction=0.5, policy_kwargs={"scene_encoder": encoder, "action_readout": "spatial"})
+    policy = model.policy
+    assert not any(p.requires_grad for p in encoder.parameters())
+    optimised = {id(p) for group in policy.optimizer.param_groups for p in group["params"]}
+    assert optimised == {id(p) for net in (policy.q_net1, policy.q_net2) for p in net.parameters()}
+    assert policy.q_net1.tower[0].in_channels == 3  # the critic reads the encoder's 3-channel 8 x 8 map
+    obs_t, _ = policy.obs_to_tensor(env.reset(seed=0)[0])
+    calls = encoder.calls
+    assert policy.split_obs(obs_t).scene.shape == (1, 3, 8, 8) and encoder.calls == calls + 1
+    model.learn(800)
+    assert not encoder.training and float(encoder.scale) == 1.0
+    rate = success_rate(model, MarkerBandit(size=32, radius=0.3), 200, seed=123)
+    assert rate > 0.6, rate  # random actions: 0.07
+    with pytest.raises(ValueError, match="scene_encoder=TinyEmbedder"):
+        QTOpt("CnnPolicy", env, policy_kwargs={"scene_encoder": TinyEmbedder()})
+
+
 # -- save / load ---------------------------------------------------------------------------------------------------
 def test_save_load_round_trip_gives_identical_predictions_and_buffer(tmp_path):
     env = MarkerBandit(size=32)
@@ -346,6 +381,29 @@ def test_q_network_shapes():
     features = net.encode(torch.rand(2, 3, 64, 64), torch.rand(2, 5))
     assert features.shape == (2, 32, 8, 8)
     assert net.head(features, torch.rand(2, 7, 3)).shape == (2, 7)
+
+
+def test_spatial_readout_reads_the_cell_the_action_points_at():
+    torch.manual_seed(0)
+    net = QNetwork((3, 32, 32), 2, action_readout="spatial")
+    scene, actions = torch.rand(2, 3, 32, 32), torch.rand(2, 5, 2) * 2 - 1
+    features = net.encode(scene)
+    h, w = features.shape[2:]
+    merged = features[:, None] + net.action_fc(actions)[..., None, None]  # [2, 5, C, h, w]
+    values = net.post(merged.reshape(10, -1, h, w)).reshape(2, 5, h * w)  # one value per cell
+    # Attention that ignores the action and puts all weight on cell k: the output is that cell's value.
+    k = 3 * w + 1
+    with torch.no_grad():
+        net.action_attention[-1].weight.zero_()
+        net.action_attention[-1].bias.fill_(-1e4)
+        net.action_attention[-1].bias[k] = 0.0
+    torch.testing.assert_close(net.head(features, actions), values[..., k])
+    # Uniform attention: the mean over cells.
+    with torch.no_grad():
+        net.action_attention[-1].bias.zero_()
+    torch.testing.assert_close(net.head(features, actions), values.mean(-1))
+    with pytest.raises(ValueError, match="action_readout='sum'"):
+        QNetwork((3, 32, 32), 2, action_readout="sum")
 
 
 @pytest.mark.slow

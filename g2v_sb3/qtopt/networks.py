@@ -20,6 +20,9 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+#: How the post-merge grid becomes one output (see :class:`QNetwork`).
+ACTION_READOUTS = ("dense", "spatial")
+
 
 def _conv_out(size: int, kernel: int, stride: int, padding: int) -> int:
     return (size + 2 * padding - kernel) // stride + 1
@@ -65,6 +68,12 @@ class QNetwork(nn.Module):
         goal_vector_dim: size of the goal vector when the goal comes as a vector (e.g. a frozen embedding).
         n_channels: convolution width.
         n_hidden: width of the action/goal embeddings and of the FC layers.
+        action_readout: ``"dense"``: the post-merge grid is flattened into two FCs (QT-Opt's head). ``"spatial"``:
+            1x1 convs give one value per grid cell, and the output is their average weighted by a softmax over
+            cells that an MLP computes from the action alone (for a pose action, the cells its grasp position
+            points at: ``Q(s, a) = sum_c w_c(a) v_c(s, a)``).
+        feature_input: the "image" is a feature map from a frozen encoder (any size): the tower is a 1x1 and a
+            3x3 conv at that grid, instead of the strided image tower.
 
     Raises:
         ValueError: for an image smaller than 16 px, or both goal kinds at once.
@@ -78,23 +87,35 @@ class QNetwork(nn.Module):
         goal_vector_dim: int = 0,
         n_channels: int = 32,
         n_hidden: int = 64,
+        action_readout: str = "dense",
+        feature_input: bool = False,
     ) -> None:
         super().__init__()
+        if action_readout not in ACTION_READOUTS:
+            raise ValueError(f"action_readout={action_readout!r}: expected one of {ACTION_READOUTS}")
         c, h, w = image_shape
-        if min(h, w) < 16:
+        if min(h, w) < (1 if feature_input else 16):
             raise ValueError(f"scene image of shape {image_shape}: expected (C, H, W) with H, W >= 16")
         if goal_image_shape is not None and goal_vector_dim:
             raise ValueError("goal_image_shape and goal_vector_dim both given: expected at most one kind of goal")
-        # State tower: 64 px -> 32 (stride-2 conv) -> 16 (pool) -> 8 (pool).
-        self.tower = nn.Sequential(
-            nn.Conv2d(c, n_channels, 5, stride=2, padding=2), nn.ReLU(),
-            nn.MaxPool2d(2),
-            nn.Conv2d(n_channels, n_channels, 3, padding=1), nn.ReLU(),
-            nn.Conv2d(n_channels, n_channels, 3, padding=1), nn.ReLU(),
-            nn.MaxPool2d(2),
-            nn.Conv2d(n_channels, n_channels, 3, padding=1), nn.ReLU(),
-        )
-        gh, gw = _conv_out(h, 5, 2, 2) // 4, _conv_out(w, 5, 2, 2) // 4
+        if feature_input:
+            # A frozen encoder's feature map (e.g. grasp2vec's phi_spatial): project it, keep its grid.
+            self.tower = nn.Sequential(
+                nn.Conv2d(c, n_channels, 1), nn.ReLU(),
+                nn.Conv2d(n_channels, n_channels, 3, padding=1), nn.ReLU(),
+            )
+            gh, gw = h, w
+        else:
+            # State tower: 64 px -> 32 (stride-2 conv) -> 16 (pool) -> 8 (pool).
+            self.tower = nn.Sequential(
+                nn.Conv2d(c, n_channels, 5, stride=2, padding=2), nn.ReLU(),
+                nn.MaxPool2d(2),
+                nn.Conv2d(n_channels, n_channels, 3, padding=1), nn.ReLU(),
+                nn.Conv2d(n_channels, n_channels, 3, padding=1), nn.ReLU(),
+                nn.MaxPool2d(2),
+                nn.Conv2d(n_channels, n_channels, 3, padding=1), nn.ReLU(),
+            )
+            gh, gw = _conv_out(h, 5, 2, 2) // 4, _conv_out(w, 5, 2, 2) // 4
         ys, xs = torch.meshgrid(torch.linspace(-1.0, 1.0, gh), torch.linspace(-1.0, 1.0, gw), indexing="ij")
         self.coords: torch.Tensor
         self.register_buffer("coords", torch.stack([xs, ys])[None], persistent=False)  # [1, 2, gh, gw]
@@ -105,15 +126,28 @@ class QNetwork(nn.Module):
         self.goal_fc = (
             nn.Sequential(nn.Linear(goal_in, n_hidden), nn.ReLU(), nn.Linear(n_hidden, n_channels)) if goal_in else None
         )
-        self.post = nn.Sequential(
-            nn.ReLU(),
-            nn.Conv2d(n_channels, n_channels, 1), nn.ReLU(),
-            nn.Conv2d(n_channels, n_channels, 1), nn.ReLU(),
-            nn.Flatten(),
-            nn.Linear(n_channels * gh * gw, n_hidden), nn.ReLU(),
-            nn.Linear(n_hidden, n_hidden), nn.ReLU(),
-            nn.Linear(n_hidden, 1),
-        )
+        self.action_readout = action_readout
+        if action_readout == "dense":
+            self.post = nn.Sequential(
+                nn.ReLU(),
+                nn.Conv2d(n_channels, n_channels, 1), nn.ReLU(),
+                nn.Conv2d(n_channels, n_channels, 1), nn.ReLU(),
+                nn.Flatten(),
+                nn.Linear(n_channels * gh * gw, n_hidden), nn.ReLU(),
+                nn.Linear(n_hidden, n_hidden), nn.ReLU(),
+                nn.Linear(n_hidden, 1),
+            )
+        else:
+            # Per-location values, read out at the grid cells the action points at.
+            self.post = nn.Sequential(
+                nn.ReLU(),
+                nn.Conv2d(n_channels, n_channels, 1), nn.ReLU(),
+                nn.Conv2d(n_channels, n_channels, 1), nn.ReLU(),
+                nn.Conv2d(n_channels, 1, 1),
+            )
+            self.action_attention = nn.Sequential(
+                nn.Linear(action_dim, n_hidden), nn.ReLU(), nn.Linear(n_hidden, gh * gw),
+            )
         self.action_dim = action_dim
         self.is_goal_conditioned = self.goal_fc is not None
 
@@ -148,7 +182,11 @@ class QNetwork(nn.Module):
         """
         b, n, _ = actions.shape
         merged = features[:, None] + self.action_fc(actions)[..., None, None]  # [B, N, C, h, w]
-        return self.post(merged.reshape(b * n, *features.shape[1:])).reshape(b, n)
+        out = self.post(merged.reshape(b * n, *features.shape[1:]))
+        if self.action_readout == "dense":
+            return out.reshape(b, n)
+        weights = torch.softmax(self.action_attention(actions), dim=-1)  # [B, N, h*w]
+        return (out.reshape(b, n, -1) * weights).sum(-1)
 
     def forward(self, scene: torch.Tensor, actions: torch.Tensor, goal: torch.Tensor | None = None) -> torch.Tensor:
         """``[B]`` outputs for one ``[B, action_dim]`` action per state."""

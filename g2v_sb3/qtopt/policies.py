@@ -14,7 +14,7 @@ from torch import nn
 
 from g2v_sb3.protocols import OutcomeEmbedder
 from g2v_sb3.qtopt.cem import CEMResult, cem_maximize, check_cem_settings
-from g2v_sb3.qtopt.networks import QNetwork
+from g2v_sb3.qtopt.networks import ACTION_READOUTS, QNetwork
 
 GOAL_CONDITIONING = ("image", "embedding")
 Q_ACTIVATIONS = ("sigmoid", "none")
@@ -51,10 +51,17 @@ class QTOptPolicy(BasePolicy):
             when an embedder is given, else ``"image"``. Must be None for Box observations.
         embedder: a frozen :class:`g2v_sb3.protocols.OutcomeEmbedder` (an ``nn.Module``); it is put in eval mode
             with gradients off, and saved with the model.
+        scene_encoder: a frozen scene encoder (an ``nn.Module`` with ``scene_spatial(images)`` giving ``[B, D, h,
+            w]`` feature maps of ``[B, 3, H, W]`` float images, e.g. a trained :class:`g2v_sb3.Grasp2Vec`'s
+            ``phi_spatial``): the critics then read its feature map, computed once per batch, instead of learning
+            their own image tower. Eval mode, no gradients, saved with the model.
         scene_key: key of the scene image in a Dict observation.
         goal_key: key of the goal image in a Dict observation.
         n_channels: convolution width of the critics.
         n_hidden: FC width of the critics.
+        action_readout: ``"dense"`` (flatten the post-merge grid into FCs, as QT-Opt) or ``"spatial"`` (a value
+            per grid cell, averaged with weights that an MLP computes from the action alone: for pose actions,
+            the cells the grasp position points at); see :class:`~g2v_sb3.qtopt.networks.QNetwork`.
         q_activation: ``"sigmoid"`` (Q in [0, 1], trained by cross-entropy, as QT-Opt for 0/1 rewards) or
             ``"none"`` (a plain Q trained by a Huber loss, for rewards outside [0, 1]).
         cem_samples: CEM samples per iteration.
@@ -76,10 +83,12 @@ class QTOptPolicy(BasePolicy):
         lr_schedule: Schedule,
         goal_conditioning: str | None = None,
         embedder: nn.Module | None = None,
+        scene_encoder: nn.Module | None = None,
         scene_key: str = "observation",
         goal_key: str = "desired_goal",
         n_channels: int = 32,
         n_hidden: int = 64,
+        action_readout: str = "dense",
         q_activation: str = "sigmoid",
         cem_samples: int = 64,
         cem_elites: int = 6,
@@ -98,12 +107,22 @@ class QTOptPolicy(BasePolicy):
         if q_activation not in Q_ACTIVATIONS:
             raise ValueError(f"q_activation={q_activation!r}: expected one of {Q_ACTIVATIONS}")
         check_cem_settings(cem_samples, cem_elites, cem_iterations)
+        if action_readout not in ACTION_READOUTS:
+            raise ValueError(f"action_readout={action_readout!r}: expected one of {ACTION_READOUTS}")
+        self.action_readout = action_readout
         self.goal_conditioning = self._check_spaces(observation_space, goal_conditioning, embedder, scene_key,
                                                     goal_key)
         self.embedder = embedder
         if embedder is not None:
             embedder.requires_grad_(False)
             embedder.eval()
+        if scene_encoder is not None:
+            if not isinstance(scene_encoder, nn.Module) or not callable(getattr(scene_encoder, "scene_spatial", None)):
+                raise ValueError(f"scene_encoder={type(scene_encoder).__name__}: expected an nn.Module with "
+                                 "scene_spatial(images) -> [B, D, h, w] (e.g. g2v_sb3.Grasp2Vec)")
+            scene_encoder.requires_grad_(False)
+            scene_encoder.eval()
+        self.scene_encoder = scene_encoder
         self.scene_key, self.goal_key = scene_key, goal_key
         self.n_channels, self.n_hidden = n_channels, n_hidden
         self.q_activation = q_activation
@@ -151,16 +170,24 @@ class QTOptPolicy(BasePolicy):
             scene_shape, goal_shape = obs_space.shape, None
         assert scene_shape is not None and isinstance(self.action_space, spaces.Box)  # noqa: S101 - checked above
         action_dim = int(self.action_space.shape[0])
+        feature_input = self.scene_encoder is not None
+        if feature_input:
+            with torch.no_grad():
+                param = next(iter(self.scene_encoder.parameters()), None)  # type: ignore[union-attr]
+                dummy = torch.zeros(1, *scene_shape, device=None if param is None else param.device)
+                scene_shape = tuple(self.scene_encoder.scene_spatial(dummy).shape[1:])  # type: ignore[union-attr,operator]
         if self.goal_conditioning == "image":
             assert goal_shape is not None  # noqa: S101 - checked above
             return QNetwork(tuple(scene_shape), action_dim, goal_image_shape=tuple(goal_shape),  # type: ignore[arg-type]
-                            n_channels=self.n_channels, n_hidden=self.n_hidden)
+                            n_channels=self.n_channels, n_hidden=self.n_hidden, action_readout=self.action_readout,
+                            feature_input=feature_input)
         goal_dim = 0
         if self.goal_conditioning == "embedding":
             assert isinstance(self.embedder, OutcomeEmbedder)  # noqa: S101 - checked in __init__
             goal_dim = int(self.embedder.embedding_dim)
         return QNetwork(tuple(scene_shape), action_dim, goal_vector_dim=goal_dim,  # type: ignore[arg-type]
-                        n_channels=self.n_channels, n_hidden=self.n_hidden)
+                        n_channels=self.n_channels, n_hidden=self.n_hidden, action_readout=self.action_readout,
+                        feature_input=feature_input)
 
     def _build(self, lr_schedule: Schedule) -> None:
         self.q_net1: nn.Module = self._make_q_net()
@@ -176,9 +203,11 @@ class QTOptPolicy(BasePolicy):
         data = super()._get_constructor_parameters()
         data.update(
             lr_schedule=self._dummy_schedule, goal_conditioning=self.goal_conditioning, embedder=self.embedder,
+            scene_encoder=self.scene_encoder,
             scene_key=self.scene_key, goal_key=self.goal_key, n_channels=self.n_channels, n_hidden=self.n_hidden,
-            q_activation=self.q_activation, cem_samples=self.cem_samples, cem_elites=self.cem_elites,
-            cem_iterations=self.cem_iterations, cem_seed=self.cem_seed, optimizer_class=self.optimizer_class,
+            action_readout=self.action_readout, q_activation=self.q_activation, cem_samples=self.cem_samples,
+            cem_elites=self.cem_elites, cem_iterations=self.cem_iterations, cem_seed=self.cem_seed,
+            optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
         )
         return data
@@ -188,7 +217,7 @@ class QTOptPolicy(BasePolicy):
         if mode == self.training and not self.q_net1_target.training:
             return self  # nothing to change: skip walking the module tree (this runs at every predict)
         super().train(mode)
-        for module in (self.q_net1_target, self.q_net2_target, self.embedder):
+        for module in (self.q_net1_target, self.q_net2_target, self.embedder, self.scene_encoder):
             if module is not None:
                 module.eval()
         return self
@@ -211,13 +240,19 @@ class QTOptPolicy(BasePolicy):
         """Normalise an observation batch and compute the goal input (the frozen embedding, once per batch)."""
         x = preprocess_obs(obs, self.observation_space, normalize_images=self.normalize_images)
         if not isinstance(x, dict):
-            return SplitObs(x.float(), None)
-        scene, goal = x[self.scene_key].float(), x[self.goal_key].float()
+            return SplitObs(self._scene_input(x.float()), None)
+        scene, goal = self._scene_input(x[self.scene_key].float()), x[self.goal_key].float()
         if self.goal_conditioning == "embedding":
             assert self.embedder is not None  # noqa: S101 - checked in __init__
             with torch.no_grad():
                 goal = self.embedder.embed_outcome(goal).float()  # type: ignore[operator]
         return SplitObs(scene, goal)
+
+    def _scene_input(self, scene: torch.Tensor) -> torch.Tensor:
+        if self.scene_encoder is None:
+            return scene
+        with torch.no_grad():
+            return self.scene_encoder.scene_spatial(scene).float().contiguous()  # type: ignore[operator]
 
     def activation(self, outputs: torch.Tensor) -> torch.Tensor:
         """Q-values from the critics' raw outputs (sigmoid, or identity)."""
