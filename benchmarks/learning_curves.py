@@ -1,6 +1,7 @@
-"""Indiscriminate grasp success against env steps: QT-Opt (pose and closed-loop continuous control) and SB3 DQN
-(closed-loop discrete control) on ``g2v/KukaBinGrasp-v0``, evaluated greedily on seen (train) and unseen (test)
-objects, next to a uniform random policy of the same control mode.
+"""Indiscriminate grasp success against env steps: QT-Opt (pose and closed-loop continuous control; for pose also
+with the shipped grasp2vec scene tower as a frozen scene encoder and the spatial action readout, ``qtopt-pose-g2v``)
+and SB3 DQN (closed-loop discrete control) on ``g2v/KukaBinGrasp-v0``, evaluated greedily on seen (train) and
+unseen (test) objects, next to a uniform random policy of the same control mode.
 
 Writes ``<out>/learning_curves.json`` (curves, random baselines, env steps/s and gradient steps/s while learning)
 and ``<out>/learning_curves.png``. Each run trains on the train split; the evaluation envs are reset with fixed
@@ -28,7 +29,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-RUNS = ("qtopt-pose", "qtopt-continuous", "dqn-discrete")
+RUNS = ("qtopt-pose", "qtopt-pose-g2v", "qtopt-continuous", "dqn-discrete")
 SPLITS = ("train", "test")
 
 
@@ -57,8 +58,8 @@ class Args:
 
 
 def control_of(run: str) -> str:
-    """The env control mode of a run name (``qtopt-pose`` -> ``pose``)."""
-    return run.split("-", 1)[1]
+    """The env control mode of a run name (``qtopt-pose`` and ``qtopt-pose-g2v`` -> ``pose``)."""
+    return run.split("-")[1]
 
 
 def make_env(control: str, split: str, n_objects: int) -> gym.Env:
@@ -102,8 +103,13 @@ def make_model(run: str, env: gym.Env, args: Args) -> Any:
 
     buffer_size = max(args.steps, 100)
     if run.startswith("qtopt"):
+        policy_kwargs: dict[str, Any] = {}
+        if run.endswith("-g2v"):
+            from g2v_sb3 import Grasp2Vec
+
+            policy_kwargs = {"scene_encoder": Grasp2Vec.pretrained(), "action_readout": "spatial"}
         return QTOpt("CnnPolicy", env, buffer_size=buffer_size, learning_starts=min(300, args.steps // 4),
-                     exploration_fraction=0.4, seed=args.seed)
+                     exploration_fraction=0.4, seed=args.seed, policy_kwargs=policy_kwargs)
     return DQN("CnnPolicy", env, buffer_size=buffer_size, learning_starts=min(300, args.steps // 4),
                exploration_fraction=0.4, exploration_final_eps=0.1, target_update_interval=250, train_freq=1,
                batch_size=32, gamma=0.9, learning_rate=3e-4, seed=args.seed)
@@ -176,7 +182,8 @@ def _job(job: tuple[str, str, Args]) -> tuple[str, str, Any]:
 
 
 # -- plot ----------------------------------------------------------------------------------------------------------
-_COLORS = {"qtopt-pose": (200, 80, 20), "qtopt-continuous": (30, 140, 30), "dqn-discrete": (30, 30, 200)}
+_COLORS = {"qtopt-pose": (200, 80, 20), "qtopt-pose-g2v": (160, 30, 160), "qtopt-continuous": (30, 140, 30),
+           "dqn-discrete": (30, 30, 200)}
 _RANDOM_COLORS = {"pose": (200, 80, 20), "continuous": (30, 140, 30), "discrete": (30, 30, 200)}
 
 
@@ -194,7 +201,8 @@ def plot(results: dict[str, Any], path: Path) -> None:
     """Two panels (pose control; closed-loop control): success against env steps, solid = train (seen) objects,
     dashed = test (unseen), thin dotted = random policy of the same control.
     """
-    panels = [("pose control", ["qtopt-pose"]), ("closed-loop control", ["qtopt-continuous", "dqn-discrete"])]
+    panels = [("pose control", ["qtopt-pose", "qtopt-pose-g2v"]),
+              ("closed-loop control", ["qtopt-continuous", "dqn-discrete"])]
     w, h, margin = 560, 420, 60
     img = np.full((h + 60, 2 * w, 3), 255, np.uint8)
     font = cv2.FONT_HERSHEY_SIMPLEX

@@ -55,6 +55,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--steps", type=int, default=1000, help="env steps (grasps) of QT-Opt training")
     p.add_argument("--episodes", type=int, default=60, help="evaluation bins")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--learning-starts", type=int, default=None, help="default: min(300, steps // 4)")
+    p.add_argument("--exploration-fraction", type=float, default=0.4)
+    p.add_argument("--final-eps", type=float, default=0.1, help="epsilon after the exploration fraction")
     p.add_argument("--readout", choices=ACTION_READOUTS, default="dense",
                    help="the critics' action readout (QTOptPolicy's action_readout)")
     p.add_argument("--scene-features", choices=("own", "grasp2vec"), default="own",
@@ -69,8 +72,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     policy_kwargs: dict[str, Any] = {"action_readout": args.readout}
     if args.scene_features == "grasp2vec":
         policy_kwargs["scene_encoder"] = Grasp2Vec.pretrained()
-    model = QTOpt("CnnPolicy", env, buffer_size=max(args.steps, 100), learning_starts=min(300, args.steps // 4),
-                  exploration_fraction=0.4, seed=args.seed, policy_kwargs=policy_kwargs)
+    learning_starts = min(300, args.steps // 4) if args.learning_starts is None else args.learning_starts
+    model = QTOpt("CnnPolicy", env, buffer_size=max(args.steps, 100), learning_starts=learning_starts,
+                  exploration_fraction=args.exploration_fraction, exploration_final_eps=args.final_eps,
+                  seed=args.seed, policy_kwargs=policy_kwargs)
     model.learn(args.steps)
     train_s = time.perf_counter() - t0
     eval_env = gym.make("g2v/KukaBinGrasp-v0", control="pose")
@@ -82,7 +87,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     random, _ = rollout(eval_env, lambda o: rng.uniform(space.low, space.high), args.episodes)
     result = {
         "settings": {"steps": args.steps, "episodes": args.episodes, "seed": args.seed, "readout": args.readout,
-                     "scene_features": args.scene_features},
+                     "scene_features": args.scene_features,
+                     "learning_starts": learning_starts, "exploration_fraction": args.exploration_fraction,
+                     "final_eps": args.final_eps},
         "success": {"greedy": greedy, "fixed_mean_action": fixed, "random": random},
         "greedy_action_mean": mean_action.round(4).tolist(),
         "greedy_action_std_across_bins": actions.std(0).round(4).tolist(),

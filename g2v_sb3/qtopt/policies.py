@@ -24,7 +24,8 @@ class SplitObs(NamedTuple):
     """An observation batch as the critics take it.
 
     Attributes:
-        scene: ``[B, C, H, W]`` float scene images in [0, 1].
+        scene: ``[B, C, H, W]`` float scene images in [0, 1], or the frozen scene encoder's ``[B, D, h, w]``
+            feature maps of them.
         goal: ``[B, C, H, W]`` goal images (``"image"``), ``[B, D]`` frozen embeddings (``"embedding"``), or
             None (no goal).
     """
