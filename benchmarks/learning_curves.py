@@ -104,12 +104,16 @@ def make_model(run: str, env: gym.Env, args: Args) -> Any:
     buffer_size = max(args.steps, 100)
     if run.startswith("qtopt"):
         policy_kwargs: dict[str, Any] = {}
+        exploration = {"exploration_fraction": 0.4}
         if run.endswith("-g2v"):
             from g2v_sb3 import Grasp2Vec
 
+            # Measured with benchmarks/policy_image_use.py: more random grasps late in the run (epsilon 0.3)
+            # lifted this critic's greedy success from 0.43-0.45 to 0.50.
             policy_kwargs = {"scene_encoder": Grasp2Vec.pretrained(), "action_readout": "spatial"}
+            exploration = {"exploration_fraction": 0.5, "exploration_final_eps": 0.3}
         return QTOpt("CnnPolicy", env, buffer_size=buffer_size, learning_starts=min(300, args.steps // 4),
-                     exploration_fraction=0.4, seed=args.seed, policy_kwargs=policy_kwargs)
+                     seed=args.seed, policy_kwargs=policy_kwargs, **exploration)
     return DQN("CnnPolicy", env, buffer_size=buffer_size, learning_starts=min(300, args.steps // 4),
                exploration_fraction=0.4, exploration_final_eps=0.1, target_update_interval=250, train_freq=1,
                batch_size=32, gamma=0.9, learning_rate=3e-4, seed=args.seed)

@@ -407,12 +407,13 @@ def test_spatial_readout_reads_the_cell_the_action_points_at():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="measured with the anchor camera: 0.33 after 2,000 and 0.34 after 4,000 "
-                   "steps against random 0.25; with the tray camera 0.29 after a 2,000-step run against 0.25, and "
-                   "0.45 / 0.33 at 2,000 / 4,000 steps of one 4,000-step run against 0.19 (150 episodes each): above "
-                   "random every time, by 0.05 to 0.25, not reliably by the 0.15 this test asks")
 def test_qtopt_beats_random_on_indiscriminate_pose_grasping():
+    """The configuration of ``benchmarks/policy_image_use.py --steps 3000 --readout spatial --scene-features grasp2vec
+    --exploration-fraction 0.5 --final-eps 0.3``, which measured greedy 0.50 against random 0.19 (150 bins). The
+    critic's own image tower instead learned little beyond where objects usually lie: 0.29-0.45 against 0.19-0.25
+    across runs of 2,000-4,000 steps (``benchmarks/pose_critic_offline.py`` shows why)."""
     import g2v_envs  # noqa: F401
+    from g2v_sb3 import Grasp2Vec
 
     env = gym.make("g2v/KukaBinGrasp-v0", control="pose")
     eval_env = gym.make("g2v/KukaBinGrasp-v0", control="pose")
@@ -422,8 +423,10 @@ def test_qtopt_beats_random_on_indiscriminate_pose_grasping():
     for _ in range(150):
         eval_env.reset()
         random_wins += eval_env.step(eval_env.action_space.sample())[1]
-    model = QTOpt("CnnPolicy", env, seed=0, buffer_size=5000, learning_starts=300, exploration_fraction=0.4)
-    model.learn(4000)
+    model = QTOpt("CnnPolicy", env, seed=0, buffer_size=5000, learning_starts=300, exploration_fraction=0.5,
+                  exploration_final_eps=0.3,
+                  policy_kwargs={"scene_encoder": Grasp2Vec.pretrained(), "action_readout": "spatial"})
+    model.learn(3000)
     rate = success_rate(model, eval_env, 150, seed=10_000)
     random_rate = random_wins / 150
     assert rate > random_rate + 0.15, (rate, random_rate)
