@@ -11,8 +11,13 @@ It also reports how far the greedy action moves across bins (its standard deviat
 [-1, 1] action units). A policy that reads the scene moves its grasp with the objects and beats its own mean
 action; one that learned only where objects usually lie does not.
 
-Usage: ``python benchmarks/policy_image_use.py --steps 1000 --episodes 60``
-Writes ``benchmarks/results/policy_image_use.json``.
+Usage::
+
+    python benchmarks/policy_image_use.py --steps 1000 --episodes 60     # the default critic
+    python benchmarks/policy_image_use.py --steps 3000 --episodes 150 --readout spatial --scene-features grasp2vec \
+        --exploration-fraction 0.5 --final-eps 0.3 --out benchmarks/results/policy_image_use_g2v_spatial.json
+
+Writes ``benchmarks/results/policy_image_use.json`` (or ``--out``).
 """
 
 from __future__ import annotations
