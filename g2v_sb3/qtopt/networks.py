@@ -94,8 +94,9 @@ class QNetwork(nn.Module):
         if action_readout not in ACTION_READOUTS:
             raise ValueError(f"action_readout={action_readout!r}: expected one of {ACTION_READOUTS}")
         c, h, w = image_shape
-        if min(h, w) < (1 if feature_input else 16):
-            raise ValueError(f"scene image of shape {image_shape}: expected (C, H, W) with H, W >= 16")
+        min_side = 1 if feature_input else 16
+        if min(h, w) < min_side:
+            raise ValueError(f"scene input of shape {image_shape}: expected (C, H, W) with H, W >= {min_side}")
         if goal_image_shape is not None and goal_vector_dim:
             raise ValueError("goal_image_shape and goal_vector_dim both given: expected at most one kind of goal")
         if feature_input:
@@ -127,11 +128,14 @@ class QNetwork(nn.Module):
             nn.Sequential(nn.Linear(goal_in, n_hidden), nn.ReLU(), nn.Linear(n_hidden, n_channels)) if goal_in else None
         )
         self.action_readout = action_readout
+        post_convs = [
+            nn.ReLU(),
+            nn.Conv2d(n_channels, n_channels, 1), nn.ReLU(),
+            nn.Conv2d(n_channels, n_channels, 1), nn.ReLU(),
+        ]
         if action_readout == "dense":
             self.post = nn.Sequential(
-                nn.ReLU(),
-                nn.Conv2d(n_channels, n_channels, 1), nn.ReLU(),
-                nn.Conv2d(n_channels, n_channels, 1), nn.ReLU(),
+                *post_convs,
                 nn.Flatten(),
                 nn.Linear(n_channels * gh * gw, n_hidden), nn.ReLU(),
                 nn.Linear(n_hidden, n_hidden), nn.ReLU(),
@@ -139,12 +143,7 @@ class QNetwork(nn.Module):
             )
         else:
             # Per-location values, read out at the grid cells the action points at.
-            self.post = nn.Sequential(
-                nn.ReLU(),
-                nn.Conv2d(n_channels, n_channels, 1), nn.ReLU(),
-                nn.Conv2d(n_channels, n_channels, 1), nn.ReLU(),
-                nn.Conv2d(n_channels, 1, 1),
-            )
+            self.post = nn.Sequential(*post_convs, nn.Conv2d(n_channels, 1, 1))
             self.action_attention = nn.Sequential(
                 nn.Linear(action_dim, n_hidden), nn.ReLU(), nn.Linear(n_hidden, gh * gw),
             )

@@ -14,7 +14,7 @@ from torch import nn
 
 from g2v_sb3.protocols import OutcomeEmbedder
 from g2v_sb3.qtopt.cem import CEMResult, cem_maximize, check_cem_settings
-from g2v_sb3.qtopt.networks import ACTION_READOUTS, QNetwork
+from g2v_sb3.qtopt.networks import QNetwork
 
 GOAL_CONDITIONING = ("image", "embedding")
 Q_ACTIVATIONS = ("sigmoid", "none")
@@ -108,9 +108,7 @@ class QTOptPolicy(BasePolicy):
         if q_activation not in Q_ACTIVATIONS:
             raise ValueError(f"q_activation={q_activation!r}: expected one of {Q_ACTIVATIONS}")
         check_cem_settings(cem_samples, cem_elites, cem_iterations)
-        if action_readout not in ACTION_READOUTS:
-            raise ValueError(f"action_readout={action_readout!r}: expected one of {ACTION_READOUTS}")
-        self.action_readout = action_readout
+        self.action_readout = action_readout  # checked by QNetwork when the critics are built
         self.goal_conditioning = self._check_spaces(observation_space, goal_conditioning, embedder, scene_key,
                                                     goal_key)
         self.embedder = embedder
