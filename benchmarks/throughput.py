@@ -19,7 +19,7 @@ import sys
 import time
 import types
 import warnings
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -43,6 +43,8 @@ class Args:
     """objects per bin"""
     n_scripted: int = 60
     """scripted grasps per split for the success check"""
+    n_paired: int = 100
+    """seeded bins grasped with and without the early stop of the lift (see :func:`early_stop_check`)"""
     seed: int = 0
     out: Path = RESULTS
 
@@ -161,6 +163,37 @@ def scripted_success(split: str, args: Args) -> float:
     return wins / args.n_scripted
 
 
+def early_stop_check(args: Args) -> dict:
+    """The lift stops once the fingers have shut on nothing: check on ``args.n_paired`` seeded bins (random
+    pose grasps, every fourth one scripted) that each grasp ends as it does with the full lift, and what it saves.
+    Seeded bins are byte-reproducible, so a pair is the same grasp up to the moment the fingers shut.
+    """
+    outcomes, substeps, seconds = {}, {}, {}
+    for stop in (True, False):
+        env = gym.make("g2v/KukaBinGrasp-v0", control="pose", n_objects=args.n_objects)
+        w = env.unwrapped.world  # type: ignore[attr-defined]
+        w.timing = replace(w.timing, stop_lift_when_shut=stop)
+        rng = np.random.default_rng(args.seed)
+        outcomes[stop], substeps[stop], seconds[stop] = [], 0, 0.0
+        for k in range(args.n_paired):
+            env.reset(seed=args.seed + k)
+            action = scripted_pose_action(env) if k % 4 == 0 else rng.uniform(-1, 1, 3).astype(np.float32)
+            before, start = w.sim.substeps, time.perf_counter()
+            _, _, _, _, info = env.step(action)
+            seconds[stop] += time.perf_counter() - start
+            substeps[stop] += w.sim.substeps - before
+            outcomes[stop].append((bool(info["grasp_success"]), int(info["grasped_object"])))
+        env.close()
+    n = args.n_paired
+    return {
+        "grasps": n,
+        "outcomes_that_differ": sum(a != b for a, b in zip(outcomes[True], outcomes[False], strict=True)),
+        "success_rate": sum(s for s, _ in outcomes[True]) / n,
+        "substeps_per_step": {"early_stop": substeps[True] / n, "full_lift": substeps[False] / n},
+        "ms_per_step": {"early_stop": 1e3 * seconds[True] / n, "full_lift": 1e3 * seconds[False] / n},
+    }
+
+
 def _ratio(ours: float, base: float) -> float:
     return ours / base if base > 0 else float("nan")  # a budget too short for one baseline episode
 
@@ -188,10 +221,17 @@ def main(args: Args) -> dict:
               f"({ratios[str(size)]['episodes_per_s_10_per_bin']:.1f}x episodes/s with 10 episodes per bin)")
     scripted = {split: scripted_success(split, args) for split in ("train", "test")}
     print(f"scripted pose-control grasp success: train {scripted['train']:.2f}, test {scripted['test']:.2f}")
+    paired = early_stop_check(args)
+    print(f"early stop of the lift on {paired['grasps']} seeded pose grasps (success {paired['success_rate']:.2f}): "
+          f"{paired['outcomes_that_differ']} outcomes differ from the full lift's; "
+          f"{paired['substeps_per_step']['early_stop']:.0f} against {paired['substeps_per_step']['full_lift']:.0f} "
+          f"substeps, {paired['ms_per_step']['early_stop']:.0f} against {paired['ms_per_step']['full_lift']:.0f} ms "
+          "per pose step")
     result = {
         "measurements": [asdict(r) for r in rows],
         "ratio_ours_over_baseline": ratios,
         "scripted_grasp_success": scripted,
+        "early_stop_of_the_lift": paired,
         "settings": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(args).items()},
         "machine": {"python": platform.python_version(), "processor": platform.processor(), "cores_used": 1},
         "version": g2v_envs.__version__,
@@ -209,10 +249,11 @@ def parse_args(argv: list[str] | None = None) -> Args:
     p.add_argument("--sizes", type=int, nargs="+", default=list(Args.sizes))
     p.add_argument("--n-objects", type=int, default=Args.n_objects)
     p.add_argument("--n-scripted", type=int, default=Args.n_scripted)
+    p.add_argument("--n-paired", type=int, default=Args.n_paired)
     p.add_argument("--seed", type=int, default=Args.seed)
     p.add_argument("--out", type=Path, default=RESULTS)
     a = p.parse_args(argv)
-    return Args(a.seconds, tuple(a.sizes), a.n_objects, a.n_scripted, a.seed, a.out)
+    return Args(a.seconds, tuple(a.sizes), a.n_objects, a.n_scripted, a.n_paired, a.seed, a.out)
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ The arm is addressed by its end-effector target: a position (metres, world frame
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -114,10 +115,13 @@ class Kuka:
 
     def move(
         self, position: np.ndarray, yaw: float, n_substeps: int, finger_angle: float | None = None,
-        close_over: int = 0,
-    ) -> None:
+        close_over: int = 0, until: Callable[[], bool] | None = None,
+    ) -> bool:
         """Drive to the target with physics for ``n_substeps``; optionally ramp the fingers to ``finger_angle``
         over the first ``close_over`` substeps, and move the target linearly from where it was.
+
+        ``until`` is checked after every inverse-kinematics period (``motors.ik_every`` substeps): once it returns
+        true the motion stops there, with the target where it had got to. Returns whether it stopped early.
         """
         start = self.target_position.copy()
         goal = np.asarray(position, dtype=np.float64)
@@ -134,7 +138,10 @@ class Kuka:
                 self.finger_angle = end_angle
             self._hold(self._ik(self.target_position))
             self.sim.step(min(every, n_substeps - k))
+            if until is not None and until():
+                return True
         self.target_position = goal
+        return False
 
     # ------------------------------------------------------------------------------------------------------
     def end_effector_position(self) -> np.ndarray:

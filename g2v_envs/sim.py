@@ -50,6 +50,9 @@ class Simulator:
         mode = pybullet.GUI if use_gui else pybullet.DIRECT
         self._client: bullet_client.BulletClient | None = bullet_client.BulletClient(connection_mode=mode)
         self._colours: dict[int, list[tuple[int, tuple[float, ...]]]] = {}
+        self._hidden: set[int] = set()
+        #: Physics substeps run so far (a cost counter for benchmarks and tests).
+        self.substeps = 0
         self.use_gui = use_gui
         self.data_path = pybullet_data.getDataPath()
         self.n_solver_iterations = n_solver_iterations
@@ -82,6 +85,7 @@ class Simulator:
         """Empty the world, freeing every shape and texture (``removeBody`` alone leaks memory)."""
         self.client.resetSimulation()
         self._colours.clear()
+        self._hidden.clear()
         self._configure()
 
     def close(self) -> None:
@@ -134,10 +138,17 @@ class Simulator:
         """Show or hide a body in camera images. Hidden shapes (alpha 0) cost TinyRenderer nothing, where parked
         or out-of-view ones still cost ~0.05 ms (an object) to ~2 ms (the arm) a render.
         """
+        for link, rgba in self._link_colours(body):
+            self.client.changeVisualShape(body, link, rgbaColor=[*rgba[:3], rgba[3] if visible else 0.0])
+        if visible:
+            self._hidden.discard(body)
+        else:
+            self._hidden.add(body)
+
+    def _link_colours(self, body: int) -> list[tuple[int, tuple[float, ...]]]:
         if body not in self._colours:
             self._colours[body] = [(int(d[1]), tuple(d[7])) for d in self.client.getVisualShapeData(body)]
-        for link, rgba in self._colours[body]:
-            self.client.changeVisualShape(body, link, rgbaColor=[*rgba[:3], rgba[3] if visible else 0.0])
+        return self._colours[body]
 
     def set_damping(self, body: int, linear: float, angular: float) -> None:
         """Velocity damping of a body's base (Bullet's default is 0.04 for both)."""
@@ -253,11 +264,16 @@ class Simulator:
 
     # ----------------------------------------------------------------------------------------------------------
     # simulation and state
+    def set_solver_iterations(self, n: int | None = None) -> None:
+        """Constraint-solver iterations per substep from now on (None: back to ``n_solver_iterations``)."""
+        self.client.setPhysicsEngineParameter(numSolverIterations=self.n_solver_iterations if n is None else n)
+
     def step(self, n: int = 1) -> None:
         """Advance the physics by ``n`` substeps of :data:`TIME_STEP`."""
         step = self.client.stepSimulation
         for _ in range(n):
             step()
+        self.substeps += n
 
     # ----------------------------------------------------------------------------------------------------------
     # cameras
@@ -269,13 +285,52 @@ class Simulator:
         """OpenGL projection matrix (vertical field of view in degrees)."""
         return list(self.client.computeProjectionMatrixFOV(fov, aspect, near, far))
 
-    def render(self, width: int, height: int, view: Floats, projection: Floats) -> RenderResult:
-        """Render RGB and segmentation with the CPU TinyRenderer (deterministic, headless)."""
-        _, _, rgba, _, seg = self.client.getCameraImage(
-            width, height, list(view), list(projection), renderer=pybullet.ER_TINY_RENDERER, shadow=0,
-        )
-        rgb = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
+    def render(
+        self, width: int, height: int, view: Floats, projection: Floats, cull: Sequence[int] = (),
+    ) -> RenderResult:
+        """Render RGB and segmentation with the CPU TinyRenderer (deterministic, headless).
+
+        ``cull``: bodies whose links are hidden for this render where their bounding box lies wholly outside the
+        camera's view. TinyRenderer transforms every vertex of every visible shape, in view or not (the arm's
+        links cost ~2.5 ms of a 3.9 ms 48-pixel render, though only the fingertips are usually in view); a link
+        outside the view frustum cannot colour a pixel, so the image is the same (``tests/test_envs.py``).
+        """
+        culled = [bl for body in cull if body not in self._hidden for bl in self._outside_view(body, view, projection)]
+        c = self.client
+        for body, link, rgba in culled:
+            c.changeVisualShape(body, link, rgbaColor=[*rgba[:3], 0.0])
+        try:
+            _, _, rgba_img, _, seg = c.getCameraImage(
+                width, height, list(view), list(projection), renderer=pybullet.ER_TINY_RENDERER, shadow=0,
+            )
+        finally:
+            for body, link, rgba in culled:
+                c.changeVisualShape(body, link, rgbaColor=list(rgba))
+        rgb = np.asarray(rgba_img, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
         segmentation = np.asarray(seg, dtype=np.int32).reshape(height, width)
         # Pixels of link k of body b are encoded b + (k+1) << 24; keep the body id.
         segmentation = np.where(segmentation >= 0, segmentation & ((1 << 24) - 1), -1).astype(np.int32)
         return RenderResult(rgb=rgb, segmentation=segmentation)
+
+    def _outside_view(
+        self, body: int, view: Floats, projection: Floats, margin: float = 0.02,
+    ) -> list[tuple[int, int, tuple[float, ...]]]:
+        """The visible links of ``body`` whose bounding box (grown by ``margin`` metres: it bounds the collision
+        shape, the visual mesh may reach a little further) lies wholly outside the view frustum: all eight corners
+        beyond one clip plane.
+        """
+        # OpenGL matrices are column-major.
+        clip_from_world = np.asarray(projection, dtype=np.float64).reshape(4, 4).T @ np.asarray(
+            view, dtype=np.float64).reshape(4, 4).T
+        links = [(link, rgba) for link, rgba in self._link_colours(body) if rgba[3] > 0.0]
+        corners = np.empty((len(links), 8, 4))
+        for i, (link, _) in enumerate(links):
+            lo, hi = self.client.getAABB(body, link)
+            lo, hi = np.asarray(lo) - margin, np.asarray(hi) + margin
+            corners[i, :, :3] = [[(lo, hi)[a][0], (lo, hi)[b][1], (lo, hi)[c][2]]
+                                 for a in (0, 1) for b in (0, 1) for c in (0, 1)]
+        corners[:, :, 3] = 1.0
+        clip = corners @ clip_from_world.T  # (links, 8, 4)
+        xyz, w = clip[..., :3], clip[..., 3:]
+        outside: np.ndarray = np.any(np.all(xyz < -w, axis=1) | np.all(xyz > w, axis=1), axis=1)
+        return [(body, link, rgba) for (link, rgba), out in zip(links, outside.tolist(), strict=True) if out]

@@ -25,7 +25,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from g2v_sb3.resnet import CONFIGS, SMALL, ResNetConfig, ResNetTrunk
+from g2v_sb3.resnet import CONFIGS, SMALL, SMALL_STRIDE2, ResNetConfig, ResNetTrunk
 
 #: Checkpoint format tag and version; :meth:`Grasp2Vec.load` refuses anything else.
 CHECKPOINT_FORMAT = "g2v-grasp2vec"
@@ -59,9 +59,13 @@ class Grasp2VecConfig:
 
     @classmethod
     def named(cls, arch: str, image_size: int = 64, outcome_size: int | None = None) -> Grasp2VecConfig:
-        """Both towers of architecture ``arch`` (``"small"`` or ``"resnet50"``)."""
+        """The towers of architecture ``arch``: ``"small"``, ``"resnet50"`` (both towers alike) or ``"small-s2"``
+        (a stride-2 ``small`` scene tower, a stride-4 one for outcomes: only scene maps are read spatially).
+        """
+        if arch == "small-s2":
+            return cls(SMALL_STRIDE2, SMALL, image_size, outcome_size or image_size)
         if arch not in CONFIGS:
-            raise ValueError(f"arch={arch!r}: expected one of {sorted(CONFIGS)}")
+            raise ValueError(f"arch={arch!r}: expected one of {sorted([*CONFIGS, 'small-s2'])}")
         return cls(CONFIGS[arch], CONFIGS[arch], image_size, outcome_size or image_size)
 
     def to_dict(self) -> dict[str, Any]:

@@ -18,7 +18,7 @@ Example:
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import torch
 from torch import nn
@@ -81,6 +81,9 @@ SMALL = ResNetConfig()
 #: The paper's towers: the first three blocks of ResNet-50 v2 (1024-d, stride 16).
 RESNET50 = ResNetConfig(stem_channels=64, stem_kernel=7, stem_stride=2, stem_pool=True, bottleneck=True,
                         widths=(64, 128, 256), blocks=(3, 4, 6), strides=(1, 2, 2))
+#: ``SMALL`` at stride 2 (a 32 x 32 map from 64 px): for the scene tower of the ``small-s2`` architecture, whose
+#: heatmaps are twice as fine; a training step costs ~2.7x the ``small`` one's.
+SMALL_STRIDE2 = replace(SMALL, strides=(1, 1, 1))
 CONFIGS = {"small": SMALL, "resnet50": RESNET50}
 
 

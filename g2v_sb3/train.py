@@ -39,7 +39,8 @@ class TrainConfig:
     Attributes:
         data: collection folders (``g2v-collect --out``); only their ``train`` split is used.
         out: the final model's path; ``OUT.resume.pt`` holds the resumable checkpoint, ``OUT.json`` the summary.
-        arch: ``"small"`` (CPU default) or ``"resnet50"`` (the paper's towers).
+        arch: ``"small"`` (CPU default), ``"small-s2"`` (its scene tower at stride 2) or ``"resnet50"`` (the
+            paper's towers).
         steps: optimiser steps.
         batch_size: grasps per n-pairs batch (the paper's 16).
         lr: Adam learning rate (the paper's 1e-4); with ``lr_schedule="cosine"`` the rate of the first step.
@@ -266,7 +267,7 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, bool]:
     p.add_argument("--data", nargs="+", required=True, help="collection folder(s) from g2v-collect")
     p.add_argument("--out", required=True, help="model file to write (.pt)")
     d = TrainConfig(data=(), out="")
-    p.add_argument("--arch", choices=["small", "resnet50"], default=d.arch)
+    p.add_argument("--arch", choices=["small", "small-s2", "resnet50"], default=d.arch)
     p.add_argument("--steps", type=int, default=d.steps)
     p.add_argument("--batch-size", type=int, default=d.batch_size)
     p.add_argument("--lr", type=float, default=d.lr)

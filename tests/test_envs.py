@@ -188,3 +188,32 @@ def test_bad_reset_option_raises() -> None:
     with pytest.raises(ValueError, match="new_bn"):
         env.reset(seed=0, options={"new_bn": True})
     env.close()
+
+
+@pytest.mark.parametrize("camera", ["tray", "anchor"])
+def test_culling_the_arm_links_out_of_view_leaves_every_image_as_it_was(camera: str) -> None:
+    # The reference is the same render with nothing culled: byte-identical colour and segmentation over the arm's
+    # poses of random closed-loop episodes, with the camera jittered, while links do get culled.
+    env = gym.make("g2v/KukaBinGrasp-v0", n_objects=4, image_size=40, scene_camera=camera, camera_randomization=1.0)
+    env.action_space.seed(0)
+    env.reset(seed=0)
+    w = env.unwrapped.world
+    n_culled = []
+    for _ in range(40):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        view, proj = w._scene_matrices
+        culled = w.sim.render(40, 40, view, proj, cull=(w.robot.body,))
+        full = w.sim.render(40, 40, view, proj)
+        assert culled.rgb.tobytes() == full.rgb.tobytes()
+        assert culled.segmentation.tobytes() == full.segmentation.tobytes()
+        n_culled.append(len(w.sim._outside_view(w.robot.body, view, proj)))
+        if terminated or truncated:
+            env.reset()
+    # The outcome camera too, with the gripper presented.
+    w.robot.teleport(g2v_envs.core.PRESENT_POSITION, 0.0, 0.0)
+    view, proj = w._outcome_matrices
+    assert (w.sim.render(40, 40, view, proj, cull=(w.robot.body,)).rgb.tobytes()
+            == w.sim.render(40, 40, view, proj).rgb.tobytes())
+    env.close()
+    # The base and the upper arm never stand in the tray camera's view; the anchor's wider view often has all of it.
+    assert (min(n_culled) if camera == "tray" else max(n_culled)) >= 3, n_culled

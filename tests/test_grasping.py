@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
+from g2v_envs.core import PRESENT_POSITION
+from g2v_envs.robot import CLOSED
 from g2v_envs.scripted import scripted_pose_action
 
 
@@ -39,11 +43,38 @@ def test_random_pose_grasps_mostly_miss_and_misses_show_the_empty_gripper() -> N
             misses += 1
             assert reward == 0.0
             assert obs["achieved_goal"].tobytes() == env.unwrapped.world.empty_outcome.tobytes()
+            # A miss is not rendered (the image would be the empty gripper's): check that the camera agrees.
+            w = env.unwrapped.world
+            w.robot.teleport(PRESENT_POSITION, 0.0, CLOSED)
+            assert w.render_outcome().tobytes() == w.empty_outcome.tobytes()
         else:
             assert obs["achieved_goal"].tobytes() != env.unwrapped.world.empty_outcome.tobytes()
         env.reset()
     env.close()
     assert misses >= 6
+
+
+def test_stopping_the_lift_of_fingers_shut_on_nothing_changes_no_outcome_and_saves_physics() -> None:
+    # The reference runs every grasp's full lift. Seeded bins make both runs identical up to the moment the fingers
+    # shut, so each pair of grasps must end the same way (and hold the same object).
+    results, cost = {}, {}
+    for stop in (True, False):
+        env = gym.make("g2v/KukaBinGrasp-v0", control="pose", n_objects=5, image_size=32)
+        w = env.unwrapped.world
+        w.timing = replace(w.timing, stop_lift_when_shut=stop)
+        rng = np.random.default_rng(0)
+        results[stop], cost[stop] = [], 0
+        for seed in range(16):
+            env.reset(seed=seed)
+            action = scripted_pose_action(env) if seed % 4 == 0 else rng.uniform(-1, 1, 3).astype(np.float32)
+            before = w.sim.substeps
+            _, _, _, _, info = env.step(action)
+            cost[stop] += w.sim.substeps - before
+            results[stop].append((info["grasp_success"], info["grasped_object"]))
+        env.close()
+    assert results[True] == results[False]
+    assert 0 < sum(s for s, _ in results[True]) < 16
+    assert cost[True] < 0.9 * cost[False], cost
 
 
 def test_triplet_is_consistent_and_the_goal_is_in_the_bin() -> None:

@@ -25,10 +25,13 @@ def test_example_grasp_rollouts_runs_and_scripted_beats_random() -> None:
 
 def test_throughput_benchmark_writes_its_figures(tmp_path: Path) -> None:
     out = tmp_path / "throughput.json"
-    _run("benchmarks/throughput.py", "--seconds", "2", "--sizes", "32", "--n-scripted", "2", "--out", str(out))
+    _run("benchmarks/throughput.py", "--seconds", "2", "--sizes", "32", "--n-scripted", "2", "--n-paired", "4",
+         "--out", str(out))
     result = json.loads(out.read_text())
     ratio = result["ratio_ours_over_baseline"]["32"]["episodes_per_s"]
     assert ratio > 0 and len(result["measurements"]) == 3
+    paired = result["early_stop_of_the_lift"]
+    assert paired["grasps"] == 4 and paired["outcomes_that_differ"] == 0
 
 
 def test_demo_writes_its_picture(tmp_path: Path) -> None:
