@@ -3,9 +3,10 @@
 Both run random actions with automatic descent, five objects, the same image sizes; the baseline runs behind a
 small compatibility shim (it was written for the old ``gym`` API). Prints episodes/s and env steps/s and the
 ratio, and the scripted grasp success of our physics (fast physics must still grasp), and writes
-``benchmarks/results/throughput.json``.
+``benchmarks/results/throughput.json``. The envs of one image size run in turns (10 s each by default), so that
+the machine's drifts in speed fall on all of them alike.
 
-    python benchmarks/throughput.py            # ~3 minutes
+    python benchmarks/throughput.py            # ~9 minutes
     python benchmarks/throughput.py --seconds 5 --sizes 48   # a quick look
 """
 
@@ -35,8 +36,10 @@ RESULTS = Path(__file__).resolve().parent / "results" / "throughput.json"
 class Args:
     """Benchmark settings."""
 
-    seconds: float = 30.0
+    seconds: float = 60.0
     """wall-clock budget per (env, image size) measurement"""
+    slice_seconds: float = 10.0
+    """length of one turn: the three envs of an image size run in turns of this long"""
     sizes: tuple[int, ...] = (48, 64)
     """image sizes to compare"""
     n_objects: int = 5
@@ -96,56 +99,100 @@ class Measurement:
     grasp_success_rate: float
 
 
-def measure_baseline(size: int, args: Args) -> Measurement:
-    """Random actions in [-1, 1]^3 on the baseline for ``args.seconds``."""
-    env = make_baseline(size, args.n_objects)
-    np.random.seed(args.seed)  # the baseline draws from the global generators
-    rng = np.random.default_rng(args.seed)
-    episodes = steps = successes = 0
-    env.reset()
-    start = time.perf_counter()
-    while time.perf_counter() - start < args.seconds:
-        _, reward, done, _ = env.step(rng.uniform(-1, 1, 3))
-        steps += 1
+class _Runner:
+    """One env under measurement: random actions, counting episodes, steps, successes and the seconds spent."""
+
+    name = ""
+
+    def __init__(self) -> None:
+        self.episodes = self.steps = self.successes = 0
+        self.seconds = 0.0
+
+    def step(self) -> None:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def run_for(self, seconds: float) -> None:
+        start = time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            self.step()
+            self.steps += 1
+        self.seconds += time.perf_counter() - start
+
+    def result(self, size: int) -> Measurement:
+        return Measurement(self.name, size, self.episodes, self.steps, self.seconds,
+                           self.episodes / self.seconds, self.steps / self.seconds,
+                           self.successes / max(self.episodes, 1))
+
+
+class _Baseline(_Runner):
+    """Random actions in [-1, 1]^3 on the baseline."""
+
+    name = "KukaDiverseObjectEnv"
+
+    def __init__(self, size: int, args: Args) -> None:
+        super().__init__()
+        self.env = make_baseline(size, args.n_objects)
+        if self.env.cid != 0:
+            # The baseline calls pybullet with the default client id 0: it must own that connection.
+            raise RuntimeError(f"the baseline got pybullet client {self.env.cid}, expected 0: create it first")
+        np.random.seed(args.seed)  # the baseline draws from the global generators
+        self.rng = np.random.default_rng(args.seed)
+        self.env.reset()
+
+    def step(self) -> None:
+        _, reward, done, _ = self.env.step(self.rng.uniform(-1, 1, 3))
         if done:
-            episodes += 1
-            successes += int(reward > 0)
-            env.reset()
-    seconds = time.perf_counter() - start
-    del env  # its __del__ disconnects the global pybullet client it used
-    return Measurement("KukaDiverseObjectEnv", size, episodes, steps, seconds, episodes / seconds, steps / seconds,
-                       successes / max(episodes, 1))
+            self.episodes += 1
+            self.successes += int(reward > 0)
+            self.env.reset()
+
+    def close(self) -> None:
+        del self.env  # its __del__ disconnects the global pybullet client it used
 
 
-def measure_ours(size: int, args: Args, episodes_per_bin: int = 1) -> Measurement:
-    """Random actions on g2v/KukaBinGrasp-v0 (continuous control, automatic descent) for ``args.seconds``; with
-    ``episodes_per_bin > 1`` a bin goes on across episodes, as in the paper's collection protocol.
+class _Ours(_Runner):
+    """Random actions on g2v/KukaBinGrasp-v0 (continuous control, automatic descent); with ``episodes_per_bin
+    > 1`` a bin goes on across episodes, as in the paper's collection protocol.
     """
-    env = gym.make("g2v/KukaBinGrasp-v0", image_size=size, n_objects=args.n_objects, control="continuous",
-                   episodes_per_bin=episodes_per_bin)
-    env.action_space.seed(args.seed)
-    episodes = steps = successes = 0
-    env.reset(seed=args.seed)
-    start = time.perf_counter()
-    while time.perf_counter() - start < args.seconds:
-        _, reward, terminated, truncated, _ = env.step(env.action_space.sample())
-        steps += 1
+
+    def __init__(self, size: int, args: Args, episodes_per_bin: int = 1) -> None:
+        super().__init__()
+        self.name = "g2v/KukaBinGrasp-v0" + ("" if episodes_per_bin == 1 else f" ({episodes_per_bin} episodes/bin)")
+        self.env = gym.make("g2v/KukaBinGrasp-v0", image_size=size, n_objects=args.n_objects, control="continuous",
+                            episodes_per_bin=episodes_per_bin)
+        self.env.action_space.seed(args.seed)
+        self.env.reset(seed=args.seed)
+
+    def step(self) -> None:
+        _, reward, terminated, truncated, _ = self.env.step(self.env.action_space.sample())
         if terminated or truncated:
-            episodes += 1
-            successes += int(reward > 0)
-            env.reset()
-    seconds = time.perf_counter() - start
-    env.close()
-    name = "g2v/KukaBinGrasp-v0" + ("" if episodes_per_bin == 1 else f" ({episodes_per_bin} episodes/bin)")
-    return Measurement(name, size, episodes, steps, seconds, episodes / seconds, steps / seconds,
-                       successes / max(episodes, 1))
+            self.episodes += 1
+            self.successes += int(reward > 0)
+            self.env.reset()
+
+    def close(self) -> None:
+        self.env.close()
 
 
-def measure_ours_bin_protocol(size: int, args: Args) -> Measurement:
-    """As :func:`measure_ours`, ten episodes per bin (not part of the 10x target: the baseline resets every
-    episode).
+def measure(size: int, args: Args) -> list[Measurement]:
+    """The baseline, our env, and our env with ten episodes a bin (not part of the 10x target: the baseline resets
+    every episode), each for ``args.seconds`` in all, taken in turns of ``args.slice_seconds``: the machine's
+    speed drifts by 10-20 % over minutes here, and turns give every env the same share of slow and fast minutes.
     """
-    return measure_ours(size, args, episodes_per_bin=10)
+    runners: list[_Runner] = [_Baseline(size, args)]  # first: it needs pybullet's client 0
+    runners += [_Ours(size, args), _Ours(size, args, episodes_per_bin=10)]
+    try:
+        turns = max(1, round(args.seconds / args.slice_seconds))
+        for _ in range(turns):
+            for r in runners:
+                r.run_for(args.seconds / turns)
+        return [r.result(size) for r in runners]
+    finally:
+        for r in runners:
+            r.close()
 
 
 def scripted_success(split: str, args: Args) -> float:
@@ -204,8 +251,7 @@ def main(args: Args) -> dict:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # one core: figures are per core
     rows = []
     for size in args.sizes:
-        for fn in (measure_baseline, measure_ours, measure_ours_bin_protocol):
-            m = fn(size, args)
+        for m in measure(size, args):
             rows.append(m)
             print(f"{m.env:40s} {size:3d}px  {m.episodes_per_s:6.2f} episodes/s  {m.steps_per_s:7.1f} steps/s  "
                   f"({m.episodes} episodes, random-policy success {m.grasp_success_rate:.2f})", flush=True)
@@ -246,6 +292,7 @@ def parse_args(argv: list[str] | None = None) -> Args:
     """Command-line flags for :class:`Args`."""
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seconds", type=float, default=Args.seconds)
+    p.add_argument("--slice-seconds", type=float, default=Args.slice_seconds)
     p.add_argument("--sizes", type=int, nargs="+", default=list(Args.sizes))
     p.add_argument("--n-objects", type=int, default=Args.n_objects)
     p.add_argument("--n-scripted", type=int, default=Args.n_scripted)
@@ -253,7 +300,7 @@ def parse_args(argv: list[str] | None = None) -> Args:
     p.add_argument("--seed", type=int, default=Args.seed)
     p.add_argument("--out", type=Path, default=RESULTS)
     a = p.parse_args(argv)
-    return Args(a.seconds, tuple(a.sizes), a.n_objects, a.n_scripted, a.n_paired, a.seed, a.out)
+    return Args(a.seconds, a.slice_seconds, tuple(a.sizes), a.n_objects, a.n_scripted, a.n_paired, a.seed, a.out)
 
 
 if __name__ == "__main__":

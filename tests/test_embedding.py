@@ -19,7 +19,7 @@ from g2v_sb3.metrics import (
     outcome_neighbour_accuracy,
     retrieval_accuracy,
 )
-from g2v_sb3.resnet import RESNET50, SMALL, ResNetConfig, ResNetTrunk
+from g2v_sb3.resnet import RESNET50, SMALL, SMALL_STRIDE2, ResNetConfig, ResNetTrunk
 from g2v_sb3.train import TrainConfig, train
 from g2v_sb3.triplets import _shift, load_triplets, split_by_bin
 
@@ -101,6 +101,7 @@ def test_heatmap_is_the_dot_product_per_cell_and_argmax_maps_to_that_cells_pixel
 
 @pytest.mark.parametrize("config", [
     SMALL,
+    SMALL_STRIDE2,
     # the paper's stem (7 x 7 convolution, max pooling) and bottleneck strides, narrow so that it runs quickly
     ResNetConfig(stem_channels=4, stem_kernel=7, stem_pool=True, bottleneck=True, widths=(4, 4, 4), blocks=(1, 1, 1),
                  strides=(1, 2, 2)),
@@ -140,6 +141,22 @@ def test_save_load_round_trip_gives_identical_embeddings(tmp_path: Path) -> None
     with torch.no_grad():
         assert torch.equal(model.embed_scene(x), again.embed_scene(x))
         assert torch.equal(model.embed_outcome(x), again.embed_outcome(x))
+
+
+def test_the_stride_2_architecture_has_twice_as_fine_scene_maps_and_round_trips(tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    model = Grasp2Vec(Grasp2VecConfig.named("small-s2")).eval()
+    x = np.random.default_rng(3).integers(0, 255, (2, 64, 64, 3), dtype=np.uint8)
+    with torch.no_grad():
+        assert model.scene_spatial(x).shape == (2, 128, 32, 32)
+        assert model.outcome_spatial(x).shape == (2, 128, 16, 16)
+        assert model.heatmap(x, x).shape == (2, 32, 32)
+    again = Grasp2Vec.load(model.save(tmp_path / "s2.pt"))
+    assert again.config == model.config and again.config.scene.stride == 2
+    with torch.no_grad():
+        assert torch.equal(model.heatmap(x, x), again.heatmap(x, x))
+    with pytest.raises(ValueError, match="small-s2"):
+        Grasp2VecConfig.named("small-s3")
 
 
 def test_checkpoint_errors_name_the_problem(tmp_path: Path) -> None:
