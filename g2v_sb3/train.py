@@ -43,6 +43,10 @@ class TrainConfig:
             paper's towers).
         steps: optimiser steps.
         batch_size: grasps per n-pairs batch (the paper's 16).
+        grasps_per_bin: 1 draws a batch's grasps independently (the paper's); k > 1 draws them k at a time from
+            the same bin (each batch: random bins, up to k distinct grasps of each, until the batch is full), so
+            that each grasp's negatives include objects that shared its scene: the distractors localisation must
+            tell apart. Grasps of one bin are of different objects (a grasped object leaves the bin).
         lr: Adam learning rate (the paper's 1e-4); with ``lr_schedule="cosine"`` the rate of the first step.
         lr_schedule: ``"constant"`` (the paper's) or ``"cosine"`` (annealed from ``lr`` to 0 over ``steps``).
         reg_lambda: weight of the squared-norm regulariser (the paper's 0.0005).
@@ -65,6 +69,7 @@ class TrainConfig:
     arch: str = "small"
     steps: int = 8000
     batch_size: int = 16
+    grasps_per_bin: int = 1
     lr: float = 1e-4
     lr_schedule: str = "constant"
     reg_lambda: float = REG_LAMBDA
@@ -81,7 +86,7 @@ class TrainConfig:
     progress: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("steps", "batch_size", "checkpoint_every"):
+        for name in ("steps", "batch_size", "grasps_per_bin", "checkpoint_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)}: expected >= 1")
         if self.batch_size < 2:
@@ -114,6 +119,46 @@ def _batch(data: Triplets, idx: np.ndarray, augment: bool, g: torch.Generator,
         pre, post, outcome = augment_triplets(pre, post, outcome, g, flip_scenes_together)
     fmt = torch.channels_last
     return pre.contiguous(memory_format=fmt), post.contiguous(memory_format=fmt), outcome.contiguous(memory_format=fmt)
+
+
+class BatchSampler:
+    """Draws the training batches' triplet indices (see ``TrainConfig.grasps_per_bin``).
+
+    Args:
+        bin_key: ``[N]`` the bin of each training triplet.
+        batch_size: indices a batch.
+        grasps_per_bin: 1: independent uniform draws; k > 1: bins in random order, up to k distinct triplets of
+            each, until ``batch_size`` are drawn (a batch never holds one triplet twice).
+    """
+
+    def __init__(self, bin_key: np.ndarray, batch_size: int, grasps_per_bin: int = 1) -> None:
+        self.n, self.batch_size, self.grasps_per_bin = len(bin_key), batch_size, grasps_per_bin
+        _, inverse = np.unique(bin_key, return_inverse=True)
+        order = np.argsort(inverse, kind="stable")
+        self.bins = np.split(order, np.flatnonzero(np.diff(inverse[order])) + 1)
+        if batch_size > self.n:
+            raise ValueError(f"batch_size={batch_size}: expected at most the {self.n} training triplets")
+
+    def __call__(self, rng: np.random.Generator) -> np.ndarray:
+        """One batch of indices into the training triplets."""
+        if self.grasps_per_bin == 1:
+            return rng.integers(0, self.n, self.batch_size)
+        picked: list[np.ndarray] = []
+        used = [np.empty(0, dtype=np.int64)] * len(self.bins)  # rounds after the first skip what a bin gave
+        n = 0
+        while n < self.batch_size:
+            for b in rng.permutation(len(self.bins)):
+                members = np.setdiff1d(self.bins[b], used[b]) if used[b].size else self.bins[b]
+                take = min(self.grasps_per_bin, members.size, self.batch_size - n)
+                if take == 0:
+                    continue
+                chunk = rng.choice(members, take, replace=False)
+                picked.append(chunk)
+                used[b] = np.concatenate([used[b], chunk])
+                n += take
+                if n == self.batch_size:
+                    break
+        return np.concatenate(picked)
 
 
 def validate(model: Grasp2Vec, data: Triplets) -> float:
@@ -170,6 +215,7 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
     g = torch.Generator().manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
+    sample = BatchSampler(train_data.bin_key, config.batch_size, config.grasps_per_bin)
     step, elapsed, history = 0, 0.0, []
     if resume:
         path = _resume_path(out)
@@ -197,7 +243,7 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
     t_window, n_window = time.perf_counter(), 0
     start = time.perf_counter() - elapsed
     while step < config.steps:
-        idx = rng.integers(0, len(train_data), config.batch_size)
+        idx = sample(rng)
         if config.lr_schedule == "cosine":
             for group in optimizer.param_groups:
                 group["lr"] = config.lr * 0.5 * (1.0 + math.cos(math.pi * step / config.steps))
@@ -270,6 +316,8 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, bool]:
     p.add_argument("--arch", choices=["small", "small-s2", "resnet50"], default=d.arch)
     p.add_argument("--steps", type=int, default=d.steps)
     p.add_argument("--batch-size", type=int, default=d.batch_size)
+    p.add_argument("--grasps-per-bin", type=int, default=d.grasps_per_bin,
+                   help="draw a batch's grasps this many at a time from one bin (1: independently, the paper's)")
     p.add_argument("--lr", type=float, default=d.lr)
     p.add_argument("--lr-schedule", choices=["constant", "cosine"], default=d.lr_schedule)
     p.add_argument("--reg-lambda", type=float, default=d.reg_lambda)
@@ -288,7 +336,8 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, bool]:
     a = p.parse_args(argv)
     log_dir = a.log_dir if a.log_dir is not None else str(Path(a.out).with_suffix("")) + "_tb"
     config = TrainConfig(
-        data=tuple(a.data), out=a.out, arch=a.arch, steps=a.steps, batch_size=a.batch_size, lr=a.lr,
+        data=tuple(a.data), out=a.out, arch=a.arch, steps=a.steps, batch_size=a.batch_size,
+        grasps_per_bin=a.grasps_per_bin, lr=a.lr,
         lr_schedule=a.lr_schedule, reg_lambda=a.reg_lambda, augment=not a.no_augment,
         flip_scenes_together=not a.authors_flips,
         val_fraction=a.val_fraction, val_every=a.val_every, checkpoint_every=a.checkpoint_every, seed=a.seed,
@@ -312,4 +361,4 @@ def cli(argv: Sequence[str] | None = None) -> None:
           f"on {s['val_triplets']} held-out grasps -> {config.out}")
 
 
-__all__ = ["TrainConfig", "TrainResult", "cli", "train"]
+__all__ = ["BatchSampler", "TrainConfig", "TrainResult", "cli", "train"]

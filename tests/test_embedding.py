@@ -20,7 +20,7 @@ from g2v_sb3.metrics import (
     retrieval_accuracy,
 )
 from g2v_sb3.resnet import RESNET50, SMALL, SMALL_STRIDE2, ResNetConfig, ResNetTrunk
-from g2v_sb3.train import TrainConfig, train
+from g2v_sb3.train import BatchSampler, TrainConfig, train
 from g2v_sb3.triplets import _shift, load_triplets, split_by_bin
 
 
@@ -275,6 +275,31 @@ def test_augmentation_moves_and_flips_a_grasps_two_scenes_together() -> None:
     assert not torch.equal(pre, out)  # the outcome has its own crop and flips
     pre, post, _ = augment_triplets(scenes, scenes.clone(), scenes.clone(), g, flip_scenes_together=False)
     assert not torch.equal(pre, post)  # the authors' independent flips
+
+
+def test_bin_grouped_batches_take_k_distinct_grasps_a_bin_and_k_1_is_the_uniform_draw() -> None:
+    # 7 bins of 1..7 triplets, keys deliberately not sorted.
+    keys = np.array([f"0/0/train/{b}" for b in range(7) for _ in range(b + 1)])
+    keys = keys[np.random.default_rng(3).permutation(28)]
+    uniform = BatchSampler(keys, 16, 1)
+    a, b = np.random.default_rng(5), np.random.default_rng(5)
+    assert np.array_equal(uniform(a), b.integers(0, 28, 16))  # the paper's draw, unchanged by the option
+    sample = BatchSampler(keys, 16, 4)
+    rng = np.random.default_rng(0)
+    seen_bins: set[str] = set()
+    for _ in range(50):
+        idx = sample(rng)
+        assert idx.size == 16 and np.unique(idx).size == 16  # never one triplet twice
+        bins, counts = np.unique(keys[idx], return_counts=True)
+        seen_bins.update(bins.tolist())
+        sizes = {k: int((keys == k).sum()) for k in bins}
+        # Every bin gives min(4, its size) grasps, except the last one drawn, which fills the batch.
+        short = [k for k, c in zip(bins, counts, strict=True) if c != min(4, sizes[k])]
+        assert len(short) <= 1 and counts.max() <= 4
+    assert len(seen_bins) == 7
+    # A batch larger than all the bins' first passes goes round the bins again (distinct triplets still).
+    big = BatchSampler(keys, 24, 4)(np.random.default_rng(1))
+    assert big.size == 24 and np.unique(big).size == 24
 
 
 def test_train_config_rejects_bad_settings(tmp_path: Path) -> None:
