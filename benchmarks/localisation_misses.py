@@ -56,7 +56,7 @@ def analyse(model: Grasp2Vec, data) -> dict:  # noqa: ANN001 - a Triplets
     by_mapping = mappings(maps, size, model.config.scene.stride)
     px = by_mapping["centres_bicubic"]
     label = data.mask[n, px[:, 0], px[:, 1]]
-    hit = label == ids
+    hit = (label == ids) & (ids >= 0)  # a false-positive triplet (id -1) has no object: no pixel is right
     dist = []
     for i in np.flatnonzero(~hit & (ids >= 0)):
         on = (data.mask[i] == ids[i]).astype(np.uint8)
@@ -66,10 +66,12 @@ def analyse(model: Grasp2Vec, data) -> dict:  # noqa: ANN001 - a Triplets
         "n_triplets": len(data),
         "false_positive_triplets": int((ids < 0).sum()),
         "hit": float(hit.mean()),
-        "miss_on_other_object": float((~hit & (label >= 0)).mean()),
-        "miss_on_tray_or_floor": float((~hit & (label < 0)).mean()),
+        "miss_on_other_object": float((~hit & (label >= 0) & (ids >= 0)).mean()),
+        "miss_on_tray_or_floor": float((~hit & (label < 0) & (ids >= 0)).mean()),
+        "miss_false_positive": float((ids < 0).mean()),
         "miss_distance_px_quartiles": np.percentile(dist, [25, 50, 75]).round(2).tolist() if dist else [],
-        "hit_by_mapping": {k: float((data.mask[n, v[:, 0], v[:, 1]] == ids).mean()) for k, v in by_mapping.items()},
+        "hit_by_mapping": {k: float(((data.mask[n, v[:, 0], v[:, 1]] == ids) & (ids >= 0)).mean())
+                           for k, v in by_mapping.items()},
     }
 
 

@@ -84,7 +84,10 @@ def evaluate_model(model: Grasp2Vec, data: Triplets) -> dict[str, Any]:
         "outcome_neighbour": outcome_neighbour_accuracy(emb.outcome, ids),
         "localisation": float(hits.mean()),
         # what chance gives: the grasped object's share of the pixels of its scene
-        "localisation_chance": float(np.mean([(m == i).mean() for m, i in zip(data.mask, ids, strict=True)])),
+        # (0 for a false-positive triplet: no pixel is right for it)
+        "localisation_chance": float(np.mean([(m == i).mean() if i >= 0 else 0.0
+                                              for m, i in zip(data.mask, ids, strict=True)])),
+        "false_positive_triplets": int((ids < 0).sum()),
     }
 
 

@@ -122,9 +122,14 @@ def localise(model: Grasp2Vec, data: Triplets, batch_size: int = 128) -> np.ndar
 
 
 def localisation_hits(pixels: np.ndarray, masks: np.ndarray, object_ids: np.ndarray) -> np.ndarray:
-    """``[N]`` bool: the pixel lies on the grasped object in the mask."""
+    """``[N]`` bool: the pixel lies on the grasped object in the mask.
+
+    A false-positive triplet (``object_id`` -1: the gripper read "holding" but nothing rose) has no object to find,
+    so no pixel is right for it (the paper counts its "empty (meaningless) goal" among the failures); without this,
+    every argmax on the tray (mask -1) would count as a hit.
+    """
     n = np.arange(len(object_ids))
-    return masks[n, pixels[:, 0], pixels[:, 1]] == object_ids
+    return (masks[n, pixels[:, 0], pixels[:, 1]] == object_ids) & (np.asarray(object_ids) >= 0)
 
 
 @torch.no_grad()

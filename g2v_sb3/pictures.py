@@ -54,7 +54,7 @@ def save_heatmaps(path: str | Path, data: Triplets, maps: np.ndarray) -> Path:
     for k in range(len(data)):
         scene = _big(data.pregrasp[k])
         r, c = pixels[k]
-        hit = data.mask[k, r, c] == data.object_id[k]
+        hit = data.object_id[k] >= 0 and data.mask[k, r, c] == data.object_id[k]
         marked = scene.copy()
         cv2.circle(marked, (int(c) * SCALE + SCALE // 2, int(r) * SCALE + SCALE // 2), 6, GREEN if hit else RED, 2)
         m = on_pixels[k]

@@ -209,6 +209,8 @@ def test_metrics_on_hand_made_embeddings() -> None:
     masks[1, 0, 0] = 9
     hits = localisation_hits(np.array([[1, 2], [3, 3]]), masks, np.array([7, 9]))
     assert hits.tolist() == [True, False]
+    # a false-positive triplet (id -1, nothing was grasped) is a miss wherever its argmax lands, the tray included
+    assert localisation_hits(np.array([[0, 0], [3, 3]]), masks, np.array([-1, -1])).tolist() == [False, False]
 
 
 def test_random_crop_shifts_with_replicated_borders() -> None:
