@@ -23,7 +23,7 @@ import torch.nn.functional as F  # noqa: N812 - the usual torch alias
 
 from g2v_sb3.embedding import PRETRAINED_PATH, Grasp2Vec, upsample_heatmap
 from g2v_sb3.evaluate import evaluation_sets
-from g2v_sb3.metrics import heatmaps
+from g2v_sb3.metrics import heatmaps, localisation_hits
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -56,7 +56,7 @@ def analyse(model: Grasp2Vec, data) -> dict:  # noqa: ANN001 - a Triplets
     by_mapping = mappings(maps, size, model.config.scene.stride)
     px = by_mapping["centres_bicubic"]
     label = data.mask[n, px[:, 0], px[:, 1]]
-    hit = (label == ids) & (ids >= 0)  # a false-positive triplet (id -1) has no object: no pixel is right
+    hit = localisation_hits(px, data.mask, ids)  # a false-positive triplet (id -1) is always a miss
     dist = []
     for i in np.flatnonzero(~hit & (ids >= 0)):
         on = (data.mask[i] == ids[i]).astype(np.uint8)
@@ -70,9 +70,24 @@ def analyse(model: Grasp2Vec, data) -> dict:  # noqa: ANN001 - a Triplets
         "miss_on_tray_or_floor": float((~hit & (label < 0) & (ids >= 0)).mean()),
         "miss_false_positive": float((ids < 0).mean()),
         "miss_distance_px_quartiles": np.percentile(dist, [25, 50, 75]).round(2).tolist() if dist else [],
-        "hit_by_mapping": {k: float(((data.mask[n, v[:, 0], v[:, 1]] == ids) & (ids >= 0)).mean())
-                           for k, v in by_mapping.items()},
+        "hit_by_mapping": {k: float(localisation_hits(v, data.mask, ids).mean()) for k, v in by_mapping.items()},
+        "hit_by_object_area_px": by_area(hit, data.mask, ids),
     }
+
+
+AREA_EDGES = (0, 40, 80, 160, 10**9)
+
+
+def by_area(hit: np.ndarray, masks: np.ndarray, ids: np.ndarray) -> dict[str, dict[str, float]]:
+    """Hit rate of the grasps with an object (false positives left out), by the object's pixels in the scene."""
+    real = np.flatnonzero(ids >= 0)
+    area = (masks[real] == ids[real, None, None]).sum((1, 2))
+    out = {}
+    for lo, hi in zip(AREA_EDGES[:-1], AREA_EDGES[1:], strict=True):
+        sel = (area >= lo) & (area < hi)
+        out[f"{lo}-{hi if hi < 10**9 else 'inf'}"] = {"n": int(sel.sum()),
+                                                      "hit": float(hit[real][sel].mean()) if sel.any() else None}
+    return out
 
 
 def main(argv: list[str] | None = None) -> dict:

@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 from g2v_sb3.embedding import upsample_heatmap
-from g2v_sb3.metrics import heatmap_pixels
+from g2v_sb3.metrics import heatmap_pixels, localisation_hits
 from g2v_sb3.triplets import Triplets
 
 SCALE = 4
@@ -50,11 +50,12 @@ def save_heatmaps(path: str | Path, data: Triplets, maps: np.ndarray) -> Path:
     size = data.pregrasp.shape[1:3]
     pixels = heatmap_pixels(maps, size)
     on_pixels = upsample_heatmap(torch.from_numpy(maps), size).numpy()
+    hits = localisation_hits(pixels, data.mask, data.object_id)
     rows = []
     for k in range(len(data)):
         scene = _big(data.pregrasp[k])
         r, c = pixels[k]
-        hit = data.object_id[k] >= 0 and data.mask[k, r, c] == data.object_id[k]
+        hit = hits[k]
         marked = scene.copy()
         cv2.circle(marked, (int(c) * SCALE + SCALE // 2, int(r) * SCALE + SCALE // 2), 6, GREEN if hit else RED, 2)
         m = on_pixels[k]
