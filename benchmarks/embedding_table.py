@@ -23,7 +23,7 @@ import torch
 from g2v_sb3 import Grasp2Vec
 from g2v_sb3.autoencoder import train_autoencoder
 from g2v_sb3.embedding import PRETRAINED_PATH
-from g2v_sb3.evaluate import evaluate_model, evaluation_sets
+from g2v_sb3.evaluate import check_image_sizes, evaluate_model, evaluation_sets
 from g2v_sb3.train import recalibrate_batch_norm
 from g2v_sb3.triplets import load_triplets
 
@@ -80,6 +80,8 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
         torch.set_num_threads(args.threads)
     model, meta = Grasp2Vec.load_with_meta(args.model)
     sets = evaluation_sets(args.data, meta.training, args.max_triplets)
+    for data in sets.values():
+        check_image_sizes(meta.config, data, args.model)
     # the training part of the training split (the held-out bins are the seen evaluation set)
     train_all = load_triplets(args.data, split="train", max_triplets=args.max_train_triplets)
     heldout = np.asarray(meta.training.get("heldout_bins", []), dtype=str)
@@ -93,6 +95,8 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
     ae_info: dict[str, Any]
     if ae_path.is_file():
         models["autoencoder"], ae_meta = Grasp2Vec.load_with_meta(ae_path)
+        for data in sets.values():
+            check_image_sizes(ae_meta.config, data, str(ae_path))
         ae_info = ae_meta.training
     else:
         ae, ae_info = train_autoencoder(train_data, args.ae_steps, time_limit_s=args.ae_time_limit,

@@ -2,7 +2,8 @@
 
 For each evaluation set (as ``g2v-eval-embedding`` builds them): the hit rate, the share of grasps whose argmax
 lands on another object or on the tray, how far misses are from the grasped object (px), false-positive triplets
-(the gripper read "holding" while nothing rose: no pixel can be right), and the hit rate under three mappings of the
+(the gripper read "holding" while nothing rose: no pixel can be right), the hit rate by the object's area, by the
+number of objects in the scene and by whether the object touches another, and the hit rate under three mappings of the
 heatmap to pixels: the block-middle reading (bilinear, ``align_corners=False``, what the project first used),
 bilinear between the cells' real centres, and bicubic between them (the shipped :func:`upsample_heatmap`).
 
@@ -22,7 +23,7 @@ import torch
 import torch.nn.functional as F  # noqa: N812 - the usual torch alias
 
 from g2v_sb3.embedding import PRETRAINED_PATH, Grasp2Vec, upsample_heatmap
-from g2v_sb3.evaluate import evaluation_sets
+from g2v_sb3.evaluate import check_image_sizes, evaluation_sets
 from g2v_sb3.metrics import heatmaps, localisation_hits
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -72,6 +73,7 @@ def analyse(model: Grasp2Vec, data) -> dict:  # noqa: ANN001 - a Triplets
         "miss_distance_px_quartiles": np.percentile(dist, [25, 50, 75]).round(2).tolist() if dist else [],
         "hit_by_mapping": {k: float(localisation_hits(v, data.mask, ids).mean()) for k, v in by_mapping.items()},
         "hit_by_object_area_px": by_area(hit, data.mask, ids),
+        **by_clutter(hit, data.mask, ids),
     }
 
 
@@ -79,15 +81,37 @@ AREA_EDGES = (0, 40, 80, 160, 10**9)
 
 
 def by_area(hit: np.ndarray, masks: np.ndarray, ids: np.ndarray) -> dict[str, dict[str, float]]:
-    """Hit rate of the grasps with an object (false positives left out), by the object's pixels in the scene."""
+    """Hit rate of the grasps with an object (false positives left out), by the object's pixels in the scene, counted
+    at 64 px (a larger scene's counts scaled by ``64^2 / (H W)``, so that the same object falls in the same band at
+    every image size).
+    """
     real = np.flatnonzero(ids >= 0)
-    area = (masks[real] == ids[real, None, None]).sum((1, 2))
+    area = (masks[real] == ids[real, None, None]).sum((1, 2)) * (64 * 64) / (masks.shape[1] * masks.shape[2])
     out = {}
     for lo, hi in zip(AREA_EDGES[:-1], AREA_EDGES[1:], strict=True):
         sel = (area >= lo) & (area < hi)
         out[f"{lo}-{hi if hi < 10**9 else 'inf'}"] = {"n": int(sel.sum()),
                                                       "hit": float(hit[real][sel].mean()) if sel.any() else None}
     return out
+
+
+def by_clutter(hit: np.ndarray, masks: np.ndarray, ids: np.ndarray) -> dict[str, dict[str, dict[str, float]]]:
+    """Hit rate of the grasps with an object, by how many objects the scene shows and by whether the grasped object
+    touches another one in the mask (an 8-neighbour pixel of another object).
+    """
+    real = np.flatnonzero(ids >= 0)
+    n_objects = np.array([np.unique(masks[i][masks[i] >= 0]).size for i in real])
+    touching = np.zeros(real.size, bool)
+    for k, i in enumerate(real):
+        on = (masks[i] == ids[i]).astype(np.uint8)
+        ring = cv2.dilate(on, np.ones((3, 3), np.uint8)) > on
+        touching[k] = bool(((masks[i] >= 0) & ring).any())
+
+    def rate(sel: np.ndarray) -> dict[str, float]:
+        return {"n": int(sel.sum()), "hit": float(hit[real][sel].mean()) if sel.any() else None}
+
+    return {"hit_by_objects_in_scene": {str(k): rate(n_objects == k) for k in np.unique(n_objects)},
+            "hit_by_contact": {"touching_another_object": rate(touching), "isolated": rate(~touching)}}
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -100,6 +124,7 @@ def main(argv: list[str] | None = None) -> dict:
     model, meta = Grasp2Vec.load_with_meta(args.model)
     result = {"model": args.model, "data": args.data, "sets": {}}
     for name, data in evaluation_sets(args.data, meta.training).items():
+        check_image_sizes(meta.config, data, args.model)
         r = result["sets"][name] = analyse(model.eval(), data)
         print(f"{name:6s} {r['n_triplets']} grasps: hit {r['hit']:.3f}; misses on another object "
               f"{r['miss_on_other_object']:.3f}, on the tray {r['miss_on_tray_or_floor']:.3f}; miss distance "

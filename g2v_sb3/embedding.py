@@ -30,8 +30,11 @@ from g2v_sb3.resnet import CONFIGS, SMALL, SMALL_STRIDE2, ResNetConfig, ResNetTr
 #: Checkpoint format tag and version; :meth:`Grasp2Vec.load` refuses anything else.
 CHECKPOINT_FORMAT = "g2v-grasp2vec"
 CHECKPOINT_VERSION = 1
-#: The shipped weights (made by the command in the README).
-PRETRAINED_PATH = Path(__file__).resolve().parent / "weights" / "grasp2vec_small_64.pt"
+#: The shipped weights by the side of the scene images they were trained on (made by the commands in the README).
+PRETRAINED_PATHS = {size: Path(__file__).resolve().parent / "weights" / f"grasp2vec_small_{size}.pt"
+                    for size in (64, 96)}
+#: The weights for the envs' default 64 px scenes (``Grasp2Vec.pretrained()``).
+PRETRAINED_PATH = PRETRAINED_PATHS[64]
 
 ImageBatch = np.ndarray | torch.Tensor
 
@@ -249,11 +252,19 @@ class Grasp2Vec(nn.Module):
         return model.eval(), CheckpointMeta(config, dict(blob.get("training", {})))
 
     @classmethod
-    def pretrained(cls, map_location: str | torch.device = "cpu") -> Grasp2Vec:
-        """The weights shipped with the package (the ``small`` towers trained on 64 px triplets of the ``paper``
-        object set's training split; see the README for the command, training time and figures).
+    def pretrained(cls, map_location: str | torch.device = "cpu", image_size: int = 64) -> Grasp2Vec:
+        """The weights shipped with the package: the ``small`` towers trained on triplets of the ``paper`` object
+        set's training split whose scene images are ``image_size`` px (64, the envs' default, or 96: the one that
+        reaches the paper's Table 1; its outcome images are 64 px as well). See the README for the commands,
+        training times and figures.
+
+        Raises:
+            ValueError: no weights ship for that image size.
         """
-        return cls.load(PRETRAINED_PATH, map_location)
+        if image_size not in PRETRAINED_PATHS:
+            raise ValueError(f"image_size {image_size!r}: weights ship for scene images of "
+                             f"{' or '.join(map(str, sorted(PRETRAINED_PATHS)))} px")
+        return cls.load(PRETRAINED_PATHS[image_size], map_location)
 
 
 def upsample_heatmap(heatmap: torch.Tensor, image_size: tuple[int, int], stride: int | None = None) -> torch.Tensor:
@@ -309,5 +320,5 @@ def cosine_similarity(a: torch.Tensor, b: torch.Tensor, eps: float = 1e-8) -> to
     return (a * b).sum(1) / (a.norm(dim=1) * b.norm(dim=1)).clamp_min(eps)
 
 
-__all__ = ["CheckpointError", "Embeddings", "Grasp2Vec", "Grasp2VecConfig", "cosine_similarity",
-           "heatmap_argmax", "to_float_images", "upsample_heatmap"]
+__all__ = ["PRETRAINED_PATH", "PRETRAINED_PATHS", "CheckpointError", "Embeddings", "Grasp2Vec", "Grasp2VecConfig",
+           "cosine_similarity", "heatmap_argmax", "to_float_images", "upsample_heatmap"]

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from g2v_sb3.embedding import CheckpointError, Grasp2Vec
+from g2v_sb3.embedding import PRETRAINED_PATHS, CheckpointError, Grasp2Vec, Grasp2VecConfig
 from g2v_sb3.metrics import (
     embed_triplets,
     heatmap_pixels,
@@ -66,6 +66,21 @@ def evaluation_sets(folders: Sequence[str | Path], training: dict[str, Any] | No
     return out
 
 
+def check_image_sizes(config: Grasp2VecConfig, data: Triplets, what: str = "the model") -> None:
+    """Refuse to evaluate a model on scenes or outcomes of another size than it was trained on (the towers are
+    fully convolutional, so it would run, but an object's size in pixels would not be the one its features learned).
+
+    Raises:
+        ValueError: naming both sizes.
+    """
+    scene, outcome = data.pregrasp.shape[1], data.outcome.shape[1]
+    if (scene, outcome) != (config.image_size, config.outcome_size):
+        raise ValueError(f"{what} was trained on {config.image_size} px scenes and {config.outcome_size} px outcomes; "
+                         f"the data hold {scene} px scenes and {outcome} px outcomes: evaluate it on a collection "
+                         f"made with g2v-collect --image-size {config.image_size} --outcome-size "
+                         f"{config.outcome_size}")
+
+
 def evaluate_model(model: Grasp2Vec, data: Triplets) -> dict[str, Any]:
     """Retrieval (per similarity), outcome-neighbour and localisation accuracy of ``model`` on ``data``."""
     model.eval()
@@ -94,7 +109,9 @@ def evaluate_model(model: Grasp2Vec, data: Triplets) -> dict[str, Any]:
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """The command line of ``g2v-eval-embedding``."""
     p = argparse.ArgumentParser(prog="g2v-eval-embedding", description=__doc__.split("\n\n")[0])
-    p.add_argument("--model", required=True, help="checkpoint (.pt) from g2v-train-embedding, or 'pretrained'")
+    p.add_argument("--model", required=True,
+                   help="checkpoint (.pt) from g2v-train-embedding, or 'pretrained' (the shipped weights for the "
+                        "data's scene size)")
     p.add_argument("--data", nargs="+", required=True, help="collection folder(s) from g2v-collect")
     p.add_argument("--out", default=None, help="JSON file to write (default: MODEL without suffix + _eval.json)")
     p.add_argument("--pictures", default=None, help="folder for heatmap and retrieval PNGs")
@@ -107,12 +124,16 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
     """Evaluate, print, write JSON (and pictures); returns the results."""
     if args.threads:
         torch.set_num_threads(args.threads)
-    if args.model == "pretrained":
-        from g2v_sb3.embedding import PRETRAINED_PATH
-
-        args.model = str(PRETRAINED_PATH)
+    if args.model == "pretrained":  # the shipped weights for the data's scene size
+        size = int(load_triplets(args.data, max_triplets=1).pregrasp.shape[1])
+        if size not in PRETRAINED_PATHS:
+            raise ValueError(f"{list(map(str, args.data))}: {size} px scenes; weights ship for "
+                             f"{' and '.join(map(str, sorted(PRETRAINED_PATHS)))} px")
+        args.model = str(PRETRAINED_PATHS[size])
     model, meta = Grasp2Vec.load_with_meta(args.model)
     sets = evaluation_sets(args.data, meta.training, args.max_triplets)
+    for data in sets.values():
+        check_image_sizes(meta.config, data, args.model)
     results: dict[str, Any] = {"model": str(args.model), "data": [str(d) for d in args.data], "sets": {}}
     for name, data in sets.items():
         results["sets"][name] = evaluate_model(model, data)

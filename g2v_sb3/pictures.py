@@ -29,6 +29,15 @@ def _label(img: np.ndarray, text: str) -> np.ndarray:
     return img
 
 
+def _row(images: list[np.ndarray]) -> np.ndarray:
+    """Images side by side, each padded (white, at the bottom) to the tallest: outcome images may be smaller than
+    scenes.
+    """
+    height = max(im.shape[0] for im in images)
+    return np.concatenate([np.pad(im, ((0, height - im.shape[0]), (0, 0), (0, 0)), constant_values=255)
+                           for im in images], 1)
+
+
 def _write(path: Path, rows: list[np.ndarray]) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     width = max(r.shape[1] for r in rows)
@@ -64,9 +73,8 @@ def save_heatmaps(path: str | Path, data: Triplets, maps: np.ndarray) -> Path:
                                  cv2.COLORMAP_JET)
         overlay = cv2.addWeighted(scene, 0.45, heat, 0.55, 0)
         mask = np.where((data.mask[k] == data.object_id[k])[..., None], 255, 40).astype(np.uint8).repeat(3, 2)
-        rows.append(np.concatenate([_label(marked, "scene + argmax"), _label(overlay, "heatmap"),
-                                    _label(_big(mask), "grasped object"), _label(_big(data.outcome[k]), "outcome")],
-                                   1))
+        rows.append(_row([_label(marked, "scene + argmax"), _label(overlay, "heatmap"),
+                          _label(_big(mask), "grasped object"), _label(_big(data.outcome[k]), "outcome")]))
     return _write(Path(path), rows)
 
 
@@ -85,6 +93,6 @@ def save_retrievals(path: str | Path, data: Triplets, queries: np.ndarray, retri
         hit = data.object_id[r] == data.object_id[q]
         got = cv2.copyMakeBorder(_big(data.outcome[r])[3:-3, 3:-3], 3, 3, 3, 3, cv2.BORDER_CONSTANT,
                                  value=GREEN if hit else RED)
-        rows.append(np.concatenate([_label(_big(data.pregrasp[q]), "pre"), _label(_big(data.postgrasp[q]), "post"),
-                                    _label(got, "retrieved"), _label(_big(data.outcome[q]), "truth")], 1))
+        rows.append(_row([_label(_big(data.pregrasp[q]), "pre"), _label(_big(data.postgrasp[q]), "post"),
+                          _label(got, "retrieved"), _label(_big(data.outcome[q]), "truth")]))
     return _write(Path(path), rows)

@@ -309,3 +309,27 @@ def test_train_config_rejects_bad_settings(tmp_path: Path) -> None:
         TrainConfig(data=(str(tmp_path),), out=str(tmp_path / "m.pt"), lr_schedule="linear")
     with pytest.raises(ValueError, match="batch_size=1"):
         TrainConfig(data=(str(tmp_path),), out=str(tmp_path / "m.pt"), batch_size=1)
+
+
+def test_pictures_draw_scenes_and_smaller_outcomes_side_by_side(tmp_path: Path) -> None:
+    """The 96 px weights see 96 px scenes and 64 px outcomes: each row pads the outcome to the scene's height."""
+    import cv2
+
+    from g2v_sb3.pictures import GREEN, SCALE, save_heatmaps, save_retrievals
+    from g2v_sb3.triplets import Triplets
+
+    rng = np.random.default_rng(0)
+    n, big, small = 3, 24, 16
+    mask = np.full((n, big, big), -1, np.int16)
+    mask[:, 4:8, 4:8] = 7
+    data = Triplets(rng.integers(0, 255, (n, big, big, 3), np.uint8), rng.integers(0, 255, (n, big, big, 3), np.uint8),
+                    rng.integers(0, 255, (n, small, small, 3), np.uint8), mask, np.full(n, 7),
+                    np.array([f"0/0/train/{k}" for k in range(n)]))
+    maps = np.zeros((n, big // 4, big // 4), np.float32)
+    maps[:, 1, 1] = 1.0  # the cell centred on pixel (4, 4): on the object
+    heat = cv2.imread(str(save_heatmaps(tmp_path / "h.png", data, maps)))
+    assert heat.shape == (n * (big * SCALE + 4), 3 * big * SCALE + small * SCALE, 3)
+    centre = 4 * SCALE + SCALE // 2  # the argmax pixel (4, 4), on the object: a green circle of radius 6 around it
+    assert tuple(heat[centre, centre + 6]) == GREEN and tuple(heat[big * SCALE + 4 + centre, centre + 6]) == GREEN
+    retr = cv2.imread(str(save_retrievals(tmp_path / "r.png", data, np.arange(n), np.roll(np.arange(n), 1))))
+    assert retr.shape == (n * (big * SCALE + 4), 2 * big * SCALE + 2 * small * SCALE, 3)

@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import subprocess
 import sys
 from pathlib import Path
+from types import ModuleType
 
+import numpy as np
 import pytest
 
-from g2v_sb3.embedding import Grasp2Vec
+from g2v_sb3.embedding import Grasp2Vec, Grasp2VecConfig
+from g2v_sb3.evaluate import check_image_sizes
+from g2v_sb3.triplets import load_triplets
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -68,3 +73,43 @@ def test_embedding_table_benchmark_writes_json_and_markdown(workdir: Path) -> No
     assert result["paper"]["retrieval"]["seen"] == 0.88
     table = out.with_suffix(".md").read_text()
     assert "Retrieval (paper) | 88% | 64%" in table and "ImageNet" in table
+
+
+def test_a_model_is_not_evaluated_on_scenes_of_another_size(workdir: Path) -> None:
+    data = load_triplets(workdir / "test")
+    trained_on = Grasp2Vec.load_with_meta(workdir / "m.pt")[1].config
+    assert (trained_on.image_size, data.pregrasp.shape[1]) == (32, 32)
+    check_image_sizes(trained_on, data)  # its own size passes
+    with pytest.raises(ValueError, match=r"trained on 64 px scenes and 64 px outcomes; the data hold 32 px scenes"):
+        check_image_sizes(Grasp2VecConfig(), data)
+    # 'pretrained' picks the shipped weights for the data's scene size, and there are none for 32 px
+    out = _run(str(BIN / "g2v-eval-embedding"), "--model", "pretrained", "--data", str(workdir / "test"), ok=False)
+    assert out.returncode != 0 and "32 px scenes; weights ship for 64 and 96 px" in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+def _misses_module() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("localisation_misses", ROOT / "benchmarks" / "localisation_misses.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_misses_benchmark_breaks_hits_down_by_contact_clutter_and_area_on_hand_made_masks() -> None:
+    misses = _misses_module()
+    masks = np.full((3, 8, 8), -1, np.int16)
+    masks[0, 1:3, 1:3] = 1
+    masks[0, 2, 3] = 2  # touches object 1 (right of its lower-right pixel)
+    masks[1, 1:3, 1:3] = 1
+    masks[1, 6, 6] = 2  # far from it
+    masks[1, 0, 7] = 3
+    ids = np.array([1, 1, -1])  # the third is a false positive: left out of every breakdown
+    hit = np.array([False, True, False])
+    clutter = misses.by_clutter(hit, masks, ids)
+    assert clutter["hit_by_contact"] == {"touching_another_object": {"n": 1, "hit": 0.0},
+                                         "isolated": {"n": 1, "hit": 1.0}}
+    assert clutter["hit_by_objects_in_scene"] == {"2": {"n": 1, "hit": 0.0}, "3": {"n": 1, "hit": 1.0}}
+    # 4 px of an 8 x 8 scene is 1/16 of it: 256 px at 64 px
+    area = misses.by_area(hit, masks, ids)
+    assert area["160-inf"] == {"n": 2, "hit": 0.5} and area["0-40"]["n"] == 0

@@ -10,17 +10,20 @@ import torch
 
 from g2v_envs.collect import CollectConfig, collect
 from g2v_sb3 import Grasp2Vec
-from g2v_sb3.embedding import PRETRAINED_PATH, Grasp2VecConfig
+from g2v_sb3.embedding import PRETRAINED_PATH, PRETRAINED_PATHS, Grasp2VecConfig
 from g2v_sb3.evaluate import evaluate_model
 from g2v_sb3.train import recalibrate_batch_norm
 from g2v_sb3.triplets import load_triplets
 
 
-@pytest.fixture(scope="module")
-def novel(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("novel")
-    collect(out, CollectConfig(n_grasps=60, object_split="test", seed=123), show_progress=False)
-    return out
+@pytest.fixture(scope="module", params=[64, 96], ids=["64px", "96px"])
+def novel(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> tuple[int, Path]:
+    """60 fresh grasps of novel objects, with scenes of each size weights ship for (outcomes 64 px)."""
+    size = int(request.param)
+    out = tmp_path_factory.mktemp(f"novel{size}")
+    collect(out, CollectConfig(n_grasps=60, object_split="test", seed=123, image_size=size, outcome_size=64),
+            show_progress=False)
+    return size, out
 
 
 def test_pretrained_weights_ship_inside_the_package() -> None:
@@ -30,11 +33,27 @@ def test_pretrained_weights_ship_inside_the_package() -> None:
     assert meta.training["steps"] > 1000 and meta.training["train_triplets"] > 10_000
 
 
-def test_pretrained_model_retrieves_and_localises_novel_objects_far_above_an_untrained_one(novel: Path) -> None:
-    data = load_triplets(novel)
-    model = Grasp2Vec.pretrained()
+def test_weights_ship_for_64_and_96_px_scenes_and_other_sizes_are_a_clear_error() -> None:
+    assert sorted(PRETRAINED_PATHS) == [64, 96] and PRETRAINED_PATHS[64] == PRETRAINED_PATH
+    for size, path in PRETRAINED_PATHS.items():
+        assert path.stat().st_size < 10e6
+        model, meta = Grasp2Vec.load_with_meta(path)
+        assert (meta.config.image_size, meta.config.outcome_size) == (size, 64)
+        assert meta.config.scene == meta.config.outcome == Grasp2VecConfig().scene and not model.training
+        assert meta.training["steps"] > 1000 and meta.training["train_triplets"] > 10_000
+        assert meta.training["wall_s"] < 45 * 60  # the issue's training budget on this 2-core machine
+    assert Grasp2Vec.pretrained(image_size=96).config.image_size == 96
+    with pytest.raises(ValueError, match="image_size 80: weights ship for scene images of 64 or 96 px"):
+        Grasp2Vec.pretrained(image_size=80)
+
+
+def test_pretrained_model_retrieves_and_localises_novel_objects_far_above_an_untrained_one(
+        novel: tuple[int, Path]) -> None:
+    size, folder = novel
+    data = load_triplets(folder)
+    model = Grasp2Vec.pretrained(image_size=size)
     torch.manual_seed(0)
-    untrained = Grasp2Vec()
+    untrained = Grasp2Vec(model.config)
     recalibrate_batch_norm(untrained, data, 16, 0)
     ours, base = evaluate_model(model, data), evaluate_model(untrained.eval(), data)
     # 60 grasps of the 15 test objects: chance retrieval is ~1/15, chance localisation ~1-2 %
