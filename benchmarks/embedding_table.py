@@ -79,9 +79,7 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
     if args.threads:
         torch.set_num_threads(args.threads)
     model, meta = Grasp2Vec.load_with_meta(args.model)
-    sets = evaluation_sets(args.data, meta.training, args.max_triplets)
-    for data in sets.values():
-        check_image_sizes(meta.config, data, args.model)
+    sets = evaluation_sets(args.data, meta.training, args.max_triplets, meta.config)
     # the training part of the training split (the held-out bins are the seen evaluation set)
     train_all = load_triplets(args.data, split="train", max_triplets=args.max_train_triplets)
     heldout = np.asarray(meta.training.get("heldout_bins", []), dtype=str)

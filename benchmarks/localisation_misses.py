@@ -23,7 +23,7 @@ import torch
 import torch.nn.functional as F  # noqa: N812 - the usual torch alias
 
 from g2v_sb3.embedding import PRETRAINED_PATH, Grasp2Vec, upsample_heatmap
-from g2v_sb3.evaluate import check_image_sizes, evaluation_sets
+from g2v_sb3.evaluate import evaluation_sets
 from g2v_sb3.metrics import heatmaps, localisation_hits
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -80,22 +80,23 @@ def analyse(model: Grasp2Vec, data) -> dict:  # noqa: ANN001 - a Triplets
 AREA_EDGES = (0, 40, 80, 160, 10**9)
 
 
-def by_area(hit: np.ndarray, masks: np.ndarray, ids: np.ndarray) -> dict[str, dict[str, float]]:
+def _rate(hit: np.ndarray, sel: np.ndarray) -> dict[str, float | None]:
+    """How many grasps ``sel`` picks and the share of them that are hits (None for none)."""
+    return {"n": int(sel.sum()), "hit": float(hit[sel].mean()) if sel.any() else None}
+
+
+def by_area(hit: np.ndarray, masks: np.ndarray, ids: np.ndarray) -> dict[str, dict[str, float | None]]:
     """Hit rate of the grasps with an object (false positives left out), by the object's pixels in the scene, counted
     at 64 px (a larger scene's counts scaled by ``64^2 / (H W)``, so that the same object falls in the same band at
     every image size).
     """
     real = np.flatnonzero(ids >= 0)
     area = (masks[real] == ids[real, None, None]).sum((1, 2)) * (64 * 64) / (masks.shape[1] * masks.shape[2])
-    out = {}
-    for lo, hi in zip(AREA_EDGES[:-1], AREA_EDGES[1:], strict=True):
-        sel = (area >= lo) & (area < hi)
-        out[f"{lo}-{hi if hi < 10**9 else 'inf'}"] = {"n": int(sel.sum()),
-                                                      "hit": float(hit[real][sel].mean()) if sel.any() else None}
-    return out
+    return {f"{lo}-{hi if hi < 10**9 else 'inf'}": _rate(hit[real], (area >= lo) & (area < hi))
+            for lo, hi in zip(AREA_EDGES[:-1], AREA_EDGES[1:], strict=True)}
 
 
-def by_clutter(hit: np.ndarray, masks: np.ndarray, ids: np.ndarray) -> dict[str, dict[str, dict[str, float]]]:
+def by_clutter(hit: np.ndarray, masks: np.ndarray, ids: np.ndarray) -> dict[str, dict[str, dict[str, float | None]]]:
     """Hit rate of the grasps with an object, by how many objects the scene shows and by whether the grasped object
     touches another one in the mask (an 8-neighbour pixel of another object).
     """
@@ -106,12 +107,9 @@ def by_clutter(hit: np.ndarray, masks: np.ndarray, ids: np.ndarray) -> dict[str,
         on = (masks[i] == ids[i]).astype(np.uint8)
         ring = cv2.dilate(on, np.ones((3, 3), np.uint8)) > on
         touching[k] = bool(((masks[i] >= 0) & ring).any())
-
-    def rate(sel: np.ndarray) -> dict[str, float]:
-        return {"n": int(sel.sum()), "hit": float(hit[real][sel].mean()) if sel.any() else None}
-
-    return {"hit_by_objects_in_scene": {str(k): rate(n_objects == k) for k in np.unique(n_objects)},
-            "hit_by_contact": {"touching_another_object": rate(touching), "isolated": rate(~touching)}}
+    hit = hit[real]
+    return {"hit_by_objects_in_scene": {str(k): _rate(hit, n_objects == k) for k in np.unique(n_objects)},
+            "hit_by_contact": {"touching_another_object": _rate(hit, touching), "isolated": _rate(hit, ~touching)}}
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -123,8 +121,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = p.parse_args(argv)
     model, meta = Grasp2Vec.load_with_meta(args.model)
     result = {"model": args.model, "data": args.data, "sets": {}}
-    for name, data in evaluation_sets(args.data, meta.training).items():
-        check_image_sizes(meta.config, data, args.model)
+    for name, data in evaluation_sets(args.data, meta.training, config=meta.config).items():
         r = result["sets"][name] = analyse(model.eval(), data)
         print(f"{name:6s} {r['n_triplets']} grasps: hit {r['hit']:.3f}; misses on another object "
               f"{r['miss_on_other_object']:.3f}, on the tray {r['miss_on_tray_or_floor']:.3f}; miss distance "

@@ -36,7 +36,7 @@ SIMILARITIES = ("dot", "cosine", "l2")
 
 
 def evaluation_sets(folders: Sequence[str | Path], training: dict[str, Any] | None = None,
-                    max_triplets: int | None = None) -> dict[str, Triplets]:
+                    max_triplets: int | None = None, config: Grasp2VecConfig | None = None) -> dict[str, Triplets]:
     """The ``seen`` and ``novel`` evaluation sets of some collections (either may be empty and is then left out).
 
     Args:
@@ -44,9 +44,12 @@ def evaluation_sets(folders: Sequence[str | Path], training: dict[str, Any] | No
         training: a checkpoint's training summary; train-split triplets from its training shards are kept only
             when their bin is in its ``heldout_bins``.
         max_triplets: at most this many triplets a set.
+        config: the architecture of the model to evaluate; its scene and outcome sizes must be the data's
+            (:func:`check_image_sizes`).
 
     Raises:
-        ValueError: no triplet of either split (after dropping trained-on bins).
+        ValueError: no triplet of either split (after dropping trained-on bins), or images of another size than
+            ``config``'s.
     """
     trained = {str(s) for s in (training or {}).get("sources", [])}
     heldout = np.asarray((training or {}).get("heldout_bins", []), dtype=str)
@@ -59,6 +62,8 @@ def evaluation_sets(folders: Sequence[str | Path], training: dict[str, Any] | No
         keep = ~np.isin(data.source, list(trained)) | np.isin(data.bin_key, heldout)
         data = data.take(np.flatnonzero(keep)[:max_triplets])
         if len(data):
+            if config is not None:
+                check_image_sizes(config, data)
             out[name] = data
     if not out:
         raise ValueError(f"{list(map(str, folders))}: no triplet to evaluate on (every train-split bin was trained "
@@ -131,9 +136,7 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
                              f"{' and '.join(map(str, sorted(PRETRAINED_PATHS)))} px")
         args.model = str(PRETRAINED_PATHS[size])
     model, meta = Grasp2Vec.load_with_meta(args.model)
-    sets = evaluation_sets(args.data, meta.training, args.max_triplets)
-    for data in sets.values():
-        check_image_sizes(meta.config, data, args.model)
+    sets = evaluation_sets(args.data, meta.training, args.max_triplets, meta.config)
     results: dict[str, Any] = {"model": str(args.model), "data": [str(d) for d in args.data], "sets": {}}
     for name, data in sets.items():
         results["sets"][name] = evaluate_model(model, data)
