@@ -3,9 +3,11 @@
 For each evaluation set (as ``g2v-eval-embedding`` builds them): the hit rate, the share of grasps whose argmax
 lands on another object or on the tray, how far misses are from the grasped object (px), false-positive triplets
 (the gripper read "holding" while nothing rose: no pixel can be right), the hit rate by the object's area, by the
-number of objects in the scene and by whether the object touches another, and the hit rate under three mappings of the
-heatmap to pixels: the block-middle reading (bilinear, ``align_corners=False``, what the project first used),
-bilinear between the cells' real centres, and bicubic between them (the shipped :func:`upsample_heatmap`).
+number of objects in the scene and by whether the object touches another, the hit rate with the heatmap normalised
+per cell (cosine, or by the square root of the cell's norm) against the paper's dot product, and under three
+mappings of the heatmap to pixels: the block-middle reading (bilinear, ``align_corners=False``, what the project
+first used), bilinear between the cells' real centres, and bicubic between them (the shipped
+:func:`upsample_heatmap`).
 
 Usage: ``python benchmarks/localisation_misses.py --data out/data/train out/data/test``
 Writes ``benchmarks/results/localisation_misses.json``.
@@ -22,7 +24,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F  # noqa: N812 - the usual torch alias
 
-from g2v_sb3.embedding import PRETRAINED_PATH, Grasp2Vec, upsample_heatmap
+from g2v_sb3.embedding import PRETRAINED_PATH, Grasp2Vec, heatmap_argmax, upsample_heatmap
 from g2v_sb3.evaluate import evaluation_sets
 from g2v_sb3.metrics import heatmaps, localisation_hits
 
@@ -49,6 +51,24 @@ def mappings(maps: np.ndarray, size: tuple[int, int], stride: int) -> dict[str, 
     }
 
 
+@torch.no_grad()
+def cell_norms(model: Grasp2Vec, data, batch_size: int = 128) -> np.ndarray:  # noqa: ANN001 - a Triplets
+    """``[N, h, w]`` the norm of each cell's ``phi_spatial`` feature in each pre-grasp scene."""
+    return np.concatenate([model.scene_spatial(data.pregrasp[s:s + batch_size]).norm(dim=1).numpy()
+                           for s in range(0, len(data), batch_size)])
+
+
+def by_heatmap(maps: np.ndarray, norms: np.ndarray, data, stride: int) -> dict[str, float]:  # noqa: ANN001
+    """Hit rate with the paper's heatmap (raw dot products) and two normalisations of it per cell: by the cell
+    feature's norm (a cosine) and by its square root.
+    """
+    size = data.pregrasp.shape[1:3]
+    norms = np.maximum(norms, 1e-6)
+    variants = {"dot": maps, "cosine": maps / norms, "dot_over_sqrt_norm": maps / np.sqrt(norms)}
+    return {k: float(localisation_hits(heatmap_argmax(torch.from_numpy(v), size, stride), data.mask,
+                                       data.object_id).mean()) for k, v in variants.items()}
+
+
 def analyse(model: Grasp2Vec, data) -> dict:  # noqa: ANN001 - a Triplets
     """The figures of one evaluation set."""
     maps = heatmaps(model, data)
@@ -72,6 +92,7 @@ def analyse(model: Grasp2Vec, data) -> dict:  # noqa: ANN001 - a Triplets
         "miss_false_positive": float((ids < 0).mean()),
         "miss_distance_px_quartiles": np.percentile(dist, [25, 50, 75]).round(2).tolist() if dist else [],
         "hit_by_mapping": {k: float(localisation_hits(v, data.mask, ids).mean()) for k, v in by_mapping.items()},
+        "hit_by_heatmap": by_heatmap(maps, cell_norms(model, data), data, model.config.scene.stride),
         "hit_by_object_area_px": by_area(hit, data.mask, ids),
         **by_clutter(hit, data.mask, ids),
     }
@@ -126,7 +147,8 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"{name:6s} {r['n_triplets']} grasps: hit {r['hit']:.3f}; misses on another object "
               f"{r['miss_on_other_object']:.3f}, on the tray {r['miss_on_tray_or_floor']:.3f}; miss distance "
               f"quartiles {r['miss_distance_px_quartiles']} px; false positives {r['false_positive_triplets']}; by "
-              "mapping " + ", ".join(f"{k} {v:.3f}" for k, v in r["hit_by_mapping"].items()))
+              "mapping " + ", ".join(f"{k} {v:.3f}" for k, v in r["hit_by_mapping"].items()) + "; by heatmap "
+              + ", ".join(f"{k} {v:.3f}" for k, v in r["hit_by_heatmap"].items()))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=1))
     print(f"wrote {args.out}")

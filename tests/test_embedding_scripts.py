@@ -7,7 +7,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
-from types import ModuleType
+from types import ModuleType, SimpleNamespace
 
 import numpy as np
 import pytest
@@ -113,3 +113,15 @@ def test_misses_benchmark_breaks_hits_down_by_contact_clutter_and_area_on_hand_m
     # 4 px of an 8 x 8 scene is 1/16 of it: 256 px at 64 px
     area = misses.by_area(hit, masks, ids)
     assert area["160-inf"] == {"n": 2, "hit": 0.5} and area["0-40"]["n"] == 0
+
+
+def test_misses_benchmark_scores_the_heatmap_normalised_per_cell() -> None:
+    misses = _misses_module()
+    mask = np.full((1, 8, 8), -1, np.int16)
+    mask[0, 0:3, 0:3] = 1  # the grasped object, around cell (0, 0) of a stride-4 map
+    mask[0, 3:6, 3:6] = 2  # a neighbour around cell (1, 1)
+    data = SimpleNamespace(pregrasp=np.zeros((1, 8, 8, 3), np.uint8), mask=mask, object_id=np.array([1]))
+    maps = np.array([[[2.0, 0.0], [0.0, 3.0]]], np.float32)  # the dot product peaks on the neighbour
+    norms = np.array([[[1.0, 1.0], [1.0, 9.0]]], np.float32)  # whose feature is 9x longer
+    # cosine: 2 against 3 / 9; over the square root of the norm: 2 against 1
+    assert misses.by_heatmap(maps, norms, data, 4) == {"dot": 0.0, "cosine": 1.0, "dot_over_sqrt_norm": 1.0}
