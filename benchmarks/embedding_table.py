@@ -50,7 +50,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def _pct(x: float | None) -> str:
-    return "—" if x is None or x != x else f"{100 * x:.0f}%"
+    return "—" if x is None or x != x else f"{100 * x:.1f}%"
 
 
 def markdown(rows: dict[str, dict[str, dict[str, float]]], sizes: dict[str, int]) -> str:
@@ -64,13 +64,19 @@ def markdown(rows: dict[str, dict[str, dict[str, float]]], sizes: dict[str, int]
             seen, novel = sets.get("seen", {}), sets.get("novel", {})
             lines.append(f"| {label} ({name}) | {_pct(seen.get(metric))} | {_pct(novel.get(metric))} |")
         lines.append(f"| {label} (ImageNet) | n/a | n/a |")
+        if metric == "localisation":  # the metric before held objects were recorded
+            for name, sets in rows.items():
+                first = [sets.get(k, {}).get("localisation_first_object") for k in ("seen", "novel")]
+                lines.append(f"| {label}, first lifted object only ({name}) | {_pct(first[0])} | {_pct(first[1])} |")
         if metric == "retrieval":  # the headline is by cosine similarity; the loss ranks by dot product
             for name, sets in rows.items():
                 dot = [sets.get(k, {}).get("retrieval_by", {}).get("dot") for k in ("seen", "novel")]
                 lines.append(f"| {label} by dot product ({name}) | {_pct(dot[0])} | {_pct(dot[1])} |")
     lines.append("")
     lines.append(f"Grasps evaluated: {sizes.get('seen', 0)} seen (held-out bins of training objects), "
-                 f"{sizes.get('novel', 0)} novel (test objects). ImageNet: {IMAGENET_NOTE}.")
+                 f"{sizes.get('novel', 0)} novel (test objects). Localization counts a pixel on any object the grasp "
+                 "lifted (some grasps lift two; the outcome image shows both). ImageNet: "
+                 f"{IMAGENET_NOTE}.")
     return "\n".join(lines) + "\n"
 
 

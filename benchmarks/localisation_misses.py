@@ -1,6 +1,7 @@
 """Where a grasp2vec model's localisation misses land, and what the cell-to-pixel mapping does to the figure.
 
-For each evaluation set (as ``g2v-eval-embedding`` builds them): the hit rate, the share of grasps whose argmax
+For each evaluation set (as ``g2v-eval-embedding`` builds them): the hit rate (a pixel on any object the grasp
+lifted; also on the first one only, and by how many it lifted), the share of grasps whose argmax
 lands on another object or on the tray, how far misses are from the grasped object (px), false-positive triplets
 (the gripper read "holding" while nothing rose: no pixel can be right), the hit rate by the object's area, by the
 number of objects in the scene and by whether the object touches another, the hit rate with the heatmap normalised
@@ -66,7 +67,7 @@ def by_heatmap(maps: np.ndarray, norms: np.ndarray, data, stride: int) -> dict[s
     norms = np.maximum(norms, 1e-6)
     variants = {"dot": maps, "cosine": maps / norms, "dot_over_sqrt_norm": maps / np.sqrt(norms)}
     return {k: float(localisation_hits(heatmap_argmax(torch.from_numpy(v), size, stride), data.mask,
-                                       data.object_id).mean()) for k, v in variants.items()}
+                                       data.held).mean()) for k, v in variants.items()}
 
 
 def analyse(model: Grasp2Vec, data) -> dict:  # noqa: ANN001 - a Triplets
@@ -77,21 +78,25 @@ def analyse(model: Grasp2Vec, data) -> dict:  # noqa: ANN001 - a Triplets
     by_mapping = mappings(maps, size, model.config.scene.stride)
     px = by_mapping["centres_bicubic"]
     label = data.mask[n, px[:, 0], px[:, 1]]
-    hit = localisation_hits(px, data.mask, ids)  # a false-positive triplet (id -1) is always a miss
+    held = data.held  # a hit is a pixel on any object the grasp lifted
+    n_held = (held >= 0).sum(axis=1)
+    hit = localisation_hits(px, data.mask, held)  # a false-positive triplet (id -1) is always a miss
     dist = []
     for i in np.flatnonzero(~hit & (ids >= 0)):
-        on = (data.mask[i] == ids[i]).astype(np.uint8)
+        on = np.isin(data.mask[i], held[i][held[i] >= 0]).astype(np.uint8)
         if on.any():
             dist.append(float(cv2.distanceTransform(1 - on, cv2.DIST_L2, 3)[px[i, 0], px[i, 1]]))
     return {
         "n_triplets": len(data),
         "false_positive_triplets": int((ids < 0).sum()),
         "hit": float(hit.mean()),
+        "hit_first_object_only": float(localisation_hits(px, data.mask, ids).mean()),
+        "hit_by_objects_lifted": {str(k): _rate(hit, n_held == k) for k in np.unique(n_held[ids >= 0])},
         "miss_on_other_object": float((~hit & (label >= 0) & (ids >= 0)).mean()),
         "miss_on_tray_or_floor": float((~hit & (label < 0) & (ids >= 0)).mean()),
         "miss_false_positive": float((ids < 0).mean()),
         "miss_distance_px_quartiles": np.percentile(dist, [25, 50, 75]).round(2).tolist() if dist else [],
-        "hit_by_mapping": {k: float(localisation_hits(v, data.mask, ids).mean()) for k, v in by_mapping.items()},
+        "hit_by_mapping": {k: float(localisation_hits(v, data.mask, held).mean()) for k, v in by_mapping.items()},
         "hit_by_heatmap": by_heatmap(maps, cell_norms(model, data), data, model.config.scene.stride),
         "hit_by_object_area_px": by_area(hit, data.mask, ids),
         **by_clutter(hit, data.mask, ids),

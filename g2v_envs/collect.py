@@ -136,6 +136,7 @@ def collect_bin(
                 np.array(info["pregrasp_scene"], dtype=np.uint8), np.array(info["postgrasp_scene"], dtype=np.uint8),
                 np.array(info["outcome_image"], dtype=np.uint8), np.array(info["pregrasp_mask"], dtype=np.int16),
                 int(info["grasped_object"]), base.object_split, episode, grasp, in_bin,
+                np.asarray(info["held_objects"], dtype=np.int64),
             )
         gives_up = bool(end_episode(info)) if callable(end_episode) else False
         yield GraspAttempt(episode, grasp, is_attempt, success, triplet)

@@ -70,15 +70,20 @@ class GraspOutcome:
 
     Attributes:
         grasp_success: the gripper holds something (from its finger opening, never from the scene graph).
-        grasped_object: object id of the held object (simulation truth, for evaluation), or -1.
-        outcome_image: ``(H, W, 3)`` uint8 image of the gripper presented to the outcome camera.
+        grasped_object: object id of the held object (simulation truth, for evaluation), or -1; when the gripper
+            lifted several objects, the first of ``held_objects``.
+        outcome_image: ``(H, W, 3)`` uint8 image of the gripper presented to the outcome camera (every held object
+            is in it).
         postgrasp_scene: ``(H, W, 3)`` uint8 arm-free scene image after the grasped object left the bin.
+        held_objects: ids of every object that rose with the gripper (simulation truth; empty when none did). A
+            grasp sometimes lifts two objects at once (~4 % of the scripted grasper's successes in a bin of six).
     """
 
     grasp_success: bool
     grasped_object: int
     outcome_image: np.ndarray
     postgrasp_scene: np.ndarray
+    held_objects: tuple[int, ...] = ()
 
 
 class GraspWorld:
@@ -342,7 +347,7 @@ class GraspWorld:
         self.scene.settle(max_substeps=240)
         self.scene.drop_out_of_bin()
         post = self.arm_free_scene().rgb
-        return GraspOutcome(grasp_success, grasped, outcome, post)
+        return GraspOutcome(grasp_success, grasped, outcome, post, tuple(held))
 
     def _held_objects(self, bottoms: dict[int, float]) -> list[int]:
         # Simulation bookkeeping (which body to carry and report), not the success signal: objects touching the

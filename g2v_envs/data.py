@@ -5,11 +5,13 @@ A shard (``shard-00003.h5``) holds, per successful grasp (a *triplet*), the arm-
 (``pregrasp``), the scene after it (``postgrasp``), the image of the grasped object held up to the outcome camera
 (``outcome``), all lossless uint8 and chunked one triplet per chunk; and for evaluation only: the grasped object's id
 (``object_id``, -1 when the gripper held something the simulation could not name), its ``split``, the pre-grasp
-segmentation ``mask`` (object id per pixel, -1 elsewhere), the bin's objects (``bin_objects``, padded with -1), the
-bin index (``episode``) and the grasp index in the bin (``grasp``). The group ``bins`` records every bin that was
-finished or cut short: its index, grasp attempts, triplets and whether it ran to its end. The attributes hold the
-format tag and version, the collection's configuration (JSON), seed, worker index, number of workers, object split
-and the package versions.
+segmentation ``mask`` (object id per pixel, -1 elsewhere), the bin's objects (``bin_objects``, padded with -1), every
+object that rose with the gripper (``held_objects``, padded with -1: a grasp sometimes lifts two, and the outcome
+image shows both; ``object_id`` is the first), the bin index (``episode``) and the grasp index in the bin
+(``grasp``). Version-1 shards (written before ``held_objects`` existed) read as holding ``object_id`` alone. The
+group ``bins`` records every bin that was finished or cut short: its index, grasp attempts, triplets and whether it
+ran to its end. The attributes hold the format tag and version, the collection's configuration (JSON), seed, worker
+index, number of workers, object split and the package versions.
 
 Triplets are appended as grasps finish and the file is flushed after each, so killing a writer loses at most the
 grasp in flight. The attribute ``n_triplets`` is the commit mark: rows past it (a write cut short) are dropped on
@@ -48,14 +50,15 @@ import numpy as np
 
 #: Value of the ``format`` attribute of every shard; a file without it is not ours.
 FORMAT = "g2v-triplets"
-#: Layout version; a reader refuses shards of a newer version.
-FORMAT_VERSION = 1
+#: Layout version; a reader refuses shards of a newer version. Version 2 added ``held_objects``.
+FORMAT_VERSION = 2
 SHARD_GLOB = "shard-*.h5"
 #: Attributes every shard's configuration must name (they are also stored as attributes of their own).
 REQUIRED_CONFIG = ("seed", "worker", "n_workers", "object_split")
 
 _IMAGES = ("pregrasp", "postgrasp", "outcome")
-_PER_TRIPLET = (*_IMAGES, "mask", "object_id", "split", "episode", "grasp", "bin_objects")
+_PER_TRIPLET_V1 = (*_IMAGES, "mask", "object_id", "split", "episode", "grasp", "bin_objects")
+_PER_TRIPLET = (*_PER_TRIPLET_V1, "held_objects")
 _BIN_FIELDS = ("episode", "n_attempts", "n_triplets", "is_complete")
 _SPLIT_DTYPE = "S5"
 #: Most shard files a reader keeps open at once.
@@ -79,6 +82,8 @@ class Triplet(NamedTuple):
         episode: index of the bin (of the worker that collected it).
         grasp: index of the grasp attempt in the bin.
         bin_objects: ``(n_objects,)`` int64 ids of the bin's objects at the grasp, padded with -1.
+        held_objects: int64 ids of every object that rose with the gripper (``object_id`` first), padded with -1
+            to ``(n_objects,)`` when read; None when writing means ``object_id`` alone.
     """
 
     pregrasp: np.ndarray
@@ -90,6 +95,7 @@ class Triplet(NamedTuple):
     episode: int
     grasp: int
     bin_objects: np.ndarray
+    held_objects: np.ndarray | None = None
 
 
 class TripletBatch(NamedTuple):
@@ -105,6 +111,7 @@ class TripletBatch(NamedTuple):
         episode: ``[B]`` int64.
         grasp: ``[B]`` int64.
         bin_objects: ``[B, n_objects]`` int64.
+        held_objects: ``[B, n_objects]`` int64, padded with -1.
     """
 
     pregrasp: np.ndarray
@@ -116,6 +123,7 @@ class TripletBatch(NamedTuple):
     episode: np.ndarray
     grasp: np.ndarray
     bin_objects: np.ndarray
+    held_objects: np.ndarray
 
 
 class BinRecord(NamedTuple):
@@ -185,6 +193,11 @@ def _open(path: Path, mode: str) -> h5py.File:
         raise ShardError(f"{path}: cannot open the shard: {hint} ({e})") from e
 
 
+def _per_triplet(version: int) -> tuple[str, ...]:
+    """The per-triplet datasets of a shard of that layout version."""
+    return _PER_TRIPLET_V1 if version < 2 else _PER_TRIPLET
+
+
 def _read_info(f: h5py.File, path: Path) -> ShardInfo:
     fmt = f.attrs.get("format")
     if fmt != FORMAT:
@@ -194,11 +207,12 @@ def _read_info(f: h5py.File, path: Path) -> ShardInfo:
     if version > FORMAT_VERSION:
         raise ShardError(f"{path}: shard format version {version} is newer than this reader's {FORMAT_VERSION}; "
                          "upgrade g2v_envs")
-    missing = [name for name in (*_PER_TRIPLET, *(f"bins/{b}" for b in _BIN_FIELDS)) if name not in f]
+    per_triplet = _per_triplet(version)
+    missing = [name for name in (*per_triplet, *(f"bins/{b}" for b in _BIN_FIELDS)) if name not in f]
     if missing:
         raise ShardError(f"{path}: damaged shard: datasets {missing} are missing")
     n = int(f.attrs.get("n_triplets", -1))
-    short = [name for name in _PER_TRIPLET if f[name].shape[0] < n]
+    short = [name for name in per_triplet if f[name].shape[0] < n]
     if n < 0 or short:
         raise ShardError(f"{path}: damaged shard: {n} triplets committed but datasets {short} are shorter")
     try:
@@ -255,6 +269,10 @@ class ShardWriter:
         f = _open(path, "a")
         try:
             info = _read_info(f, path)
+            if info.format_version < FORMAT_VERSION:
+                raise ShardError(f"{path}: a shard of format version {info.format_version}, written by an older "
+                                 f"g2v_envs (this one writes version {FORMAT_VERSION}); it can be read but not "
+                                 "appended to: collect into another folder")
             check_same_config(path, info.config, stored)
             sizes = (f["pregrasp"].shape[1], f["outcome"].shape[1], f["bin_objects"].shape[1])
             if sizes != (shapes.image_size, shapes.outcome_size, shapes.n_objects):
@@ -280,8 +298,9 @@ class ShardWriter:
                                                     ("episode", np.int64), ("grasp", np.int64))
             for name, dtype in scalars:
                 f.create_dataset(name, (0,), dtype, maxshape=(None,), chunks=(256,))
-            f.create_dataset("bin_objects", (0, shapes.n_objects), np.int64, maxshape=(None, shapes.n_objects),
-                             chunks=(256, shapes.n_objects), fillvalue=-1)
+            for name in ("bin_objects", "held_objects"):
+                f.create_dataset(name, (0, shapes.n_objects), np.int64, maxshape=(None, shapes.n_objects),
+                                 chunks=(256, shapes.n_objects), fillvalue=-1)
             bins = f.create_group("bins")
             for name, dtype in zip(_BIN_FIELDS, (np.int64, np.int64, np.int64, np.bool_), strict=True):
                 bins.create_dataset(name, (0,), dtype, maxshape=(None,), chunks=(256,))
@@ -327,11 +346,14 @@ class ShardWriter:
     def append(self, triplet: Triplet) -> None:
         """Append one triplet and flush it to the file."""
         f, n = self._f, self._n
+        width = f["bin_objects"].shape[1]
+        held = [triplet.object_id] if triplet.held_objects is None else triplet.held_objects
         values = {
             "pregrasp": triplet.pregrasp, "postgrasp": triplet.postgrasp, "outcome": triplet.outcome,
             "mask": triplet.mask, "object_id": triplet.object_id, "split": triplet.split.encode(),
-            "episode": triplet.episode, "grasp": triplet.grasp, "bin_objects": _pad(triplet.bin_objects,
-                                                                                  f["bin_objects"].shape[1]),
+            "episode": triplet.episode, "grasp": triplet.grasp,
+            "bin_objects": _pad(triplet.bin_objects, width, "bin_objects"),
+            "held_objects": _pad(held, width, "held_objects"),
         }
         for name, value in values.items():
             dataset = f[name]
@@ -377,13 +399,14 @@ class ShardWriter:
 
 def _item(batch: TripletBatch, k: int) -> Triplet:
     return Triplet(batch.pregrasp[k], batch.postgrasp[k], batch.outcome[k], batch.mask[k], int(batch.object_id[k]),
-                   str(batch.split[k]), int(batch.episode[k]), int(batch.grasp[k]), batch.bin_objects[k])
+                   str(batch.split[k]), int(batch.episode[k]), int(batch.grasp[k]), batch.bin_objects[k],
+                   batch.held_objects[k])
 
 
-def _pad(ids: np.ndarray, n: int) -> np.ndarray:
+def _pad(ids: np.ndarray | Sequence[int], n: int, what: str) -> np.ndarray:
     ids = np.asarray(ids, dtype=np.int64).reshape(-1)
     if ids.size > n:
-        raise ValueError(f"bin_objects of size {ids.size}: expected at most n_objects={n} ids")
+        raise ValueError(f"{what} of size {ids.size}: expected at most n_objects={n} ids")
     return np.concatenate([ids, np.full(n - ids.size, -1, np.int64)])
 
 
@@ -442,9 +465,13 @@ class _ShardReader:
             sel: slice | np.ndarray = slice(int(rows[0]), int(rows[-1]) + 1)
         else:
             sel = rows
-        out = {name: np.asarray(f[name][sel]) for name in _PER_TRIPLET if name != "split"}
+        out = {name: np.asarray(f[name][sel]) for name in _per_triplet(self.info.format_version) if name != "split"}
         out["split"] = self.split[rows]
         out["object_id"] = self.object_id[rows]
+        if "held_objects" not in out:  # a version-1 shard: the grasped object alone
+            held = np.full((rows.size, self.shapes[2][0]), -1, np.int64)
+            held[:, 0] = out["object_id"]
+            out["held_objects"] = held
         return out
 
     def bins(self) -> list[BinRecord]:
@@ -617,7 +644,7 @@ class TripletDataset:
         return TripletBatch(
             np.zeros((0, *scene), np.uint8), np.zeros((0, *scene), np.uint8), np.zeros((0, *outcome), np.uint8),
             np.zeros((0, *scene[:2]), np.int16), np.zeros(0, np.int64), np.zeros(0, str), np.zeros(0, np.int64),
-            np.zeros(0, np.int64), np.zeros((0, *objects), np.int64),
+            np.zeros(0, np.int64), np.zeros((0, *objects), np.int64), np.zeros((0, *objects), np.int64),
         )
 
     def _read(self, shard: int, rows: np.ndarray) -> dict[str, np.ndarray]:

@@ -52,6 +52,19 @@ def _check_choice(name: str, value: object, choices: tuple[str, ...]) -> str:
     return str(value)
 
 
+def holds_goal(info: dict[str, Any], goal_object: int) -> bool:
+    """Whether a step's ``info`` says the gripper lifted the goal object (alone or with another: a grasp sometimes
+    lifts two, and the outcome image then shows both). Infos without ``held_objects`` (recorded by an older
+    version) fall back to ``grasped_object``.
+    """
+    if not info.get("grasp_success", False) or goal_object < 0:
+        return False
+    held = info.get("held_objects")
+    if held is None:
+        return int(info.get("grasped_object", -1)) == goal_object
+    return goal_object in {int(o) for o in held}
+
+
 class KukaBinGraspEnv(gym.Env):
     """Indiscriminate grasping: reward 1.0 when the gripper holds an object after a grasp attempt.
 
@@ -247,8 +260,8 @@ class KukaBinGraspEnv(gym.Env):
         truncated = not terminated and self._n_steps >= self.max_steps
         self._done = terminated or truncated
         if outcome is not None:
-            if outcome.grasped_object >= 0 and self.after_grasp == "return":
-                self._to_return.append(outcome.grasped_object)
+            if self.after_grasp == "return":
+                self._to_return.extend(outcome.held_objects)
             # After a grasp the arm is out of view, presenting: the observation is the post-grasp scene.
             scene = outcome.postgrasp_scene
         else:
@@ -284,6 +297,7 @@ class KukaBinGraspEnv(gym.Env):
             "grasp_success": bool(outcome is not None and outcome.grasp_success),
             "is_grasp_attempt": outcome is not None,
             "grasped_object": -1 if outcome is None else int(outcome.grasped_object),
+            "held_objects": [] if outcome is None else list(outcome.held_objects),
             "object_ids": self._episode_objects.copy(),
             "new_bin": self._is_new_bin and self._n_steps == 0,
             "n_steps": self._n_steps,
@@ -318,7 +332,8 @@ class KukaInstanceGraspEnv(KukaBinGraspEnv):
     it looks like an outcome image, not like a clean render. Before a grasp, ``achieved_goal`` is the image of the
     empty, closed gripper.
 
-    Reward (oracle, from the simulation's identities): 1.0 when the grasped object is the goal object.
+    Reward (oracle, from the simulation's identities): 1.0 when the gripper lifted the goal object (alone or with
+    another: :func:`holds_goal`).
     :meth:`compute_reward` gives the same value from ``info`` and, when ``info`` carries no identities (as in SB3's
     ``HerReplayBuffer``, which passes empty dicts), from the images alone: 1.0 where the achieved image equals
     the desired one and is not the empty gripper, so relabeling a transition with its own outcome rewards exactly
@@ -352,7 +367,7 @@ class KukaInstanceGraspEnv(KukaBinGraspEnv):
         return {"goal_object": self._goal_object}
 
     def _is_success(self, info: dict[str, Any]) -> bool:
-        return bool(info["grasp_success"] and info["grasped_object"] == self._goal_object)
+        return holds_goal(info, self._goal_object)
 
     def _reward(self, info: dict[str, Any]) -> float:
         return 1.0 if info["is_success"] else 0.0
@@ -388,7 +403,7 @@ class KukaInstanceGraspEnv(KukaBinGraspEnv):
         for k in range(n):
             item = infos[k] if infos else {}
             if isinstance(item, dict) and "grasped_object" in item and "goal_object" in item:
-                ok = bool(item.get("grasp_success", False)) and item["grasped_object"] == item["goal_object"]
+                ok = holds_goal(item, int(item["goal_object"]))
             else:
                 ok = bool(np.array_equal(flat_a[k], flat_d[k]) and not np.array_equal(flat_a[k], flat_empty[0]))
             rewards[k] = 1.0 if ok else 0.0

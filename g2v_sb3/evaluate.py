@@ -94,7 +94,8 @@ def evaluate_model(model: Grasp2Vec, data: Triplets) -> dict[str, Any]:
     ids = data.object_id
     maps = heatmaps(model, data)
     pixels = heatmap_pixels(maps, data.pregrasp.shape[1:3])
-    hits = localisation_hits(pixels, data.mask, ids)
+    hits = localisation_hits(pixels, data.mask, data.held)
+    n_held = (data.held >= 0).sum(axis=1)
     retrieval_by = {s: retrieval_accuracy(anchors, emb.outcome, ids, s) for s in SIMILARITIES}
     return {
         "n_triplets": len(data),
@@ -102,12 +103,17 @@ def evaluate_model(model: Grasp2Vec, data: Triplets) -> dict[str, Any]:
         "retrieval": retrieval_by["cosine"],
         "retrieval_by": retrieval_by,
         "outcome_neighbour": outcome_neighbour_accuracy(emb.outcome, ids),
+        # on any object the grasp lifted (the outcome image shows them all)
         "localisation": float(hits.mean()),
-        # what chance gives: the grasped object's share of the pixels of its scene
+        # on the first lifted object only (what this figure was before held objects were recorded)
+        "localisation_first_object": float(localisation_hits(pixels, data.mask, ids).mean()),
+        "localisation_single_object": float(hits[n_held == 1].mean()) if (n_held == 1).any() else float("nan"),
+        # what chance gives: the lifted objects' share of the pixels of its scene
         # (0 for a false-positive triplet: no pixel is right for it)
-        "localisation_chance": float(np.mean([(m == i).mean() if i >= 0 else 0.0
-                                              for m, i in zip(data.mask, ids, strict=True)])),
+        "localisation_chance": float(np.mean([np.isin(m, h[h >= 0]).mean() for m, h in
+                                              zip(data.mask, data.held, strict=True)])),
         "false_positive_triplets": int((ids < 0).sum()),
+        "multi_object_triplets": int((n_held > 1).sum()),
     }
 
 

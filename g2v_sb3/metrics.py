@@ -124,12 +124,22 @@ def localise(model: Grasp2Vec, data: Triplets, batch_size: int = 128) -> np.ndar
 def localisation_hits(pixels: np.ndarray, masks: np.ndarray, object_ids: np.ndarray) -> np.ndarray:
     """``[N]`` bool: the pixel lies on the grasped object in the mask.
 
+    Args:
+        pixels: ``[N, 2]`` (row, column).
+        masks: ``[N, H, W]`` object id per pixel, -1 elsewhere.
+        object_ids: ``[N]`` the grasped object of each grasp, or ``[N, K]`` every object it lifted, padded with -1
+            (:attr:`Triplets.held`): when a grasp lifted two objects the outcome image shows both, and a pixel on
+            either is on an object of the outcome.
+
     A false-positive triplet (``object_id`` -1: the gripper read "holding" but nothing rose) has no object to find,
     so no pixel is right for it (the paper counts its "empty (meaningless) goal" among the failures); without this,
     every argmax on the tray (mask -1) would count as a hit.
     """
-    n = np.arange(len(object_ids))
-    return (masks[n, pixels[:, 0], pixels[:, 1]] == object_ids) & (np.asarray(object_ids) >= 0)
+    ids = np.asarray(object_ids)
+    ids = ids[:, None] if ids.ndim == 1 else ids
+    n = np.arange(len(ids))
+    label = masks[n, pixels[:, 0], pixels[:, 1]]
+    return ((label[:, None] == ids) & (ids >= 0)).any(axis=1)
 
 
 @torch.no_grad()

@@ -59,7 +59,7 @@ def save_heatmaps(path: str | Path, data: Triplets, maps: np.ndarray) -> Path:
     size = data.pregrasp.shape[1:3]
     pixels = heatmap_pixels(maps, size)
     on_pixels = upsample_heatmap(torch.from_numpy(maps), size).numpy()
-    hits = localisation_hits(pixels, data.mask, data.object_id)
+    hits = localisation_hits(pixels, data.mask, data.held)
     rows = []
     for k in range(len(data)):
         scene = _big(data.pregrasp[k])
@@ -72,7 +72,8 @@ def save_heatmaps(path: str | Path, data: Triplets, maps: np.ndarray) -> Path:
         heat = cv2.applyColorMap(cv2.resize(norm, None, fx=SCALE, fy=SCALE, interpolation=cv2.INTER_NEAREST),
                                  cv2.COLORMAP_JET)
         overlay = cv2.addWeighted(scene, 0.45, heat, 0.55, 0)
-        mask = np.where((data.mask[k] == data.object_id[k])[..., None], 255, 40).astype(np.uint8).repeat(3, 2)
+        lifted = data.held[k][data.held[k] >= 0]
+        mask = np.where(np.isin(data.mask[k], lifted)[..., None], 255, 40).astype(np.uint8).repeat(3, 2)
         rows.append(_row([_label(marked, "scene + argmax"), _label(overlay, "heatmap"),
                           _label(_big(mask), "grasped object"), _label(_big(data.outcome[k]), "outcome")]))
     return _write(Path(path), rows)

@@ -38,6 +38,7 @@ class Triplets(NamedTuple):
     mask: np.ndarray  # [N, H, W] int16 object id per pixel of the pre-grasp scene, -1 elsewhere
     object_id: np.ndarray  # [N] the grasped object (-1 unknown)
     bin_key: np.ndarray  # [N] str "seed/worker/split/episode": the bin, named as its collection's seed contract does
+    held: np.ndarray  # [N, K] every object that rose with the gripper (object_id first), padded with -1
 
     @property
     def source(self) -> np.ndarray:
@@ -74,10 +75,11 @@ def load_triplets(folders: str | Path | Iterable[str | Path], split: str | None 
         source = np.array(sources)[data.shard[:n]] if n else np.zeros(0, str)
         parts = [data.batch(np.arange(s, min(s + 512, n))) for s in range(0, n, 512)]
     batch = {name: np.concatenate([getattr(p, name) for p in parts]) for name in
-             ("pregrasp", "postgrasp", "outcome", "mask", "object_id", "episode")}
+             ("pregrasp", "postgrasp", "outcome", "mask", "object_id", "episode", "held_objects")}
     return Triplets(batch["pregrasp"], batch["postgrasp"], batch["outcome"], batch["mask"],
                     batch["object_id"].astype(np.int64),
-                    np.char.add(np.char.add(source.astype(str), "/"), batch["episode"].astype(str)))
+                    np.char.add(np.char.add(source.astype(str), "/"), batch["episode"].astype(str)),
+                    batch["held_objects"].astype(np.int64))
 
 
 def shard_source(config: dict[str, object]) -> str:

@@ -27,14 +27,15 @@ from g2v_envs.collect import (
     collect,
     collect_bin,
 )
-from g2v_envs.data import SHARD_GLOB, ShardError, TripletDataset, shard_path
+from g2v_envs.data import SHARD_GLOB, ShardError, ShardWriter, TripletDataset, TripletShapes, shard_path
 
 N, WORKERS, SEED = 24, 2, 3
 SMALL = {"image_size": 32, "n_objects": 4}
 ARGS = ["--n-grasps", str(N), "--workers", str(WORKERS), "--seed", str(SEED), "--image-size", "32",
         "--n-objects", "4", "--no-progress"]
 CONFIG = CollectConfig(n_grasps=N, n_workers=WORKERS, seed=SEED, **SMALL)
-TRIPLET_DATA = ("pregrasp", "postgrasp", "outcome", "mask", "object_id", "split", "episode", "grasp", "bin_objects")
+TRIPLET_DATA = ("pregrasp", "postgrasp", "outcome", "mask", "object_id", "split", "episode", "grasp", "bin_objects",
+                "held_objects")
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -98,6 +99,9 @@ def test_a_two_worker_collection_gives_consistent_triplets(reference: Path) -> N
             assert t.outcome.tobytes() != empty_gripper.tobytes(), "a success shows something in the gripper"
             assert t.pregrasp.tobytes() != t.postgrasp.tobytes()
             assert set(np.unique(t.mask).tolist()) - {-1} <= set(t.bin_objects.tolist())
+            held = t.held_objects[t.held_objects >= 0]
+            assert held.tolist() == ([] if t.object_id < 0 else [t.object_id, *held[1:].tolist()])
+            assert set(held.tolist()) <= set(t.bin_objects.tolist())
             if t.object_id >= 0:  # -1: the gripper held something the simulation could not name (rare)
                 n_known += 1
                 assert t.object_id in t.bin_objects
@@ -264,6 +268,47 @@ def test_bad_arguments_exit_non_zero_with_a_message(tmp_path: Path, args: list[s
 
 
 # ------------------------------------------------------------------------------------------------------------------
+def test_a_grasp_that_lifts_two_objects_records_both(tmp_path: Path) -> None:
+    """Bin 2 of seed 7 (six objects, ten grasps a bin) holds a grasp that lifts two objects: both are recorded, both
+    leave the bin, and the post-grasp scene changed where each lay.
+    """
+    config = CollectConfig(n_grasps=11, n_workers=1, seed=7, image_size=32, n_objects=6, grasps_per_bin=10)
+    collect(tmp_path, config, show_progress=False)
+    with TripletDataset(tmp_path) as data:
+        batch = data.batch(np.arange(len(data)))
+    n_held = (batch.held_objects >= 0).sum(axis=1)
+    doubles = np.flatnonzero(n_held == 2)
+    assert doubles.size >= 1 and n_held.max() == 2
+    for i in doubles:
+        held = batch.held_objects[i][:2]
+        assert held[0] == batch.object_id[i] and held[0] != held[1]
+        changed = (batch.pregrasp[i] != batch.postgrasp[i]).any(axis=-1)
+        for o in held:
+            on = batch.mask[i] == o
+            assert on.sum() > 0 and changed[on].mean() > 0.5, f"object {o} was visible and left the scene"
+        later = np.flatnonzero((batch.episode == batch.episode[i]) & (batch.grasp > batch.grasp[i]))
+        for j in later:
+            assert not set(held.tolist()) & set(batch.bin_objects[j].tolist()), "both objects left the bin"
+
+
+def test_a_version_1_shard_reads_as_holding_the_grasped_object_alone_and_is_not_appended_to(
+        reference: Path, tmp_path: Path) -> None:
+    old = tmp_path / "old"
+    shutil.copytree(reference, old)
+    path = sorted(old.glob(SHARD_GLOB))[0]
+    with h5py.File(path, "a") as f:  # what a version-1 writer made: no held_objects
+        del f["held_objects"]
+        f.attrs["format_version"] = 1
+    with TripletDataset(old) as data:
+        batch = data.batch(np.arange(N // 2))
+    assert batch.held_objects.shape == batch.bin_objects.shape
+    assert (batch.held_objects[:, 0] == batch.object_id).all() and (batch.held_objects[:, 1:] == -1).all()
+    with h5py.File(path, "r") as f:
+        config = json.loads(f.attrs["config"])
+    with pytest.raises(ShardError, match=r"format version 1.*collect into another folder"):
+        ShardWriter.open(path, config, TripletShapes(32, 32, 4))
+
+
 def test_the_reader_indexes_filters_and_iterates_in_chunks(reference: Path) -> None:
     with TripletDataset(reference) as data:
         everything = data.batch(np.arange(len(data)))

@@ -211,6 +211,12 @@ def test_metrics_on_hand_made_embeddings() -> None:
     assert hits.tolist() == [True, False]
     # a false-positive triplet (id -1, nothing was grasped) is a miss wherever its argmax lands, the tray included
     assert localisation_hits(np.array([[0, 0], [3, 3]]), masks, np.array([-1, -1])).tolist() == [False, False]
+    # a grasp that lifted two objects (7 and 8): its outcome shows both, and a pixel on either is a hit
+    masks[0, 2, 2] = 8
+    held = np.array([[7, 8], [9, -1]])
+    assert localisation_hits(np.array([[2, 2], [0, 0]]), masks, held).tolist() == [True, True]
+    assert localisation_hits(np.array([[2, 2], [0, 0]]), masks, held[:, 0]).tolist() == [False, True]
+    assert localisation_hits(np.array([[0, 0], [1, 1]]), masks, held).tolist() == [False, False]  # tray; -1 pad
 
 
 def test_random_crop_shifts_with_replicated_borders() -> None:
@@ -324,7 +330,7 @@ def test_pictures_draw_scenes_and_smaller_outcomes_side_by_side(tmp_path: Path) 
     mask[:, 4:8, 4:8] = 7
     data = Triplets(rng.integers(0, 255, (n, big, big, 3), np.uint8), rng.integers(0, 255, (n, big, big, 3), np.uint8),
                     rng.integers(0, 255, (n, small, small, 3), np.uint8), mask, np.full(n, 7),
-                    np.array([f"0/0/train/{k}" for k in range(n)]))
+                    np.array([f"0/0/train/{k}" for k in range(n)]), np.array([[7, -1]] * n))
     maps = np.zeros((n, big // 4, big // 4), np.float32)
     maps[:, 1, 1] = 1.0  # the cell centred on pixel (4, 4): on the object
     heat = cv2.imread(str(save_heatmaps(tmp_path / "h.png", data, maps)))

@@ -72,7 +72,8 @@ def test_embedding_table_benchmark_writes_json_and_markdown(workdir: Path) -> No
     assert set(result["rows"]) == {"grasp2vec", "untrained", "autoencoder"}
     assert result["paper"]["retrieval"]["seen"] == 0.88
     table = out.with_suffix(".md").read_text()
-    assert "Retrieval (paper) | 88% | 64%" in table and "ImageNet" in table
+    assert "Retrieval (paper) | 88.0% | 64.0%" in table and "ImageNet" in table
+    assert "Localization, first lifted object only (grasp2vec) |" in table
 
 
 def test_a_model_is_not_evaluated_on_scenes_of_another_size(workdir: Path) -> None:
@@ -120,8 +121,12 @@ def test_misses_benchmark_scores_the_heatmap_normalised_per_cell() -> None:
     mask = np.full((1, 8, 8), -1, np.int16)
     mask[0, 0:3, 0:3] = 1  # the grasped object, around cell (0, 0) of a stride-4 map
     mask[0, 3:6, 3:6] = 2  # a neighbour around cell (1, 1)
-    data = SimpleNamespace(pregrasp=np.zeros((1, 8, 8, 3), np.uint8), mask=mask, object_id=np.array([1]))
+    data = SimpleNamespace(pregrasp=np.zeros((1, 8, 8, 3), np.uint8), mask=mask, object_id=np.array([1]),
+                           held=np.array([[1, -1]]))
     maps = np.array([[[2.0, 0.0], [0.0, 3.0]]], np.float32)  # the dot product peaks on the neighbour
     norms = np.array([[[1.0, 1.0], [1.0, 9.0]]], np.float32)  # whose feature is 9x longer
     # cosine: 2 against 3 / 9; over the square root of the norm: 2 against 1
     assert misses.by_heatmap(maps, norms, data, 4) == {"dot": 0.0, "cosine": 1.0, "dot_over_sqrt_norm": 1.0}
+    # had the grasp lifted the neighbour too, the outcome would show both, and every variant would be a hit
+    data.held = np.array([[1, 2]])
+    assert misses.by_heatmap(maps, norms, data, 4) == {"dot": 1.0, "cosine": 1.0, "dot_over_sqrt_norm": 1.0}

@@ -217,3 +217,26 @@ def test_culling_the_arm_links_out_of_view_leaves_every_image_as_it_was(camera: 
     env.close()
     # The base and the upper arm never stand in the tray camera's view; the anchor's wider view often has all of it.
     assert (min(n_culled) if camera == "tray" else max(n_culled)) >= 3, n_culled
+
+
+def test_after_grasp_return_drops_back_every_object_a_grasp_lifted() -> None:
+    """A grasp sometimes lifts two objects; ``after_grasp="return"`` drops both back, so the bin keeps its size."""
+    from g2v_envs.scripted import scripted_pose_action
+
+    env = gym.make("g2v/KukaBinGrasp-v0", control="pose", n_objects=6, image_size=32, episodes_per_bin=200,
+                   after_grasp="return")
+    _, info = env.reset(seed=7)
+    rng = np.random.default_rng(0)
+    for _ in range(150):
+        target = int(rng.choice(info["object_ids"]))  # a kept bin: the same action after a miss would miss again
+        _, _, _, _, step_info = env.step(scripted_pose_action(env, object_id=target))
+        held = step_info["held_objects"]
+        if len(held) == 2:
+            break
+        _, info = env.reset()
+    else:
+        pytest.fail("no grasp lifted two objects in 150 attempts")
+    assert held[0] == step_info["grasped_object"] and set(held) <= set(info["object_ids"])
+    _, after = env.reset()
+    assert set(held) <= set(after["object_ids"])
+    env.close()

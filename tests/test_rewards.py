@@ -38,11 +38,30 @@ def test_compute_reward_matches_step_reward_single_and_batched() -> None:
     for (obs, reward, info) in episodes:
         assert base.compute_reward(obs["achieved_goal"], obs["desired_goal"], info) == reward
         assert reward == float(info["is_success"])
-        assert info["is_success"] == (info["grasp_success"] and info["grasped_object"] == info["goal_object"])
+        assert info["is_success"] == (info["grasp_success"] and info["goal_object"] in info["held_objects"])
+        assert info["held_objects"][:1] == ([info["grasped_object"]] if info["grasped_object"] >= 0 else [])
     np.testing.assert_array_equal(base.compute_reward(achieved, desired, infos), rewards)
     # Channel-first batches (as VecTransposeImage stores them) give the same answers.
     chw = np.moveaxis(achieved, -1, 1)
     np.testing.assert_array_equal(base.compute_reward(chw, np.moveaxis(desired, -1, 1), infos), rewards)
+    env.close()
+
+
+def test_a_grasp_that_lifts_the_goal_with_another_object_succeeds_whichever_is_first() -> None:
+    """The oracle asks whether the goal rose with the gripper: ``grasped_object`` is only the first of the lifted
+    objects (by simulation body order), so comparing it alone would call the same lift a success or a failure by
+    chance. Infos recorded before ``held_objects`` existed fall back to ``grasped_object``.
+    """
+    env = gym.make("g2v/KukaInstanceGrasp-v0", **KW)
+    env.reset(seed=0)
+    base = env.unwrapped
+    infos = np.array([{"grasp_success": True, "grasped_object": 4, "held_objects": [4, 9], "goal_object": 9},
+                      {"grasp_success": True, "grasped_object": 4, "held_objects": [4, 9], "goal_object": 5},
+                      {"grasp_success": False, "grasped_object": -1, "held_objects": [], "goal_object": 9},
+                      {"grasp_success": True, "grasped_object": 9, "goal_object": 9},  # an older info
+                      {"grasp_success": True, "grasped_object": 4, "goal_object": 9}], dtype=object)
+    rewards = base.compute_reward(np.zeros((5, 32, 32, 3), np.uint8), np.zeros((5, 32, 32, 3), np.uint8), infos)
+    np.testing.assert_array_equal(rewards, [1.0, 0.0, 0.0, 1.0, 0.0])
     env.close()
 
 
