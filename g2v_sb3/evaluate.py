@@ -124,7 +124,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                    help="checkpoint (.pt) from g2v-train-embedding, or 'pretrained' (the shipped weights for the "
                         "data's scene size)")
     p.add_argument("--data", nargs="+", required=True, help="collection folder(s) from g2v-collect")
-    p.add_argument("--out", default=None, help="JSON file to write (default: MODEL without suffix + _eval.json)")
+    p.add_argument("--out", default=None,
+                   help="JSON file to write (default: MODEL without suffix + _eval.json; for 'pretrained', "
+                        "grasp2vec_small_SIZE_eval.json in the current folder, not inside the installed package)")
     p.add_argument("--pictures", default=None, help="folder for heatmap and retrieval PNGs")
     p.add_argument("--max-triplets", type=int, default=None, help="at most this many triplets a set")
     p.add_argument("--threads", type=int, default=0)
@@ -135,12 +137,14 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
     """Evaluate, print, write JSON (and pictures); returns the results."""
     if args.threads:
         torch.set_num_threads(args.threads)
+    out = Path(args.out) if args.out else Path(args.model).with_name(Path(args.model).stem + "_eval.json")
     if args.model == "pretrained":  # the shipped weights for the data's scene size
         size = int(load_triplets(args.data, max_triplets=1).pregrasp.shape[1])
         if size not in PRETRAINED_PATHS:
             raise ValueError(f"{list(map(str, args.data))}: {size} px scenes; weights ship for "
                              f"{' and '.join(map(str, sorted(PRETRAINED_PATHS)))} px")
         args.model = str(PRETRAINED_PATHS[size])
+        out = Path(args.out) if args.out else Path(PRETRAINED_PATHS[size].stem + "_eval.json")
     model, meta = Grasp2Vec.load_with_meta(args.model)
     sets = evaluation_sets(args.data, meta.training, args.max_triplets, meta.config)
     results: dict[str, Any] = {"model": str(args.model), "data": [str(d) for d in args.data], "sets": {}}
@@ -160,7 +164,6 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
             save_heatmaps(folder / f"heatmaps_{name}.png", data.take(picks), heatmaps(model, data.take(picks)))
             retrieved = retrieve(emb.pregrasp - emb.postgrasp, emb.outcome)
             save_retrievals(folder / f"retrievals_{name}.png", data, picks, retrieved[picks])
-    out = Path(args.out) if args.out else Path(args.model).with_name(Path(args.model).stem + "_eval.json")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(results, indent=1))
     print(f"g2v-eval-embedding: wrote {out}")

@@ -3,6 +3,7 @@ on."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -11,7 +12,7 @@ import torch
 from g2v_envs.collect import CollectConfig, collect
 from g2v_sb3 import Grasp2Vec
 from g2v_sb3.embedding import PRETRAINED_PATH, PRETRAINED_PATHS, Grasp2VecConfig
-from g2v_sb3.evaluate import evaluate_model
+from g2v_sb3.evaluate import evaluate_model, main, parse_args
 from g2v_sb3.train import recalibrate_batch_norm
 from g2v_sb3.triplets import load_triplets
 
@@ -59,3 +60,17 @@ def test_pretrained_model_retrieves_and_localises_novel_objects_far_above_an_unt
     # 60 grasps of the 15 test objects: chance retrieval is ~1/15, chance localisation ~1-2 %
     assert ours["retrieval"] >= 0.45 and ours["localisation"] >= 0.5
     assert ours["retrieval"] > base["retrieval"] + 0.2 and ours["localisation"] > base["localisation"] + 0.3
+
+
+def test_eval_cli_with_pretrained_writes_its_json_in_the_current_folder_not_in_the_package(
+        novel: tuple[int, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    size, folder = novel
+    if size != 64:
+        pytest.skip("one size is enough for where the file goes")
+    package_files = sorted(PRETRAINED_PATH.parent.iterdir())
+    monkeypatch.chdir(tmp_path)
+    results = main(parse_args(["--model", "pretrained", "--data", str(folder), "--threads", "1"]))
+    assert results["model"] == str(PRETRAINED_PATHS[64])
+    written = json.loads((tmp_path / "grasp2vec_small_64_eval.json").read_text())
+    assert written["sets"]["novel"]["localisation"] == results["sets"]["novel"]["localisation"]
+    assert sorted(PRETRAINED_PATH.parent.iterdir()) == package_files
