@@ -43,6 +43,8 @@ from g2v_sb3.similarity import check_threshold, embed_unit, image_layout, simila
 SCHEMES = ("pl", "es", "aux")
 AUX_REWARDS = ("es", "zero")
 _GOAL_KEYS = ("desired_goal", "achieved_goal")
+#: Lifted objects the oracle keeps per grasp (a grasp lifts one, sometimes two).
+MAX_HELD = 4
 
 
 class Label(IntEnum):
@@ -147,7 +149,8 @@ class GoalRelabelingReplayBuffer(HerReplayBuffer):
     SB3's ``VecTransposeImage``) and ``info["grasp_success"]`` on each step (True only on a grasp step that held
     something). Rewards are recomputed from those, never read from the env (except by ``_get_real_samples``).
     With ``oracle=True`` it also reads ``info["is_success"]``, ``info["goal_object"]`` and
-    ``info["grasped_object"]``: the paper's upper-bound baseline.
+    ``info["grasped_object"]`` (and ``info["held_objects"]`` where present: an auxiliary goal is reached when its
+    object is among those the grasp lifted): the paper's upper-bound baseline.
 
     Args:
         buffer_size: transitions kept (over all envs).
@@ -224,7 +227,7 @@ class GoalRelabelingReplayBuffer(HerReplayBuffer):
         self._next_slots = {key: np.full(size, -1, np.int32) for key in self.stores}
         self._grasp_success = np.zeros(size, bool)
         self._is_success = np.zeros(size, bool)
-        self._grasped_object = np.full(size, -1, np.int32)
+        self._held_objects = np.full((*size, MAX_HELD), -1, np.int32)  # what each grasp lifted (oracle)
         self._goals = _GoalSet()
         self._slot_object = np.full(goal_store.capacity, -1, np.int64)  # goal slot -> object id (oracle)
         self._has_unit = np.zeros(goal_store.capacity, bool)
@@ -261,7 +264,11 @@ class GoalRelabelingReplayBuffer(HerReplayBuffer):
                 if "goal_object" not in info or "grasped_object" not in info:
                     raise ValueError(f"oracle=True and an info with keys {sorted(info)}: expected 'goal_object' and "
                                      "'grasped_object' (the instance env's identities)")
-                self._grasped_object[pos, e] = int(info["grasped_object"])
+                held = info.get("held_objects")  # older infos name the first lifted object only
+                held = [info["grasped_object"]] if held is None else held
+                self._held_objects[pos, e] = -1
+                ids = [int(o) for o in held if int(o) >= 0][:MAX_HELD]
+                self._held_objects[pos, e, :len(ids)] = ids
                 self._slot_object[self._obs_slots["desired_goal"][pos, e]] = int(info["goal_object"])
         super().add(obs, next_obs, action, reward, done, infos)
 
@@ -353,8 +360,9 @@ class GoalRelabelingReplayBuffer(HerReplayBuffer):
         aux = held & (labels == Label.AUXILIARY) & (self.aux_reward == "es")
         if self.oracle:
             rewards[commanded] = self._is_success[rows[commanded], cols[commanded]]
-            grasped = self._grasped_object[rows[aux], cols[aux]]
-            rewards[aux] = (grasped >= 0) & (self._slot_object[goal[aux]] == grasped)
+            held = self._held_objects[rows[aux], cols[aux]]  # [M, MAX_HELD]
+            goal_object = self._slot_object[goal[aux]]
+            rewards[aux] = ((held >= 0) & (held == goal_object[:, None])).any(axis=1)
             return rewards, similarity
         scored = commanded | aux
         if scored.any():

@@ -169,6 +169,27 @@ def test_oracle_scores_commanded_and_auxiliary_goals_by_identity() -> None:
             assert reward == (1.0 if goal == YELLOW else 0.0)
 
 
+def test_oracle_counts_an_auxiliary_goal_reached_when_a_grasp_lifted_it_with_another_object() -> None:
+    """A grasp that lifted yellow and blue together (``grasped_object`` names yellow, the first): the other episode's
+    goal, blue, is among what it lifted, so its auxiliary reward is 1; an info without ``held_objects`` (an older
+    recording) knows only yellow.
+    """
+    for held, blue_reward in (([ID[YELLOW], ID[BLUE]], 1.0), (None, 0.0)):
+        buf = make_buffer(schemes=("aux",), oracle=True, model=None)
+        info = {"grasp_success": True, "is_success": False, "goal_object": ID[RED], "grasped_object": ID[YELLOW]}
+        if held is not None:
+            info["held_objects"] = held
+        obs = {"observation": scene(0), "desired_goal": image(RED, SIZE), "achieved_goal": image(EMPTY, SIZE)}
+        next_obs = {**obs, "observation": scene(1), "achieved_goal": outcome(YELLOW, SIZE)}
+        buf.add({k: v[None] for k, v in obs.items()}, {k: v[None] for k, v in next_obs.items()}, np.array([[0]]),
+                np.array([0.0]), np.array([True]), [info])
+        add_episode(buf, BLUE, None, scene0=10)  # a miss whose goal, blue, is the first episode's auxiliary goal
+        aux = [(goal, reward) for label, goal, _, _, reward, _ in items(buf.sample_labeled(400))
+               if label == Label.AUXILIARY]
+        assert aux and {r for g, r in aux if g == BLUE} == {blue_reward}
+        assert {r for g, r in aux if g != BLUE} <= {0.0}
+
+
 # -- episodes, truncation, seeding -------------------------------------------------------------------------------
 def test_episode_boundaries_unfinished_and_overwritten_episodes() -> None:
     buf = make_buffer(size=5, schemes=("pl",), model=None)
