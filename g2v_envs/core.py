@@ -76,7 +76,7 @@ class GraspOutcome:
             is in it).
         postgrasp_scene: ``(H, W, 3)`` uint8 arm-free scene image after the grasped object left the bin.
         held_objects: ids of every object that rose with the gripper (simulation truth; empty when none did). A
-            grasp sometimes lifts two objects at once (~4 % of the scripted grasper's successes in a bin of six).
+            grasp sometimes lifts two objects at once (~5 % of the scripted grasper's successes in bins of six).
     """
 
     grasp_success: bool

@@ -137,14 +137,16 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
     """Evaluate, print, write JSON (and pictures); returns the results."""
     if args.threads:
         torch.set_num_threads(args.threads)
-    out = Path(args.out) if args.out else Path(args.model).with_name(Path(args.model).stem + "_eval.json")
     if args.model == "pretrained":  # the shipped weights for the data's scene size
         size = int(load_triplets(args.data, max_triplets=1).pregrasp.shape[1])
         if size not in PRETRAINED_PATHS:
             raise ValueError(f"{list(map(str, args.data))}: {size} px scenes; weights ship for "
                              f"{' and '.join(map(str, sorted(PRETRAINED_PATHS)))} px")
         args.model = str(PRETRAINED_PATHS[size])
-        out = Path(args.out) if args.out else Path(PRETRAINED_PATHS[size].stem + "_eval.json")
+        default_out = Path(PRETRAINED_PATHS[size].stem + "_eval.json")  # the current folder, not the package's
+    else:
+        default_out = Path(args.model).with_name(Path(args.model).stem + "_eval.json")
+    out = Path(args.out) if args.out else default_out
     model, meta = Grasp2Vec.load_with_meta(args.model)
     sets = evaluation_sets(args.data, meta.training, args.max_triplets, meta.config)
     results: dict[str, Any] = {"model": str(args.model), "data": [str(d) for d in args.data], "sets": {}}
