@@ -57,6 +57,15 @@ def _shard_arrays(folder: Path) -> dict[str, dict[str, np.ndarray]]:
     return out
 
 
+def _recorded_bins(path: Path) -> int | None:
+    """Bins a shard that a writer holds open has recorded so far (None while it cannot be read)."""
+    try:
+        with h5py.File(path, "r", locking=False) as f:
+            return int(f.attrs.get("n_bins", 0))
+    except (OSError, KeyError, RuntimeError):
+        return None
+
+
 def _assert_same_triplets(a: Path, b: Path, n: int | None = None) -> None:
     """Byte-equal triplets in two folders (the first ``n`` of each shard of ``b``, if given)."""
     x, y = _shard_arrays(a), _shard_arrays(b)
@@ -126,12 +135,12 @@ def test_sigkill_mid_run_then_rerun_gives_exactly_the_uninterrupted_triplets(ref
     def start_and_kill(kill_one_worker: bool) -> None:
         proc = subprocess.Popen(_cli_command(out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 cwd=ROOT, start_new_session=True)
-        sizes: dict[Path, int] = {}
+        bins: dict[Path, int] = {}
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and proc.poll() is None:
             for path in out.glob(SHARD_GLOB):
-                size = path.stat().st_size
-                if sizes.setdefault(path, size) + 2000 < size:  # a triplet more than when we first saw it
+                n = _recorded_bins(path)
+                if n is not None and bins.setdefault(path, n) < n:  # a bin finished since we first looked
                     break
             else:
                 time.sleep(0.02)
