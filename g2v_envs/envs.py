@@ -52,17 +52,21 @@ def _check_choice(name: str, value: object, choices: tuple[str, ...]) -> str:
     return str(value)
 
 
-def holds_goal(info: dict[str, Any], goal_object: int) -> bool:
-    """Whether a step's ``info`` says the gripper lifted the goal object (alone or with another: a grasp sometimes
-    lifts two, and the outcome image then shows both). Infos without ``held_objects`` (recorded by an older
-    version) fall back to ``grasped_object``.
+def lifted_objects(info: dict[str, Any]) -> list[int]:
+    """Every object a step's ``info`` says rose with the gripper (a grasp sometimes lifts two, and the outcome image
+    then shows both). Infos without ``held_objects`` (recorded by an older version) name ``grasped_object`` alone.
     """
-    if not info.get("grasp_success", False) or goal_object < 0:
-        return False
     held = info.get("held_objects")
     if held is None:
-        return int(info.get("grasped_object", -1)) == goal_object
-    return goal_object in {int(o) for o in held}
+        held = [info.get("grasped_object", -1)]
+    return [int(o) for o in held if int(o) >= 0]
+
+
+def holds_goal(info: dict[str, Any], goal_object: int) -> bool:
+    """Whether a step's ``info`` says the gripper lifted the goal object, alone or with another
+    (:func:`lifted_objects`).
+    """
+    return bool(info.get("grasp_success", False)) and goal_object >= 0 and goal_object in lifted_objects(info)
 
 
 class KukaBinGraspEnv(gym.Env):

@@ -35,6 +35,7 @@ from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
+from g2v_envs.envs import lifted_objects
 from g2v_sb3.image_store import ImageStore
 from g2v_sb3.protocols import OutcomeEmbedder, check_embedder
 from g2v_sb3.similarity import check_threshold, embed_unit, image_layout, similarity_reward
@@ -264,10 +265,8 @@ class GoalRelabelingReplayBuffer(HerReplayBuffer):
                 if "goal_object" not in info or "grasped_object" not in info:
                     raise ValueError(f"oracle=True and an info with keys {sorted(info)}: expected 'goal_object' and "
                                      "'grasped_object' (the instance env's identities)")
-                held = info.get("held_objects")  # older infos name the first lifted object only
-                held = [info["grasped_object"]] if held is None else held
+                ids = lifted_objects(info)[:MAX_HELD]
                 self._held_objects[pos, e] = -1
-                ids = [int(o) for o in held if int(o) >= 0][:MAX_HELD]
                 self._held_objects[pos, e, :len(ids)] = ids
                 self._slot_object[self._obs_slots["desired_goal"][pos, e]] = int(info["goal_object"])
         super().add(obs, next_obs, action, reward, done, infos)
