@@ -76,6 +76,25 @@ def test_embedding_table_benchmark_writes_json_and_markdown(workdir: Path) -> No
     assert "Localization, first lifted object only (grasp2vec) |" in table
 
 
+def test_held_objects_benchmark_merges_models_into_one_json(workdir: Path, tmp_path: Path) -> None:
+    root = tmp_path / "root"
+    root.mkdir()
+    for name, target in (("train", "train"), ("test", "test"), ("seen_fresh", "train")):
+        (root / name).symlink_to(workdir / target)
+    out = tmp_path / "held.json"
+    for name in ("a", "b"):
+        _run(sys.executable, "benchmarks/held_objects_eval.py", "--root", str(root), "--model",
+             f"{name}={workdir / 'm.pt'}", "--out", str(out))
+    models = json.loads(out.read_text())["models"]
+    assert set(models) == {"a", "b"} and models["a"]["novel"] == models["b"]["novel"]
+    data = load_triplets(workdir / "train")
+    assert models["a"]["seen_fresh"]["n_triplets"] == len(data)  # no training bin left out of a fresh set
+    assert models["a"]["seen"]["n_triplets"] < len(data)  # only the model's held-out bins
+    for split in ("seen", "novel", "seen_fresh"):
+        r = models["a"][split]
+        assert r["localisation"] >= r["localisation_first_object"]  # any lifted object includes the first
+
+
 def test_a_model_is_not_evaluated_on_scenes_of_another_size(workdir: Path) -> None:
     data = load_triplets(workdir / "test")
     trained_on = Grasp2Vec.load_with_meta(workdir / "m.pt")[1].config

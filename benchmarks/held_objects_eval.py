@@ -1,0 +1,76 @@
+"""Re-evaluate grasp2vec models with localisation on any lifted object, beside the earlier first-object metric.
+
+For each model: ``g2v-eval-embedding``'s figures on its seen (held-out bins of ``ROOT/train``) and novel
+(``ROOT/test``) sets and on a fresh seen set (``ROOT/seen_fresh``: bins none of them was trained on). Results are
+merged into the output JSON by model name, so one run per scene size fills one file.
+
+Usage (the README's collections; the models other than the shipped ones are whatever checkpoints you hold)::
+
+    python benchmarks/held_objects_eval.py --root out/data --model 64px_shipped=g2v_sb3/weights/grasp2vec_small_64.pt
+    python benchmarks/held_objects_eval.py --root out/data96 --model 96px_shipped=g2v_sb3/weights/grasp2vec_small_96.pt
+
+Writes ``benchmarks/results/embedding_eval_held_objects.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from g2v_sb3.embedding import Grasp2Vec
+from g2v_sb3.evaluate import evaluate_model, evaluation_sets
+
+RESULTS = Path(__file__).resolve().parent / "results"
+KEYS = ("n_triplets", "retrieval", "retrieval_by", "outcome_neighbour", "localisation", "localisation_first_object",
+        "localisation_single_object", "localisation_chance", "false_positive_triplets", "multi_object_triplets")
+NOTE = ("Models evaluated by benchmarks/held_objects_eval.py on collections that record every object a grasp lifted "
+        "(held_objects). 'localisation' counts a pixel on any lifted object; 'localisation_first_object' is the "
+        "earlier metric; 'seen_fresh' is the 4,000-grasp fresh seen set (seed 7).")
+
+
+def _named(text: str) -> tuple[str, str]:
+    name, sep, path = text.partition("=")
+    if not sep or not name or not path:
+        raise argparse.ArgumentTypeError(f"--model {text!r}: expected NAME=CHECKPOINT")
+    return name, path
+
+
+def evaluate(name: str, path: str, root: Path) -> dict[str, Any]:
+    """One model's figures on the three sets of a collection root."""
+    model, meta = Grasp2Vec.load_with_meta(path)
+    sets = evaluation_sets([root / "train", root / "test"], meta.training, config=meta.config)
+    sets["seen_fresh"] = evaluation_sets([root / "seen_fresh"], config=meta.config)["seen"]
+    entry: dict[str, Any] = {"model": path, "data": [str(root / s) for s in ("train", "test", "seen_fresh")]}
+    for split, data in sets.items():
+        r = evaluate_model(model, data)
+        entry[split] = {k: r[k] for k in KEYS}
+        print(f"{name} {split:10s} {r['n_triplets']:5d} grasps: localisation {r['localisation']:.3f} (first object "
+              f"{r['localisation_first_object']:.3f}), retrieval {r['retrieval']:.3f}")
+    return entry
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Evaluate every model, merge into the JSON, write it."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--root", type=Path, required=True, help="a folder holding train/, test/ and seen_fresh/")
+    p.add_argument("--model", type=_named, action="append", required=True, help="NAME=CHECKPOINT (repeatable)")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--out", type=Path, default=RESULTS / "embedding_eval_held_objects.json")
+    args = p.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    result = json.loads(args.out.read_text()) if args.out.is_file() else {"models": {}}
+    result["note"] = NOTE
+    for name, path in args.model:
+        result["models"][name] = evaluate(name, path, args.root)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=1))
+    print(f"wrote {args.out}")
+    return result
+
+
+if __name__ == "__main__":
+    main()
