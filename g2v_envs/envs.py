@@ -26,6 +26,7 @@ from g2v_envs import controls
 from g2v_envs import objects as catalogue
 from g2v_envs.cameras import SCENE_CAMERAS
 from g2v_envs.core import GraspOutcome, GraspWorld
+from g2v_envs.identities import IMAGE_IDENTITIES
 from g2v_envs.objects import OBJECT_SETS, SPLITS
 from g2v_envs.robot import OPEN
 
@@ -338,10 +339,14 @@ class KukaInstanceGraspEnv(KukaBinGraspEnv):
 
     Reward (oracle, from the simulation's identities): 1.0 when the gripper lifted the goal object (alone or with
     another: :func:`holds_goal`).
-    :meth:`compute_reward` gives the same value from ``info`` and, when ``info`` carries no identities (as in SB3's
-    ``HerReplayBuffer``, which passes empty dicts), from the images alone: 1.0 where the achieved image equals
-    the desired one and is not the empty gripper, so relabeling a transition with its own outcome rewards exactly
-    the grasps that held something.
+
+    :meth:`compute_reward` scores the pair of images it is handed, whatever goal the episode ran with: 1.0 when
+    the desired goal image shows an object that the achieved outcome lifted. The env records what every goal and
+    outcome image it makes shows (:mod:`g2v_envs.identities`, shared by the envs of a process), so a goal
+    relabeled with any outcome or goal image it produced is scored by identity; for the commanded goal this is the
+    step reward. Where the achieved image is unknown, the step's ``info`` (``grasp_success``, ``held_objects``)
+    says what it lifted. A desired goal the env never produced (or an image from another process) falls back to
+    the images alone: 1.0 where the achieved image equals the desired one and is not the empty gripper.
 
     Args: as :class:`KukaBinGraspEnv`.
     """
@@ -355,8 +360,12 @@ class KukaInstanceGraspEnv(KukaBinGraspEnv):
         w = self.world
         self._goal_object = int(rng.choice(w.scene.in_bin))
         self._goal_image = w.render_held(self._goal_object, rng)
+        IMAGE_IDENTITIES.register(self._goal_image, [self._goal_object])
+        IMAGE_IDENTITIES.register(w.empty_outcome, [])
 
     def _observation(self, scene: np.ndarray, outcome: GraspOutcome | None) -> Any:
+        if outcome is not None:
+            IMAGE_IDENTITIES.register(outcome.outcome_image, outcome.held_objects if outcome.grasp_success else [])
         achieved = self.world.empty_outcome if outcome is None else outcome.outcome_image
         return {"observation": scene, "desired_goal": self._goal_image.copy(), "achieved_goal": achieved.copy()}
 
@@ -377,12 +386,13 @@ class KukaInstanceGraspEnv(KukaBinGraspEnv):
         return 1.0 if info["is_success"] else 0.0
 
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray | float:
-        """Batched oracle reward; see the class docstring.
+        """Batched reward of each (achieved, desired) pair; see the class docstring.
 
         Args:
             achieved_goal: ``(..., H, W, 3)`` or ``(..., 3, H, W)`` (as SB3's ``VecTransposeImage`` stores) images.
             desired_goal: same shape.
-            info: a dict, or a sequence/array of dicts, one per item of the batch.
+            info: a dict, or a sequence/array of dicts, one per item of the batch (the infos of the steps whose
+                outcomes ``achieved_goal`` holds; never read for the desired goal), or an empty sequence.
 
         Returns:
             float32 rewards of the batch shape (a Python float for a single, unbatched item).
@@ -397,19 +407,22 @@ class KukaInstanceGraspEnv(KukaBinGraspEnv):
         n = int(np.prod(batch_shape)) if batch_shape else 1
         if len(infos) not in (n, 0):
             raise ValueError(f"info of length {len(infos)}: expected one dict per goal ({n})")
-        flat_a = achieved.reshape(n, -1)
-        flat_d = desired.reshape(n, -1)
+        images_a = achieved.reshape(n, *achieved.shape[-3:])
+        images_d = desired.reshape(n, *desired.shape[-3:])
         empty = self.world.empty_outcome
         if achieved.shape[-1] != 3:
             empty = np.moveaxis(empty, -1, 0)
-        flat_empty = empty.reshape(1, -1)
         rewards = np.zeros(n, dtype=np.float32)
         for k in range(n):
             item = infos[k] if infos else {}
-            if isinstance(item, dict) and "grasped_object" in item and "goal_object" in item:
-                ok = holds_goal(item, int(item["goal_object"]))
+            shown = IMAGE_IDENTITIES.lookup(images_d[k])
+            lifted = IMAGE_IDENTITIES.lookup(images_a[k])
+            if lifted is None and isinstance(item, dict) and ("held_objects" in item or "grasped_object" in item):
+                lifted = tuple(lifted_objects(item)) if item.get("grasp_success", False) else ()
+            if shown is not None and lifted is not None:
+                ok = bool(set(shown) & set(lifted))
             else:
-                ok = bool(np.array_equal(flat_a[k], flat_d[k]) and not np.array_equal(flat_a[k], flat_empty[0]))
+                ok = bool(np.array_equal(images_a[k], images_d[k]) and not np.array_equal(images_a[k], empty))
             rewards[k] = 1.0 if ok else 0.0
         if not batch_shape:
             return float(rewards[0])

@@ -303,8 +303,6 @@ def test_save_load_round_trip_gives_identical_predictions_and_buffer(tmp_path):
             q_a = getattr(model.policy, net)(scene, actions)
             q_b = getattr(loaded.policy, net)(scene, actions)
             assert torch.equal(q_a, q_b), net
-    model.policy.set_cem_seed(11)
-    loaded.policy.set_cem_seed(11)
     a, _ = model.predict(obs, deterministic=True)
     b, _ = loaded.predict(obs, deterministic=True)
     np.testing.assert_array_equal(a, b)
@@ -314,6 +312,30 @@ def test_save_load_round_trip_gives_identical_predictions_and_buffer(tmp_path):
     np.testing.assert_array_equal(loaded.replay_buffer.actions, model.replay_buffer.actions)
     np.testing.assert_array_equal(loaded.replay_buffer.rewards, model.replay_buffer.rewards)
     assert loaded.gamma == model.gamma and loaded.policy.cem_samples == 64
+
+
+def test_deterministic_predict_gives_the_same_action_every_time_and_after_save_load(tmp_path):
+    """SB3's contract: ``deterministic=True`` is a function of the observation (the CEM's samples are drawn afresh
+    from the saved ``cem_seed``), alone or in any batch; exploration keeps a stochastic CEM."""
+    env = MarkerBandit(size=32)
+    model = QTOpt("CnnPolicy", env, seed=3, buffer_size=500, learning_starts=50, policy_kwargs={"n_channels": 8})
+    model.learn(120)
+    obs = np.stack([env.reset(seed=s)[0] for s in range(6)])
+    first, _ = model.predict(obs, deterministic=True)
+    model.policy.cem_generator.manual_seed(12345)  # the running generator's state plays no part
+    again, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(first, again)
+    for k in (0, 3):  # one observation alone gets its row of the batch's answer
+        np.testing.assert_array_equal(model.predict(obs[k], deterministic=True)[0], first[k])
+    np.testing.assert_array_equal(model.predict(obs[::-1].copy(), deterministic=True)[0], first[::-1])
+    model.save(tmp_path / "qtopt.zip")
+    loaded = QTOpt.load(tmp_path / "qtopt.zip", env=env)
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], first)
+    # Greedy but not deterministic (epsilon 0): a new CEM draw each call, so actions move between calls.
+    model.exploration_rate = 0.0
+    stochastic = [model.predict(obs, deterministic=False)[0] for _ in range(2)]
+    assert not np.array_equal(stochastic[0], stochastic[1])
+    assert np.all(np.abs(stochastic[0]) <= 1.0)
 
 
 def test_seeded_runs_are_identical():

@@ -55,6 +55,7 @@ def cem_maximize(
     n_samples: int = 64,
     n_elites: int = 6,
     n_iterations: int = 2,
+    shared_noise: bool = False,
 ) -> CEMResult:
     """Maximise ``objective`` over the box ``[low, high]`` independently for each of ``batch_size`` states.
 
@@ -74,6 +75,9 @@ def cem_maximize(
         n_samples: N, samples per iteration.
         n_elites: samples kept to refit the Gaussian.
         n_iterations: sampling rounds.
+        shared_noise: draw one ``[N, d]`` set of noise per iteration and use it for every state of the batch, so
+            that a state's result does not depend on the other states or on its place in the batch (with a
+            generator seeded the same way, the same state always gets the same action).
 
     Returns:
         The best action and its score per state.
@@ -90,14 +94,14 @@ def cem_maximize(
     best_value = torch.full((batch_size,), -torch.inf, dtype=low.dtype, device=low.device)
     mean = std = None
     for it in range(n_iterations):
-        noise_shape = (batch_size, n_samples, d)
+        noise_shape = (1 if shared_noise else batch_size, n_samples, d)
         if it == 0:
             u = torch.rand(noise_shape, generator=generator, dtype=low.dtype, device=low.device)
-            samples = low + u * span  # [B, N, d]
+            samples = (low + u * span).expand(batch_size, -1, -1)  # [B, N, d]
         else:
             assert mean is not None and std is not None  # noqa: S101 - set by the previous iteration
             eps = torch.randn(noise_shape, generator=generator, dtype=low.dtype, device=low.device)
-            samples = torch.maximum(torch.minimum(mean[:, None] + std[:, None] * eps, high), low)
+            samples = torch.maximum(torch.minimum(mean[:, None] + std[:, None] * eps, high), low)  # [B, N, d]
         scores = objective(samples)
         if scores.shape != (batch_size, n_samples):
             raise ValueError(f"objective returned shape {tuple(scores.shape)}: expected [B, N] = "

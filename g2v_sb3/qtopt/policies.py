@@ -257,7 +257,8 @@ class QTOptPolicy(BasePolicy):
         """Q-values from the critics' raw outputs (sigmoid, or identity)."""
         return torch.sigmoid(outputs) if self.q_activation == "sigmoid" else outputs
 
-    def cem_argmax(self, q_net: nn.Module, obs: SplitObs, features: torch.Tensor | None = None) -> CEMResult:
+    def cem_argmax(self, q_net: nn.Module, obs: SplitObs, features: torch.Tensor | None = None,
+                   deterministic: bool = False) -> CEMResult:
         """The CEM's best scaled action under ``q_net`` for each state.
 
         Args:
@@ -265,17 +266,24 @@ class QTOptPolicy(BasePolicy):
             obs: the states.
             features: ``q_net.encode(obs.scene, obs.goal)`` if already computed; the state tower runs once per
                 state either way, and the CEM's samples share it.
+            deterministic: draw the CEM's samples from a generator started afresh from ``cem_seed`` for this
+                call, the same for every state, so that the same weights and state always give the same action
+                (alone or in any batch). Otherwise they come from the policy's running generator
+                (:attr:`cem_generator`), a new draw every call.
 
         Returns:
             Best action ``[B, d]`` and its raw critic output ``[B]``.
         """
         if features is None:
             features = q_net.encode(obs.scene, obs.goal)  # type: ignore[operator]
-        low = -torch.ones(int(self.action_space.shape[0]), device=obs.scene.device)  # type: ignore[index]
+        device = obs.scene.device
+        low = -torch.ones(int(self.action_space.shape[0]), device=device)  # type: ignore[index]
+        generator = torch.Generator(device=device).manual_seed(self.cem_seed) if deterministic \
+            else self.cem_generator
         return cem_maximize(
             lambda actions: q_net.head(features, actions),  # type: ignore[operator]
-            obs.scene.shape[0], low, -low, self.cem_generator, self.cem_samples, self.cem_elites,
-            self.cem_iterations,
+            obs.scene.shape[0], low, -low, generator, self.cem_samples, self.cem_elites,
+            self.cem_iterations, shared_noise=deterministic,
         )
 
     def target_q(self, next_obs: PyTorchObs, rewards: torch.Tensor, dones: torch.Tensor,
@@ -326,9 +334,9 @@ class QTOptPolicy(BasePolicy):
         return self._predict(obs, deterministic)
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> torch.Tensor:
-        # The CEM is the greedy policy whether or not `deterministic`: exploration is the algorithm's epsilon.
-        del deterministic
-        return self.cem_argmax(self.q_net1, self.split_obs(observation)).action
+        # The CEM is the greedy policy either way (exploration is the algorithm's epsilon); `deterministic` fixes
+        # its samples, so that SB3's contract holds: the same observation gives the same action.
+        return self.cem_argmax(self.q_net1, self.split_obs(observation), deterministic=deterministic).action
 
 
 #: SB3-style aliases: the same class handles Box and Dict observations.

@@ -168,13 +168,14 @@ class QTOpt(OffPolicyAlgorithm):
             observation: one observation or a batch (a VecEnv's).
             state: unused (no recurrent state).
             episode_start: unused.
-            deterministic: greedy actions, no exploration.
+            deterministic: greedy actions, no exploration, and the same action for the same observation (the
+                CEM's samples drawn afresh from the policy's ``cem_seed``; otherwise every call draws new ones).
 
         Returns:
             The actions and ``state``.
         """
         if deterministic or self.exploration_rate <= 0.0:
-            return self.policy.predict(observation, state, episode_start, deterministic=True)
+            return self.policy.predict(observation, state, episode_start, deterministic=deterministic)
         assert self._explore_rng is not None and isinstance(self.action_space, spaces.Box)  # noqa: S101
         vectorized = self.policy.is_vectorized_observation(observation)
         n = (next(iter(observation.values())) if isinstance(observation, dict) else observation).shape[0] \
@@ -185,7 +186,8 @@ class QTOpt(OffPolicyAlgorithm):
         if explore.all():
             actions = random_actions
         else:
-            greedy, state = self.policy.predict(observation, state, episode_start, deterministic=True)
+            # Exploring: the greedy actions come from the stochastic CEM (a new draw of samples every call).
+            greedy, state = self.policy.predict(observation, state, episode_start, deterministic=False)
             actions = np.where(explore[:, None], random_actions, greedy.reshape(n, -1))
         return (actions if vectorized else actions[0]), state
 
