@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from g2v_envs.cameras import OUTCOME_CAMERA, SCENE_CAMERA, CameraConfig
+from g2v_envs.cameras import OUTCOME_CAMERA, SCENE_CAMERA, CameraCalibration, CameraConfig
 from g2v_envs.objects import MESH_SCALE, ObjectSpec, mesh_vertices
 from g2v_envs.robot import CLOSED, OPEN, Kuka
 from g2v_envs.scene import OBJECT_MASS, BinScene, TrayConfig, random_quaternion
@@ -77,6 +77,7 @@ class GraspOutcome:
         postgrasp_scene: ``(H, W, 3)`` uint8 arm-free scene image after the grasped object left the bin.
         held_objects: ids of every object that rose with the gripper (simulation truth; empty when none did). A
             grasp sometimes lifts two objects at once (~5 % of the scripted grasper's successes in bins of six).
+        postgrasp_depth: ``(H, W)`` float32 depth (metres) of ``postgrasp_scene``.
     """
 
     grasp_success: bool
@@ -84,6 +85,7 @@ class GraspOutcome:
     outcome_image: np.ndarray
     postgrasp_scene: np.ndarray
     held_objects: tuple[int, ...] = ()
+    postgrasp_depth: np.ndarray | None = None
 
 
 class GraspWorld:
@@ -178,7 +180,14 @@ class GraspWorld:
     def render_scene(self) -> RenderResult:
         """The scene camera's image (with the arm wherever it is)."""
         view, proj = self._scene_matrices
-        return self.sim.render(self.image_size, self.image_size, view, proj, cull=(self.robot.body,))
+        camera = self.scene_camera
+        return self.sim.render(self.image_size, self.image_size, view, proj, cull=(self.robot.body,),
+                               near=camera.near, far=camera.far)
+
+    def scene_calibration(self) -> CameraCalibration:
+        """The scene camera's calibration for the current episode (it changes with ``camera_randomization``)."""
+        view, proj = self._scene_matrices
+        return CameraCalibration.from_opengl(view, proj, self.image_size, self.image_size)
 
     def render_outcome(self, keep: tuple[int, ...] = ()) -> np.ndarray:
         """The outcome camera's image. The table, the tray and the bin's objects (but those in ``keep``) lie
@@ -329,7 +338,8 @@ class GraspWorld:
             r.teleport(AWAY_POSITION, 0.0, OPEN)
             self.scene.settle(max_substeps=240)
             self.scene.drop_out_of_bin()
-            return GraspOutcome(False, -1, self.empty_outcome.copy(), self.arm_free_scene().rgb)
+            post = self.arm_free_scene()
+            return GraspOutcome(False, -1, self.empty_outcome.copy(), post.rgb, (), post.depth)
         # Carry what the fingers hold through a kinematic move to the presentation pose.
         gp, gq = r.gripper_pose()
         carried = []
@@ -346,8 +356,8 @@ class GraspWorld:
         r.teleport(AWAY_POSITION, 0.0, OPEN)
         self.scene.settle(max_substeps=240)
         self.scene.drop_out_of_bin()
-        post = self.arm_free_scene().rgb
-        return GraspOutcome(grasp_success, grasped, outcome, post, tuple(held))
+        post = self.arm_free_scene()
+        return GraspOutcome(grasp_success, grasped, outcome, post.rgb, tuple(held), post.depth)
 
     def _held_objects(self, bottoms: dict[int, float]) -> list[int]:
         # Simulation bookkeeping (which body to carry and report), not the success signal: objects touching the

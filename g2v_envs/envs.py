@@ -98,8 +98,14 @@ class KukaBinGraspEnv(gym.Env):
         episodes_per_bin: a new bin every this many episodes (the collection protocol grasps ~10 times per bin);
             ``reset(options={"new_bin": True})`` forces one.
         render_mode: ``"rgb_array"`` or ``"human"`` (a PyBullet window).
+        depth: ``info`` (of ``reset`` and every step) carries ``scene_depth``, the ``(image_size, image_size)``
+            float32 depth (metres along the optical axis) of the arm-free scene, what ``control="pose"``
+            observations show, and ``scene_calibration``, the scene camera's
+            :class:`~g2v_envs.cameras.CameraCalibration` (pixel <-> world point): a depth camera beside the RGB one.
     """
 
+    #: ``reset`` options this env accepts.
+    reset_options: tuple[str, ...] = ("new_bin",)
     metadata = {"render_modes": list(_RENDER_MODES), "render_fps": 4}  # noqa: RUF012 - read-only
 
     def __init__(
@@ -118,6 +124,7 @@ class KukaBinGraspEnv(gym.Env):
         episodes_per_bin: int = 1,
         render_mode: str | None = None,
         dv: float = 0.06,
+        depth: bool = False,
     ) -> None:
         self.object_split = _check_choice("object_split", object_split, SPLITS)
         self.object_set_name = _check_choice("object_set", object_set, OBJECT_SETS)
@@ -143,6 +150,9 @@ class KukaBinGraspEnv(gym.Env):
         if not 0.0 < dv <= 0.2:
             raise ValueError(f"dv={dv!r}: expected a step length in (0, 0.2] metres")
         self.dv = float(dv)
+        if not isinstance(depth, (bool, np.bool_)):
+            raise ValueError(f"depth={depth!r}: expected True or False")
+        self.use_depth = bool(depth)
         self.objects = catalogue.object_set(self.object_set_name, self.object_split)
         if self.n_objects > len(self.objects):
             raise ValueError(f"n_objects={n_objects}: the {object_set!r} {object_split!r} split has only "
@@ -158,6 +168,7 @@ class KukaBinGraspEnv(gym.Env):
         self._n_steps = 0
         self._done = True
         self._pregrasp: tuple[np.ndarray, np.ndarray] | None = None
+        self._scene_depth: np.ndarray | None = None
         self._is_new_bin = False
         self._episode_objects = np.zeros(0, dtype=np.int64)
 
@@ -194,20 +205,20 @@ class KukaBinGraspEnv(gym.Env):
         A ``seed`` always starts a new bin.
         """
         super().reset(seed=seed)
-        options = options or {}
-        unknown = set(options) - {"new_bin"}
+        options = dict(options or {})
+        unknown = set(options) - set(self.reset_options)
         if unknown:
-            raise ValueError(f"reset options {sorted(unknown)}: expected only 'new_bin'")
+            raise ValueError(f"reset options {sorted(unknown)}: expected only {list(self.reset_options)}")
+        keep_bin = self._check_reset_options(options, seed)
         w, rng = self.world, self.np_random
         if seed is not None and self._world_used:
             # Bullet keeps contact caches and solver warm starts across teleports: only a fresh world makes a
             # seeded episode reproducible byte for byte.
             w.rebuild()
         self._world_used = True
-        new_bin = (
-            seed is not None or bool(options.get("new_bin", False)) or self._episodes_in_bin >= self.episodes_per_bin
-            or w.scene.n_pooled == 0 or not (w.scene.in_bin or self._to_return)
-        )
+        new_bin = seed is not None or bool(options.get("new_bin", False)) or w.scene.n_pooled == 0 \
+            or not (w.scene.in_bin or self._to_return)
+        new_bin = new_bin or (self._episodes_in_bin >= self.episodes_per_bin and not keep_bin)
         if not new_bin:
             w.return_objects(self._to_return, rng)
             self._to_return = []
@@ -220,9 +231,10 @@ class KukaBinGraspEnv(gym.Env):
         w.set_scene_camera(self.scene_camera.randomized(rng, self.camera_randomization))
         self._n_steps = 0
         self._done = False
-        self._on_new_episode(rng)
+        self._on_new_episode(rng, options, new_bin)
         pre = w.arm_free_scene()
         self._pregrasp = (pre.rgb, w.object_mask(pre.segmentation))
+        self._scene_depth = pre.depth
         if self.control == "pose":
             scene = pre.rgb
         else:
@@ -243,7 +255,11 @@ class KukaBinGraspEnv(gym.Env):
         self._episodes_in_bin = 0
         self._to_return = []
 
-    def _on_new_episode(self, rng: np.random.Generator) -> None:
+    def _check_reset_options(self, options: dict[str, Any], seed: int | None) -> bool:
+        """Validate ``reset`` options; returns whether they ask to keep the bin (subclasses add options)."""
+        return False
+
+    def _on_new_episode(self, rng: np.random.Generator, options: dict[str, Any], new_bin: bool) -> None:
         """Hook for subclasses (the instance env draws its goal here)."""
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
@@ -269,6 +285,7 @@ class KukaBinGraspEnv(gym.Env):
                 self._to_return.extend(outcome.held_objects)
             # After a grasp the arm is out of view, presenting: the observation is the post-grasp scene.
             scene = outcome.postgrasp_scene
+            self._scene_depth = outcome.postgrasp_depth
         else:
             scene = w.render_scene().rgb
         info = self._info(outcome)
@@ -290,6 +307,25 @@ class KukaBinGraspEnv(gym.Env):
             return w.grasp()
         return None
 
+    @property
+    def pose_workspace(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) world (x, y) corners (metres) that a ``control="pose"`` action's (x, y) in [-1, 1] spans."""
+        lo, hi = self.world.workspace()
+        return lo.copy(), hi.copy()
+
+    def pose_action(self, x: float, y: float, yaw: float) -> np.ndarray:
+        """The ``control="pose"`` action of a top-down grasp centred on world (x, y) (metres) at gripper ``yaw``
+        (radians; the gripper is symmetric, so it is folded into [-pi/2, pi/2]); points outside the workspace
+        are clipped to it.
+
+        Returns:
+            float32 ``(3,)`` action in [-1, 1].
+        """
+        lo, hi = self.pose_workspace
+        xy = 2.0 * (np.array([x, y], dtype=np.float64) - lo) / (hi - lo) - 1.0
+        yaw = (float(yaw) + np.pi / 2) % np.pi - np.pi / 2
+        return np.clip(np.array([xy[0], xy[1], yaw / (np.pi / 2)]), -1.0, 1.0).astype(np.float32)
+
     # ------------------------------------------------------------------------------------------------------
     def _observation(self, scene: np.ndarray, outcome: GraspOutcome | None) -> Any:
         return scene
@@ -308,6 +344,9 @@ class KukaBinGraspEnv(gym.Env):
             "n_steps": self._n_steps,
             **self._task_info(),
         }
+        if self.use_depth:
+            info["scene_depth"] = self._scene_depth
+            info["scene_calibration"] = self.world.scene_calibration()
         info["is_success"] = self._is_success(info)
         if outcome is not None and self._pregrasp is not None:
             info["pregrasp_scene"] = self._pregrasp[0]
@@ -348,18 +387,58 @@ class KukaInstanceGraspEnv(KukaBinGraspEnv):
     says what it lifted. A desired goal the env never produced (or an image from another process) falls back to
     the images alone: 1.0 where the achieved image equals the desired one and is not the empty gripper.
 
+    Several attempts at one goal (the paper's "drop it and try again"): ``reset(options={"same_goal": True})``
+    keeps the bin and the goal, with what the last grasp lifted dropped back (``after_grasp="return"``), whatever
+    ``episodes_per_bin``. Goals from outside (Algorithm 1's earlier outcomes of the bin): ``reset(options=
+    {"goal_object": id})`` commands that object of the bin (a goal image rendered as usual), ``{"goal_image":
+    image, "goal_object": id}`` commands that image (``id`` the object it shows, for the oracle, or -1 if
+    unknown); both keep the bin (a seed or ``new_bin=True`` draws a new one first).
+
     Args: as :class:`KukaBinGraspEnv`.
     """
+
+    reset_options = ("new_bin", "same_goal", "goal_object", "goal_image")
 
     def _make_observation_space(self, scene: spaces.Box) -> spaces.Space:
         size = self.outcome_size
         goal = spaces.Box(0, 255, (size, size, 3), np.uint8)
         return spaces.Dict({"observation": scene, "desired_goal": goal, "achieved_goal": goal})
 
-    def _on_new_episode(self, rng: np.random.Generator) -> None:
+    def _check_reset_options(self, options: dict[str, Any], seed: int | None) -> bool:
+        same = options.get("same_goal", False)
+        if not isinstance(same, (bool, np.bool_)):
+            raise ValueError(f"reset option same_goal={same!r}: expected True or False")
+        outside = "goal_object" in options or "goal_image" in options
+        if same and (outside or seed is not None or options.get("new_bin", False)):
+            raise ValueError("reset option same_goal=True keeps the bin and its goal: it cannot go with a seed, "
+                             "new_bin, goal_object or goal_image")
+        if same and getattr(self, "_goal_image", None) is None:
+            raise ValueError("reset option same_goal=True before any episode: there is no goal to keep yet")
+        if "goal_object" in options:
+            goal = options["goal_object"]
+            if isinstance(goal, bool) or not isinstance(goal, (int, np.integer)):
+                raise ValueError(f"reset option goal_object={goal!r}: expected an object id (int)")
+        if "goal_image" in options:
+            image = np.asarray(options["goal_image"])
+            shape = self.observation_space["desired_goal"].shape  # type: ignore[index]
+            if image.shape != shape or image.dtype != np.uint8:
+                raise ValueError(f"reset option goal_image of shape {image.shape} and dtype {image.dtype}: "
+                                 f"expected a uint8 image of shape {shape} (an outcome image of this env)")
+        return bool(same) or outside
+
+    def _on_new_episode(self, rng: np.random.Generator, options: dict[str, Any], new_bin: bool) -> None:
         w = self.world
-        self._goal_object = int(rng.choice(w.scene.in_bin))
-        self._goal_image = w.render_held(self._goal_object, rng)
+        if options.get("same_goal", False):
+            return  # the goal (and, unless the bin had to be redrawn, the bin) of the last episode goes on
+        goal = options.get("goal_object")
+        if goal is not None and int(goal) not in w.scene.in_bin and not (int(goal) == -1 and "goal_image" in options):
+            raise ValueError(f"reset option goal_object={goal}: expected one of the bin's objects "
+                             f"{sorted(w.scene.in_bin)} (or -1 with a goal_image of unknown identity)")
+        self._goal_object = int(goal) if goal is not None else int(rng.choice(w.scene.in_bin))
+        if "goal_image" in options:
+            self._goal_image = np.array(options["goal_image"], dtype=np.uint8)
+        else:
+            self._goal_image = w.render_held(self._goal_object, rng)
         IMAGE_IDENTITIES.register(self._goal_image, [self._goal_object])
         IMAGE_IDENTITIES.register(w.empty_outcome, [])
 

@@ -31,10 +31,13 @@ class RenderResult:
     Attributes:
         rgb: ``(H, W, 3)`` uint8 colour image.
         segmentation: ``(H, W)`` int32 body unique id per pixel (-1 for background).
+        depth: ``(H, W)`` float32 depth of each pixel along the camera's optical axis (metres; the far plane where
+            nothing is).
     """
 
     rgb: np.ndarray
     segmentation: np.ndarray
+    depth: np.ndarray
 
 
 class Simulator:
@@ -287,6 +290,7 @@ class Simulator:
 
     def render(
         self, width: int, height: int, view: Floats, projection: Floats, cull: Sequence[int] = (),
+        near: float = 0.01, far: float = 10.0,
     ) -> RenderResult:
         """Render RGB and segmentation with the CPU TinyRenderer (deterministic, headless).
 
@@ -294,13 +298,15 @@ class Simulator:
         camera's view. TinyRenderer transforms every vertex of every visible shape, in view or not (the arm's
         links cost ~2.5 ms of a 3.9 ms 48-pixel render, though only the fingertips are usually in view); a link
         outside the view frustum cannot colour a pixel, so the image is the same (``tests/test_envs.py``).
+        ``near`` and ``far``: the clipping planes of ``projection`` (metres), which turn the depth buffer into
+        metres.
         """
         culled = [bl for body in cull if body not in self._hidden for bl in self._outside_view(body, view, projection)]
         c = self.client
         for body, link, rgba in culled:
             c.changeVisualShape(body, link, rgbaColor=[*rgba[:3], 0.0])
         try:
-            _, _, rgba_img, _, seg = c.getCameraImage(
+            _, _, rgba_img, depth_buffer, seg = c.getCameraImage(
                 width, height, list(view), list(projection), renderer=pybullet.ER_TINY_RENDERER, shadow=0,
             )
         finally:
@@ -310,7 +316,10 @@ class Simulator:
         segmentation = np.asarray(seg, dtype=np.int32).reshape(height, width)
         # Pixels of link k of body b are encoded b + (k+1) << 24; keep the body id.
         segmentation = np.where(segmentation >= 0, segmentation & ((1 << 24) - 1), -1).astype(np.int32)
-        return RenderResult(rgb=rgb, segmentation=segmentation)
+        # The OpenGL depth buffer holds d in [0, 1], non-linear in distance: z = far * near / (far - (far - near) d).
+        d = np.asarray(depth_buffer, dtype=np.float64).reshape(height, width)
+        depth = (far * near / (far - (far - near) * d)).astype(np.float32)
+        return RenderResult(rgb=rgb, segmentation=segmentation, depth=depth)
 
     def _outside_view(
         self, body: int, view: Floats, projection: Floats, margin: float = 0.02,

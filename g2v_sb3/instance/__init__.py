@@ -1,0 +1,1 @@
+"""Instance grasping: fetch the object a goal image shows."""

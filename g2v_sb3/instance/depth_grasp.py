@@ -1,0 +1,123 @@
+"""An indiscriminate top-down grasp chosen from a depth image alone: the object under a pixel, its centre and the
+yaw that closes the fingers across it (no scene graph, no learning).
+
+The depth image is turned into world points with the scene camera's calibration; the tray floor is the image's
+dominant low plane; object points are those standing above it. From the seed pixel (where the goal's heatmap
+peaks) the planner takes the object points around it, weighted by the heatmap where one is given (two touching
+objects then split where the goal's evidence ends), and grasps their centroid, across their minor principal axis.
+
+Example:
+    >>> import numpy as np
+    >>> from g2v_envs.cameras import CameraCalibration
+    >>> k = np.array([[640.0, 0, 31.5], [0, 640.0, 31.5], [0, 0, 1]])  # 1.5 mm a pixel
+    >>> down = np.diag([1.0, -1.0, -1.0, 1.0]) @ np.array([[1.0, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, -1], [0, 0, 0, 1]])
+    >>> cal = CameraCalibration(k, down, 64, 64)  # 1 m above the floor z = 0, looking straight down
+    >>> depth = np.full((64, 64), 1.0)
+    >>> depth[28:36, 16:48] = 0.97  # a 3 cm high bar, 4.8 cm long along world x, 1.2 cm wide
+    >>> plan = plan_grasp(depth, cal, seed=(32, 34))
+    >>> abs(round(plan.x, 3)), abs(round(plan.y, 3)), round(abs(plan.yaw), 3), plan.on_object
+    (0.0, 0.0, 1.571, True)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from g2v_envs.cameras import CameraCalibration
+
+#: Points this far above the estimated floor (metres) belong to an object.
+OBJECT_HEIGHT = 0.006
+#: Object points within this distance (metres, horizontally) of the seed point make up its object.
+OBJECT_RADIUS = 0.035
+#: Share of the image's points below which the floor lies (the tray floor fills most of a bin image).
+FLOOR_QUANTILE = 0.3
+
+
+@dataclass(frozen=True)
+class GraspPlan:
+    """A top-down grasp and where it came from.
+
+    Attributes:
+        x: world x of the grasp centre (metres).
+        y: world y (metres).
+        yaw: gripper yaw (radians) that closes the fingers across the object's minor axis.
+        seed_pixel: (row, col) the plan started from.
+        seed_point: ``(3,)`` world point seen at the seed pixel.
+        on_object: an object stood near the seed (otherwise the grasp is at the seed point, yaw 0).
+        n_points: object points the centre and yaw came from.
+    """
+
+    x: float
+    y: float
+    yaw: float
+    seed_pixel: tuple[int, int]
+    seed_point: np.ndarray
+    on_object: bool
+    n_points: int
+
+
+def floor_height(points: np.ndarray) -> float:
+    """The tray floor's height (metres, world z) from ``(H, W, 3)`` world points: the :data:`FLOOR_QUANTILE`
+    quantile of their heights (the floor is the lowest surface, and most of the image).
+    """
+    return float(np.quantile(points[..., 2], FLOOR_QUANTILE))
+
+
+def plan_grasp(depth: np.ndarray, calibration: CameraCalibration, seed: tuple[int, int],
+               weights: np.ndarray | None = None, radius: float = OBJECT_RADIUS) -> GraspPlan:
+    """Plan a grasp of the object at (or nearest to) pixel ``seed``.
+
+    Args:
+        depth: ``(H, W)`` metres along the optical axis (an env's ``info["scene_depth"]``).
+        calibration: the scene camera's (``info["scene_calibration"]``).
+        seed: (row, col) of the pixel to grasp at.
+        weights: ``(H, W)`` non-negative weights of the pixels (e.g. the goal's heatmap, upsampled), or None.
+        radius: object points within this horizontal distance (metres) of the seed take part.
+
+    Returns:
+        The plan; when no object point lies within ``radius``, a grasp at the seed's point with yaw 0.
+    """
+    depth = np.asarray(depth, dtype=np.float64)
+    if depth.shape != (calibration.height, calibration.width):
+        raise ValueError(f"depth of shape {depth.shape}: expected ({calibration.height}, {calibration.width})")
+    row, col = int(seed[0]), int(seed[1])
+    if not (0 <= row < depth.shape[0] and 0 <= col < depth.shape[1]):
+        raise ValueError(f"seed=({row}, {col}): expected a pixel of the {depth.shape} image")
+    points = calibration.depth_to_points(depth)
+    floor = floor_height(points)
+    seed_point = points[row, col]
+    is_object = points[..., 2] > floor + OBJECT_HEIGHT
+    if not is_object[row, col]:
+        # The peak fell beside the object (heatmap cells are 4 px): start from the nearest object pixel.
+        rows, cols = np.nonzero(is_object)
+        if rows.size:
+            k = int(np.argmin((rows - row) ** 2 + (cols - col) ** 2))
+            if (rows[k] - row) ** 2 + (cols[k] - col) ** 2 <= 9:
+                seed_point = points[rows[k], cols[k]]
+    near = is_object & (np.linalg.norm(points[..., :2] - seed_point[:2], axis=-1) < radius)
+    w = near.astype(np.float64)
+    if weights is not None:
+        weights = np.asarray(weights, dtype=np.float64)
+        if weights.shape != depth.shape:
+            raise ValueError(f"weights of shape {weights.shape}: expected {depth.shape}")
+        w = w * np.clip(weights, 0.0, None)
+    if np.count_nonzero(w) < 3:
+        return GraspPlan(float(seed_point[0]), float(seed_point[1]), 0.0, (row, col), seed_point, False,
+                         int(np.count_nonzero(w)))
+    xy = points[..., :2][w > 0]
+    w = w[w > 0] / w[w > 0].sum()
+    centre = (w[:, None] * xy).sum(axis=0)
+    d = xy - centre
+    cov = (w[:, None, None] * d[:, :, None] * d[:, None, :]).sum(axis=0)
+    _, vectors = np.linalg.eigh(cov)
+    minor = vectors[:, 0]
+    # Fingers close along the gripper's x axis, which a positive yaw turns clockwise seen from above (the gripper
+    # points down): turn it onto the minor axis.
+    yaw = -float(np.arctan2(minor[1], minor[0]))
+    yaw = (yaw + np.pi / 2) % np.pi - np.pi / 2
+    return GraspPlan(float(centre[0]), float(centre[1]), yaw, (row, col), seed_point, True, len(xy))
+
+
+__all__ = ["GraspPlan", "floor_height", "plan_grasp"]

@@ -1,0 +1,272 @@
+"""Instance grasping with no policy training (Jang et al. 2018, "Real-world instance grasping"): find the goal in
+the scene with grasp2vec's heatmap, grasp the object there, keep it if its outcome embedding is close to the
+goal's, else drop it back and try again.
+
+Each attempt: the heatmap ``phi_o(g) . phi_spatial(s)`` of the goal embedding over the scene image; its argmax
+pixel; an indiscriminate top-down grasp there chosen from the depth image alone (:mod:`.depth_grasp`: the object
+points around the pixel, weighted by the heatmap, give the centre and the yaw); the env's pose-control grasp; then
+``cos(phi_o(outcome), goal)``: kept at ``threshold`` or above, else the env drops the object back
+(``reset(options={"same_goal": True})``) and the next attempt starts from the new scene. A grasp that held nothing
+is retried nearby with the gripper turned (the world is deterministic: the same plan would fail the same way).
+
+Example:
+    >>> import gymnasium as gym
+    >>> import g2v_envs  # noqa: F401
+    >>> from g2v_sb3 import Grasp2Vec
+    >>> env = gym.make("g2v/KukaInstanceGrasp-v0", control="pose", depth=True, n_objects=3)
+    >>> obs, info = env.reset(seed=0)
+    >>> trial = LocalisingGrasper(Grasp2Vec.pretrained()).run(env, obs, info)
+    >>> 1 <= trial.n_attempts <= 5, trial.success == (trial.kept and info["goal_object"] in trial.held_objects)
+    (True, True)
+    >>> env.close()
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from g2v_sb3.embedding import Grasp2Vec, upsample_heatmap
+from g2v_sb3.instance.depth_grasp import GraspPlan, plan_grasp
+
+#: The paper's keep threshold on the cosine of the outcome's and the goal's embeddings.
+DEFAULT_THRESHOLD = 0.7
+#: Grasps per trial (the paper's 40 time steps of closed-loop control; here one pose grasp an attempt).
+DEFAULT_MAX_ATTEMPTS = 5
+#: A plan this close (metres) to a grasp that held nothing is turned and shifted before it is tried again.
+RETRY_RADIUS = 0.02
+PLANNERS = ("depth", "heatmap")
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One grasp of a trial.
+
+    Attributes:
+        plan: where and how it grasped.
+        action: the pose action sent to the env.
+        heatmap: ``(H, W)`` the goal's heatmap on the scene image it was planned on (upsampled).
+        scene: ``(H, W, 3)`` that scene image.
+        grasp_success: the gripper held something.
+        held_objects: what the env says rose (simulation truth: evaluation only, never read by the method).
+        outcome: ``(h, w, 3)`` outcome image.
+        similarity: cosine of the outcome's embedding and the goal's (NaN after a grasp that held nothing).
+        kept: the similarity reached the threshold; the trial ended with this object.
+    """
+
+    plan: GraspPlan
+    action: np.ndarray
+    heatmap: np.ndarray
+    scene: np.ndarray
+    grasp_success: bool
+    held_objects: tuple[int, ...]
+    outcome: np.ndarray
+    similarity: float
+    kept: bool
+
+
+@dataclass(frozen=True)
+class Trial:
+    """A trial's attempts and its result against the goal objects (simulation truth, for evaluation).
+
+    Attributes:
+        attempts: in order.
+        goal_objects: the objects that count as the goal (one, or two for a composite goal).
+        kept: the last attempt was kept.
+        success: a kept grasp lifted a goal object.
+        wrong_kept: a kept grasp lifted no goal object.
+    """
+
+    attempts: tuple[Attempt, ...]
+    goal_objects: tuple[int, ...]
+    kept: bool = field(init=False)
+    success: bool = field(init=False)
+    wrong_kept: bool = field(init=False)
+
+    def __post_init__(self) -> None:
+        last = self.attempts[-1] if self.attempts else None
+        kept = bool(last is not None and last.kept)
+        hit = bool(last is not None and set(last.held_objects) & set(self.goal_objects))
+        object.__setattr__(self, "kept", kept)
+        object.__setattr__(self, "success", kept and hit)
+        object.__setattr__(self, "wrong_kept", kept and not hit)
+
+    @property
+    def n_attempts(self) -> int:
+        """Grasps made."""
+        return len(self.attempts)
+
+    @property
+    def held_objects(self) -> tuple[int, ...]:
+        """What the last attempt lifted."""
+        return self.attempts[-1].held_objects if self.attempts else ()
+
+    def success_within(self, n: int, threshold: float | None = None) -> bool:
+        """Whether the trial, cut after ``n`` attempts, and kept at ``threshold`` (None: as run) would succeed:
+        the first attempt whose similarity reaches the threshold lifted a goal object. Only meaningful for
+        thresholds at or above the one run with (a lower one would have stopped earlier, differently).
+        """
+        for a in self.attempts[:n]:
+            if a.grasp_success and (a.kept if threshold is None else a.similarity >= threshold):
+                return bool(set(a.held_objects) & set(self.goal_objects))
+        return False
+
+    def wrong_within(self, n: int, threshold: float | None = None) -> bool:
+        """Like :meth:`success_within`, for a kept grasp of no goal object."""
+        for a in self.attempts[:n]:
+            if a.grasp_success and (a.kept if threshold is None else a.similarity >= threshold):
+                return not set(a.held_objects) & set(self.goal_objects)
+        return False
+
+
+class LocalisingGrasper:
+    """Localise with grasp2vec, grasp, check, retry: instance grasping from the embedding alone.
+
+    It reads, per attempt, only the scene image, the depth image and the camera calibration in ``info``, and the
+    outcome image; object identities are read only to score the trial.
+
+    Args:
+        model: the grasp2vec model (scene tower for the heatmap, outcome tower for the check), in eval mode; its
+            scene size must be the env's.
+        threshold: keep a grasp whose outcome's cosine with the goal reaches this (the paper's 0.7); None keeps
+            the first grasp that holds something.
+        max_attempts: grasps per trial.
+        planner: ``"depth"`` (the object points near the heatmap's peak, weighted by the heatmap, give centre
+            and yaw) or ``"heatmap"`` (the peak's 3-D point, the yaw from the heatmap blob's principal axis).
+    """
+
+    def __init__(self, model: Grasp2Vec, threshold: float | None = DEFAULT_THRESHOLD,
+                 max_attempts: int = DEFAULT_MAX_ATTEMPTS, planner: str = "depth") -> None:
+        if threshold is not None and not (np.isfinite(threshold) and -1.0 <= threshold <= 1.0):
+            raise ValueError(f"threshold={threshold!r}: expected None or a cosine in [-1, 1]")
+        if isinstance(max_attempts, bool) or not isinstance(max_attempts, int) or max_attempts < 1:
+            raise ValueError(f"max_attempts={max_attempts!r}: expected an integer >= 1")
+        if planner not in PLANNERS:
+            raise ValueError(f"planner={planner!r}: expected one of {PLANNERS}")
+        self.model = model.eval()
+        self.threshold = threshold
+        self.max_attempts = max_attempts
+        self.planner = planner
+
+    # -- embedding ------------------------------------------------------------------------------------------
+    @torch.no_grad()
+    def goal_embedding(self, goal_images: np.ndarray | Sequence[np.ndarray]) -> np.ndarray:
+        """The goal vector of one goal image ``(H, W, 3)``, or the mean of several unit embeddings (a composite
+        goal: the paper averages two goals' embeddings).
+        """
+        images = np.asarray(goal_images)
+        images = images[None] if images.ndim == 3 else images
+        z = self.model.embed_outcome(images).cpu().numpy().astype(np.float64)
+        z /= np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-8)
+        return z.mean(axis=0)
+
+    @torch.no_grad()
+    def similarity(self, outcome: np.ndarray, goal: np.ndarray) -> float:
+        """Cosine of ``phi_o(outcome)`` and the goal vector."""
+        z = self.model.embed_outcome(np.asarray(outcome)[None]).cpu().numpy()[0].astype(np.float64)
+        return float(z @ goal / max(np.linalg.norm(z) * np.linalg.norm(goal), 1e-8))
+
+    @torch.no_grad()
+    def heatmap(self, scene: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """``(H, W)`` the goal vector's dot product with every cell of ``phi_spatial(scene)``, on the pixel grid."""
+        spatial = self.model.scene_spatial(np.asarray(scene)[None])  # [1, D, h, w]
+        query = torch.as_tensor(goal, dtype=spatial.dtype, device=spatial.device)
+        cells = torch.einsum("d,bdhw->bhw", query, spatial)
+        return upsample_heatmap(cells, scene.shape[:2], self.model.config.scene.stride)[0].cpu().numpy()
+
+    # -- planning -------------------------------------------------------------------------------------------
+    def plan(self, scene: np.ndarray, depth: np.ndarray | None, calibration: Any, goal: np.ndarray,
+             failed: Sequence[GraspPlan] = ()) -> tuple[GraspPlan, np.ndarray]:
+        """The next grasp for ``goal`` in this scene, and the heatmap it came from.
+
+        Args:
+            scene: ``(H, W, 3)`` scene image.
+            depth: its ``(H, W)`` depth (``info["scene_depth"]``).
+            calibration: the scene camera's :class:`~g2v_envs.cameras.CameraCalibration`.
+            goal: the goal vector (:meth:`goal_embedding`).
+            failed: earlier plans of this trial whose grasps held nothing.
+        """
+        heat = self.heatmap(scene, goal)
+        row, col = np.unravel_index(int(np.argmax(heat)), heat.shape)
+        weights = np.clip(heat - 0.5 * heat.max(), 0.0, None)  # the peak's blob
+        if depth is None:
+            raise ValueError("planning needs info['scene_depth']: make the env with depth=True")
+        if self.planner == "depth":
+            plan = plan_grasp(depth, calibration, (int(row), int(col)), weights=weights)
+        else:
+            plan = _heatmap_plan(heat, weights, depth, calibration, (int(row), int(col)))
+        near = [p for p in failed if np.hypot(p.x - plan.x, p.y - plan.y) < RETRY_RADIUS]
+        if near:
+            # The same grasp would fail the same way: turn the gripper and move along the object a little.
+            k = len(near)
+            turn = np.pi / 2 if k == 1 else (np.pi / 4) * (-1) ** k
+            shift = 0.01 * (-1) ** k * (k > 1)
+            plan = GraspPlan(plan.x + shift * np.cos(-plan.yaw), plan.y + shift * np.sin(-plan.yaw),
+                             plan.yaw + turn, plan.seed_pixel, plan.seed_point, plan.on_object, plan.n_points)
+        return plan, heat
+
+    # -- a trial --------------------------------------------------------------------------------------------
+    def run(self, env: gym.Env, obs: dict[str, np.ndarray], info: dict[str, Any],
+            goal: np.ndarray | None = None, goal_objects: Sequence[int] | None = None) -> Trial:
+        """Run one trial on an instance env just reset: up to ``max_attempts`` grasps of the same bin and goal.
+
+        Args:
+            env: ``g2v/KukaInstanceGrasp-v0`` (or a wrapper of it) made with ``control="pose"`` and ``depth=True``.
+            obs: the observation of its last ``reset``.
+            info: the info of that ``reset``.
+            goal: the goal vector (:meth:`goal_embedding`); None: the embedding of ``obs["desired_goal"]``.
+            goal_objects: the objects that count as the goal, for scoring (default ``info["goal_object"]``).
+
+        Returns:
+            The trial's attempts and result.
+        """
+        base = env.unwrapped
+        if getattr(base, "control", None) != "pose" or not getattr(base, "use_depth", False):
+            raise ValueError(f"env={env!r}: expected g2v/KukaInstanceGrasp-v0 with control='pose' and depth=True")
+        if "scene_depth" not in info:
+            raise ValueError("info without scene_depth: pass the info of the env's last reset")
+        goal_vec = self.goal_embedding(obs["desired_goal"]) if goal is None else np.asarray(goal, np.float64)
+        targets = tuple(int(o) for o in (goal_objects if goal_objects is not None else [info["goal_object"]]))
+        attempts: list[Attempt] = []
+        failed: list[GraspPlan] = []
+        for k in range(self.max_attempts):
+            scene = obs["observation"]
+            plan, heat = self.plan(scene, info["scene_depth"], info["scene_calibration"], goal_vec, failed)
+            action = base.pose_action(plan.x, plan.y, plan.yaw)  # type: ignore[attr-defined]
+            obs, _, _, _, info = env.step(action)
+            held = bool(info["grasp_success"])
+            sim = self.similarity(obs["achieved_goal"], goal_vec) if held else float("nan")
+            kept = held and (self.threshold is None or sim >= self.threshold)
+            attempts.append(Attempt(plan, action, heat, scene, held, tuple(info.get("held_objects", ())),
+                                    obs["achieved_goal"], sim, kept))
+            if kept or k == self.max_attempts - 1:
+                break
+            if not held:
+                failed.append(plan)
+            obs, info = env.reset(options={"same_goal": True})  # drops what it held back into the bin
+        return Trial(tuple(attempts), targets)
+
+
+def _heatmap_plan(heat: np.ndarray, weights: np.ndarray, depth: np.ndarray, calibration: Any,
+                  seed: tuple[int, int]) -> GraspPlan:
+    """The grasp at the heatmap peak's 3-D point, across the minor axis of the peak's blob (the heatmap above half
+    its maximum) in world (x, y): what the heatmap alone says, with depth only to place its pixels.
+    """
+    rows, cols = np.nonzero(weights > 0)
+    points = calibration.pixels_to_points(np.stack([rows, cols], axis=1), depth[rows, cols])
+    w = weights[rows, cols] / weights[rows, cols].sum()
+    d = points[:, :2] - (w[:, None] * points[:, :2]).sum(0)
+    cov = (w[:, None, None] * d[:, :, None] * d[:, None, :]).sum(0)
+    minor = np.linalg.eigh(cov)[1][:, 0]
+    yaw = -float(np.arctan2(minor[1], minor[0]))
+    peak = calibration.pixels_to_points(np.array([seed]), np.array([depth[seed]]))[0]
+    return GraspPlan(float(peak[0]), float(peak[1]), (yaw + np.pi / 2) % np.pi - np.pi / 2, seed, peak, True,
+                     len(rows))
+
+
+__all__ = ["DEFAULT_MAX_ATTEMPTS", "DEFAULT_THRESHOLD", "PLANNERS", "Attempt", "LocalisingGrasper", "Trial"]
