@@ -65,3 +65,40 @@ def scripted_pose_action(env: gym.Env, object_id: int | None = None, exclude: Co
     lo, hi = world.workspace()
     xy = 2.0 * (np.array([x, y]) - lo) / (hi - lo) - 1.0
     return np.clip(np.array([xy[0], xy[1], yaw / (np.pi / 2)]), -1.0, 1.0).astype(np.float32)
+
+
+def scripted_outcome_goals(env: gym.Env, n_goals: int, rng: np.random.Generator,
+                           max_tries: int = 8) -> tuple[list[np.ndarray], list[int]]:
+    """Goals from outcome images, as Algorithm 1's indiscriminate phase makes them: grasp objects of the bin with
+    the scripted grasper and keep the outcome images of grasps that lifted exactly one object (each of another
+    object), dropping every object back (the env must have ``after_grasp="return"``).
+
+    Args:
+        env: a ``g2v/KukaInstanceGrasp-v0`` env with ``control="pose"``, after ``reset``; it is left after a
+            grasp: reset it (e.g. with ``options={"goal_image": ..., "goal_object": ...}``) to go on.
+        n_goals: distinct objects wanted.
+        rng: chooses the objects.
+        max_tries: grasps at most.
+
+    Returns:
+        The outcome images and the object each shows; fewer than ``n_goals`` if the grasps kept failing.
+    """
+    base = _unwrap(env)
+    if base.after_grasp != "return":
+        raise ValueError(f"after_grasp={base.after_grasp!r}: goals from outcomes need after_grasp='return' (the "
+                         "grasped objects go back into the bin)")
+    images: list[np.ndarray] = []
+    ids: list[int] = []
+    for k in range(max_tries):
+        if len(ids) >= n_goals:
+            break
+        if k > 0:
+            env.reset(options={"same_goal": True})
+        candidates = [o for o in base.world.scene.in_bin if o not in ids]
+        if not candidates:
+            break
+        obs, _, _, _, info = env.step(scripted_pose_action(env, object_id=int(rng.choice(candidates))))
+        if info["grasp_success"] and len(info["held_objects"]) == 1 and info["held_objects"][0] not in ids:
+            images.append(np.array(obs["achieved_goal"]))
+            ids.append(int(info["held_objects"][0]))
+    return images, ids

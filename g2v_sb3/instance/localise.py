@@ -38,6 +38,9 @@ from g2v_sb3.instance.depth_grasp import GraspPlan, plan_grasp
 DEFAULT_THRESHOLD = 0.7
 #: Grasps per trial (the paper's 40 time steps of closed-loop control; here one pose grasp an attempt).
 DEFAULT_MAX_ATTEMPTS = 5
+#: Object points within this distance (metres) of the heatmap's peak give the grasp (measured: 2.5 cm grasps
+#: better than 3.5 cm, which reaches into neighbours).
+OBJECT_RADIUS = 0.025
 #: A plan this close (metres) to a grasp that held nothing is turned and shifted before it is tried again.
 RETRY_RADIUS = 0.02
 PLANNERS = ("depth", "heatmap")
@@ -54,6 +57,8 @@ class Attempt:
         scene: ``(H, W, 3)`` that scene image.
         grasp_success: the gripper held something.
         held_objects: what the env says rose (simulation truth: evaluation only, never read by the method).
+        seed_object: the object under the heatmap's peak (from the env's ``pregrasp_mask``; evaluation only), or
+            -1 where the peak fell on no object.
         outcome: ``(h, w, 3)`` outcome image.
         similarity: cosine of the outcome's embedding and the goal's (NaN after a grasp that held nothing).
         kept: the similarity reached the threshold; the trial ended with this object.
@@ -65,6 +70,7 @@ class Attempt:
     scene: np.ndarray
     grasp_success: bool
     held_objects: tuple[int, ...]
+    seed_object: int
     outcome: np.ndarray
     similarity: float
     kept: bool
@@ -197,7 +203,7 @@ class LocalisingGrasper:
         if depth is None:
             raise ValueError("planning needs info['scene_depth']: make the env with depth=True")
         if self.planner == "depth":
-            plan = plan_grasp(depth, calibration, (int(row), int(col)), weights=weights)
+            plan = plan_grasp(depth, calibration, (int(row), int(col)), weights=weights, radius=OBJECT_RADIUS)
         else:
             plan = _heatmap_plan(heat, weights, depth, calibration, (int(row), int(col)))
         near = [p for p in failed if np.hypot(p.x - plan.x, p.y - plan.y) < RETRY_RADIUS]
@@ -242,8 +248,10 @@ class LocalisingGrasper:
             held = bool(info["grasp_success"])
             sim = self.similarity(obs["achieved_goal"], goal_vec) if held else float("nan")
             kept = held and (self.threshold is None or sim >= self.threshold)
+            mask = info.get("pregrasp_mask")
+            seed_object = int(mask[plan.seed_pixel]) if mask is not None else -1
             attempts.append(Attempt(plan, action, heat, scene, held, tuple(info.get("held_objects", ())),
-                                    obs["achieved_goal"], sim, kept))
+                                    seed_object, obs["achieved_goal"], sim, kept))
             if kept or k == self.max_attempts - 1:
                 break
             if not held:

@@ -1,0 +1,212 @@
+"""Instance grasping with no policy training: localise the goal with grasp2vec, grasp there, check, retry.
+
+Each trial: a fresh bin of 6 objects (seed per trial, the same bins for every configuration of a split); the goal
+comes from an outcome image, as in the paper's real-robot experiment and Algorithm 1: the scripted grasper lifts
+an object of the bin (kept only if it lifted exactly one), it is dropped back, and its outcome image is the goal;
+then :class:`g2v_sb3.instance.localise.LocalisingGrasper` has up to 5 grasps. Reported per configuration:
+instance success with retries and with 1 attempt, wrong objects kept, attempts used, seconds a trial (one core),
+and where failed trials' attempts went (the heatmap's peak off the goal, a grasp that held nothing or another
+object, the goal rejected by the similarity check, a wrong object kept).
+
+Configurations: the shipped 64 and 96 px weights with the depth planner (the main rows); the heatmap-only planner
+(64 px); keep thresholds other than the paper's 0.7 (64 px; fewer trials); composite goals (the average of two
+goals' embeddings, success if either object is kept).
+
+Usage: ``python benchmarks/localise_grasp.py --trials 300 --workers 2`` (about 25 minutes on 2 cores).
+Writes ``benchmarks/results/localise_grasp.json`` and ``localise_grasp.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+import g2v_envs  # noqa: F401  (registers the ids)
+from g2v_envs.scripted import scripted_outcome_goals
+from g2v_sb3.embedding import Grasp2Vec
+from g2v_sb3.instance.localise import LocalisingGrasper, Trial
+
+RESULTS = Path(__file__).resolve().parent / "results"
+SPLITS = {"train": "seen", "test": "novel"}
+#: The paper's figures (instance success, %): real-robot localisation + indiscriminate grasping with retries;
+#: composite goals with its trained (row 8) policy in simulation.
+PAPER = {"localise_retry": {"train": 80.8, "test": 62.9}, "composite": {"train": 51.9, "test": 42.9}}
+#: Bin seeds: trial t of split s uses SEEDS[s] + t.
+SEEDS = {"train": 10_000, "test": 20_000}
+
+
+@dataclass(frozen=True)
+class Config:
+    """One row: what to run and on how many trials."""
+
+    name: str
+    split: str
+    image_size: int = 64
+    planner: str = "depth"
+    threshold: float = 0.7
+    n_goals: int = 1
+    n_trials: int = 300
+    n_objects: int = 6
+
+
+def _attempt_class(trial: Trial, k: int) -> str:
+    a = trial.attempts[k]
+    goals = set(trial.goal_objects)
+    if a.kept:
+        return "kept_goal" if set(a.held_objects) & goals else "kept_wrong"
+    if a.seed_object not in goals:
+        return "peak_off_goal"
+    if not a.grasp_success:
+        return "held_nothing"
+    if not set(a.held_objects) & goals:
+        return "held_other"
+    return "goal_rejected"
+
+
+def run_config(config: Config) -> dict[str, Any]:
+    """Run one configuration's trials; returns its summary (and per-trial records)."""
+    torch.set_num_threads(1)
+    env = gym.make("g2v/KukaInstanceGrasp-v0", object_split=config.split, image_size=config.image_size,
+                   outcome_size=64, n_objects=config.n_objects, control="pose", depth=True, after_grasp="return")
+    grasper = LocalisingGrasper(Grasp2Vec.pretrained(image_size=config.image_size), threshold=config.threshold,
+                                planner=config.planner)
+    trials, seconds, skipped = [], [], 0
+    for t in range(config.n_trials):
+        seed = SEEDS[config.split] + t
+        env.reset(seed=seed)
+        images, ids = scripted_outcome_goals(env, config.n_goals, np.random.default_rng(seed))
+        if len(ids) < config.n_goals:
+            skipped += 1
+            continue
+        obs, info = env.reset(options={"goal_image": images[0], "goal_object": ids[0]})
+        start = time.perf_counter()
+        trial = grasper.run(env, obs, info, goal=grasper.goal_embedding(np.stack(images)), goal_objects=ids)
+        seconds.append(time.perf_counter() - start)
+        trials.append(trial)
+    env.close()
+    n = len(trials)
+    failed = [tr for tr in trials if not tr.success]
+    where = Counter(_attempt_class(tr, k) for tr in failed for k in range(tr.n_attempts))
+    attempts = Counter(_attempt_class(tr, k) for tr in trials for k in range(tr.n_attempts))
+    sims_goal = [a.similarity for tr in trials for a in tr.attempts
+                 if a.grasp_success and set(a.held_objects) & set(tr.goal_objects)]
+    sims_other = [a.similarity for tr in trials for a in tr.attempts
+                  if a.grasp_success and not set(a.held_objects) & set(tr.goal_objects)]
+    return {
+        "config": asdict(config),
+        "n_trials": n,
+        "skipped_no_goal": skipped,
+        "success": float(np.mean([tr.success for tr in trials])),
+        "success_1_attempt": float(np.mean([tr.success_within(1) for tr in trials])),
+        "wrong_kept": float(np.mean([tr.wrong_kept for tr in trials])),
+        "wrong_kept_1_attempt": float(np.mean([tr.wrong_within(1) for tr in trials])),
+        "attempts": float(np.mean([tr.n_attempts for tr in trials])),
+        "seconds_per_trial": float(np.mean(seconds)),
+        "grasps_that_held_something": float(np.mean([a.grasp_success for tr in trials for a in tr.attempts])),
+        "peak_on_goal_first_attempt": float(np.mean([tr.attempts[0].seed_object in tr.goal_objects
+                                                     for tr in trials])),
+        "attempts_by_class": {k: v / max(1, sum(attempts.values())) for k, v in sorted(attempts.items())},
+        "failed_trials_attempts_by_class": dict(sorted(where.items())),
+        "similarity_goal_held_median": float(np.median(sims_goal)) if sims_goal else None,
+        "similarity_other_held_median": float(np.median(sims_other)) if sims_other else None,
+    }
+
+
+def configs(args: argparse.Namespace) -> list[Config]:
+    """Every row the arguments ask for."""
+    rows = []
+    for size in args.sizes:
+        for split in SPLITS:
+            rows.append(Config(f"depth_{size}px", split, size, n_trials=args.trials))
+    for split in SPLITS:
+        if args.planner_trials:
+            rows.append(Config("heatmap_planner_64px", split, planner="heatmap", n_trials=args.planner_trials))
+        for thr in args.thresholds if args.curve_trials else ():
+            rows.append(Config(f"threshold_{thr:.2f}_64px", split, threshold=thr, n_trials=args.curve_trials))
+        if args.composite_trials:
+            rows.append(Config("composite_64px", split, n_goals=2, n_trials=args.composite_trials))
+    return rows
+
+
+def markdown(results: list[dict[str, Any]]) -> str:
+    """The results as one table, seen and novel side by side, with the paper's figures."""
+    by = {(r["config"]["name"], r["config"]["split"]): r for r in results}
+    names = list(dict.fromkeys(r["config"]["name"] for r in results))
+    lines = ["| configuration | trials (seen / novel) | success, 5 attempts | success, 1 attempt | wrong kept | "
+             "attempts | s a trial | paper |", "|---|---|---|---|---|---|---|---|"]
+    for name in names:
+        cells = [by.get((name, s)) for s in SPLITS]
+        if not all(cells):
+            continue
+        seen, novel = cells  # type: ignore[misc]
+        paper = PAPER["composite" if name.startswith("composite") else "localise_retry"]
+        paper_cell = f"{paper['train']} / {paper['test']}"
+
+        def pair(key: str, r1: dict = seen, r2: dict = novel) -> str:
+            return f"{100 * r1[key]:.1f} / {100 * r2[key]:.1f}"
+
+        lines.append(f"| {name} | {seen['n_trials']} / {novel['n_trials']} | **{pair('success')}** | "
+                     f"{pair('success_1_attempt')} | {pair('wrong_kept')} | {seen['attempts']:.2f} / "
+                     f"{novel['attempts']:.2f} | {seen['seconds_per_trial']:.2f} / {novel['seconds_per_trial']:.2f}"
+                     f" | {paper_cell} |")
+    lines.append("")
+    lines.append("Paper: real-robot localisation + indiscriminate grasping with retries (80.8 / 62.9); composite goals "
+                 "with its trained policy in simulation (51.9 / 42.9). Figures in %, seen / novel objects.")
+    return "\n".join(lines) + "\n"
+
+
+def main(args: argparse.Namespace) -> list[dict[str, Any]]:
+    """Run every configuration (``--workers`` at a time), print and write the results."""
+    rows = configs(args)
+    print(f"{len(rows)} configurations, {sum(r.n_trials for r in rows)} trials, {args.workers} worker(s)")
+    results = []
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        for config, result in zip(rows, pool.map(run_config, rows), strict=True):
+            results.append(result)
+            print(f"{config.name:>24} {SPLITS[config.split]:>5}: success {result['success']:.3f} (1 attempt "
+                  f"{result['success_1_attempt']:.3f}), wrong kept {result['wrong_kept']:.3f}, attempts "
+                  f"{result['attempts']:.2f}, {result['seconds_per_trial']:.2f} s a trial, n={result['n_trials']}",
+                  flush=True)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"command": "python benchmarks/localise_grasp.py " + " ".join(args.argv),
+                               "date": time.strftime("%Y-%m-%d"), "results": results}, indent=1))
+    table = markdown(results)
+    out.with_suffix(".md").write_text(table)
+    print(table)
+    return results
+
+
+def parse(argv: list[str] | None = None) -> argparse.Namespace:
+    """Command-line arguments."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--trials", type=int, default=300, help="trials of each main row (a split, a weight size)")
+    p.add_argument("--sizes", type=int, nargs="+", default=[64, 96], choices=[64, 96], help="shipped weights")
+    p.add_argument("--planner-trials", type=int, default=150, help="trials of the heatmap-only planner (0: skip)")
+    p.add_argument("--curve-trials", type=int, default=100, help="trials per other keep threshold (0: skip)")
+    p.add_argument("--thresholds", type=float, nargs="+", default=[0.6, 0.8, 0.9])
+    p.add_argument("--composite-trials", type=int, default=150, help="trials of composite goals (0: skip)")
+    p.add_argument("--workers", type=int, default=2, help="processes (one core each)")
+    p.add_argument("--out", default=str(RESULTS / "localise_grasp.json"))
+    args = p.parse_args(argv)
+    for name in ("trials", "planner_trials", "curve_trials", "composite_trials"):
+        if getattr(args, name) < 0:
+            p.error(f"--{name.replace('_', '-')}={getattr(args, name)}: expected a count >= 0")
+    if args.trials < 1 or args.workers < 1:
+        p.error(f"--trials={args.trials} and --workers={args.workers}: expected integers >= 1")
+    args.argv = list(argv) if argv is not None else __import__("sys").argv[1:]
+    return args
+
+
+if __name__ == "__main__":
+    main(parse())
