@@ -21,7 +21,8 @@ shift || true
 case "$cmd" in
   demo)
     g2v-demo "$@"
-    python -m g2v_sb3.demo ;;
+    python -m g2v_sb3.demo
+    python -m g2v_sb3.instance.demo ;;
   test)
     ruff check .
     mypy g2v_envs g2v_sb3

@@ -57,6 +57,8 @@ class Config:
     n_goals: int = 1
     n_trials: int = 300
     n_objects: int = 6
+    avoid_rejected: float = 0.0
+    give_up_after: int = 0
 
 
 def _attempt_class(trial: Trial, k: int) -> str:
@@ -79,7 +81,8 @@ def run_config(config: Config) -> dict[str, Any]:
     env = gym.make("g2v/KukaInstanceGrasp-v0", object_split=config.split, image_size=config.image_size,
                    outcome_size=64, n_objects=config.n_objects, control="pose", depth=True, after_grasp="return")
     grasper = LocalisingGrasper(Grasp2Vec.pretrained(image_size=config.image_size), threshold=config.threshold,
-                                planner=config.planner)
+                                planner=config.planner, avoid_rejected=config.avoid_rejected,
+                                give_up_after=config.give_up_after)
     trials, seconds, skipped = [], [], 0
     for t in range(config.n_trials):
         seed = SEEDS[config.split] + t

@@ -56,7 +56,7 @@ SCENE_CAMERA = TRAY_SCENE_CAMERA
 OUTCOME_CAMERA = CameraConfig(target=(0.35, -0.42, 0.02), distance=0.35, yaw=180.0, pitch=10.0, fov=36.0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class CameraCalibration:
     """A rendered camera's intrinsics and extrinsics, and the maps between its pixels and world points.
 
@@ -83,6 +83,15 @@ class CameraCalibration:
     camera_from_world: np.ndarray
     width: int
     height: int
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, CameraCalibration):
+            return NotImplemented
+        return (self.width, self.height) == (other.width, other.height) and bool(
+            np.array_equal(self.intrinsics, other.intrinsics)
+            and np.array_equal(self.camera_from_world, other.camera_from_world))
+
+    __hash__ = None  # type: ignore[assignment]  - equal by value, mutable arrays inside
 
     @classmethod
     def from_opengl(cls, view: list[float] | np.ndarray, projection: list[float] | np.ndarray, width: int,

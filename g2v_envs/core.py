@@ -177,12 +177,12 @@ class GraspWorld:
         self.scene_camera = camera
         self._scene_matrices = self._matrices(camera)
 
-    def render_scene(self) -> RenderResult:
-        """The scene camera's image (with the arm wherever it is)."""
+    def render_scene(self, size: int | None = None) -> RenderResult:
+        """The scene camera's image (with the arm wherever it is), ``size`` px a side (default: ``image_size``)."""
         view, proj = self._scene_matrices
         camera = self.scene_camera
-        return self.sim.render(self.image_size, self.image_size, view, proj, cull=(self.robot.body,),
-                               near=camera.near, far=camera.far)
+        side = self.image_size if size is None else size
+        return self.sim.render(side, side, view, proj, cull=(self.robot.body,), near=camera.near, far=camera.far)
 
     def scene_calibration(self) -> CameraCalibration:
         """The scene camera's calibration for the current episode (it changes with ``camera_randomization``)."""

@@ -16,6 +16,8 @@ Example:
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import gymnasium as gym
@@ -306,6 +308,39 @@ class KukaBinGraspEnv(gym.Env):
         if cmd.close or (self.auto_descend and target[2] <= bottom + 1e-9):
             return w.grasp()
         return None
+
+    @contextmanager
+    def recording(self, every_substeps: int = 12, size: int = 192) -> Iterator[list[np.ndarray]]:
+        """Record what the steps inside the block do: the scene camera's view, arm included, every
+        ``every_substeps`` physics substeps (a pose grasp runs ~600), ``size`` px a side; kinematic moves (the
+        approach above the bin, the presentation) jump between frames.
+
+        Example::
+
+            with env.unwrapped.recording() as frames:
+                env.step(action)
+            # frames: list of (size, size, 3) uint8 images
+
+        Yields:
+            The list the frames are appended to.
+        """
+        _check_int("every_substeps", every_substeps, 1)
+        _check_int("size", size, 16, 1024)
+        w = self.world
+        frames: list[np.ndarray] = [w.render_scene(size).rgb]
+        last = [w.sim.substeps]
+
+        def grab() -> None:
+            if w.sim.substeps - last[0] >= every_substeps:
+                last[0] = w.sim.substeps
+                frames.append(w.render_scene(size).rgb)
+
+        w.sim.step_hook = grab
+        try:
+            yield frames
+        finally:
+            w.sim.step_hook = None
+            frames.append(w.render_scene(size).rgb)
 
     @property
     def pose_workspace(self) -> tuple[np.ndarray, np.ndarray]:

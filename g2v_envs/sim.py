@@ -7,7 +7,7 @@ in metres, radians and the world frame, with quaternions as ``(x, y, z, w)``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,6 +56,8 @@ class Simulator:
         self._hidden: set[int] = set()
         #: Physics substeps run so far (a cost counter for benchmarks and tests).
         self.substeps = 0
+        #: Called after every :meth:`step` (a video recorder hooks in here); None: nothing.
+        self.step_hook: Callable[[], None] | None = None
         self.use_gui = use_gui
         self.data_path = pybullet_data.getDataPath()
         self.n_solver_iterations = n_solver_iterations
@@ -277,6 +279,8 @@ class Simulator:
         for _ in range(n):
             step()
         self.substeps += n
+        if self.step_hook is not None:
+            self.step_hook()
 
     # ----------------------------------------------------------------------------------------------------------
     # cameras

@@ -8,6 +8,8 @@ This package depends on ``g2v_envs`` only through the public env contracts. Its 
 - ``Grasp2VecReward``: the reward wrapper (:mod:`g2v_sb3.rewards`);
 - ``GoalRelabelingReplayBuffer``: the relabeling buffer (:mod:`g2v_sb3.relabel`);
 - ``QTOpt``: the algorithm (:mod:`g2v_sb3.qtopt`);
+- ``LocalisingGrasper``: instance grasping with no policy training: localise, grasp, check, retry
+  (:mod:`g2v_sb3.instance.localise`);
 - ``OutcomeEmbedder``: the Protocol the reward wrapper and the buffer need of an embedding (:mod:`g2v_sb3.protocols`).
 """
 
@@ -24,6 +26,7 @@ _PUBLIC = {
     "GoalRelabelingReplayBuffer": "g2v_sb3.relabel",
     "QTOpt": "g2v_sb3.qtopt",
     "OutcomeEmbedder": "g2v_sb3.protocols",
+    "LocalisingGrasper": "g2v_sb3.instance.localise",
 }
 __all__ = sorted(_PUBLIC)
 

@@ -40,3 +40,32 @@ def test_demo_writes_its_picture(tmp_path: Path) -> None:
     rates = json.loads((tmp_path / "demo.json").read_text())
     assert set(rates) == {"train_instance_success", "train_grasp_success", "test_instance_success",
                           "test_grasp_success"}
+
+
+def test_localise_grasp_benchmark_writes_json_and_markdown(tmp_path: Path) -> None:
+    out = tmp_path / "localise_grasp.json"
+    _run("benchmarks/localise_grasp.py", "--trials", "2", "--sizes", "64", "--planner-trials", "0",
+         "--curve-trials", "1", "--thresholds", "0.9", "--composite-trials", "1", "--workers", "1", "--out", str(out))
+    result = json.loads(out.read_text())
+    rows = {(r["config"]["name"], r["config"]["split"]): r for r in result["results"]}
+    assert set(rows) == {(n, s) for n in ("depth_64px", "threshold_0.90_64px", "composite_64px")
+                         for s in ("train", "test")}
+    for r in rows.values():
+        assert 0.0 <= r["wrong_kept"] <= 1.0 - r["success"] + 1e-9 and 1.0 <= r["attempts"] <= 5.0
+        assert r["success_1_attempt"] <= r["success"]
+    table = out.with_suffix(".md").read_text()
+    assert "| depth_64px | 2 / 2 |" in table and "80.8 / 62.9" in table and "51.9 / 42.9" in table
+
+
+def test_instance_demo_writes_its_picture_and_animation(tmp_path: Path) -> None:
+    import cv2
+    from PIL import Image
+
+    stdout = _run("-m", "g2v_sb3.instance.demo", "--out", str(tmp_path), "--trials", "2", "--seed", "7")
+    assert "instance grasping by localisation" in stdout
+    picture = cv2.imread(str(tmp_path / "instance_grasping.png"))
+    assert picture is not None and picture.shape[0] > 2 * 192  # a legend and a row a trial
+    with Image.open(tmp_path / "instance_grasping.gif") as gif:
+        assert gif.n_frames > 20 and gif.size == (3 * 192, 192)
+    figures = json.loads((tmp_path / "instance_grasping.json").read_text())
+    assert figures["n_trials"] == 2 and figures["replay_identical"]

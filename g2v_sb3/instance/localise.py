@@ -23,6 +23,7 @@ Example:
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -55,6 +56,7 @@ class Attempt:
         action: the pose action sent to the env.
         heatmap: ``(H, W)`` the goal's heatmap on the scene image it was planned on (upsampled).
         scene: ``(H, W, 3)`` that scene image.
+        calibration: the scene camera's calibration for it.
         grasp_success: the gripper held something.
         held_objects: what the env says rose (simulation truth: evaluation only, never read by the method).
         seed_object: the object under the heatmap's peak (from the env's ``pregrasp_mask``; evaluation only), or
@@ -68,6 +70,7 @@ class Attempt:
     action: np.ndarray
     heatmap: np.ndarray
     scene: np.ndarray
+    calibration: Any
     grasp_success: bool
     held_objects: tuple[int, ...]
     seed_object: int
@@ -147,7 +150,8 @@ class LocalisingGrasper:
     """
 
     def __init__(self, model: Grasp2Vec, threshold: float | None = DEFAULT_THRESHOLD,
-                 max_attempts: int = DEFAULT_MAX_ATTEMPTS, planner: str = "depth") -> None:
+                 max_attempts: int = DEFAULT_MAX_ATTEMPTS, planner: str = "depth", avoid_rejected: float = 0.0,
+                 give_up_after: int = 0) -> None:
         if threshold is not None and not (np.isfinite(threshold) and -1.0 <= threshold <= 1.0):
             raise ValueError(f"threshold={threshold!r}: expected None or a cosine in [-1, 1]")
         if isinstance(max_attempts, bool) or not isinstance(max_attempts, int) or max_attempts < 1:
@@ -158,6 +162,8 @@ class LocalisingGrasper:
         self.threshold = threshold
         self.max_attempts = max_attempts
         self.planner = planner
+        self.avoid_rejected = float(avoid_rejected)
+        self.give_up_after = int(give_up_after)
 
     # -- embedding ------------------------------------------------------------------------------------------
     @torch.no_grad()
@@ -171,11 +177,13 @@ class LocalisingGrasper:
         z /= np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-8)
         return z.mean(axis=0)
 
-    @torch.no_grad()
+    def unit_outcome(self, outcome: np.ndarray) -> np.ndarray:
+        """``phi_o(outcome)``, normalised."""
+        return self.goal_embedding(outcome)
+
     def similarity(self, outcome: np.ndarray, goal: np.ndarray) -> float:
         """Cosine of ``phi_o(outcome)`` and the goal vector."""
-        z = self.model.embed_outcome(np.asarray(outcome)[None]).cpu().numpy()[0].astype(np.float64)
-        return float(z @ goal / max(np.linalg.norm(z) * np.linalg.norm(goal), 1e-8))
+        return float(self.unit_outcome(outcome) @ goal / max(float(np.linalg.norm(goal)), 1e-8))
 
     @torch.no_grad()
     def heatmap(self, scene: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -187,7 +195,7 @@ class LocalisingGrasper:
 
     # -- planning -------------------------------------------------------------------------------------------
     def plan(self, scene: np.ndarray, depth: np.ndarray | None, calibration: Any, goal: np.ndarray,
-             failed: Sequence[GraspPlan] = ()) -> tuple[GraspPlan, np.ndarray]:
+             failed: Sequence[GraspPlan] = (), rejected: Sequence[np.ndarray] = ()) -> tuple[GraspPlan, np.ndarray]:
         """The next grasp for ``goal`` in this scene, and the heatmap it came from.
 
         Args:
@@ -196,12 +204,23 @@ class LocalisingGrasper:
             calibration: the scene camera's :class:`~g2v_envs.cameras.CameraCalibration`.
             goal: the goal vector (:meth:`goal_embedding`).
             failed: earlier plans of this trial whose grasps held nothing.
+            rejected: unit outcome embeddings of this trial's grasps that the check dropped.
         """
-        heat = self.heatmap(scene, goal)
-        row, col = np.unravel_index(int(np.argmax(heat)), heat.shape)
-        weights = np.clip(heat - 0.5 * heat.max(), 0.0, None)  # the peak's blob
         if depth is None:
             raise ValueError("planning needs info['scene_depth']: make the env with depth=True")
+        query = goal
+        if rejected and self.avoid_rejected > 0:
+            query = goal - self.avoid_rejected * np.linalg.norm(goal) * np.mean(rejected, axis=0)
+        heat = self.heatmap(scene, query)
+        if self.give_up_after and len(failed) >= self.give_up_after:
+            # A place that held nothing this often is given up: look elsewhere.
+            xy = calibration.depth_to_points(depth)[..., :2]
+            spots = Counter((round(p.x / RETRY_RADIUS), round(p.y / RETRY_RADIUS)) for p in failed)
+            for p in failed:
+                if spots[(round(p.x / RETRY_RADIUS), round(p.y / RETRY_RADIUS))] >= self.give_up_after:
+                    heat = np.where(np.hypot(xy[..., 0] - p.x, xy[..., 1] - p.y) < RETRY_RADIUS, heat.min(), heat)
+        row, col = np.unravel_index(int(np.argmax(heat)), heat.shape)
+        weights = np.clip(heat - 0.5 * heat.max(), 0.0, None)  # the peak's blob
         if self.planner == "depth":
             plan = plan_grasp(depth, calibration, (int(row), int(col)), weights=weights, radius=OBJECT_RADIUS)
         else:
@@ -240,9 +259,10 @@ class LocalisingGrasper:
         targets = tuple(int(o) for o in (goal_objects if goal_objects is not None else [info["goal_object"]]))
         attempts: list[Attempt] = []
         failed: list[GraspPlan] = []
+        rejected: list[np.ndarray] = []
         for k in range(self.max_attempts):
-            scene = obs["observation"]
-            plan, heat = self.plan(scene, info["scene_depth"], info["scene_calibration"], goal_vec, failed)
+            scene, calibration = obs["observation"], info["scene_calibration"]
+            plan, heat = self.plan(scene, info["scene_depth"], calibration, goal_vec, failed, rejected)
             action = base.pose_action(plan.x, plan.y, plan.yaw)  # type: ignore[attr-defined]
             obs, _, _, _, info = env.step(action)
             held = bool(info["grasp_success"])
@@ -250,12 +270,14 @@ class LocalisingGrasper:
             kept = held and (self.threshold is None or sim >= self.threshold)
             mask = info.get("pregrasp_mask")
             seed_object = int(mask[plan.seed_pixel]) if mask is not None else -1
-            attempts.append(Attempt(plan, action, heat, scene, held, tuple(info.get("held_objects", ())),
+            attempts.append(Attempt(plan, action, heat, scene, calibration, held, tuple(info.get("held_objects", ())),
                                     seed_object, obs["achieved_goal"], sim, kept))
             if kept or k == self.max_attempts - 1:
                 break
             if not held:
                 failed.append(plan)
+            else:
+                rejected.append(self.unit_outcome(obs["achieved_goal"]))
             obs, info = env.reset(options={"same_goal": True})  # drops what it held back into the bin
         return Trial(tuple(attempts), targets)
 

@@ -1,0 +1,136 @@
+"""Instance grasping by localisation: the depth grasp planner against hand-made depth images, the trial logic against
+hand-made attempts, and the method with the shipped weights on real bins (it must fetch the goal far more often
+than grasping the heatmap's scene at random would)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from g2v_envs.cameras import CameraCalibration
+from g2v_envs.scripted import scripted_outcome_goals
+from g2v_sb3 import Grasp2Vec
+from g2v_sb3.instance.depth_grasp import GraspPlan, plan_grasp
+from g2v_sb3.instance.localise import Attempt, LocalisingGrasper, Trial
+
+torch.set_num_threads(1)
+
+
+def _down_camera(f: float = 640.0, size: int = 64, height: float = 1.0) -> CameraCalibration:
+    """A camera ``height`` m above the floor z = 0 looking straight down; image x = world x, image down = -y."""
+    k = np.array([[f, 0, (size - 1) / 2], [0, f, (size - 1) / 2], [0, 0, 1]])
+    eye_from_world = np.array([[1.0, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, -height], [0, 0, 0, 1]])
+    return CameraCalibration(k, np.diag([1.0, -1.0, -1.0, 1.0]) @ eye_from_world, size, size)
+
+
+@pytest.mark.parametrize("angle", [0.0, 30.0, 60.0, 90.0, 135.0])
+def test_plan_grasps_a_bar_at_its_centre_across_its_width(angle: float) -> None:
+    """A 5 x 1.2 cm bar, 3 cm high, turned ``angle`` degrees (world frame, counter-clockwise from +x): the grasp is
+    at its centre and the fingers close across it, along the direction ``angle + 90``."""
+    cal = _down_camera()
+    points = cal.depth_to_points(np.ones((64, 64)))  # the floor's points: world x, y of every pixel
+    t = np.deg2rad(angle)
+    u = points[..., 0] * np.cos(t) + points[..., 1] * np.sin(t)  # along the bar
+    v = -points[..., 0] * np.sin(t) + points[..., 1] * np.cos(t)  # across it
+    depth = np.where((np.abs(u) < 0.025) & (np.abs(v) < 0.006), 0.97, 1.0)
+    plan = plan_grasp(depth, cal, seed=(32, 32))
+    assert plan.on_object and abs(plan.x) < 2e-3 and abs(plan.y) < 2e-3
+    closing = np.array([np.cos(-plan.yaw), np.sin(-plan.yaw)])  # the fingers' closing direction (world x, y)
+    assert abs(closing @ np.array([np.cos(t), np.sin(t)])) < 0.05  # perpendicular to the bar
+    assert -np.pi / 2 <= plan.yaw < np.pi / 2
+
+
+def test_plan_takes_the_object_beside_a_peak_and_stays_on_the_floor_far_from_any() -> None:
+    cal = _down_camera()  # 1.5 mm a pixel
+    depth = np.ones((64, 64))
+    depth[30:35, 40:45] = 0.98  # a small cube, 7 mm a side, centred on pixel (32, 42)
+    near = plan_grasp(depth, cal, seed=(32, 36))  # 9 mm beside its edge: within reach (3.5 cm)
+    centre = cal.pixels_to_points(np.array([[32.0, 42.0]]), np.array([0.98]))[0]
+    assert near.on_object and np.hypot(near.x - centre[0], near.y - centre[1]) < 1e-3
+    far = plan_grasp(depth, cal, seed=(32, 8), radius=0.02)  # 5 cm away
+    assert not far.on_object and (far.x, far.y, far.yaw) == pytest.approx((far.seed_point[0], far.seed_point[1], 0))
+    with pytest.raises(ValueError, match="expected a pixel"):
+        plan_grasp(depth, cal, seed=(64, 0))
+    with pytest.raises(ValueError, match="depth of shape"):
+        plan_grasp(depth[:10], cal, seed=(0, 0))
+
+
+def _attempt(held: tuple[int, ...], similarity: float, kept: bool) -> Attempt:
+    plan = GraspPlan(0.0, 0.0, 0.0, (0, 0), np.zeros(3), True, 10)
+    return Attempt(plan, np.zeros(3, np.float32), np.zeros((4, 4)), np.zeros((4, 4, 3), np.uint8), None,
+                   bool(held), held, -1, np.zeros((4, 4, 3), np.uint8), similarity, kept)
+
+
+def test_trial_results_and_what_other_thresholds_or_fewer_attempts_would_have_given() -> None:
+    # held nothing; another object (cos 0.6, dropped); the goal (0.75, kept)
+    trial = Trial((_attempt((), np.nan, False), _attempt((3,), 0.6, False), _attempt((7, 3), 0.75, True)), (7,))
+    assert trial.success and not trial.wrong_kept and trial.n_attempts == 3 and trial.held_objects == (7, 3)
+    assert not trial.success_within(2) and trial.success_within(3)
+    assert trial.success_within(3, threshold=0.7) and not trial.success_within(3, threshold=0.8)
+    wrong = Trial((_attempt((3,), 0.72, True),), (7, 9))  # a composite goal: 3 is neither
+    assert wrong.wrong_kept and not wrong.success and wrong.wrong_within(1)
+    either = Trial((_attempt((9,), 0.72, True),), (7, 9))
+    assert either.success
+    out = Trial((_attempt((), np.nan, False),) * 5, (7,))
+    assert not out.kept and not out.success and not out.wrong_kept
+
+
+def _trials(grasper: LocalisingGrasper, split: str, seeds: range, n_goals: int = 1) -> list[Trial]:
+    env = gym.make("g2v/KukaInstanceGrasp-v0", object_split=split, control="pose", depth=True, n_objects=6)
+    out = []
+    for seed in seeds:
+        env.reset(seed=seed)
+        images, ids = scripted_outcome_goals(env, n_goals, np.random.default_rng(seed))
+        if len(ids) < n_goals:
+            continue
+        obs, info = env.reset(options={"goal_image": images[0], "goal_object": ids[0]})
+        out.append(grasper.run(env, obs, info, goal=grasper.goal_embedding(np.stack(images)), goal_objects=ids))
+    env.close()
+    return out
+
+
+def test_localising_grasper_fetches_seen_goals_and_checks_each_outcome() -> None:
+    """Bins of 6 seen objects, goals from outcome images. A grasp at a random object of the bin lifts the goal ~1 in
+    6 times (less: grasps fail); the method must fetch the goal in most trials, and keep only outcomes whose cosine
+    reaches the threshold, ending the trial there."""
+    grasper = LocalisingGrasper(Grasp2Vec.pretrained())
+    trials = _trials(grasper, "train", range(100, 112))
+    assert len(trials) >= 10
+    success = np.mean([t.success for t in trials])
+    assert success >= 0.6, success
+    for t in trials:
+        assert 1 <= t.n_attempts <= 5
+        for k, a in enumerate(t.attempts):
+            assert a.kept == (a.grasp_success and a.similarity >= 0.7)
+            assert a.kept == (k == t.n_attempts - 1 and t.kept)  # a kept grasp ends the trial
+            if not a.grasp_success:  # nothing held: nothing rose, and nothing was embedded
+                assert not a.held_objects and np.isnan(a.similarity)
+    # The first attempt alone fetches less often than five (retries help).
+    assert np.mean([t.success_within(1) for t in trials]) < success
+
+
+def test_composite_goal_fetches_either_object() -> None:
+    grasper = LocalisingGrasper(Grasp2Vec.pretrained())
+    trials = _trials(grasper, "train", range(200, 206), n_goals=2)
+    assert trials and all(len(t.goal_objects) == 2 for t in trials)
+    assert np.mean([t.success for t in trials]) >= 0.5
+    for t in trials:
+        if t.success:
+            assert set(t.held_objects) & set(t.goal_objects)
+
+
+def test_bad_arguments_say_what_was_expected() -> None:
+    model = Grasp2Vec.pretrained()
+    with pytest.raises(ValueError, match="threshold"):
+        LocalisingGrasper(model, threshold=1.5)
+    with pytest.raises(ValueError, match="max_attempts"):
+        LocalisingGrasper(model, max_attempts=0)
+    with pytest.raises(ValueError, match="planner"):
+        LocalisingGrasper(model, planner="magic")
+    env = gym.make("g2v/KukaInstanceGrasp-v0", control="pose")  # no depth
+    obs, info = env.reset(seed=0)
+    with pytest.raises(ValueError, match="depth=True"):
+        LocalisingGrasper(model).run(env, obs, info)
+    env.close()
