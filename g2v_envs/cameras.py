@@ -91,7 +91,7 @@ class CameraCalibration:
             np.array_equal(self.intrinsics, other.intrinsics)
             and np.array_equal(self.camera_from_world, other.camera_from_world))
 
-    __hash__ = None  # type: ignore[assignment]  - equal by value, mutable arrays inside
+    __hash__ = None  # type: ignore[assignment]
 
     @classmethod
     def from_opengl(cls, view: list[float] | np.ndarray, projection: list[float] | np.ndarray, width: int,

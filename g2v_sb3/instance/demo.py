@@ -165,7 +165,8 @@ def run(out: Path, n_trials: int, seed: int) -> dict[str, Any]:
     torch.set_num_threads(1)
     grasper = LocalisingGrasper(Grasp2Vec.pretrained())
     env = gym.make("g2v/KukaInstanceGrasp-v0", object_split="test", control="pose", depth=True, n_objects=6)
-    rows, seeds = [], []
+    rows: list[tuple[np.ndarray, Trial]] = []
+    seeds: list[int] = []
     s = seed
     while len(rows) < n_trials:
         result = _trial(env, grasper, s)
