@@ -8,9 +8,10 @@ instance success with retries and with 1 attempt, wrong objects kept, attempts u
 and where failed trials' attempts went (the heatmap's peak off the goal, a grasp that held nothing or another
 object, the goal rejected by the similarity check, a wrong object kept).
 
-Configurations: the shipped 64 and 96 px weights with the depth planner (the main rows); the heatmap-only planner
-(64 px); keep thresholds other than the paper's 0.7 (64 px; fewer trials); composite goals (the average of two
-goals' embeddings, success if either object is kept).
+Configurations: the shipped 64 and 96 px weights with the depth planner (the main rows); the same without
+steering later heatmaps away from dropped objects (``avoid_rejected=0``, 64 px); the heatmap-only planner (64 px);
+keep thresholds other than the paper's 0.7 (64 px; fewer trials); composite goals (the average of two goals'
+embeddings, success if either object is kept).
 
 Usage: ``python benchmarks/localise_grasp.py --trials 300 --workers 2`` (about 25 minutes on 2 cores).
 Writes ``benchmarks/results/localise_grasp.json`` and ``localise_grasp.md``.
@@ -57,8 +58,7 @@ class Config:
     n_goals: int = 1
     n_trials: int = 300
     n_objects: int = 6
-    avoid_rejected: float = 0.0
-    give_up_after: int = 0
+    avoid_rejected: float = 0.5
 
 
 def _attempt_class(trial: Trial, k: int) -> str:
@@ -81,8 +81,7 @@ def run_config(config: Config) -> dict[str, Any]:
     env = gym.make("g2v/KukaInstanceGrasp-v0", object_split=config.split, image_size=config.image_size,
                    outcome_size=64, n_objects=config.n_objects, control="pose", depth=True, after_grasp="return")
     grasper = LocalisingGrasper(Grasp2Vec.pretrained(image_size=config.image_size), threshold=config.threshold,
-                                planner=config.planner, avoid_rejected=config.avoid_rejected,
-                                give_up_after=config.give_up_after)
+                                planner=config.planner, avoid_rejected=config.avoid_rejected)
     trials, seconds, skipped = [], [], 0
     for t in range(config.n_trials):
         seed = SEEDS[config.split] + t
@@ -132,6 +131,8 @@ def configs(args: argparse.Namespace) -> list[Config]:
         for split in SPLITS:
             rows.append(Config(f"depth_{size}px", split, size, n_trials=args.trials))
     for split in SPLITS:
+        if args.ablation_trials:
+            rows.append(Config("no_avoid_rejected_64px", split, avoid_rejected=0.0, n_trials=args.ablation_trials))
         if args.planner_trials:
             rows.append(Config("heatmap_planner_64px", split, planner="heatmap", n_trials=args.planner_trials))
         for thr in args.thresholds if args.curve_trials else ():
@@ -195,6 +196,8 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--trials", type=int, default=300, help="trials of each main row (a split, a weight size)")
     p.add_argument("--sizes", type=int, nargs="+", default=[64, 96], choices=[64, 96], help="shipped weights")
+    p.add_argument("--ablation-trials", type=int, default=300,
+                   help="trials of the 64 px row without avoid_rejected (0: skip)")
     p.add_argument("--planner-trials", type=int, default=150, help="trials of the heatmap-only planner (0: skip)")
     p.add_argument("--curve-trials", type=int, default=100, help="trials per other keep threshold (0: skip)")
     p.add_argument("--thresholds", type=float, nargs="+", default=[0.6, 0.8, 0.9])
@@ -202,7 +205,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--workers", type=int, default=2, help="processes (one core each)")
     p.add_argument("--out", default=str(RESULTS / "localise_grasp.json"))
     args = p.parse_args(argv)
-    for name in ("trials", "planner_trials", "curve_trials", "composite_trials"):
+    for name in ("trials", "ablation_trials", "planner_trials", "curve_trials", "composite_trials"):
         if getattr(args, name) < 0:
             p.error(f"--{name.replace('_', '-')}={getattr(args, name)}: expected a count >= 0")
     if args.trials < 1 or args.workers < 1:

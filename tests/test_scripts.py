@@ -45,7 +45,8 @@ def test_demo_writes_its_picture(tmp_path: Path) -> None:
 def test_localise_grasp_benchmark_writes_json_and_markdown(tmp_path: Path) -> None:
     out = tmp_path / "localise_grasp.json"
     _run("benchmarks/localise_grasp.py", "--trials", "2", "--sizes", "64", "--planner-trials", "0",
-         "--curve-trials", "1", "--thresholds", "0.9", "--composite-trials", "1", "--workers", "1", "--out", str(out))
+         "--ablation-trials", "0", "--curve-trials", "1", "--thresholds", "0.9", "--composite-trials", "1",
+         "--workers", "1", "--out", str(out))
     result = json.loads(out.read_text())
     rows = {(r["config"]["name"], r["config"]["split"]): r for r in result["results"]}
     assert set(rows) == {(n, s) for n in ("depth_64px", "threshold_0.90_64px", "composite_64px")

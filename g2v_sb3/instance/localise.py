@@ -6,8 +6,9 @@ Each attempt: the heatmap ``phi_o(g) . phi_spatial(s)`` of the goal embedding ov
 pixel; an indiscriminate top-down grasp there chosen from the depth image alone (:mod:`.depth_grasp`: the object
 points around the pixel, weighted by the heatmap, give the centre and the yaw); the env's pose-control grasp; then
 ``cos(phi_o(outcome), goal)``: kept at ``threshold`` or above, else the env drops the object back
-(``reset(options={"same_goal": True})``) and the next attempt starts from the new scene. A grasp that held nothing
-is retried nearby with the gripper turned (the world is deterministic: the same plan would fail the same way).
+(``reset(options={"same_goal": True})``) and the next attempt starts from the new scene, its heatmap steered away
+from what was dropped. A grasp that held nothing is retried nearby with the gripper turned (the world is
+deterministic: the same plan would fail the same way).
 
 Example:
     >>> import gymnasium as gym
@@ -23,7 +24,6 @@ Example:
 
 from __future__ import annotations
 
-from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -42,6 +42,9 @@ DEFAULT_MAX_ATTEMPTS = 5
 #: Object points within this distance (metres) of the heatmap's peak give the grasp (measured: 2.5 cm grasps
 #: better than 3.5 cm, which reaches into neighbours).
 OBJECT_RADIUS = 0.025
+#: Weight of the dropped outcomes' embeddings taken off the goal's for later heatmaps (on 150 paired novel trials:
+#: 0.5 fetched 73.3 % against 70.0 % without and 68.7 % at 1.0; ``benchmarks/localise_grasp.py`` compares on 300).
+DEFAULT_AVOID_REJECTED = 0.5
 #: A plan this close (metres) to a grasp that held nothing is turned and shifted before it is tried again.
 RETRY_RADIUS = 0.02
 PLANNERS = ("depth", "heatmap")
@@ -147,11 +150,14 @@ class LocalisingGrasper:
         max_attempts: grasps per trial.
         planner: ``"depth"`` (the object points near the heatmap's peak, weighted by the heatmap, give centre
             and yaw) or ``"heatmap"`` (the peak's 3-D point, the yaw from the heatmap blob's principal axis).
+        avoid_rejected: after the check drops an object, later heatmaps of the trial use the goal vector minus
+            this weight times the mean of the dropped outcomes' unit embeddings (scaled to the goal's norm), so
+            that the peak leaves an object already judged wrong (it went back into the bin); 0 turns it off.
     """
 
     def __init__(self, model: Grasp2Vec, threshold: float | None = DEFAULT_THRESHOLD,
-                 max_attempts: int = DEFAULT_MAX_ATTEMPTS, planner: str = "depth", avoid_rejected: float = 0.0,
-                 give_up_after: int = 0) -> None:
+                 max_attempts: int = DEFAULT_MAX_ATTEMPTS, planner: str = "depth",
+                 avoid_rejected: float = DEFAULT_AVOID_REJECTED) -> None:
         if threshold is not None and not (np.isfinite(threshold) and -1.0 <= threshold <= 1.0):
             raise ValueError(f"threshold={threshold!r}: expected None or a cosine in [-1, 1]")
         if isinstance(max_attempts, bool) or not isinstance(max_attempts, int) or max_attempts < 1:
@@ -162,8 +168,9 @@ class LocalisingGrasper:
         self.threshold = threshold
         self.max_attempts = max_attempts
         self.planner = planner
+        if not (np.isfinite(avoid_rejected) and avoid_rejected >= 0.0):
+            raise ValueError(f"avoid_rejected={avoid_rejected!r}: expected a weight >= 0")
         self.avoid_rejected = float(avoid_rejected)
-        self.give_up_after = int(give_up_after)
 
     # -- embedding ------------------------------------------------------------------------------------------
     @torch.no_grad()
@@ -212,13 +219,6 @@ class LocalisingGrasper:
         if rejected and self.avoid_rejected > 0:
             query = goal - self.avoid_rejected * np.linalg.norm(goal) * np.mean(rejected, axis=0)
         heat = self.heatmap(scene, query)
-        if self.give_up_after and len(failed) >= self.give_up_after:
-            # A place that held nothing this often is given up: look elsewhere.
-            xy = calibration.depth_to_points(depth)[..., :2]
-            spots = Counter((round(p.x / RETRY_RADIUS), round(p.y / RETRY_RADIUS)) for p in failed)
-            for p in failed:
-                if spots[(round(p.x / RETRY_RADIUS), round(p.y / RETRY_RADIUS))] >= self.give_up_after:
-                    heat = np.where(np.hypot(xy[..., 0] - p.x, xy[..., 1] - p.y) < RETRY_RADIUS, heat.min(), heat)
         row, col = np.unravel_index(int(np.argmax(heat)), heat.shape)
         weights = np.clip(heat - 0.5 * heat.max(), 0.0, None)  # the peak's blob
         if self.planner == "depth":
@@ -227,12 +227,7 @@ class LocalisingGrasper:
             plan = _heatmap_plan(heat, weights, depth, calibration, (int(row), int(col)))
         near = [p for p in failed if np.hypot(p.x - plan.x, p.y - plan.y) < RETRY_RADIUS]
         if near:
-            # The same grasp would fail the same way: turn the gripper and move along the object a little.
-            k = len(near)
-            turn = np.pi / 2 if k == 1 else (np.pi / 4) * (-1) ** k
-            shift = 0.01 * (-1) ** k * (k > 1)
-            plan = GraspPlan(plan.x + shift * np.cos(-plan.yaw), plan.y + shift * np.sin(-plan.yaw),
-                             plan.yaw + turn, plan.seed_pixel, plan.seed_point, plan.on_object, plan.n_points)
+            plan = retry_plan(plan, len(near))
         return plan, heat
 
     # -- a trial --------------------------------------------------------------------------------------------
@@ -280,6 +275,17 @@ class LocalisingGrasper:
                 rejected.append(self.unit_outcome(obs["achieved_goal"]))
             obs, info = env.reset(options={"same_goal": True})  # drops what it held back into the bin
         return Trial(tuple(attempts), targets)
+
+
+def retry_plan(plan: GraspPlan, k: int) -> GraspPlan:
+    """The ``k``-th retry (``k >= 1``) of a grasp that held nothing at this place: the world is deterministic, so the
+    same grasp would fail the same way. The gripper turns (90 degrees, then 45 either way) and, from the second
+    retry on, moves 1 cm along the fingers' closing line.
+    """
+    turn = np.pi / 2 if k == 1 else (np.pi / 4) * (-1) ** k
+    shift = 0.01 * (-1) ** k * (k > 1)
+    return GraspPlan(plan.x + shift * np.cos(-plan.yaw), plan.y + shift * np.sin(-plan.yaw), plan.yaw + turn,
+                     plan.seed_pixel, plan.seed_point, plan.on_object, plan.n_points)
 
 
 def _heatmap_plan(heat: np.ndarray, weights: np.ndarray, depth: np.ndarray, calibration: Any,
