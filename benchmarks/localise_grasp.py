@@ -82,7 +82,7 @@ def run_config(config: Config) -> dict[str, Any]:
                    outcome_size=64, n_objects=config.n_objects, control="pose", depth=True, after_grasp="return")
     grasper = LocalisingGrasper(Grasp2Vec.pretrained(image_size=config.image_size), threshold=config.threshold,
                                 planner=config.planner, avoid_rejected=config.avoid_rejected)
-    trials, seconds, skipped = [], [], 0
+    trials, seconds, seeds, skipped = [], [], [], 0
     for t in range(config.n_trials):
         seed = SEEDS[config.split] + t
         env.reset(seed=seed)
@@ -95,6 +95,7 @@ def run_config(config: Config) -> dict[str, Any]:
         trial = grasper.run(env, obs, info, goal=grasper.goal_embedding(np.stack(images)), goal_objects=ids)
         seconds.append(time.perf_counter() - start)
         trials.append(trial)
+        seeds.append(seed)
     env.close()
     n = len(trials)
     failed = [tr for tr in trials if not tr.success]
@@ -121,6 +122,10 @@ def run_config(config: Config) -> dict[str, Any]:
         "failed_trials_attempts_by_class": dict(sorted(where.items())),
         "similarity_goal_held_median": float(np.median(sims_goal)) if sims_goal else None,
         "similarity_other_held_median": float(np.median(sims_other)) if sims_other else None,
+        # Per trial, for paired comparisons between rows (the same seed is the same bin and goal):
+        # [seed, success, wrong kept, attempts].
+        "trials": [[s, int(tr.success), int(tr.wrong_kept), tr.n_attempts]
+                   for s, tr in zip(seeds, trials, strict=True)],
     }
 
 
