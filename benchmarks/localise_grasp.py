@@ -147,12 +147,27 @@ def configs(args: argparse.Namespace) -> list[Config]:
     return rows
 
 
-def markdown(results: list[dict[str, Any]]) -> str:
-    """The results as one table, seen and novel side by side, with the paper's figures."""
+def paired_difference(row: dict[str, Any], reference: dict[str, Any]) -> tuple[float, float, int]:
+    """Mean and standard error of ``row``'s success minus ``reference``'s over the trials both ran (same seeds:
+    the same bins and goals), and how many.
+    """
+    a = {t[0]: t[1] for t in reference["trials"]}
+    b = {t[0]: t[1] for t in row["trials"]}
+    common = sorted(set(a) & set(b))
+    if len(common) < 2:
+        return float("nan"), float("nan"), len(common)
+    d = np.array([b[k] - a[k] for k in common], dtype=np.float64)
+    return float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d))), len(common)
+
+
+def markdown(results: list[dict[str, Any]], reference: str = "depth_64px") -> str:
+    """The results as one table, seen and novel side by side, with the paper's figures and each row's success
+    against the reference row on the same trials.
+    """
     by = {(r["config"]["name"], r["config"]["split"]): r for r in results}
     names = list(dict.fromkeys(r["config"]["name"] for r in results))
     lines = ["| configuration | trials (seen / novel) | success, 5 attempts | success, 1 attempt | wrong kept | "
-             "attempts | s a trial | paper |", "|---|---|---|---|---|---|---|---|"]
+             f"attempts | s a trial | vs {reference}, paired | paper |", "|---|---|---|---|---|---|---|---|---|"]
     for name in names:
         cells = [by.get((name, s)) for s in SPLITS]
         if not all(cells):
@@ -160,6 +175,11 @@ def markdown(results: list[dict[str, Any]]) -> str:
         seen, novel = cells  # type: ignore[misc]
         paper = PAPER["composite" if name.startswith("composite") else "localise_retry"]
         paper_cell = f"{paper['train']} / {paper['test']}"
+        paired = "-"
+        refs = [by.get((reference, s)) for s in SPLITS]
+        if name != reference and not name.startswith("composite") and all(refs):
+            diffs = [paired_difference(r, ref) for r, ref in zip(cells, refs, strict=True)]  # type: ignore[arg-type]
+            paired = " / ".join(f"{100 * m:+.1f} +- {100 * se:.1f}" for m, se, _ in diffs)
 
         def pair(key: str, r1: dict = seen, r2: dict = novel) -> str:
             return f"{100 * r1[key]:.1f} / {100 * r2[key]:.1f}"
@@ -167,10 +187,12 @@ def markdown(results: list[dict[str, Any]]) -> str:
         lines.append(f"| {name} | {seen['n_trials']} / {novel['n_trials']} | **{pair('success')}** | "
                      f"{pair('success_1_attempt')} | {pair('wrong_kept')} | {seen['attempts']:.2f} / "
                      f"{novel['attempts']:.2f} | {seen['seconds_per_trial']:.2f} / {novel['seconds_per_trial']:.2f}"
-                     f" | {paper_cell} |")
+                     f" | {paired} | {paper_cell} |")
     lines.append("")
     lines.append("Paper: real-robot localisation + indiscriminate grasping with retries (80.8 / 62.9); composite goals "
-                 "with its trained policy in simulation (51.9 / 42.9). Figures in %, seen / novel objects.")
+                 "with its trained policy in simulation (51.9 / 42.9). Figures in %, seen / novel objects. Paired: "
+                 "success minus the reference row's on the trials both ran (same bins and goals), +- one standard "
+                 "error.")
     return "\n".join(lines) + "\n"
 
 
@@ -203,7 +225,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--sizes", type=int, nargs="+", default=[64, 96], choices=[64, 96], help="shipped weights")
     p.add_argument("--ablation-trials", type=int, default=300,
                    help="trials of the 64 px row without avoid_rejected (0: skip)")
-    p.add_argument("--planner-trials", type=int, default=150, help="trials of the heatmap-only planner (0: skip)")
+    p.add_argument("--planner-trials", type=int, default=300, help="trials of the heatmap-only planner (0: skip)")
     p.add_argument("--curve-trials", type=int, default=100, help="trials per other keep threshold (0: skip)")
     p.add_argument("--thresholds", type=float, nargs="+", default=[0.6, 0.8, 0.9])
     p.add_argument("--composite-trials", type=int, default=150, help="trials of composite goals (0: skip)")
