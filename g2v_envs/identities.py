@@ -30,18 +30,24 @@ from collections.abc import Iterable
 
 import numpy as np
 
-#: Images the shared registry remembers (about 200 bytes each; the oldest are forgotten first). Two per
-#: pose-control episode (its goal and its outcome): enough for a replay buffer of 250,000 episodes.
-DEFAULT_CAPACITY = 500_000
+#: Images the shared registry remembers (about 400 bytes each, both layouts' digests; the least recently used are
+#: forgotten first). Two per pose-control episode (its goal and its outcome): enough for a replay buffer of 125,000
+#: episodes. Set ``IMAGE_IDENTITIES.capacity`` for more.
+DEFAULT_CAPACITY = 250_000
+
+
+def _digest(layout: bytes, image: np.ndarray) -> bytes:
+    h = hashlib.sha1(layout, usedforsecurity=False)  # not for security: a content key, collisions need intent
+    h.update(np.asarray(image.shape, np.int64).tobytes())
+    h.update(np.ascontiguousarray(image).data)
+    return h.digest()
 
 
 def _key(image: np.ndarray) -> bytes | None:
-    """A digest of an ``(H, W, 3)`` or ``(3, H, W)`` uint8-valued image, or None for anything else."""
-    if image.ndim != 3:
-        return None
-    if image.shape[-1] != 3 and image.shape[0] == 3:
-        image = np.moveaxis(image, 0, -1)
-    if image.shape[-1] != 3:
+    """A digest of an ``(H, W, 3)`` or ``(3, H, W)`` uint8-valued image as it is laid out, or None for anything
+    else (hashing the layout given, not a transposed copy, keeps a lookup at a few microseconds).
+    """
+    if image.ndim != 3 or 3 not in (image.shape[-1], image.shape[0]):
         return None
     if image.dtype != np.uint8:
         # SB3 hands back float copies of uint8 observations; anything not integral in [0, 255] was never ours.
@@ -49,10 +55,7 @@ def _key(image: np.ndarray) -> bytes | None:
         if not np.array_equal(as_uint8, image):
             return None
         image = as_uint8
-    h = hashlib.blake2b(digest_size=16)
-    h.update(np.asarray(image.shape, np.int64).tobytes())
-    h.update(np.ascontiguousarray(image).tobytes())
-    return h.digest()
+    return _digest(b"hwc" if image.shape[-1] == 3 else b"chw", image)
 
 
 class ImageIdentities:
@@ -69,21 +72,26 @@ class ImageIdentities:
         self._ids: OrderedDict[bytes, tuple[int, ...]] = OrderedDict()
 
     def __len__(self) -> int:
-        return len(self._ids)
+        """Images remembered."""
+        return len(self._ids) // 2
 
     def register(self, image: np.ndarray, object_ids: Iterable[int]) -> None:
-        """Record that ``image`` shows ``object_ids`` (empty: it shows no object, as the empty gripper).
+        """Record that the ``(H, W, 3)`` uint8 ``image`` shows ``object_ids`` (empty: no object, as the empty
+        gripper); it is found in either layout.
 
         An image registered again keeps the ids it was first registered with (an image shows what it shows).
         """
-        key = _key(np.asarray(image))
-        if key is None:
-            raise ValueError(f"an image of shape {np.shape(image)}: expected (H, W, 3) or (3, H, W) uint8")
-        if key in self._ids:
-            self._ids.move_to_end(key)
-            return
-        self._ids[key] = tuple(sorted({int(o) for o in object_ids if int(o) >= 0}))
-        if len(self._ids) > self.capacity:
+        image = np.asarray(image)
+        if image.ndim != 3 or image.shape[-1] != 3 or image.dtype != np.uint8:
+            raise ValueError(f"an image of shape {image.shape} and dtype {image.dtype}: expected (H, W, 3) uint8")
+        keys = (_digest(b"hwc", image), _digest(b"chw", np.moveaxis(image, -1, 0)))
+        ids = tuple(sorted({int(o) for o in object_ids if int(o) >= 0}))
+        for key in keys:
+            if key in self._ids:
+                self._ids.move_to_end(key)
+            else:
+                self._ids[key] = ids
+        while len(self._ids) > 2 * self.capacity:
             self._ids.popitem(last=False)
 
     def lookup(self, image: np.ndarray) -> tuple[int, ...] | None:
