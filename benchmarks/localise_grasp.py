@@ -33,7 +33,7 @@ import numpy as np
 import torch
 
 import g2v_envs  # noqa: F401  (registers the ids)
-from g2v_envs.scripted import scripted_outcome_goals
+from g2v_envs.scripted import reset_with_outcome_goals
 from g2v_sb3.embedding import Grasp2Vec
 from g2v_sb3.instance.localise import LocalisingGrasper, Trial
 
@@ -85,12 +85,11 @@ def run_config(config: Config) -> dict[str, Any]:
     trials, seconds, seeds, skipped = [], [], [], 0
     for t in range(config.n_trials):
         seed = SEEDS[config.split] + t
-        env.reset(seed=seed)
-        images, ids = scripted_outcome_goals(env, config.n_goals, np.random.default_rng(seed))
-        if len(ids) < config.n_goals:
+        start_trial = reset_with_outcome_goals(env, seed, config.n_goals)
+        if start_trial is None:
             skipped += 1
             continue
-        obs, info = env.reset(options={"goal_image": images[0], "goal_object": ids[0]})
+        obs, info, images, ids = start_trial
         start = time.perf_counter()
         trial = grasper.run(env, obs, info, goal=grasper.goal_embedding(np.stack(images)), goal_objects=ids)
         seconds.append(time.perf_counter() - start)

@@ -16,6 +16,7 @@ Example:
 from __future__ import annotations
 
 from collections.abc import Collection
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -62,9 +63,7 @@ def scripted_pose_action(env: gym.Env, object_id: int | None = None, exclude: Co
     elif object_id not in in_bin:
         raise ValueError(f"object_id={object_id}: expected one of the bin's objects {sorted(in_bin)}")
     x, y, yaw, _ = world.grasp_pose_of(object_id)
-    lo, hi = world.workspace()
-    xy = 2.0 * (np.array([x, y]) - lo) / (hi - lo) - 1.0
-    return np.clip(np.array([xy[0], xy[1], yaw / (np.pi / 2)]), -1.0, 1.0).astype(np.float32)
+    return base.pose_action(x, y, yaw)
 
 
 def scripted_outcome_goals(env: gym.Env, n_goals: int, rng: np.random.Generator,
@@ -102,3 +101,20 @@ def scripted_outcome_goals(env: gym.Env, n_goals: int, rng: np.random.Generator,
             images.append(np.array(obs["achieved_goal"]))
             ids.append(int(info["held_objects"][0]))
     return images, ids
+
+
+def reset_with_outcome_goals(env: gym.Env, seed: int, n_goals: int = 1
+                             ) -> tuple[Any, dict[str, Any], list[np.ndarray], list[int]] | None:
+    """A seeded new bin whose goal is an outcome image (:func:`scripted_outcome_goals`, objects chosen by a
+    generator from ``seed``): the protocol of ``benchmarks/localise_grasp.py`` and the instance demo.
+
+    Returns:
+        The observation and info of the reset that commands the first goal image, and all ``n_goals`` goal
+        images and the objects they show; None when the scripted grasps did not make that many goals.
+    """
+    env.reset(seed=seed)
+    images, ids = scripted_outcome_goals(env, n_goals, np.random.default_rng(seed))
+    if len(ids) < n_goals:
+        return None
+    obs, info = env.reset(options={"goal_image": images[0], "goal_object": ids[0]})
+    return obs, info, images, ids

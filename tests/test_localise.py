@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from g2v_envs.cameras import CameraCalibration
-from g2v_envs.scripted import scripted_outcome_goals
+from g2v_envs.scripted import reset_with_outcome_goals
 from g2v_sb3 import Grasp2Vec
 from g2v_sb3.instance.depth_grasp import GraspPlan, plan_grasp
 from g2v_sb3.instance.localise import Attempt, LocalisingGrasper, Trial
@@ -81,11 +81,10 @@ def _trials(grasper: LocalisingGrasper, split: str, seeds: range, n_goals: int =
     env = gym.make("g2v/KukaInstanceGrasp-v0", object_split=split, control="pose", depth=True, n_objects=6)
     out = []
     for seed in seeds:
-        env.reset(seed=seed)
-        images, ids = scripted_outcome_goals(env, n_goals, np.random.default_rng(seed))
-        if len(ids) < n_goals:
+        start = reset_with_outcome_goals(env, seed, n_goals)
+        if start is None:
             continue
-        obs, info = env.reset(options={"goal_image": images[0], "goal_object": ids[0]})
+        obs, info, images, ids = start
         out.append(grasper.run(env, obs, info, goal=grasper.goal_embedding(np.stack(images)), goal_objects=ids))
     env.close()
     return out

@@ -76,6 +76,18 @@ def test_a_grasp_that_lifts_the_goal_with_another_object_succeeds_whichever_is_f
     env.close()
 
 
+def _mixed_action(env: gym.Env, k: int, rng: np.random.Generator) -> np.ndarray:
+    """Episode ``k``'s pose action, by ``k % 3``: a scripted grasp of the goal, of another object of the bin, or a
+    random one (mostly a miss)."""
+    base = env.unwrapped
+    others = [o for o in base.world.scene.in_bin if o != base.goal_object]
+    if k % 3 == 0:
+        return scripted_pose_action(env)
+    if k % 3 == 1 and others:
+        return scripted_pose_action(env, object_id=int(rng.choice(others)))
+    return rng.uniform(-1, 1, 3).astype(np.float32)
+
+
 def _identities(env: gym.Env, n: int, seed: int) -> tuple[list[tuple[np.ndarray, set[int]]], list[dict]]:
     """``n`` pose episodes: scripted at the goal, at another object of the bin, or random. Returns every goal and
     outcome image with the objects it shows, taken from the simulation (goal id; what rose with the gripper,
@@ -88,13 +100,7 @@ def _identities(env: gym.Env, n: int, seed: int) -> tuple[list[tuple[np.ndarray,
     for k in range(n):
         obs, info = env.reset(seed=seed + k)
         images.append((obs["desired_goal"], {info["goal_object"]}))
-        others = [o for o in info["object_ids"] if o != info["goal_object"]]
-        if k % 3 == 0:
-            action = scripted_pose_action(env)
-        elif k % 3 == 1 and others:
-            action = scripted_pose_action(env, object_id=int(rng.choice(others)))
-        else:
-            action = rng.uniform(-1, 1, 3).astype(np.float32)
+        action = _mixed_action(env.unwrapped, k, rng)
         before = {o: base.world.sim.get_pose(base.world.scene.body_of(o))[0][2] for o in info["object_ids"]}
         obs, _, _, _, info = env.step(action)
         # Lifted objects end the grasp parked out of the bin, well above where they lay.
@@ -155,13 +161,7 @@ def _fill(venv: VecEnv, buffer: Any, n_episodes: int, seed: int) -> dict[bytes, 
         actions = []
         for e, env in enumerate(inner):
             record(obs["desired_goal"][e], {env.goal_object})
-            others = [o for o in env.world.scene.in_bin if o != env.goal_object]
-            if (k + e) % 3 == 0 or not others:
-                actions.append(scripted_pose_action(env))
-            elif (k + e) % 3 == 1:
-                actions.append(scripted_pose_action(env, object_id=int(rng.choice(others))))
-            else:
-                actions.append(rng.uniform(-1, 1, 3).astype(np.float32))
+            actions.append(_mixed_action(env, k + e, rng))
         new_obs, rewards, dones, infos = venv.step(np.stack(actions))
         assert dones.all()
         next_obs = {key: np.stack([i["terminal_observation"][key] for i in infos]) for key in obs}

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 import g2v_envs  # noqa: F401  (registers the ids)
-from g2v_envs.scripted import scripted_outcome_goals
+from g2v_envs.scripted import reset_with_outcome_goals
 from g2v_sb3.embedding import Grasp2Vec
 from g2v_sb3.instance.localise import Attempt, LocalisingGrasper, Trial
 
@@ -152,11 +152,10 @@ def save_animation(path: Path, goal: np.ndarray, trial: Trial, steps: list[list[
 
 
 def _trial(env: gym.Env, grasper: LocalisingGrasper, seed: int) -> tuple[np.ndarray, Trial] | None:
-    env.reset(seed=seed)
-    images, ids = scripted_outcome_goals(env, 1, np.random.default_rng(seed))
-    if not ids:
+    start = reset_with_outcome_goals(env, seed)
+    if start is None:
         return None
-    obs, info = env.reset(options={"goal_image": images[0], "goal_object": ids[0]})
+    obs, info, images, ids = start
     return images[0], grasper.run(env, obs, info, goal_objects=ids)
 
 

@@ -107,17 +107,23 @@ def plan_grasp(depth: np.ndarray, calibration: CameraCalibration, seed: tuple[in
         return GraspPlan(float(seed_point[0]), float(seed_point[1]), 0.0, (row, col), seed_point, False,
                          int(np.count_nonzero(w)))
     xy = points[..., :2][w > 0]
-    w = w[w > 0] / w[w > 0].sum()
-    centre = (w[:, None] * xy).sum(axis=0)
-    d = xy - centre
-    cov = (w[:, None, None] * d[:, :, None] * d[:, None, :]).sum(axis=0)
-    _, vectors = np.linalg.eigh(cov)
-    minor = vectors[:, 0]
-    # Fingers close along the gripper's x axis, which a positive yaw turns clockwise seen from above (the gripper
-    # points down): turn it onto the minor axis.
-    yaw = -float(np.arctan2(minor[1], minor[0]))
-    yaw = (yaw + np.pi / 2) % np.pi - np.pi / 2
+    centre, yaw = across(xy, w[w > 0])
     return GraspPlan(float(centre[0]), float(centre[1]), yaw, (row, col), seed_point, True, len(xy))
 
 
-__all__ = ["GraspPlan", "floor_height", "plan_grasp"]
+def across(xy: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, float]:
+    """The weighted centroid of ``(N, 2)`` world points and the gripper yaw (radians, in [-pi/2, pi/2)) that closes
+    the fingers along their minor principal axis.
+    """
+    w = weights / weights.sum()
+    centre = (w[:, None] * xy).sum(axis=0)
+    d = xy - centre
+    cov = (w[:, None, None] * d[:, :, None] * d[:, None, :]).sum(axis=0)
+    minor = np.linalg.eigh(cov)[1][:, 0]
+    # Fingers close along the gripper's x axis, which a positive yaw turns clockwise seen from above (the gripper
+    # points down): turn it onto the minor axis.
+    yaw = -float(np.arctan2(minor[1], minor[0]))
+    return centre, (yaw + np.pi / 2) % np.pi - np.pi / 2
+
+
+__all__ = ["GraspPlan", "across", "floor_height", "plan_grasp"]

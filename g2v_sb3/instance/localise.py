@@ -25,7 +25,7 @@ Example:
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -33,7 +33,7 @@ import numpy as np
 import torch
 
 from g2v_sb3.embedding import Grasp2Vec, upsample_heatmap
-from g2v_sb3.instance.depth_grasp import GraspPlan, plan_grasp
+from g2v_sb3.instance.depth_grasp import GraspPlan, across, plan_grasp
 
 #: The paper's keep threshold on the cosine of the outcome's and the goal's embeddings.
 DEFAULT_THRESHOLD = 0.7
@@ -89,24 +89,10 @@ class Trial:
     Attributes:
         attempts: in order.
         goal_objects: the objects that count as the goal (one, or two for a composite goal).
-        kept: the last attempt was kept.
-        success: a kept grasp lifted a goal object.
-        wrong_kept: a kept grasp lifted no goal object.
     """
 
     attempts: tuple[Attempt, ...]
     goal_objects: tuple[int, ...]
-    kept: bool = field(init=False)
-    success: bool = field(init=False)
-    wrong_kept: bool = field(init=False)
-
-    def __post_init__(self) -> None:
-        last = self.attempts[-1] if self.attempts else None
-        kept = bool(last is not None and last.kept)
-        hit = bool(last is not None and set(last.held_objects) & set(self.goal_objects))
-        object.__setattr__(self, "kept", kept)
-        object.__setattr__(self, "success", kept and hit)
-        object.__setattr__(self, "wrong_kept", kept and not hit)
 
     @property
     def n_attempts(self) -> int:
@@ -118,22 +104,42 @@ class Trial:
         """What the last attempt lifted."""
         return self.attempts[-1].held_objects if self.attempts else ()
 
+    @property
+    def kept(self) -> bool:
+        """The last attempt was kept."""
+        return bool(self.attempts and self.attempts[-1].kept)
+
+    @property
+    def success(self) -> bool:
+        """A kept grasp lifted a goal object."""
+        return self.success_within(self.n_attempts)
+
+    @property
+    def wrong_kept(self) -> bool:
+        """A kept grasp lifted no goal object."""
+        return self.wrong_within(self.n_attempts)
+
+    def _first_kept(self, n: int, threshold: float | None) -> Attempt | None:
+        for a in self.attempts[:n]:
+            if a.grasp_success and (a.kept if threshold is None else a.similarity >= threshold):
+                return a
+        return None
+
+    def _hits_goal(self, a: Attempt) -> bool:
+        return bool(set(a.held_objects) & set(self.goal_objects))
+
     def success_within(self, n: int, threshold: float | None = None) -> bool:
         """Whether the trial, cut after ``n`` attempts, and kept at ``threshold`` (None: as run) would succeed:
         the first attempt whose similarity reaches the threshold lifted a goal object. Only meaningful for
         thresholds at or above the one run with (a lower one would have stopped earlier, differently).
         """
-        for a in self.attempts[:n]:
-            if a.grasp_success and (a.kept if threshold is None else a.similarity >= threshold):
-                return bool(set(a.held_objects) & set(self.goal_objects))
-        return False
+        a = self._first_kept(n, threshold)
+        return a is not None and self._hits_goal(a)
 
     def wrong_within(self, n: int, threshold: float | None = None) -> bool:
         """Like :meth:`success_within`, for a kept grasp of no goal object."""
-        for a in self.attempts[:n]:
-            if a.grasp_success and (a.kept if threshold is None else a.similarity >= threshold):
-                return not set(a.held_objects) & set(self.goal_objects)
-        return False
+        a = self._first_kept(n, threshold)
+        return a is not None and not self._hits_goal(a)
 
 
 class LocalisingGrasper:
@@ -190,7 +196,7 @@ class LocalisingGrasper:
 
     def similarity(self, outcome: np.ndarray, goal: np.ndarray) -> float:
         """Cosine of ``phi_o(outcome)`` and the goal vector."""
-        return float(self.unit_outcome(outcome) @ goal / max(float(np.linalg.norm(goal)), 1e-8))
+        return _cosine(self.unit_outcome(outcome), goal)
 
     @torch.no_grad()
     def heatmap(self, scene: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -261,7 +267,8 @@ class LocalisingGrasper:
             action = base.pose_action(plan.x, plan.y, plan.yaw)  # type: ignore[attr-defined]
             obs, _, _, _, info = env.step(action)
             held = bool(info["grasp_success"])
-            sim = self.similarity(obs["achieved_goal"], goal_vec) if held else float("nan")
+            outcome_unit = self.unit_outcome(obs["achieved_goal"]) if held else None
+            sim = _cosine(outcome_unit, goal_vec) if outcome_unit is not None else float("nan")
             kept = held and (self.threshold is None or sim >= self.threshold)
             mask = info.get("pregrasp_mask")
             seed_object = int(mask[plan.seed_pixel]) if mask is not None else -1
@@ -271,10 +278,15 @@ class LocalisingGrasper:
                 break
             if not held:
                 failed.append(plan)
-            else:
-                rejected.append(self.unit_outcome(obs["achieved_goal"]))
+            elif outcome_unit is not None:
+                rejected.append(outcome_unit)
             obs, info = env.reset(options={"same_goal": True})  # drops what it held back into the bin
         return Trial(tuple(attempts), targets)
+
+
+def _cosine(unit: np.ndarray, goal: np.ndarray) -> float:
+    """Cosine of a unit vector and the goal vector."""
+    return float(unit @ goal) / max(float(np.linalg.norm(goal)), 1e-8)
 
 
 def retry_plan(plan: GraspPlan, k: int) -> GraspPlan:
@@ -295,14 +307,9 @@ def _heatmap_plan(heat: np.ndarray, weights: np.ndarray, depth: np.ndarray, cali
     """
     rows, cols = np.nonzero(weights > 0)
     points = calibration.pixels_to_points(np.stack([rows, cols], axis=1), depth[rows, cols])
-    w = weights[rows, cols] / weights[rows, cols].sum()
-    d = points[:, :2] - (w[:, None] * points[:, :2]).sum(0)
-    cov = (w[:, None, None] * d[:, :, None] * d[:, None, :]).sum(0)
-    minor = np.linalg.eigh(cov)[1][:, 0]
-    yaw = -float(np.arctan2(minor[1], minor[0]))
+    _, yaw = across(points[:, :2], weights[rows, cols])
     peak = calibration.pixels_to_points(np.array([seed]), np.array([depth[seed]]))[0]
-    return GraspPlan(float(peak[0]), float(peak[1]), (yaw + np.pi / 2) % np.pi - np.pi / 2, seed, peak, True,
-                     len(rows))
+    return GraspPlan(float(peak[0]), float(peak[1]), yaw, seed, peak, True, len(rows))
 
 
 __all__ = ["DEFAULT_MAX_ATTEMPTS", "DEFAULT_THRESHOLD", "PLANNERS", "Attempt", "LocalisingGrasper", "Trial"]
