@@ -111,6 +111,38 @@ def plan_grasp(depth: np.ndarray, calibration: CameraCalibration, seed: tuple[in
     return GraspPlan(float(centre[0]), float(centre[1]), yaw, (row, col), seed_point, True, len(xy))
 
 
+def indiscriminate_plan(depth: np.ndarray, calibration: CameraCalibration, rng: np.random.Generator,
+                        workspace: tuple[np.ndarray, np.ndarray], radius: float = 0.025) -> GraspPlan:
+    """An indiscriminate grasp: the object under a pixel drawn uniformly among the pixels inside ``workspace``
+    that stand above the floor (so larger objects are chosen more often), planned by :func:`plan_grasp`. No goal,
+    no learning: the indiscriminate policy of Algorithm 1's goal phase and of its exploration.
+
+    Args:
+        depth: ``(H, W)`` metres along the optical axis.
+        calibration: the scene camera's.
+        rng: draws the pixel.
+        workspace: (low, high) world (x, y) corners where grasps may go (an env's ``pose_workspace``): the tray's
+            walls stand above its floor too, and lie outside it.
+        radius: object points within this horizontal distance of the seed point take part.
+
+    Returns:
+        The plan; with no object pixel in view, a grasp at a uniformly drawn pixel.
+    """
+    depth = np.asarray(depth, dtype=np.float64)
+    if depth.shape != (calibration.height, calibration.width):
+        raise ValueError(f"depth of shape {depth.shape}: expected ({calibration.height}, {calibration.width})")
+    points = calibration.depth_to_points(depth)
+    lo, hi = (np.asarray(c, dtype=np.float64) for c in workspace)
+    inside = np.all((points[..., :2] >= lo) & (points[..., :2] <= hi), axis=-1)
+    rows, cols = np.nonzero(inside & (points[..., 2] > floor_height(points) + OBJECT_HEIGHT))
+    if rows.size == 0:
+        seed = (int(rng.integers(depth.shape[0])), int(rng.integers(depth.shape[1])))
+    else:
+        k = int(rng.integers(rows.size))
+        seed = (int(rows[k]), int(cols[k]))
+    return plan_grasp(depth, calibration, seed, radius=radius)
+
+
 def across(xy: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, float]:
     """The weighted centroid of ``(N, 2)`` world points and the gripper yaw (radians, in [-pi/2, pi/2)) that closes
     the fingers along their minor principal axis.
@@ -126,4 +158,4 @@ def across(xy: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, float]:
     return centre, (yaw + np.pi / 2) % np.pi - np.pi / 2
 
 
-__all__ = ["GraspPlan", "across", "floor_height", "plan_grasp"]
+__all__ = ["GraspPlan", "across", "floor_height", "indiscriminate_plan", "plan_grasp"]

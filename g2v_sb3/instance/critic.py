@@ -1,0 +1,263 @@
+"""The goal-conditioned grasp critic of Algorithm 1 and the instance-grasping policy built on it.
+
+``Q(s, a, g)`` for one top-down pose grasp ``a = (x, y, yaw)`` (``control="pose"``: one-step episodes, so QT-Opt's
+Bellman target is the grasp's reward itself and the critic is trained as a classifier of it). The scene enters as
+a feature map: the frozen grasp2vec scene tower's ``phi_spatial(s)`` (``scene="grasp2vec"``), or the critic's own
+strided CNN trained with it (``scene="own"``). The goal enters as a vector ``v`` in that feature space:
+
+- ``conditioning="image"`` (Table 2's "raw image CNN"): the critic's own CNN of the goal image, trained with it;
+- ``conditioning="embedding"`` (row 8): the frozen ``phi_o(g)``;
+- ``conditioning="none"``: no goal (indiscriminate grasping, row 1).
+
+``v`` is dotted with every cell of the scene map (grasp2vec's localisation heatmap when ``v = phi_o(g)``), and the
+heatmap, standardised per image, is given to the critic as one more input channel beside the scene features. An
+experiment here found this is what lets a few thousand grasps teach *which* object: the goal vector added to, or
+multiplied into, the features left the critic at chance among a bin's objects (issue 17's notes). The rest is
+:class:`~g2v_sb3.qtopt.networks.QNetwork` at the feature map's grid with the spatial readout (a value per cell,
+read where the grasp position points).
+
+Example:
+    >>> import torch
+    >>> critic = GoalGraspCritic(conditioning="embedding")
+    >>> feats, goal = torch.rand(2, 128, 16, 16), torch.rand(2, 128)
+    >>> critic.head(critic.encode(feats, goal), torch.zeros(2, 5, 3)).shape
+    torch.Size([2, 5])
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from g2v_sb3.embedding import Grasp2Vec, to_float_images
+from g2v_sb3.qtopt.cem import cem_maximize, check_cem_settings
+from g2v_sb3.qtopt.networks import GoalImageEncoder, QNetwork
+
+CONDITIONINGS = ("none", "image", "embedding")
+SCENES = ("grasp2vec", "own")
+#: The pose action's size (x, y, yaw, each in [-1, 1]).
+ACTION_DIM = 3
+WEIGHTS = Path(__file__).resolve().parent.parent / "weights"
+
+
+class OwnSceneTower(nn.Module):
+    """A strided CNN from a ``[B, 3, S, S]`` image to a ``[B, dim, S/4, S/4]`` feature map (trained with the critic)."""
+
+    def __init__(self, dim: int = 128, n_channels: int = 32) -> None:
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Conv2d(3, n_channels, 5, stride=2, padding=2), nn.ReLU(),
+            nn.Conv2d(n_channels, 2 * n_channels, 3, stride=2, padding=1), nn.ReLU(),
+            nn.Conv2d(2 * n_channels, dim, 3, padding=1), nn.ReLU(),
+        )
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        return self.net(images)
+
+
+class GoalGraspCritic(nn.Module):
+    """``Q(s, a, g)`` logits for pose grasps; see the module docstring.
+
+    Args:
+        conditioning: ``"none"``, ``"image"`` or ``"embedding"``.
+        scene: ``"grasp2vec"`` (the input is the frozen ``phi_spatial`` map) or ``"own"`` (the input is the
+            image, through :class:`OwnSceneTower`).
+        feature_dim: channels of the scene map (grasp2vec's embedding size) and size of the goal vector.
+        grid: side of the scene map.
+        goal_image_size: side of goal images (``"image"`` conditioning).
+        n_channels: convolution width.
+        n_hidden: FC width.
+    """
+
+    def __init__(self, conditioning: str = "image", scene: str = "grasp2vec", feature_dim: int = 128,
+                 grid: int = 16, goal_image_size: int = 64, n_channels: int = 32, n_hidden: int = 64) -> None:
+        super().__init__()
+        if conditioning not in CONDITIONINGS:
+            raise ValueError(f"conditioning={conditioning!r}: expected one of {CONDITIONINGS}")
+        if scene not in SCENES:
+            raise ValueError(f"scene={scene!r}: expected one of {SCENES}")
+        self.conditioning, self.scene = conditioning, scene
+        self.feature_dim, self.grid, self.goal_image_size = feature_dim, grid, goal_image_size
+        self.n_channels, self.n_hidden = n_channels, n_hidden
+        self.scene_tower = OwnSceneTower(feature_dim, n_channels) if scene == "own" else None
+        self.goal_encoder = (
+            nn.Sequential(GoalImageEncoder((3, goal_image_size, goal_image_size), n_channels, n_hidden),
+                          nn.Linear(n_hidden, feature_dim))
+            if conditioning == "image" else None
+        )
+        extra = 0 if conditioning == "none" else 1
+        self.q = QNetwork((feature_dim + extra, grid, grid), ACTION_DIM, n_channels=n_channels, n_hidden=n_hidden,
+                          action_readout="spatial", feature_input=True)
+
+    def settings(self) -> dict[str, Any]:
+        """The constructor's arguments (saved with the weights)."""
+        return {"conditioning": self.conditioning, "scene": self.scene, "feature_dim": self.feature_dim,
+                "grid": self.grid, "goal_image_size": self.goal_image_size, "n_channels": self.n_channels,
+                "n_hidden": self.n_hidden}
+
+    def scene_map(self, scene: torch.Tensor) -> torch.Tensor:
+        """``[B, D, g, g]``: the cached frozen map as given (``"grasp2vec"``) or the own tower's of float images."""
+        return scene if self.scene_tower is None else self.scene_tower(scene)
+
+    def goal_vector(self, goal: torch.Tensor) -> torch.Tensor:
+        """``[B, D]`` from ``[B, 3, H, W]`` float goal images (``"image"``) or ``[B, D]`` embeddings."""
+        return self.goal_encoder(goal) if self.goal_encoder is not None else goal
+
+    def encode(self, scene: torch.Tensor, goal: torch.Tensor | None = None) -> torch.Tensor:
+        """Per-state features (once per state; :meth:`head` scores any number of actions on them).
+
+        Args:
+            scene: ``[B, D, g, g]`` frozen scene maps, or ``[B, 3, S, S]`` float images with ``scene="own"``.
+            goal: ``[B, 3, H, W]`` float goal images (``"image"``), ``[B, D]`` goal embeddings (``"embedding"``),
+                None (``"none"``).
+        """
+        feats = self.scene_map(scene)
+        if self.conditioning == "none":
+            return self.q.encode(feats)
+        if goal is None:
+            raise ValueError(f"a conditioning={self.conditioning!r} critic called without a goal")
+        heat = torch.einsum("bd,bdhw->bhw", self.goal_vector(goal), feats)
+        mean = heat.mean(dim=(1, 2), keepdim=True)
+        std = heat.std(dim=(1, 2), keepdim=True).clamp_min(1e-6)
+        return self.q.encode(torch.cat([feats, ((heat - mean) / std)[:, None]], dim=1))
+
+    def head(self, features: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """``[B, N]`` logits of ``[B, N, 3]`` actions."""
+        return self.q.head(features, actions)
+
+    def forward(self, scene: torch.Tensor, actions: torch.Tensor, goal: torch.Tensor | None = None) -> torch.Tensor:
+        """``[B]`` logits of one ``[B, 3]`` action per state."""
+        return self.head(self.encode(scene, goal), actions[:, None])[:, 0]
+
+
+class InstanceGraspPolicy:
+    """Instance grasping with a trained :class:`GoalGraspCritic`: the CEM's best pose grasp for a goal.
+
+    Holds the frozen grasp2vec model (the scene map, and ``phi_o`` for ``"embedding"`` conditioning) and the
+    critic. Actions are ``control="pose"`` actions of ``g2v/KukaInstanceGrasp-v0``.
+
+    Example:
+        >>> import gymnasium as gym, g2v_envs
+        >>> policy = InstanceGraspPolicy.pretrained()  # doctest: +SKIP
+        >>> env = gym.make("g2v/KukaInstanceGrasp-v0", control="pose")  # doctest: +SKIP
+        >>> obs, _ = env.reset(seed=0)  # doctest: +SKIP
+        >>> action, _ = policy.predict(obs, deterministic=True)  # doctest: +SKIP
+
+    Args:
+        critic: the critic (put in eval mode).
+        model: the frozen grasp2vec model whose ``phi_spatial`` (and ``phi_o``) the critic was trained on.
+        cem_samples: CEM samples per iteration.
+        cem_elites: CEM elites.
+        cem_iterations: CEM iterations.
+        seed: seeds the CEM of non-deterministic calls.
+    """
+
+    def __init__(self, critic: GoalGraspCritic, model: Grasp2Vec, cem_samples: int = 64, cem_elites: int = 6,
+                 cem_iterations: int = 3, seed: int = 0) -> None:
+        check_cem_settings(cem_samples, cem_elites, cem_iterations)
+        self.critic = critic.eval()
+        self.model = model.eval()
+        self.model.requires_grad_(False)
+        self.cem_samples, self.cem_elites, self.cem_iterations = cem_samples, cem_elites, cem_iterations
+        self.seed = int(seed)
+        self.generator = torch.Generator().manual_seed(self.seed)
+
+    # -- inputs -----------------------------------------------------------------------------------------------
+    @torch.no_grad()
+    def scene_input(self, scenes: np.ndarray) -> torch.Tensor:
+        """The critic's scene input for ``[B, H, W, 3]`` uint8 scenes (the frozen map, or float images)."""
+        if self.critic.scene == "own":
+            return to_float_images(scenes).contiguous()
+        return self.model.scene_spatial(scenes).float().contiguous()
+
+    @torch.no_grad()
+    def unit_embedding(self, images: np.ndarray) -> np.ndarray:
+        """``[B, D]`` unit ``phi_o`` of ``[B, H, W, 3]`` uint8 images."""
+        z = self.model.embed_outcome(images).float().numpy()
+        return z / np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-8)
+
+    def goal_input(self, goals: np.ndarray | None, goal_vectors: np.ndarray | None = None) -> torch.Tensor | None:
+        """The critic's goal input: goal images ``[B, H, W, 3]`` uint8, or (``"embedding"`` conditioning only)
+        goal vectors ``[B, D]`` (e.g. the mean of two unit embeddings: a composite goal)."""
+        if self.critic.conditioning == "none":
+            return None
+        if goal_vectors is not None:
+            if self.critic.conditioning != "embedding":
+                raise ValueError("goal_vectors given to a conditioning='image' critic: it reads goal images")
+            return torch.as_tensor(np.asarray(goal_vectors, dtype=np.float32))
+        if goals is None:
+            raise ValueError(f"a conditioning={self.critic.conditioning!r} policy needs goal images")
+        if self.critic.conditioning == "image":
+            return to_float_images(np.asarray(goals)).contiguous()
+        return torch.as_tensor(self.unit_embedding(np.asarray(goals)))
+
+    # -- acting -----------------------------------------------------------------------------------------------
+    @torch.no_grad()
+    def act(self, scene_input: torch.Tensor, goal_input: torch.Tensor | None, deterministic: bool = True,
+            generator: torch.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The CEM's best actions ``[B, 3]`` (float32, in [-1, 1]) and their Q-values ``[B]``.
+
+        ``deterministic``: the CEM draws from a generator started afresh from ``seed``, one noise for the whole
+        batch (the same state and goal always give the same action); otherwise from ``generator`` (default: the
+        policy's running one).
+        """
+        features = self.critic.encode(scene_input, goal_input)
+        low = -torch.ones(ACTION_DIM)
+        gen = torch.Generator().manual_seed(self.seed) if deterministic else (generator or self.generator)
+        best = cem_maximize(lambda a: self.critic.head(features, a), features.shape[0], low, -low, gen,
+                            self.cem_samples, self.cem_elites, self.cem_iterations, shared_noise=deterministic)
+        return best.action.numpy().astype(np.float32), torch.sigmoid(best.value).numpy()
+
+    def predict(self, observation: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """SB3-style: actions for one ``g2v/KukaInstanceGrasp-v0`` observation (``observation`` and
+        ``desired_goal`` HWC uint8 images) or a batch of them."""
+        scene = np.asarray(observation["observation"])
+        single = scene.ndim == 3
+        goal = np.asarray(observation["desired_goal"]) if self.critic.conditioning != "none" else None
+        if single:
+            scene = scene[None]
+            goal = None if goal is None else goal[None]
+        actions, _ = self.act(self.scene_input(scene), self.goal_input(goal), deterministic)
+        return (actions[0] if single else actions), state
+
+    # -- files ------------------------------------------------------------------------------------------------
+    def save(self, path: str | Path, meta: dict[str, Any] | None = None) -> Path:
+        """Save the critic (its settings and weights) and the CEM settings; the grasp2vec model is named by its
+        ``image_size`` and must be the shipped one (``Grasp2Vec.pretrained``)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        torch.save({"critic": self.critic.settings(), "state_dict": self.critic.state_dict(),
+                    "cem": [self.cem_samples, self.cem_elites, self.cem_iterations], "seed": self.seed,
+                    "image_size": int(self.model.config.image_size), "meta": meta or {}}, path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path, model: Grasp2Vec | None = None) -> InstanceGraspPolicy:
+        """Load :meth:`save`'s file; ``model`` defaults to the shipped grasp2vec weights of its image size."""
+        data = torch.load(Path(path), map_location="cpu", weights_only=False)
+        critic = GoalGraspCritic(**data["critic"])
+        critic.load_state_dict(data["state_dict"])
+        model = model or Grasp2Vec.pretrained(image_size=int(data["image_size"]))
+        policy = cls(critic, model, *data["cem"], seed=int(data["seed"]))
+        policy.meta = dict(data.get("meta", {}))
+        return policy
+
+    @classmethod
+    def pretrained(cls) -> InstanceGraspPolicy:
+        """The shipped instance-grasping policy: Algorithm 1 without labels (the cpu preset's best unsupervised
+        row of ``benchmarks/ablation.py``) on the shipped 64 px grasp2vec model."""
+        path = WEIGHTS / "instance_policy_64.pt"
+        if not path.exists():
+            raise FileNotFoundError(f"{path} is missing: reinstall the package, or train one with "
+                                    "`python benchmarks/ablation.py --preset cpu`")
+        return cls.load(path)
+
+    meta: dict[str, Any] = {}  # noqa: RUF012 - replaced per instance by load
+
+
+__all__ = ["CONDITIONINGS", "SCENES", "GoalGraspCritic", "InstanceGraspPolicy", "OwnSceneTower"]
