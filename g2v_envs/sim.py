@@ -7,13 +7,45 @@ in metres, radians and the world frame, with quaternions as ``(x, y, z, w)``.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import ctypes
+import os
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet
-import pybullet_data
-from pybullet_utils import bullet_client
+
+
+@contextmanager
+def quiet_output() -> Iterator[None]:
+    """Send what C code prints to stdout and stderr (file descriptors 1 and 2) to /dev/null meanwhile: pybullet
+    prints ``argv[0]=`` (stdout) and its build time (stderr) at every connection. Python exceptions still reach
+    the caller. A no-op where the streams have no file descriptors."""
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        saved = [(fd, os.dup(fd)) for fd in (1, 2)]
+    except (OSError, ValueError, AttributeError):
+        yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        for fd, _ in saved:
+            os.dup2(devnull, fd)
+        yield
+    finally:
+        ctypes.CDLL(None).fflush(None)  # C's buffered output goes to /dev/null, not to the restored streams
+        for fd, copy in saved:
+            os.dup2(copy, fd)
+            os.close(copy)
+        os.close(devnull)
+
+
+with quiet_output():
+    import pybullet
+import pybullet_data  # noqa: E402 - after the quiet import of pybullet
+from pybullet_utils import bullet_client  # noqa: E402
 
 #: A point, vector or quaternion: a sequence or an array of floats.
 Floats = Sequence[float] | np.ndarray
@@ -51,7 +83,8 @@ class Simulator:
 
     def __init__(self, use_gui: bool = False, n_solver_iterations: int = 20) -> None:
         mode = pybullet.GUI if use_gui else pybullet.DIRECT
-        self._client: bullet_client.BulletClient | None = bullet_client.BulletClient(connection_mode=mode)
+        with quiet_output():
+            self._client: bullet_client.BulletClient | None = bullet_client.BulletClient(connection_mode=mode)
         self._colours: dict[int, list[tuple[int, tuple[float, ...]]]] = {}
         self._hidden: set[int] = set()
         #: Physics substeps run so far (a cost counter for benchmarks and tests).

@@ -133,8 +133,23 @@ def _check_schemes(schemes: Sequence[str], aux_reward: str, oracle: bool, has_mo
     needs_model = not oracle and ("es" in chosen or ("aux" in chosen and aux_reward == "es"))
     if needs_model and not has_model:
         raise ValueError(f"schemes={chosen!r} with aux_reward={aux_reward!r} score goals by embedding similarity: "
-                         "pass model= (an OutcomeEmbedder such as Grasp2Vec.pretrained())")
+                         "pass model= (an OutcomeEmbedder such as Grasp2Vec.pretrained()), or hand the algorithm an "
+                         "env wrapped in g2v_sb3.Grasp2VecReward (its model is then used)")
     return chosen
+
+
+def model_from_env(env: VecEnv | None) -> OutcomeEmbedder | None:
+    """The embedder of the first :class:`~g2v_sb3.rewards.Grasp2VecReward` wrapper around ``env``'s first env
+    (SB3 hands the buffer the algorithm's VecEnv), or None (no env, or no such wrapper)."""
+    if env is None:
+        return None
+    from g2v_sb3.rewards import Grasp2VecReward
+
+    try:
+        wrapped = env.env_is_wrapped(Grasp2VecReward, indices=[0])[0]
+    except (AttributeError, IndexError, TypeError):
+        return None
+    return env.get_attr("model", indices=[0])[0] if wrapped else None
 
 
 class GoalRelabelingReplayBuffer(HerReplayBuffer):
@@ -163,6 +178,7 @@ class GoalRelabelingReplayBuffer(HerReplayBuffer):
         optimize_memory_usage: unsupported for Dict spaces (as in SB3); images are deduplicated instead.
         handle_timeout_termination: bootstrap through time-limit ends (``info["TimeLimit.truncated"]``).
         model: the outcome embedder phi_o, in eval mode; needed when a scheme scores by embedding similarity.
+            None: the model of the Grasp2VecReward wrapper around `env`'s first env, if there is one.
         schemes: any of ``"pl"``, ``"es"``, ``"aux"``; the paper's rows are ``("pl",)``, ``("pl", "aux")`` with
             ``aux_reward="zero"``, ``("pl", "es")`` and ``("pl", "aux", "es")``.
         aux_reward: ``"es"`` (embedding similarity, or identity with the oracle) or ``"zero"``.
@@ -201,6 +217,8 @@ class GoalRelabelingReplayBuffer(HerReplayBuffer):
             raise ValueError(f"desired_goal {desired} and achieved_goal {achieved}: expected Boxes of one shape and "
                              "dtype (images)")
         self.goal_layout = image_layout(desired.shape)
+        if model is None:
+            model = model_from_env(env)
         self.schemes = _check_schemes(schemes, aux_reward, oracle, model is not None)
         self.aux_reward = aux_reward
         self.oracle = bool(oracle)

@@ -375,3 +375,26 @@ def test_stock_sac_learns_with_the_buffer_continuous() -> None:
     # a posthoc goal is an outcome image (half-bright), whatever the commanded goal was
     goals = batch.samples.observations["desired_goal"][posthoc].reshape(int(posthoc.sum()), 3, -1)[:, :, 0]
     assert int(goals.max()) == 100
+
+
+def test_the_buffer_takes_its_model_from_a_grasp2vec_reward_wrapped_env() -> None:
+    from g2v_sb3.rewards import Grasp2VecReward
+
+    embedder = QuadrantColourEmbedder()
+    env = make_vec_env(ColourGraspEnv, n_envs=2, seed=0, wrapper_class=Grasp2VecReward,
+                       wrapper_kwargs={"model": embedder})
+    model = DQN("MultiInputPolicy", env, buffer_size=200, learning_starts=20, batch_size=8, policy_kwargs=SMALL_POLICY,
+                replay_buffer_class=GoalRelabelingReplayBuffer, seed=0, device="cpu")  # no replay_buffer_kwargs
+    assert model.replay_buffer.model is embedder  # type: ignore[union-attr]
+    model.learn(60)
+    batch = model.replay_buffer.sample_labeled(64)  # type: ignore[union-attr]
+    scored = ~np.isnan(batch.similarity)
+    assert scored.any()  # ES rewards came from the wrapper's embedder: cosines of the quadrant colours
+    goals = batch.samples.observations["desired_goal"][scored]
+    outcomes = batch.samples.next_observations["achieved_goal"][scored]
+    expected = [cos(embedder.embed_outcome(g[None].float() / 255)[0], embedder.embed_outcome(o[None].float() / 255)[0])
+                for g, o in zip(goals, outcomes, strict=True)]
+    assert np.allclose(batch.similarity[scored], expected, atol=1e-5)
+    with pytest.raises(ValueError, match="Grasp2VecReward"):
+        DQN("MultiInputPolicy", make_vec_env(ColourGraspEnv, n_envs=1, seed=0), buffer_size=50,
+            policy_kwargs=SMALL_POLICY, replay_buffer_class=GoalRelabelingReplayBuffer, device="cpu")

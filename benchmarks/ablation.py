@@ -1,0 +1,311 @@
+"""The paper's Table 2 regenerated: instance grasping learned with Algorithm 1 under each row's goal conditioning
+and label scheme, evaluated on seen and unseen objects (early stopping on seen objects, as the paper reports).
+
+Rows (``g2v_sb3.instance.algorithm1.ROWS``): ``1``-``8`` as the paper numbers them (rows 2-7 condition on the goal
+image through the critic's own CNN, row 8 on the frozen ``phi_o(g)``); ``2e``-``7e`` are rows 2-7's label schemes
+with ``phi_o(g)`` conditioning; ``6s`` is row 6 with the critic's own scene tower instead of grasp2vec's frozen one.
+Rows 1 and 8 also run the composite goals (two goals' mean embedding, a success if either rises).
+
+Presets:
+- ``smoke``: every Table 2 row end to end on a tiny budget (CI; under 3 minutes): the plumbing, not the figures.
+- ``cpu``: every row on this 2-core machine (~25 min a row: collection on one core beside the learner on the
+  other), 300 trials a split and cell.
+- ``paper``: the paper's evaluation (700 trials) and a budget in the paper's range; ``--dry-run`` prints what it
+  would cost here.
+
+Each row is cached: its run folder under ``--work`` (resumed after a kill, chunk by chunk) and, once finished, its
+result, trials and best checkpoint under ``benchmarks/results/ablation_<preset>/row_<key>/`` (committed: a later
+session runs the remaining rows, ``--rows 3,6``, and the report gathers them all).
+
+Usage:
+    python benchmarks/ablation.py --preset smoke
+    python benchmarks/ablation.py --preset cpu --rows 1,6,8
+    python benchmarks/ablation.py --preset cpu --report       # the table, the plots, the JSON from what is cached
+    python benchmarks/ablation.py --preset paper --dry-run
+
+Writes ``benchmarks/results/ablation_<preset>.json`` and ``.md``, ``ablation_<preset>.png`` (bars with standard
+errors, the paper's figures marked) and ``ablation_<preset>_curves.png`` (each row's validation curve).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from g2v_sb3.instance.algorithm1 import PAPER_COMPOSITE, ROWS, LoopConfig, iter_rows, run_loop, \
+    train_row_autoencoder
+
+RESULTS = Path(__file__).resolve().parent / "results"
+TABLE_ROWS = ["1", "2", "3", "4", "5", "6", "7", "8"]
+LABEL_ROWS = ["2e", "3e", "4e", "5e", "6e", "7e"]
+
+#: Each preset: the rows it runs by default and the LoopConfig settings of every row.
+PRESETS: dict[str, dict[str, Any]] = {
+    "smoke": {"rows": TABLE_ROWS, "config": {
+        "bins": 2, "bins_per_chunk": 1, "goal_tries": 3, "n_goals": 2, "instance_grasps": 3, "steps_per_grasp": 1.0,
+        "batch_size": 8, "validate_every": 1, "val_trials": 2, "eval_trials": 2, "goals_per_eval_bin": 2,
+        "ae_bins": 2, "ae_steps": 3, "cem": (16, 4, 2)}},
+    "cpu": {"rows": [*TABLE_ROWS, *LABEL_ROWS, "6s"], "config": {
+        "bins": 300, "bins_per_chunk": 10, "validate_every": 3, "val_trials": 60, "eval_trials": 300}},
+    "paper": {"rows": [*TABLE_ROWS, *LABEL_ROWS, "6s"], "config": {
+        "bins": 20_000, "bins_per_chunk": 50, "validate_every": 20, "val_trials": 300, "eval_trials": 700,
+        "n_goals": 10, "goal_tries": 20, "n_objects": 6}},
+}
+#: Rates measured here when nothing better is cached (cpu preset, this machine): grasps/s of one collector,
+#: seconds of evaluation per trial.
+DEFAULT_RATES = {"collector_grasps_per_s": 5.0, "eval_s_per_trial": 0.5}
+
+
+def preset_config(preset: str, key: str, seed: int = 0) -> LoopConfig:
+    """The LoopConfig of row ``key`` under ``preset``."""
+    if preset not in PRESETS:
+        raise ValueError(f"preset {preset!r}: expected one of {sorted(PRESETS)}")
+    return LoopConfig(row=key, seed=seed, **PRESETS[preset]["config"])
+
+
+def cached_dir(preset: str, key: str, results: Path = RESULTS) -> Path:
+    return results / f"ablation_{preset}" / f"row_{key}"
+
+
+def _commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              cwd=Path(__file__).parent, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def run_row(preset: str, key: str, work: Path, workers: int, seed: int, results: Path = RESULTS) -> dict[str, Any]:
+    """Run (or resume, or read back) one row; a finished row's files are copied to the results folder."""
+    config = preset_config(preset, key, seed)
+    cache = cached_dir(preset, key, results)
+    if (cache / "result.json").exists():
+        result = json.loads((cache / "result.json").read_text())
+        if result["config"] != config.to_dict():
+            raise ValueError(f"{cache} holds row {key} made with other settings ({_first_difference(result['config'], config.to_dict())}): "
+                             "delete that folder to rerun it, or run with the settings it was made with")
+        print(f"row {key}: cached ({cache})")
+        return result
+    out = work / preset / f"row_{key}"
+    ae = None
+    if config.spec.scheme.es == "autoencoder":
+        t0 = time.perf_counter()
+        ae = train_row_autoencoder(config, work / preset / f"autoencoder_seed{seed}.pt")
+        print(f"row {key}: autoencoder ready ({time.perf_counter() - t0:.0f} s)")
+    t0 = time.perf_counter()
+    result = run_loop(config, out, workers=workers, autoencoder_path=ae)
+    result.setdefault("wall_s", time.perf_counter() - t0)
+    result.setdefault("commit", _commit())
+    result.setdefault("date", time.strftime("%Y-%m-%d"))
+    (out / "result.json").write_text(json.dumps(result, indent=1))
+    cache.mkdir(parents=True, exist_ok=True)
+    for name in ["result.json", "best.pt", *(p.name for p in out.glob("trials_*.json"))]:
+        shutil.copy2(out / name, cache / name)
+    return result
+
+
+def _first_difference(a: dict[str, Any], b: dict[str, Any]) -> str:
+    for k in sorted(set(a) | set(b)):
+        if a.get(k) != b.get(k):
+            return f"{k}={a.get(k)!r}, not {b.get(k)!r}"
+    return "none"
+
+
+# -- the report -----------------------------------------------------------------------------------------------
+def gather(preset: str, results: Path = RESULTS) -> dict[str, dict[str, Any]]:
+    """Every cached row of ``preset``, in the table's order."""
+    rows = {}
+    for key in ROWS:
+        path = cached_dir(preset, key, results) / "result.json"
+        if path.exists():
+            rows[key] = json.loads(path.read_text())
+    return rows
+
+
+def _cell(r: dict[str, Any] | None, name: str) -> str:
+    if r is None or name not in r:
+        return "-"
+    return f"{100 * r[name]['success']:.1f} ± {100 * r[name]['se']:.1f}"
+
+
+def markdown(preset: str, rows: dict[str, dict[str, Any]]) -> str:
+    """Table 2 with the paper's figures beside ours."""
+    lines = [f"# Table 2 (`--preset {preset}`): instance grasping success, %, ± one standard error", "",
+             "| # | goal conditioning | labels | seen | unseen | paper seen | paper unseen | grasps | best at | wall |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for key, spec in ROWS.items():
+        r = rows.get(key)
+        if r is None and key not in TABLE_ROWS:
+            continue
+        paper = spec.paper or ("", "")
+        wall = f"{r.get('wall_s', float('nan')) / 60:.0f} min" if r else "-"
+        best = f"{r['best']['grasps']}" if r else "-"
+        lines.append(f"| {key} | {spec.title} | {spec.scheme.name} | {_cell(r, 'seen')} | {_cell(r, 'unseen')} | "
+                     f"{paper[0]} | {paper[1]} | {r['grasps'] if r else '-'} | {best} | {wall} |")
+    lines += ["", "Composite goals (mean of two goals' unit embeddings; success if either rises):", "",
+              "| policy | seen | unseen | paper seen | paper unseen |", "|---|---|---|---|---|"]
+    for key, name in (("8", "row 8 (phi_o(g))"), ("1", "row 1 (indiscriminate: the chance of lifting either)")):
+        r = rows.get(key)
+        paper = PAPER_COMPOSITE if key == "8" else ("", "")
+        lines.append(f"| {name} | {_cell(r, 'composite_seen')} | {_cell(r, 'composite_unseen')} | {paper[0]} | "
+                     f"{paper[1]} |")
+    n = {r["seen"]["n"] for r in rows.values()} | {r["unseen"]["n"] for r in rows.values()}
+    lines += ["", f"Trials a cell: {sorted(n)}; the evaluation bins are the same for every row (paired)."
+              " 'grasps': collected in training; 'best at': grasps at the checkpoint chosen on seen-object validation.",
+              f"Missing rows (`-`) are not run yet: `python benchmarks/ablation.py --preset {preset} --rows KEYS`."]
+    return "\n".join(lines) + "\n"
+
+
+_BLUE, _ORANGE, _BLACK, _GREY = (200, 110, 30), (30, 140, 240), (0, 0, 0), (150, 150, 150)
+
+
+def bar_plot(rows: dict[str, dict[str, Any]], path: Path) -> None:
+    """Seen/unseen bars with standard errors; the paper's figures as black ticks."""
+    keys = [k for k in ROWS if k in rows]
+    w, h, left, bottom, top = 80 + 70 * max(len(keys), 1), 420, 60, 60, 40
+    img = np.full((h, w, 3), 255, np.uint8)
+
+    def y(v: float) -> int:
+        return int(round(h - bottom - v * (h - bottom - top)))
+
+    for v in np.linspace(0, 1, 6):
+        cv2.line(img, (left, y(v)), (w - 10, y(v)), (225, 225, 225), 1)
+        cv2.putText(img, f"{int(100 * v)}", (20, y(v) + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, _BLACK, 1)
+    for i, key in enumerate(keys):
+        r, x0 = rows[key], left + 20 + 70 * i
+        for j, (name, color) in enumerate((("seen", _BLUE), ("unseen", _ORANGE))):
+            p, se = r[name]["success"], r[name]["se"]
+            xa = x0 + 24 * j
+            cv2.rectangle(img, (xa, y(p)), (xa + 20, y(0)), color, -1)
+            cv2.line(img, (xa + 10, y(min(p + se, 1))), (xa + 10, y(max(p - se, 0))), _BLACK, 1)
+            if r.get("paper"):
+                py = y(r["paper"][j] / 100)
+                cv2.line(img, (xa - 2, py), (xa + 22, py), _BLACK, 2)
+        cv2.putText(img, key, (x0 + 12, h - bottom + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, _BLACK, 1)
+    cv2.putText(img, "instance success (%): seen (blue), unseen (orange), paper (black ticks)", (left, 24),
+                cv2.FONT_HERSHEY_SIMPLEX, 0.45, _BLACK, 1)
+    cv2.putText(img, "row", (left, h - 15), cv2.FONT_HERSHEY_SIMPLEX, 0.45, _BLACK, 1)
+    cv2.imwrite(str(path), img)
+
+
+def curve_plot(rows: dict[str, dict[str, Any]], path: Path) -> None:
+    """Each row's seen-object validation success against training grasps."""
+    w, h, left, bottom, top = 720, 420, 60, 50, 30
+    img = np.full((h, w, 3), 255, np.uint8)
+    max_g = max([p["grasps"] for r in rows.values() for p in r["curve"]] or [1])
+
+    def to_px(g: float, v: float) -> tuple[int, int]:
+        return (int(left + g / max_g * (w - left - 150)), int(round(h - bottom - v * (h - bottom - top))))
+
+    for v in np.linspace(0, 1, 6):
+        cv2.line(img, to_px(0, v), to_px(max_g, v), (225, 225, 225), 1)
+        cv2.putText(img, f"{int(100 * v)}", (20, to_px(0, v)[1] + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, _BLACK, 1)
+    rng = np.random.default_rng(3)
+    for i, (key, r) in enumerate(rows.items()):
+        color = tuple(int(c) for c in rng.integers(0, 200, 3))
+        pts = [to_px(p["grasps"], p["val_success"]) for p in r["curve"]]
+        for a, b in zip(pts, pts[1:], strict=False):
+            cv2.line(img, a, b, color, 2)
+        for p in pts:
+            cv2.circle(img, p, 3, color, -1)
+        cv2.putText(img, f"row {key}", (w - 140, top + 16 * i + 10), cv2.FONT_HERSHEY_SIMPLEX, 0.45, color, 1)
+    cv2.putText(img, f"validation success on seen objects (%) against grasps (0 - {max_g})", (left, 20),
+                cv2.FONT_HERSHEY_SIMPLEX, 0.45, _BLACK, 1)
+    cv2.imwrite(str(path), img)
+
+
+def report(preset: str, results: Path = RESULTS) -> dict[str, Any]:
+    """Write the JSON, the markdown table and the plots from the cached rows."""
+    rows = gather(preset, results)
+    summary = {
+        "preset": preset, "date": time.strftime("%Y-%m-%d"), "commit": _commit(), "machine": platform.platform(),
+        "rows": {k: {n: r[n] for n in ("title", "labels", "paper", "seen", "unseen", "grasps", "best", "rates",
+                                         "label_counts", "sources", "curve", "wall_s", "commit", "date")
+                     if n in r} | {n: r[n] for n in ("composite_seen", "composite_unseen") if n in r}
+                 for k, r in rows.items()},
+    }
+    results.mkdir(parents=True, exist_ok=True)
+    (results / f"ablation_{preset}.json").write_text(json.dumps(summary, indent=1))
+    (results / f"ablation_{preset}.md").write_text(markdown(preset, rows))
+    if rows:
+        bar_plot(rows, results / f"ablation_{preset}.png")
+        curve_plot(rows, results / f"ablation_{preset}_curves.png")
+    print(markdown(preset, rows))
+    return summary
+
+
+def dry_run(preset: str, keys: list[str], workers: int) -> str:
+    """What ``preset`` would cost on this machine, from the collection and evaluation rates measured here."""
+    rates = dict(DEFAULT_RATES)
+    measured = gather("cpu")
+    if measured:
+        grasp_rates = [r["rates"]["collector_grasps_per_s"] for r in measured.values()]
+        eval_rates = [r["rates"]["eval_s"] / max(1, sum(r[n]["n"] for n in r if n.endswith("seen")))
+                      for r in measured.values()]
+        rates = {"collector_grasps_per_s": float(np.median(grasp_rates)),
+                 "eval_s_per_trial": float(np.median(eval_rates)) * 2}  # two splits ran side by side
+    lines, total = [], 0.0
+    for key in keys:
+        c = preset_config(preset, key)
+        grasps = c.bins * (min(c.goal_tries, c.n_goals + 2) + c.instance_grasps)
+        collect_h = grasps / rates["collector_grasps_per_s"] / max(workers, 1) / 3600
+        evals = c.eval_trials * 2 * (2 if key in ("1", "8") else 1) + c.val_trials * c.n_chunks // c.validate_every
+        eval_h = evals * rates["eval_s_per_trial"] / 3600
+        total += collect_h + eval_h
+        lines.append(f"row {key}: ~{grasps:,} grasps ({collect_h:.1f} h with {max(workers, 1)} collector(s)), "
+                     f"{evals:,} evaluation trials ({eval_h:.1f} h)")
+    lines.append(f"total ~{total:.1f} h at {rates['collector_grasps_per_s']:.1f} grasps/s a collector and "
+                 f"{rates['eval_s_per_trial']:.2f} s an evaluation trial (measured here"
+                 f"{'' if measured else ': defaults, no cpu rows cached yet'}); the learner is assumed to keep up.")
+    return "\n".join(lines)
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--preset", default="smoke", help=f"one of {sorted(PRESETS)}")
+    p.add_argument("--rows", default=None, help="comma-separated row keys (default: the preset's rows)")
+    p.add_argument("--work", type=Path, default=Path("out/ablation"), help="run folders (resumable)")
+    p.add_argument("--workers", type=int, default=1, help="1: collector beside learner (two cores); 0: one process")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--results", type=Path, default=RESULTS, help="where finished rows and the report go")
+    p.add_argument("--dry-run", action="store_true", help="print the preset's estimated cost, run nothing")
+    p.add_argument("--report", action="store_true", help="only write the report from the cached rows")
+    args = p.parse_args(argv)
+    if args.preset not in PRESETS:
+        p.error(f"--preset {args.preset!r}: expected one of {sorted(PRESETS)}")
+    try:
+        args.rows = [r.key for r in iter_rows(args.rows)] if args.rows else list(PRESETS[args.preset]["rows"])
+    except ValueError as e:
+        p.error(f"--rows: {e}")
+    if args.workers not in (0, 1):
+        p.error(f"--workers {args.workers}: expected 0 or 1 (one machine; see issue 19 for more)")
+    return args
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    args = parse_args(argv)
+    if args.dry_run:
+        text = dry_run(args.preset, args.rows, args.workers)
+        print(text)
+        return {"dry_run": text}
+    if not args.report:
+        for key in args.rows:
+            t0 = time.perf_counter()
+            r = run_row(args.preset, key, args.work, args.workers, args.seed, args.results)
+            print(f"row {key} done in {time.perf_counter() - t0:.0f} s: seen {100 * r['seen']['success']:.1f} %, "
+                  f"unseen {100 * r['unseen']['success']:.1f} %", flush=True)
+    return report(args.preset, args.results)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

@@ -1,0 +1,246 @@
+"""Algorithm 1 (``g2v_sb3.instance.algorithm1``) and the Table 2 benchmark: labels, goal sets, resume, errors."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from g2v_envs.identities import IMAGE_IDENTITIES
+from g2v_sb3.instance.algorithm1 import (
+    ROWS,
+    Collector,
+    LabelScheme,
+    LoopConfig,
+    TupleStore,
+    algorithm1_labels,
+    evaluate,
+    make_env,
+    run_loop,
+    success_rate,
+)
+from g2v_sb3.instance.critic import GoalGraspCritic, InstanceGraspPolicy
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+TINY = {"bins": 2, "bins_per_chunk": 1, "goal_tries": 4, "n_goals": 3, "instance_grasps": 3, "steps_per_grasp": 1.0,
+        "batch_size": 8, "validate_every": 1, "val_trials": 2, "eval_trials": 2, "goals_per_eval_bin": 2,
+        "cem": (16, 4, 2)}
+
+
+# -- labels: Algorithm 1 by hand ------------------------------------------------------------------------------
+PL = LabelScheme(pl=True)
+ES = LabelScheme(pl=True, es="grasp2vec")
+AUX = LabelScheme(pl=True, es="grasp2vec", aux="es")
+AUX0 = LabelScheme(pl=True, aux="zero")
+ORACLE = LabelScheme(pl=True, es="oracle")
+INDISCRIMINATE = LabelScheme(goal_free=True)
+
+
+def test_a_failed_grasp_is_a_failure_for_the_commanded_goal_under_every_scheme() -> None:
+    for scheme in (PL, ES, AUX, AUX0, ORACLE):
+        assert algorithm1_labels(scheme, False, "g", "g2", "o", None, None) == [("g", 0.0)]
+    assert algorithm1_labels(INDISCRIMINATE, False, None, None, None, None, None) == [(None, 0.0)]
+    assert algorithm1_labels(INDISCRIMINATE, True, "g", None, "o", None, None) == [(None, 1.0)]
+
+
+def test_a_grasp_that_held_something_gets_the_papers_tuples() -> None:
+    # PL: the outcome is a successful goal; nothing about the commanded one.
+    assert algorithm1_labels(PL, True, "g", "g2", "o", 0.9, 0.1) == [("o", 1.0)]
+    # ES: the commanded goal's reward is the cosine (clipped into [0, 1] for the cross-entropy).
+    assert algorithm1_labels(ES, True, "g", "g2", "o", 0.8, 0.1) == [("o", 1.0), ("g", 0.8)]
+    assert algorithm1_labels(ES, True, "g", "g2", "o", -0.3, 0.1) == [("o", 1.0), ("g", 0.0)]
+    # Aux: the other goal g' with its own cosine; Aux(0): g' with reward 0 whatever it shows.
+    assert algorithm1_labels(AUX, True, "g", "g2", "o", 0.8, 0.25) == [("o", 1.0), ("g", 0.8), ("g2", 0.25)]
+    assert algorithm1_labels(AUX0, True, "g", "g2", "o", None, None) == [("o", 1.0), ("g2", 0.0)]
+    assert algorithm1_labels(AUX, True, "g", None, "o", 0.8, None) == [("o", 1.0), ("g", 0.8)]  # |G| = 1
+    # The oracle: the commanded goal's true reward beside the (always true) posthoc label.
+    assert algorithm1_labels(ORACLE, True, "g", "g2", "o", 1.0, None) == [("o", 1.0), ("g", 1.0)]
+    assert algorithm1_labels(ORACLE, True, "g", "g2", "o", 0.0, None) == [("o", 1.0), ("g", 0.0)]
+
+
+def test_schemes_and_rows_are_named_as_in_the_paper_and_bad_ones_are_refused() -> None:
+    assert [ROWS[k].scheme.name for k in "12345678"] == [
+        "n/a", "oracle labels", "PL", "PL + Aux(0)", "PL + ES (autoencoder)", "PL + ES (grasp2vec)",
+        "PL + Aux + ES (grasp2vec)", "PL + ES (grasp2vec)"]
+    assert [ROWS[k].conditioning for k in "12345678"] == ["none", *["image"] * 6, "embedding"]
+    with pytest.raises(ValueError, match="neither pl nor es"):
+        LabelScheme(aux="zero")
+    with pytest.raises(ValueError, match="es='cosine'"):
+        LabelScheme(pl=True, es="cosine")
+    with pytest.raises(ValueError, match="row '9'"):
+        LoopConfig(row="9")
+    with pytest.raises(ValueError, match="bins=0"):
+        LoopConfig(row="6", bins=0)
+
+
+# -- the goal set and the store on the real env ---------------------------------------------------------------
+@pytest.fixture(scope="module")
+def oracle_bins() -> tuple[LoopConfig, list[dict]]:
+    torch.manual_seed(0)
+    config = LoopConfig(row="2e", **{**TINY, "instance_grasps": 6})
+    collector = Collector(config)
+    try:
+        weights = collector.policy.critic.state_dict()
+        records = collector.collect(0, weights)["records"] + collector.collect(1, weights)["records"]
+    finally:
+        collector.close()
+    return config, records
+
+
+def test_the_goal_set_holds_outcome_images_of_the_bins_own_grasped_objects(oracle_bins) -> None:
+    _, records = oracle_bins
+    by_bin: dict[int, list[dict]] = {}
+    for r in records:
+        by_bin.setdefault(r["bin"], []).append(r)
+    commanded = 0
+    for grasps in by_bin.values():
+        goal_phase = [r for r in grasps if r["source"] == "goal_phase"]
+        members = {r["k"] for r in goal_phase if r["grasped"]}
+        assert len(members) <= 3
+        for r in grasps:
+            if r["source"] == "goal_phase":
+                continue
+            commanded += 1
+            assert r["goal"] in members and (r["other"] in members or r["other"] == -1)
+            assert r["goal"] != r["other"]  # drawn without replacement
+            goal = grasps[r["goal"]]
+            # The goal image is that earlier grasp's outcome, and it shows what that grasp lifted: an object of
+            # this bin (the registry's record of what the env rendered, not the learner's knowledge).
+            assert IMAGE_IDENTITIES.lookup(goal["outcome"]) == tuple(goal["held"])
+            assert goal["held"] and goal["source"] == "goal_phase"
+    assert commanded > 0
+
+
+def test_every_stored_label_is_algorithm_1s_and_the_oracles_are_true(oracle_bins) -> None:
+    config, records = oracle_bins
+    store = TupleStore(config, lambda images: np.zeros((len(images), 128, 16, 16), np.float16))
+    store.add_chunk(records)
+    shows = store.goal_shows
+    checked = 0
+    for grasp, goal, reward in store.tuples:
+        r = records[grasp]
+        if not r["grasped"]:
+            assert reward == 0.0 and np.array_equal(store.goal_images[goal], records[_index(records, r, r["goal"])]["outcome"])
+            continue
+        truth = bool(set(shows[goal]) & set(r["held"]))
+        assert reward == (1.0 if truth else 0.0)  # PL's own outcome and the commanded goal, both true
+        checked += 1
+    assert checked > 0
+    n_grasped = sum(r["grasped"] for r in records)
+    commanded_grasped = sum(r["grasped"] and r["goal"] >= 0 for r in records)
+    failed_commanded = sum((not r["grasped"]) and r["goal"] >= 0 for r in records)
+    assert len(store.tuples) == n_grasped + commanded_grasped + failed_commanded
+
+
+def _index(records: list[dict], r: dict, k: int) -> int:
+    return next(i for i, x in enumerate(records) if x["bin"] == r["bin"] and x["k"] == k)
+
+
+def test_the_critic_reads_the_heatmap_of_the_goal_it_is_given() -> None:
+    critic = GoalGraspCritic(conditioning="embedding").eval()
+    feats = torch.rand(1, 128, 16, 16)
+    goals = torch.nn.functional.normalize(torch.rand(2, 128), dim=1)
+    actions = torch.rand(1, 7, 3) * 2 - 1
+    with torch.no_grad():
+        a = critic.head(critic.encode(feats, goals[:1]), actions)
+        b = critic.head(critic.encode(feats, goals[1:]), actions)
+        c = critic.head(critic.encode(feats, 3.0 * goals[:1]), actions)  # the heatmap is standardised per image
+    assert not torch.allclose(a, b)
+    assert torch.allclose(a, c, atol=1e-5)
+
+
+def test_deterministic_actions_repeat_and_survive_save_and_load(tmp_path: Path) -> None:
+    from g2v_sb3 import Grasp2Vec
+
+    config = LoopConfig(row="6", **TINY)
+    model = Grasp2Vec.pretrained()
+    from g2v_sb3.instance.algorithm1 import make_critic
+
+    policy = InstanceGraspPolicy(make_critic(config), model, 32, 4, 2, seed=3)
+    env = make_env("train", config)
+    obs, _ = env.reset(seed=4)
+    env.close()
+    a1, _ = policy.predict(obs)
+    a2, _ = policy.predict(obs)
+    batch = {k: np.stack([v, v]) for k, v in obs.items()}
+    a3, _ = policy.predict(batch)
+    loaded = InstanceGraspPolicy.load(policy.save(tmp_path / "p.pt"), model)
+    a4, _ = loaded.predict(obs)
+    assert np.array_equal(a1, a2) and np.array_equal(a1, a3[1]) and np.array_equal(a1, a4)
+    assert a1.shape == (3,) and np.all(np.abs(a1) <= 1)
+
+
+# -- runs -----------------------------------------------------------------------------------------------------
+def test_a_killed_run_resumes_to_the_same_result_and_other_settings_are_refused(tmp_path: Path) -> None:
+    config = LoopConfig(row="8", **{**TINY, "bins": 3})
+    full = run_loop(config, tmp_path / "full", workers=1, log=None)
+    partial = run_loop(config, tmp_path / "resumed", workers=1, stop_after_chunks=1, log=None)
+    assert partial["partial"] and partial["chunk"] == 1
+    resumed = run_loop(config, tmp_path / "resumed", workers=0, log=None)  # the inline collector: same result
+    for key in ("curve", "best", "seen", "unseen", "composite_seen", "tuples", "updates", "label_counts"):
+        assert resumed[key] == full[key], key
+    a = torch.load(tmp_path / "full" / "best.pt", weights_only=False)["state_dict"]
+    b = torch.load(tmp_path / "resumed" / "best.pt", weights_only=False)["state_dict"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    with pytest.raises(ValueError, match="bins=3, not 4"):
+        run_loop(LoopConfig(row="8", **{**TINY, "bins": 4}), tmp_path / "full", log=None)
+
+
+def test_the_smoke_preset_runs_every_row_and_writes_the_report(tmp_path: Path) -> None:
+    import ablation
+
+    summary = ablation.main(["--preset", "smoke", "--work", str(tmp_path / "work"), "--results",
+                             str(tmp_path / "results")])
+    assert sorted(summary["rows"]) == sorted(ablation.TABLE_ROWS)
+    for key, r in summary["rows"].items():
+        assert r["seen"]["n"] == 2 and r["unseen"]["n"] == 2, key
+        assert 0.0 <= r["seen"]["success"] <= 1.0
+        assert r["grasps"] > 0 and r["curve"], key
+    assert {"composite_seen", "composite_unseen"} <= set(summary["rows"]["8"])
+    md = (tmp_path / "results" / "ablation_smoke.md").read_text()
+    assert "| 6 | raw image CNN | PL + ES (grasp2vec) |" in md and "80.1" in md
+    for name in ("ablation_smoke.png", "ablation_smoke_curves.png", "ablation_smoke.json"):
+        assert (tmp_path / "results" / name).stat().st_size > 0
+    # Cached rows are read back, not rerun; a cached row made with other settings is refused.
+    again = ablation.run_row("smoke", "3", tmp_path / "work", 0, 0, tmp_path / "results")
+    assert again["seen"] == summary["rows"]["3"]["seen"]
+    cached = tmp_path / "results" / "ablation_smoke" / "row_3" / "result.json"
+    data = json.loads(cached.read_text())
+    data["config"]["bins"] = 99
+    cached.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="bins=99, not 2"):
+        ablation.run_row("smoke", "3", tmp_path / "work", 0, 0, tmp_path / "results")
+
+
+def test_the_benchmark_refuses_unknown_presets_and_rows() -> None:
+    import ablation
+
+    with pytest.raises(SystemExit):
+        ablation.parse_args(["--preset", "huge"])
+    with pytest.raises(SystemExit):
+        ablation.parse_args(["--rows", "3,9"])
+    with pytest.raises(ValueError, match="preset 'huge'"):
+        ablation.preset_config("huge", "3")
+    text = ablation.dry_run("paper", ["6"], 1)
+    assert "row 6" in text and "grasps" in text and " h " in text
+
+
+def test_success_rate_and_its_standard_error_by_hand() -> None:
+    p, se = success_rate([{"success": s} for s in (True, False, True, True)])
+    assert p == 0.75 and se == pytest.approx(np.sqrt(0.75 * 0.25 / 4))
+
+
+@pytest.mark.slow
+def test_oracle_labels_teach_instance_grasping_beyond_the_indiscriminate_chance(tmp_path: Path) -> None:
+    """~10 min: goal-conditioned pose QT-Opt (phi_o(g) conditioning, oracle labels) on 60 bins, against the
+    indiscriminate row trained the same way, on the same 90 evaluation trials of seen objects."""
+    budget = {"bins": 60, "bins_per_chunk": 10, "validate_every": 6, "val_trials": 30, "eval_trials": 90}
+    oracle = run_loop(LoopConfig(row="2e", **budget), tmp_path / "oracle", workers=1, log=None)
+    blind = run_loop(LoopConfig(row="1", **budget), tmp_path / "blind", workers=1, log=None)
+    assert oracle["seen"]["success"] > blind["seen"]["success"] + 0.15, (oracle["seen"], blind["seen"])
+    _ = evaluate  # the same evaluation protocol for both
