@@ -222,6 +222,10 @@ class LoopConfig:
         eval_trials: trials per split of the final evaluation (and of the composite goals).
         goals_per_eval_bin: goals (trials) an evaluation bin.
         cem: (samples, elites, iterations) of the CEM.
+        selection: how the policy picks its grasp (:data:`~g2v_sb3.instance.critic.SELECTIONS`): ``"proposals"``,
+            the critic's best of ``n_proposals`` indiscriminate depth grasps and perturbations of them, or
+            ``"cem"`` over the whole action box.
+        n_proposals: proposals a grasp.
         ae_bins: bins of indiscriminate grasps that train the autoencoder of ``es="autoencoder"``.
         ae_steps: its training steps.
     """
@@ -247,6 +251,8 @@ class LoopConfig:
     eval_trials: int = 300
     goals_per_eval_bin: int = 3
     cem: tuple[int, int, int] = (64, 6, 3)
+    selection: str = "proposals"
+    n_proposals: int = 16
     ae_bins: int = 150
     ae_steps: int = 1500
 
@@ -263,6 +269,11 @@ class LoopConfig:
                 raise ValueError(f"{name}={value!r}: expected a probability in [0, 1]")
         if self.steps_per_grasp < 0 or self.lr <= 0:
             raise ValueError(f"steps_per_grasp={self.steps_per_grasp!r}, lr={self.lr!r}: expected >= 0 and > 0")
+
+    def make_policy(self, critic: GoalGraspCritic, model: Grasp2Vec) -> InstanceGraspPolicy:
+        """The policy acting with ``critic`` under these settings."""
+        return InstanceGraspPolicy(critic, model, *self.cem, seed=self.seed, selection=self.selection,
+                                   n_proposals=self.n_proposals)
 
     @property
     def spec(self) -> Row:
@@ -317,7 +328,7 @@ class Collector:
         spec = config.spec
         self.env = make_env("train", config)
         self.model = Grasp2Vec.pretrained(image_size=config.image_size)
-        self.policy = InstanceGraspPolicy(make_critic(config), self.model, *config.cem)
+        self.policy = config.make_policy(make_critic(config), self.model)
         self.autoencoder = Grasp2Vec.load(autoencoder_path) if spec.scheme.es == "autoencoder" else None
         if spec.scheme.es == "autoencoder" and autoencoder_path is None:
             raise ValueError("es='autoencoder' needs the autoencoder's checkpoint (autoencoder_path)")
@@ -376,9 +387,7 @@ class Collector:
                 elif u < c.random_eps + explore:
                     action, source = indiscriminate_action(env, info, rng), "indiscriminate"
                 else:
-                    goal_input = None if goal_free else policy.goal_input(goal_record["outcome"][None])
-                    action = policy.act(policy.scene_input(obs["observation"][None]), goal_input,
-                                        deterministic=False, generator=generator)[0][0]
+                    action = policy.grasp(env, obs, info, deterministic=False, rng=rng, generator=generator)
                     source = "policy"
             scene = np.array(obs["observation"])
             obs, _, _, _, step_info = env.step(action)
@@ -579,7 +588,7 @@ class Learner:
     def policy(self, weights: dict[str, torch.Tensor] | None = None) -> InstanceGraspPolicy:
         critic = make_critic(self.config)
         critic.load_state_dict(weights if weights is not None else self.critic.state_dict())
-        return InstanceGraspPolicy(critic, self.g2v, *self.config.cem, seed=self.config.seed)
+        return self.config.make_policy(critic, self.g2v)
 
 
 # -- evaluation -----------------------------------------------------------------------------------------------
@@ -611,7 +620,7 @@ def evaluate(policy: InstanceGraspPolicy, env: gym.Env, n_trials: int, seed: int
     embeddings, a success if either rose).
 
     Returns:
-        One record per trial: ``bin_seed``, ``goals`` (object ids), ``held``, ``success``, ``q``.
+        One record per trial: ``bin_seed``, ``goals`` (object ids), ``held``, ``success``.
     """
     trials: list[dict[str, Any]] = []
     b = 0
@@ -629,17 +638,20 @@ def evaluate(policy: InstanceGraspPolicy, env: gym.Env, n_trials: int, seed: int
         for members, _ in commands:
             if len(trials) >= n_trials:
                 break
-            obs, _ = env.reset(options={"goal_image": images[members[0]], "goal_object": ids[members[0]]})
-            goal_vectors = None
+            # The env is not told the goal's identity (an object can roll out of the tray when it is dropped
+            # back, and the env refuses an absent goal); a trial whose goal left the bin is not counted.
+            obs, info = env.reset(options={"goal_image": images[members[0]], "goal_object": -1})
+            if not set(ids[i] for i in members) <= set(info["object_ids"]):
+                continue
+            goal_vector = None
             if composite and policy.critic.conditioning == "embedding":
-                goal_vectors = policy.unit_embedding(np.stack([images[i] for i in members])).mean(0)[None]
-            goal_input = policy.goal_input(np.array(obs["desired_goal"])[None], goal_vectors)
-            action, q = policy.act(policy.scene_input(np.array(obs["observation"])[None]), goal_input, True)
-            _, _, _, _, step_info = env.step(action[0])
+                goal_vector = policy.unit_embedding(np.stack([images[i] for i in members])).mean(0)
+            action = policy.grasp(env, obs, info, goal_vector=goal_vector, deterministic=True)
+            _, _, _, _, step_info = env.step(action)
             held = lifted_objects(step_info) if step_info["grasp_success"] else []
             goal_ids = [ids[i] for i in members]
             trials.append({"bin_seed": seed_b, "goals": goal_ids, "held": held,
-                           "success": bool(set(held) & set(goal_ids)), "q": float(q[0])})
+                           "success": bool(set(held) & set(goal_ids))})
             if progress is not None:
                 progress(len(trials))
     return trials

@@ -38,6 +38,9 @@ from g2v_sb3.qtopt.cem import cem_maximize, check_cem_settings
 from g2v_sb3.qtopt.networks import GoalImageEncoder, QNetwork
 
 CONDITIONINGS = ("none", "image", "embedding")
+#: How the policy picks its action: the CEM over the whole action box, or the best of the indiscriminate
+#: grasper's proposals (and small perturbations of them).
+SELECTIONS = ("cem", "proposals")
 SCENES = ("grasp2vec", "own")
 #: The pose action's size (x, y, yaw, each in [-1, 1]).
 ACTION_DIM = 3
@@ -153,12 +156,27 @@ class InstanceGraspPolicy:
         cem_samples: CEM samples per iteration.
         cem_elites: CEM elites.
         cem_iterations: CEM iterations.
-        seed: seeds the CEM of non-deterministic calls.
+        seed: seeds the CEM and the proposals of non-deterministic calls.
+        selection: ``"cem"`` (the CEM over the action box, QT-Opt's) or ``"proposals"``: the best of
+            ``n_proposals`` indiscriminate grasps planned from the depth image
+            (:func:`~g2v_sb3.instance.depth_grasp.grasp_proposals`) and ``jitter`` perturbations of each (standard
+            deviation ``jitter_scale`` in action units); it needs the scene's depth and calibration
+            (:meth:`grasp`), so :meth:`predict`, which sees the observation alone, uses the CEM.
+        n_proposals: proposals a state.
+        jitter: perturbed copies of each proposal.
+        jitter_scale: their standard deviation.
     """
 
     def __init__(self, critic: GoalGraspCritic, model: Grasp2Vec, cem_samples: int = 64, cem_elites: int = 6,
-                 cem_iterations: int = 3, seed: int = 0) -> None:
+                 cem_iterations: int = 3, seed: int = 0, selection: str = "cem", n_proposals: int = 16,
+                 jitter: int = 3, jitter_scale: float = 0.04) -> None:
         check_cem_settings(cem_samples, cem_elites, cem_iterations)
+        if selection not in SELECTIONS:
+            raise ValueError(f"selection={selection!r}: expected one of {SELECTIONS}")
+        if n_proposals < 1 or jitter < 0 or jitter_scale < 0:
+            raise ValueError(f"n_proposals={n_proposals}, jitter={jitter}, jitter_scale={jitter_scale}: expected "
+                             ">= 1, >= 0 and >= 0")
+        self.selection, self.n_proposals, self.jitter, self.jitter_scale = selection, n_proposals, jitter, jitter_scale
         self.critic = critic.eval()
         self.model = model.eval()
         self.model.requires_grad_(False)
@@ -212,10 +230,52 @@ class InstanceGraspPolicy:
                             self.cem_samples, self.cem_elites, self.cem_iterations, shared_noise=deterministic)
         return best.action.numpy().astype(np.float32), torch.sigmoid(best.value).numpy()
 
+    @torch.no_grad()
+    def choose(self, scene_input: torch.Tensor, goal_input: torch.Tensor | None, proposals: np.ndarray,
+               deterministic: bool = True, generator: torch.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The best of ``[B, K, 3]`` proposed actions and ``jitter`` perturbations of each, by the critic: actions
+        ``[B, 3]`` and their Q-values ``[B]``."""
+        features = self.critic.encode(scene_input, goal_input)
+        base = torch.as_tensor(np.asarray(proposals, dtype=np.float32))
+        b, k, d = base.shape
+        gen = torch.Generator().manual_seed(self.seed) if deterministic else (generator or self.generator)
+        noise = torch.randn((1 if deterministic else b, k * self.jitter, d), generator=gen) * self.jitter_scale
+        jittered = (base.repeat(1, self.jitter, 1) + noise).clamp(-1.0, 1.0)
+        candidates = torch.cat([base, jittered], dim=1)
+        scores = self.critic.head(features, candidates)
+        best = scores.argmax(dim=1)
+        action = candidates[torch.arange(b), best]
+        return action.numpy().astype(np.float32), torch.sigmoid(scores[torch.arange(b), best]).numpy()
+
+    def propose(self, env: Any, info: dict[str, Any], rng: np.random.Generator) -> np.ndarray:
+        """``[n_proposals, 3]`` indiscriminate pose actions for the scene of ``info`` (an env with
+        ``depth=True``)."""
+        from g2v_sb3.instance.depth_grasp import grasp_proposals
+
+        base = env.unwrapped
+        plans = grasp_proposals(info["scene_depth"], info["scene_calibration"], rng, base.pose_workspace,
+                                self.n_proposals)
+        return np.stack([base.pose_action(p.x, p.y, p.yaw) for p in plans])
+
+    def grasp(self, env: Any, observation: dict[str, np.ndarray], info: dict[str, Any],
+              goal_vector: np.ndarray | None = None, deterministic: bool = True,
+              rng: np.random.Generator | None = None, generator: torch.Generator | None = None) -> np.ndarray:
+        """The action for one observation of ``env`` (``g2v/KukaInstanceGrasp-v0`` with ``control="pose"`` and,
+        for ``selection="proposals"``, ``depth=True``) and its ``info``; ``goal_vector`` replaces the goal image
+        (``"embedding"`` conditioning: e.g. a composite goal)."""
+        scene = self.scene_input(np.asarray(observation["observation"])[None])
+        goal = None if self.critic.conditioning == "none" else np.asarray(observation["desired_goal"])[None]
+        goal_input = self.goal_input(goal, None if goal_vector is None else np.asarray(goal_vector)[None])
+        if self.selection == "cem":
+            return self.act(scene, goal_input, deterministic, generator)[0][0]
+        proposals = self.propose(env, info, np.random.default_rng(self.seed) if deterministic or rng is None else rng)
+        return self.choose(scene, goal_input, proposals[None], deterministic, generator)[0][0]
+
     def predict(self, observation: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         """SB3-style: actions for one ``g2v/KukaInstanceGrasp-v0`` observation (``observation`` and
-        ``desired_goal`` HWC uint8 images) or a batch of them."""
+        ``desired_goal`` HWC uint8 images) or a batch of them, by the CEM (the proposals need the depth image:
+        see :meth:`grasp`)."""
         scene = np.asarray(observation["observation"])
         single = scene.ndim == 3
         goal = np.asarray(observation["desired_goal"]) if self.critic.conditioning != "none" else None
@@ -233,6 +293,8 @@ class InstanceGraspPolicy:
         path.parent.mkdir(parents=True, exist_ok=True)
         torch.save({"critic": self.critic.settings(), "state_dict": self.critic.state_dict(),
                     "cem": [self.cem_samples, self.cem_elites, self.cem_iterations], "seed": self.seed,
+                    "selection": {"selection": self.selection, "n_proposals": self.n_proposals,
+                                  "jitter": self.jitter, "jitter_scale": self.jitter_scale},
                     "image_size": int(self.model.config.image_size), "meta": meta or {}}, path)
         return path
 
@@ -243,7 +305,7 @@ class InstanceGraspPolicy:
         critic = GoalGraspCritic(**data["critic"])
         critic.load_state_dict(data["state_dict"])
         model = model or Grasp2Vec.pretrained(image_size=int(data["image_size"]))
-        policy = cls(critic, model, *data["cem"], seed=int(data["seed"]))
+        policy = cls(critic, model, *data["cem"], seed=int(data["seed"]), **data.get("selection", {}))
         policy.meta = dict(data.get("meta", {}))
         return policy
 
@@ -260,4 +322,4 @@ class InstanceGraspPolicy:
     meta: dict[str, Any] = {}  # noqa: RUF012 - replaced per instance by load
 
 
-__all__ = ["CONDITIONINGS", "SCENES", "GoalGraspCritic", "InstanceGraspPolicy", "OwnSceneTower"]
+__all__ = ["CONDITIONINGS", "SCENES", "SELECTIONS", "GoalGraspCritic", "InstanceGraspPolicy", "OwnSceneTower"]

@@ -128,19 +128,28 @@ def indiscriminate_plan(depth: np.ndarray, calibration: CameraCalibration, rng: 
     Returns:
         The plan; with no object pixel in view, a grasp at a uniformly drawn pixel.
     """
+    return grasp_proposals(depth, calibration, rng, workspace, 1, radius)[0]
+
+
+def grasp_proposals(depth: np.ndarray, calibration: CameraCalibration, rng: np.random.Generator,
+                    workspace: tuple[np.ndarray, np.ndarray], n: int, radius: float = 0.025) -> list[GraspPlan]:
+    """``n`` indiscriminate grasps (:func:`indiscriminate_plan`), from ``n`` object pixels drawn with replacement:
+    the candidates a critic chooses among."""
     depth = np.asarray(depth, dtype=np.float64)
     if depth.shape != (calibration.height, calibration.width):
         raise ValueError(f"depth of shape {depth.shape}: expected ({calibration.height}, {calibration.width})")
+    if n < 1:
+        raise ValueError(f"n={n}: expected at least one proposal")
     points = calibration.depth_to_points(depth)
     lo, hi = (np.asarray(c, dtype=np.float64) for c in workspace)
     inside = np.all((points[..., :2] >= lo) & (points[..., :2] <= hi), axis=-1)
     rows, cols = np.nonzero(inside & (points[..., 2] > floor_height(points) + OBJECT_HEIGHT))
     if rows.size == 0:
-        seed = (int(rng.integers(depth.shape[0])), int(rng.integers(depth.shape[1])))
+        seeds = [(int(rng.integers(depth.shape[0])), int(rng.integers(depth.shape[1]))) for _ in range(n)]
     else:
-        k = int(rng.integers(rows.size))
-        seed = (int(rows[k]), int(cols[k]))
-    return plan_grasp(depth, calibration, seed, radius=radius)
+        picks = rng.integers(rows.size, size=n)
+        seeds = [(int(rows[k]), int(cols[k])) for k in picks]
+    return [plan_grasp(depth, calibration, seed, radius=radius) for seed in seeds]
 
 
 def across(xy: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, float]:
@@ -158,4 +167,4 @@ def across(xy: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, float]:
     return centre, (yaw + np.pi / 2) % np.pi - np.pi / 2
 
 
-__all__ = ["GraspPlan", "across", "floor_height", "indiscriminate_plan", "plan_grasp"]
+__all__ = ["GraspPlan", "across", "floor_height", "grasp_proposals", "indiscriminate_plan", "plan_grasp"]
