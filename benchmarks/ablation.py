@@ -42,8 +42,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from g2v_sb3.instance.algorithm1 import PAPER_COMPOSITE, ROWS, LoopConfig, iter_rows, run_loop, \
-    train_row_autoencoder
+from g2v_sb3.instance.algorithm1 import PAPER_COMPOSITE, ROWS, LoopConfig, iter_rows, run_loop, train_row_autoencoder
 
 RESULTS = Path(__file__).resolve().parent / "results"
 TABLE_ROWS = ["1", "2", "3", "4", "5", "6", "7", "8"]
@@ -74,6 +73,7 @@ def preset_config(preset: str, key: str, seed: int = 0) -> LoopConfig:
 
 
 def cached_dir(preset: str, key: str, results: Path = RESULTS) -> Path:
+    """Where a finished row of ``preset`` is kept (committed)."""
     return results / f"ablation_{preset}" / f"row_{key}"
 
 
@@ -92,8 +92,9 @@ def run_row(preset: str, key: str, work: Path, workers: int, seed: int, results:
     if (cache / "result.json").exists():
         result = json.loads((cache / "result.json").read_text())
         if result["config"] != config.to_dict():
-            raise ValueError(f"{cache} holds row {key} made with other settings ({_first_difference(result['config'], config.to_dict())}): "
-                             "delete that folder to rerun it, or run with the settings it was made with")
+            difference = _first_difference(result["config"], config.to_dict())
+            raise ValueError(f"{cache} holds row {key} made with other settings ({difference}): delete that folder "
+                             "to rerun it, or run with the settings it was made with")
         print(f"row {key}: cached ({cache})")
         return result
     out = work / preset / f"row_{key}"
@@ -271,6 +272,7 @@ def dry_run(preset: str, keys: list[str], workers: int) -> str:
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The command line (errors name the bad value and the choices)."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--preset", default="smoke", help=f"one of {sorted(PRESETS)}")
     p.add_argument("--rows", default=None, help="comma-separated row keys (default: the preset's rows)")
@@ -293,6 +295,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Run the requested rows (or the dry run), then write the report; returns the report's summary."""
     args = parse_args(argv)
     if args.dry_run:
         text = dry_run(args.preset, args.rows, args.workers)

@@ -21,7 +21,8 @@ import numpy as np
 def quiet_output() -> Iterator[None]:
     """Send what C code prints to stdout and stderr (file descriptors 1 and 2) to /dev/null meanwhile: pybullet
     prints ``argv[0]=`` (stdout) and its build time (stderr) at every connection. Python exceptions still reach
-    the caller. A no-op where the streams have no file descriptors."""
+    the caller. A no-op where the streams have no file descriptors.
+    """
     try:
         sys.stdout.flush()
         sys.stderr.flush()

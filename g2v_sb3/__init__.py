@@ -10,6 +10,8 @@ This package depends on ``g2v_envs`` only through the public env contracts. Its 
 - ``QTOpt``: the algorithm (:mod:`g2v_sb3.qtopt`);
 - ``LocalisingGrasper``: instance grasping with no policy training: localise, grasp, check, retry
   (:mod:`g2v_sb3.instance.localise`);
+- ``InstanceGraspPolicy``: instance grasping learned by Algorithm 1 without labels (``.pretrained()``)
+  (:mod:`g2v_sb3.instance.critic`);
 - ``OutcomeEmbedder``: the Protocol the reward wrapper and the buffer need of an embedding (:mod:`g2v_sb3.protocols`).
 """
 
@@ -27,6 +29,7 @@ _PUBLIC = {
     "QTOpt": "g2v_sb3.qtopt",
     "OutcomeEmbedder": "g2v_sb3.protocols",
     "LocalisingGrasper": "g2v_sb3.instance.localise",
+    "InstanceGraspPolicy": "g2v_sb3.instance.critic",
 }
 __all__ = sorted(_PUBLIC)
 

@@ -140,7 +140,8 @@ def _check_schemes(schemes: Sequence[str], aux_reward: str, oracle: bool, has_mo
 
 def model_from_env(env: VecEnv | None) -> OutcomeEmbedder | None:
     """The embedder of the first :class:`~g2v_sb3.rewards.Grasp2VecReward` wrapper around ``env``'s first env
-    (SB3 hands the buffer the algorithm's VecEnv), or None (no env, or no such wrapper)."""
+    (SB3 hands the buffer the algorithm's VecEnv), or None (no env, or no such wrapper).
+    """
     if env is None:
         return None
     from g2v_sb3.rewards import Grasp2VecReward

@@ -125,7 +125,8 @@ def test_every_stored_label_is_algorithm_1s_and_the_oracles_are_true(oracle_bins
     for grasp, goal, reward in store.tuples:
         r = records[grasp]
         if not r["grasped"]:
-            assert reward == 0.0 and np.array_equal(store.goal_images[goal], records[_index(records, r, r["goal"])]["outcome"])
+            commanded = records[_index(records, r, r["goal"])]
+            assert reward == 0.0 and np.array_equal(store.goal_images[goal], commanded["outcome"])
             continue
         truth = bool(set(shows[goal]) & set(r["held"]))
         assert reward == (1.0 if truth else 0.0)  # PL's own outcome and the commanded goal, both true
@@ -173,6 +174,52 @@ def test_deterministic_actions_repeat_and_survive_save_and_load(tmp_path: Path) 
     a4, _ = loaded.predict(obs)
     assert np.array_equal(a1, a2) and np.array_equal(a1, a3[1]) and np.array_equal(a1, a4)
     assert a1.shape == (3,) and np.all(np.abs(a1) <= 1)
+
+
+def test_proposals_are_indiscriminate_grasps_across_the_objects_in_view() -> None:
+    from g2v_envs.cameras import CameraCalibration
+    from g2v_sb3.instance.depth_grasp import grasp_proposals
+
+    k = np.array([[640.0, 0, 31.5], [0, 640.0, 31.5], [0, 0, 1]])  # 1.5 mm a pixel
+    down = np.diag([1.0, -1.0, -1.0, 1.0]) @ np.array([[1.0, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, -1], [0, 0, 0, 1]])
+    cal = CameraCalibration(k, down, 64, 64)  # 1 m above the floor z = 0, looking straight down
+    depth = np.full((64, 64), 1.0)
+    # Two 3 cm high bars; at 0.97 m a pixel spans 0.97 / 640 m, so a bar's centre lies (mean pixel - 31.5) pixels
+    # of that size from the centre: x = (15.5 - 31.5) * 0.97 / 640 = -0.02425 m for the first (rows 28-35, y = 0),
+    # x = +0.02425, y = +0.02425 for the second (image rows grow towards -y).
+    depth[28:36, 8:24] = 0.97  # along x: the fingers close across it, yaw +-pi/2
+    depth[8:24, 44:52] = 0.97  # along y: yaw 0
+    workspace = (np.array([-0.05, -0.05]), np.array([0.05, 0.05]))
+    plans = grasp_proposals(depth, cal, np.random.default_rng(0), workspace, 40)
+    centres = np.array([[p.x, p.y] for p in plans])
+    on_a = np.linalg.norm(centres - [-0.02425, 0.0], axis=1) < 0.001
+    on_b = np.linalg.norm(centres - [0.02425, 0.02425], axis=1) < 0.001
+    assert np.all(on_a | on_b) and on_a.sum() > 5 and on_b.sum() > 5  # both objects, in proportion to their area
+    yaws = np.array([abs(p.yaw) for p in plans])
+    assert np.allclose(yaws[on_a], np.pi / 2, atol=0.05) and np.allclose(yaws[on_b], 0.0, atol=0.05)
+
+
+def test_a_proposals_policy_gives_the_same_grasp_twice_and_prefers_what_its_critic_scores() -> None:
+    from g2v_sb3 import Grasp2Vec
+    from g2v_sb3.instance.algorithm1 import make_critic
+
+    config = LoopConfig(row="8", **TINY)
+    policy = config.make_policy(make_critic(config), Grasp2Vec.pretrained())
+    env = make_env("train", config)
+    obs, info = env.reset(seed=5)
+    a1 = policy.grasp(env, obs, info)
+    a2 = policy.grasp(env, obs, info)
+    proposals = policy.propose(env, info, np.random.default_rng(policy.seed))
+    env.close()
+    assert np.array_equal(a1, a2)
+    # The chosen action is a proposal or a small perturbation of one (jitter_scale 0.04 a coordinate).
+    assert np.min(np.abs(proposals - a1).max(axis=1)) < 0.2
+    scene = policy.scene_input(obs["observation"][None])
+    goal = policy.goal_input(obs["desired_goal"][None])
+    with torch.no_grad():
+        q = torch.sigmoid(policy.critic.head(policy.critic.encode(scene, goal), torch.from_numpy(proposals)[None]))[0]
+    _, q_best = policy.choose(scene, goal, proposals[None])
+    assert q_best[0] >= float(q.max()) - 1e-6  # the best proposal or better
 
 
 # -- runs -----------------------------------------------------------------------------------------------------

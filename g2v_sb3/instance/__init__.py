@@ -2,6 +2,10 @@
 
 - :mod:`.localise`: :class:`LocalisingGrasper`, grasp2vec's localisation + an indiscriminate grasp + the
   similarity check, with retries (no policy training);
-- :mod:`.depth_grasp`: the indiscriminate top-down grasp chosen from a depth image;
+- :mod:`.depth_grasp`: the indiscriminate top-down grasp chosen from a depth image (and proposals of them);
+- :mod:`.algorithm1`: the paper's Algorithm 1, instance grasping learned without labels (goal sets from
+  indiscriminate grasps, PL / ES / Aux / Aux(0) / oracle labels, a collector beside the learner, early stopping);
+- :mod:`.critic`: its goal-conditioned critic and :class:`~g2v_sb3.instance.critic.InstanceGraspPolicy` (the
+  shipped policy: ``InstanceGraspPolicy.pretrained()``);
 - :mod:`.demo`: the main job's picture and animation of it.
 """

@@ -162,6 +162,7 @@ class Row:
 
     @property
     def title(self) -> str:
+        """The goal-conditioning column of the table."""
         cond = {"none": "indiscriminate grasping", "image": "raw image CNN", "embedding": "phi_o(g)"}[
             self.conditioning]
         scene = "" if self.scene == "grasp2vec" else ", own scene tower"
@@ -277,19 +278,23 @@ class LoopConfig:
 
     @property
     def spec(self) -> Row:
+        """The row these settings train."""
         return ROWS[self.row]
 
     @property
     def n_chunks(self) -> int:
+        """Collection chunks of the run."""
         return -(-self.bins // self.bins_per_chunk)
 
     def to_dict(self) -> dict[str, Any]:
+        """A JSON-able form (saved beside a run)."""
         d = dataclasses.asdict(self)
         d["cem"] = list(self.cem)
         return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> LoopConfig:
+        """The inverse of :meth:`to_dict`."""
         d = dict(d)
         d["cem"] = tuple(d["cem"])
         return cls(**d)
@@ -309,7 +314,7 @@ def make_env(split: str, config: LoopConfig) -> gym.Env:
 
 def indiscriminate_action(env: gym.Env, info: dict[str, Any], rng: np.random.Generator) -> np.ndarray:
     """The indiscriminate grasper's pose action for the scene ``info`` (``depth=True``) describes."""
-    base = env.unwrapped
+    base: Any = env.unwrapped
     plan = indiscriminate_plan(info["scene_depth"], info["scene_calibration"], rng, base.pose_workspace)
     return base.pose_action(plan.x, plan.y, plan.yaw)
 
@@ -329,11 +334,14 @@ class Collector:
         self.env = make_env("train", config)
         self.model = Grasp2Vec.pretrained(image_size=config.image_size)
         self.policy = config.make_policy(make_critic(config), self.model)
-        self.autoencoder = Grasp2Vec.load(autoencoder_path) if spec.scheme.es == "autoencoder" else None
-        if spec.scheme.es == "autoencoder" and autoencoder_path is None:
-            raise ValueError("es='autoencoder' needs the autoencoder's checkpoint (autoencoder_path)")
+        self.autoencoder: Grasp2Vec | None = None
+        if spec.scheme.es == "autoencoder":
+            if autoencoder_path is None:
+                raise ValueError("es='autoencoder' needs the autoencoder's checkpoint (autoencoder_path)")
+            self.autoencoder = Grasp2Vec.load(autoencoder_path)
 
     def close(self) -> None:
+        """Close the env."""
         self.env.close()
 
     def collect(self, chunk: int, weights: dict[str, torch.Tensor]) -> dict[str, Any]:
@@ -354,7 +362,6 @@ class Collector:
         rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(7,)))
         generator = torch.Generator().manual_seed(int(seed % (2**63)))
         explore = c.exploration(b)
-        goal_free = c.spec.conditioning == "none"
         obs, info = env.reset(seed=seed)
         records: list[dict[str, Any]] = []
         goals: list[int] = []  # record indices (in this bin) whose outcomes make G
@@ -583,9 +590,11 @@ class Learner:
         return float(loss.item())
 
     def weights(self) -> dict[str, torch.Tensor]:
+        """A copy of the critic's weights."""
         return {k: v.detach().clone() for k, v in self.critic.state_dict().items()}
 
     def policy(self, weights: dict[str, torch.Tensor] | None = None) -> InstanceGraspPolicy:
+        """The greedy policy of ``weights`` (default: the critic's now), on a copy of the critic."""
         critic = make_critic(self.config)
         critic.load_state_dict(weights if weights is not None else self.critic.state_dict())
         return self.config.make_policy(critic, self.g2v)
@@ -596,7 +605,8 @@ def outcome_goals(env: gym.Env, info: dict[str, Any], rng: np.random.Generator, 
                   max_tries: int) -> tuple[list[np.ndarray], list[int]]:
     """Evaluation goals made as training makes them: indiscriminate grasps of the bin, keeping the outcome
     images that show one object (each of another object; the identity is the evaluation's, never a learner's).
-    Leaves the env after a grasp (objects are dropped back at the next reset)."""
+    Leaves the env after a grasp (objects are dropped back at the next reset).
+    """
     images: list[np.ndarray] = []
     ids: list[int] = []
     for k in range(max_tries):
@@ -682,7 +692,8 @@ def _evaluate_file(args: tuple[str, dict[str, Any], str, int, bool]) -> list[dic
 def train_row_autoencoder(config: LoopConfig, path: Path) -> Path:
     """Row 5's similarity model: grasp2vec's towers trained as autoencoders (:mod:`g2v_sb3.autoencoder`) on
     triplets of ``ae_bins`` bins of indiscriminate grasps of the training split (label-free, like grasp2vec's own
-    data). Cached at ``path``."""
+    data). Cached at ``path``.
+    """
     from g2v_sb3.autoencoder import train_autoencoder
     from g2v_sb3.triplets import Triplets
 
@@ -841,14 +852,15 @@ def run_loop(config: LoopConfig, out: str | Path, workers: int = 1, stop_after_c
                                   config.goals_per_eval_bin)
                 p, se = success_rate(trials)
                 state.validate_s += time.perf_counter() - t0
-                point = {"chunk": k + 1, "bins": min((k + 1) * config.bins_per_chunk, config.bins),
+                point: dict[str, Any] = {"chunk": k + 1, "bins": min((k + 1) * config.bins_per_chunk, config.bins),
                          "grasps": state.grasps, "updates": learner.n_updates, "val_success": p, "val_se": se,
                          "loss": float(np.mean(losses)) if losses else None}
                 state.curve.append(point)
                 if state.best is None or p > state.best["val_success"]:
                     state.best = point
                     learner.policy().save(out / "best.pt", meta={"row": config.row, **point})
-                line += f", validation {100 * p:.1f} +- {100 * se:.1f} % (best {100 * state.best['val_success']:.1f})"
+                best = state.best["val_success"]
+                line += f", validation {100 * p:.1f} +- {100 * se:.1f} % (best {100 * best:.1f})"
             state.chunk = k + 1
             _atomic_save({"critic": learner.critic.state_dict(), "optimizer": learner.optimizer.state_dict(),
                           "rng": learner.rng.bit_generator.state, "n_updates": learner.n_updates,

@@ -10,11 +10,13 @@ strided CNN trained with it (``scene="own"``). The goal enters as a vector ``v``
 - ``conditioning="none"``: no goal (indiscriminate grasping, row 1).
 
 ``v`` is dotted with every cell of the scene map (grasp2vec's localisation heatmap when ``v = phi_o(g)``), and the
-heatmap, standardised per image, is given to the critic as one more input channel beside the scene features. An
-experiment here found this is what lets a few thousand grasps teach *which* object: the goal vector added to, or
-multiplied into, the features left the critic at chance among a bin's objects (issue 17's notes). The rest is
-:class:`~g2v_sb3.qtopt.networks.QNetwork` at the feature map's grid with the spatial readout (a value per cell,
-read where the grasp position points).
+heatmap ``H``, standardised per image, is given to the critic twice: as one more input channel beside the scene
+features, and added, with a learned gain, to the per-cell values that the spatial readout averages where the grasp
+points: ``Q(s, a, g) = sum_c w_c(a) (v_c(s, a, g) + gain * H_c)``. An experiment here found the heatmap is what lets
+a few thousand grasps teach *which* object: the goal vector added to, or multiplied into, the features left the
+critic at chance among a bin's objects (issue 17's notes); the direct term lets the goal's evidence at the grasped
+cell count from the first updates. The rest is :class:`~g2v_sb3.qtopt.networks.QNetwork` at the feature map's grid
+with the spatial readout (a value per cell, read where the grasp position points).
 
 Example:
     >>> import torch
@@ -59,6 +61,7 @@ class OwnSceneTower(nn.Module):
         )
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
+        """``[B, 3, S, S]`` float images to ``[B, dim, S/4, S/4]``."""
         return self.net(images)
 
 
@@ -95,6 +98,7 @@ class GoalGraspCritic(nn.Module):
         extra = 0 if conditioning == "none" else 1
         self.q = QNetwork((feature_dim + extra, grid, grid), ACTION_DIM, n_channels=n_channels, n_hidden=n_hidden,
                           action_readout="spatial", feature_input=True)
+        self.heat_gain = nn.Parameter(torch.tensor(1.0)) if extra else None
 
     def settings(self) -> dict[str, Any]:
         """The constructor's arguments (saved with the weights)."""
@@ -110,8 +114,9 @@ class GoalGraspCritic(nn.Module):
         """``[B, D]`` from ``[B, 3, H, W]`` float goal images (``"image"``) or ``[B, D]`` embeddings."""
         return self.goal_encoder(goal) if self.goal_encoder is not None else goal
 
-    def encode(self, scene: torch.Tensor, goal: torch.Tensor | None = None) -> torch.Tensor:
-        """Per-state features (once per state; :meth:`head` scores any number of actions on them).
+    def encode(self, scene: torch.Tensor, goal: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Per-state features and the standardised heatmap (once per state; :meth:`head` scores any number of
+        actions on them).
 
         Args:
             scene: ``[B, D, g, g]`` frozen scene maps, or ``[B, 3, S, S]`` float images with ``scene="own"``.
@@ -120,17 +125,25 @@ class GoalGraspCritic(nn.Module):
         """
         feats = self.scene_map(scene)
         if self.conditioning == "none":
-            return self.q.encode(feats)
+            return self.q.encode(feats), None
         if goal is None:
             raise ValueError(f"a conditioning={self.conditioning!r} critic called without a goal")
         heat = torch.einsum("bd,bdhw->bhw", self.goal_vector(goal), feats)
         mean = heat.mean(dim=(1, 2), keepdim=True)
         std = heat.std(dim=(1, 2), keepdim=True).clamp_min(1e-6)
-        return self.q.encode(torch.cat([feats, ((heat - mean) / std)[:, None]], dim=1))
+        heat = (heat - mean) / std
+        return self.q.encode(torch.cat([feats, heat[:, None]], dim=1)), heat
 
-    def head(self, features: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """``[B, N]`` logits of ``[B, N, 3]`` actions."""
-        return self.q.head(features, actions)
+    def head(self, features: tuple[torch.Tensor, torch.Tensor | None], actions: torch.Tensor) -> torch.Tensor:
+        """``[B, N]`` logits of ``[B, N, 3]`` actions on :meth:`encode`'s output."""
+        x, heat = features
+        b, n, _ = actions.shape
+        merged = x[:, None] + self.q.action_fc(actions)[..., None, None]  # [B, N, C, h, w]
+        values = self.q.post(merged.reshape(b * n, *x.shape[1:])).reshape(b, n, -1)
+        if heat is not None and self.heat_gain is not None:
+            values = values + self.heat_gain * heat.reshape(b, 1, -1)
+        weights = torch.softmax(self.q.action_attention(actions), dim=-1)  # [B, N, h*w]
+        return (values * weights).sum(-1)
 
     def forward(self, scene: torch.Tensor, actions: torch.Tensor, goal: torch.Tensor | None = None) -> torch.Tensor:
         """``[B]`` logits of one ``[B, 3]`` action per state."""
@@ -200,7 +213,8 @@ class InstanceGraspPolicy:
 
     def goal_input(self, goals: np.ndarray | None, goal_vectors: np.ndarray | None = None) -> torch.Tensor | None:
         """The critic's goal input: goal images ``[B, H, W, 3]`` uint8, or (``"embedding"`` conditioning only)
-        goal vectors ``[B, D]`` (e.g. the mean of two unit embeddings: a composite goal)."""
+        goal vectors ``[B, D]`` (e.g. the mean of two unit embeddings: a composite goal).
+        """
         if self.critic.conditioning == "none":
             return None
         if goal_vectors is not None:
@@ -226,7 +240,7 @@ class InstanceGraspPolicy:
         features = self.critic.encode(scene_input, goal_input)
         low = -torch.ones(ACTION_DIM)
         gen = torch.Generator().manual_seed(self.seed) if deterministic else (generator or self.generator)
-        best = cem_maximize(lambda a: self.critic.head(features, a), features.shape[0], low, -low, gen,
+        best = cem_maximize(lambda a: self.critic.head(features, a), scene_input.shape[0], low, -low, gen,
                             self.cem_samples, self.cem_elites, self.cem_iterations, shared_noise=deterministic)
         return best.action.numpy().astype(np.float32), torch.sigmoid(best.value).numpy()
 
@@ -234,7 +248,8 @@ class InstanceGraspPolicy:
     def choose(self, scene_input: torch.Tensor, goal_input: torch.Tensor | None, proposals: np.ndarray,
                deterministic: bool = True, generator: torch.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The best of ``[B, K, 3]`` proposed actions and ``jitter`` perturbations of each, by the critic: actions
-        ``[B, 3]`` and their Q-values ``[B]``."""
+        ``[B, 3]`` and their Q-values ``[B]``.
+        """
         features = self.critic.encode(scene_input, goal_input)
         base = torch.as_tensor(np.asarray(proposals, dtype=np.float32))
         b, k, d = base.shape
@@ -249,7 +264,8 @@ class InstanceGraspPolicy:
 
     def propose(self, env: Any, info: dict[str, Any], rng: np.random.Generator) -> np.ndarray:
         """``[n_proposals, 3]`` indiscriminate pose actions for the scene of ``info`` (an env with
-        ``depth=True``)."""
+        ``depth=True``).
+        """
         from g2v_sb3.instance.depth_grasp import grasp_proposals
 
         base = env.unwrapped
@@ -262,7 +278,8 @@ class InstanceGraspPolicy:
               rng: np.random.Generator | None = None, generator: torch.Generator | None = None) -> np.ndarray:
         """The action for one observation of ``env`` (``g2v/KukaInstanceGrasp-v0`` with ``control="pose"`` and,
         for ``selection="proposals"``, ``depth=True``) and its ``info``; ``goal_vector`` replaces the goal image
-        (``"embedding"`` conditioning: e.g. a composite goal)."""
+        (``"embedding"`` conditioning: e.g. a composite goal).
+        """
         scene = self.scene_input(np.asarray(observation["observation"])[None])
         goal = None if self.critic.conditioning == "none" else np.asarray(observation["desired_goal"])[None]
         goal_input = self.goal_input(goal, None if goal_vector is None else np.asarray(goal_vector)[None])
@@ -275,7 +292,8 @@ class InstanceGraspPolicy:
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         """SB3-style: actions for one ``g2v/KukaInstanceGrasp-v0`` observation (``observation`` and
         ``desired_goal`` HWC uint8 images) or a batch of them, by the CEM (the proposals need the depth image:
-        see :meth:`grasp`)."""
+        see :meth:`grasp`).
+        """
         scene = np.asarray(observation["observation"])
         single = scene.ndim == 3
         goal = np.asarray(observation["desired_goal"]) if self.critic.conditioning != "none" else None
@@ -288,7 +306,8 @@ class InstanceGraspPolicy:
     # -- files ------------------------------------------------------------------------------------------------
     def save(self, path: str | Path, meta: dict[str, Any] | None = None) -> Path:
         """Save the critic (its settings and weights) and the CEM settings; the grasp2vec model is named by its
-        ``image_size`` and must be the shipped one (``Grasp2Vec.pretrained``)."""
+        ``image_size`` and must be the shipped one (``Grasp2Vec.pretrained``).
+        """
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         torch.save({"critic": self.critic.settings(), "state_dict": self.critic.state_dict(),
@@ -305,14 +324,16 @@ class InstanceGraspPolicy:
         critic = GoalGraspCritic(**data["critic"])
         critic.load_state_dict(data["state_dict"])
         model = model or Grasp2Vec.pretrained(image_size=int(data["image_size"]))
-        policy = cls(critic, model, *data["cem"], seed=int(data["seed"]), **data.get("selection", {}))
+        samples, elites, iterations = data["cem"]
+        policy = cls(critic, model, samples, elites, iterations, int(data["seed"]), **data.get("selection", {}))
         policy.meta = dict(data.get("meta", {}))
         return policy
 
     @classmethod
     def pretrained(cls) -> InstanceGraspPolicy:
         """The shipped instance-grasping policy: Algorithm 1 without labels (the cpu preset's best unsupervised
-        row of ``benchmarks/ablation.py``) on the shipped 64 px grasp2vec model."""
+        row of ``benchmarks/ablation.py``) on the shipped 64 px grasp2vec model.
+        """
         path = WEIGHTS / "instance_policy_64.pt"
         if not path.exists():
             raise FileNotFoundError(f"{path} is missing: reinstall the package, or train one with "

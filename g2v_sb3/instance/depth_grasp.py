@@ -134,7 +134,8 @@ def indiscriminate_plan(depth: np.ndarray, calibration: CameraCalibration, rng: 
 def grasp_proposals(depth: np.ndarray, calibration: CameraCalibration, rng: np.random.Generator,
                     workspace: tuple[np.ndarray, np.ndarray], n: int, radius: float = 0.025) -> list[GraspPlan]:
     """``n`` indiscriminate grasps (:func:`indiscriminate_plan`), from ``n`` object pixels drawn with replacement:
-    the candidates a critic chooses among."""
+    the candidates a critic chooses among.
+    """
     depth = np.asarray(depth, dtype=np.float64)
     if depth.shape != (calibration.height, calibration.width):
         raise ValueError(f"depth of shape {depth.shape}: expected ({calibration.height}, {calibration.width})")
