@@ -16,11 +16,9 @@ Usage: ``python benchmarks/buffer_memory.py --episodes 8 --transitions 4096``
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import time
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -30,10 +28,11 @@ from gymnasium import spaces
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
 import g2v_envs  # noqa: F401  (registers the ids)
+from benchmarks.common import parent_parser, results_path, write_results
 from g2v_sb3.embedding import Grasp2Vec
 from g2v_sb3.relabel import GoalRelabelingReplayBuffer, replay_buffer_nbytes
 
-RESULTS = Path(__file__).resolve().parent / "results" / "buffer_memory.json"
+RESULTS = results_path("buffer_memory")
 Step = tuple[dict[str, np.ndarray], dict[str, np.ndarray], Any, float, bool, dict[str, Any]]
 
 
@@ -162,19 +161,22 @@ def main(args: Args) -> dict[str, Any]:
               f"{r['ratio_stock_over_ours_allocated']:.1f}x less")
     result = {"args": asdict(args), "results": rows, "seconds": time.perf_counter() - start,
               "machine": platform.platform(), "note": __doc__.split("\n\n")[1].replace("\n", " ")}
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2) + "\n")
-    print(f"wrote {out}")
+    write_results("buffer_memory", result, out=args.out, indent=2)
     return result
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
     """Command-line arguments as :class:`Args`."""
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+                                     parents=[parent_parser(seed=Args.seed)])
     for name, default in asdict(Args()).items():
-        parser.add_argument("--" + name.replace("_", "-"), type=type(default), default=default)
-    return Args(**vars(parser.parse_args(argv)))
+        if name not in ("seed", "out"):
+            parser.add_argument("--" + name.replace("_", "-"), type=type(default), default=default)
+    parser.add_argument("--out", default=None, help="the JSON (default: buffer_memory.json in --results)")
+    ns = vars(parser.parse_args(argv))
+    results = ns.pop("results")
+    ns["out"] = str(ns["out"] or results_path("buffer_memory", results))
+    return Args(**ns)
 
 
 if __name__ == "__main__":

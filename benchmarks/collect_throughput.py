@@ -17,7 +17,6 @@ settings, measured in the same run, on one core.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import tempfile
@@ -31,11 +30,12 @@ import pybullet_data
 from pybullet_utils import bullet_client
 
 import g2v_envs
+from benchmarks.common import parent_parser, results_path, write_results
 from g2v_envs.collect import CollectConfig, run_worker
 from g2v_envs.data import package_versions
 from g2v_envs.objects import MESH_SCALE, mesh_vertices, object_set
 
-RESULTS = Path(__file__).resolve().parent / "results" / "collect_throughput.json"
+RESULTS = results_path("collect_throughput")
 TARGET_PER_HOUR = 20_000
 
 
@@ -288,24 +288,23 @@ def main(args: Args) -> dict:
         "versions": package_versions(),
         "version": g2v_envs.__version__,
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2))
-    print(f"wrote {args.out}")
+    write_results("collect_throughput", result, out=args.out, indent=2)
     return result
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
     """Command-line flags for :class:`Args`."""
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+                                parents=[parent_parser(seed=Args.seed)])
     p.add_argument("--seconds", type=float, default=Args.seconds)
     p.add_argument("--baseline-seconds", type=float, default=Args.baseline_seconds)
     p.add_argument("--settings", nargs="+", default=list(Args.settings), help="split:after_grasp, e.g. train:remove")
     p.add_argument("--n-objects", type=int, default=Args.n_objects)
     p.add_argument("--image-size", type=int, default=Args.image_size)
     p.add_argument("--grasps-per-bin", type=int, default=Args.grasps_per_bin)
-    p.add_argument("--seed", type=int, default=Args.seed)
-    p.add_argument("--out", type=Path, default=RESULTS)
+    p.add_argument("--out", type=Path, default=None, help="the JSON (default: collect_throughput.json in --results)")
     a = p.parse_args(argv)
+    a.out = a.out or results_path("collect_throughput", a.results)
     return Args(a.seconds, a.baseline_seconds, tuple(a.settings), a.n_objects, a.image_size, a.grasps_per_bin,
                 a.seed, a.out)
 

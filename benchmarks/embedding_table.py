@@ -12,7 +12,6 @@ Example:
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 from typing import Any
@@ -20,6 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from benchmarks.common import RESULTS_DIR, parent_parser, results_path, write_results
 from g2v_sb3 import Grasp2Vec
 from g2v_sb3.autoencoder import train_autoencoder
 from g2v_sb3.embedding import PRETRAINED_PATH
@@ -27,7 +27,7 @@ from g2v_sb3.evaluate import check_image_sizes, evaluate_model, evaluation_sets
 from g2v_sb3.train import recalibrate_batch_norm
 from g2v_sb3.triplets import load_triplets
 
-RESULTS = Path(__file__).resolve().parent / "results"
+RESULTS = RESULTS_DIR
 #: Table 1 of the paper, simulation columns.
 PAPER = {"retrieval": {"seen": 0.88, "novel": 0.64}, "localisation": {"seen": 0.96, "novel": 0.77}}
 IMAGENET_NOTE = ("not available: the ImageNet baseline needs ImageNet-trained ResNet-50 weights, which this "
@@ -36,7 +36,7 @@ IMAGENET_NOTE = ("not available: the ImageNet baseline needs ImageNet-trained Re
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """Command line."""
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], parents=[parent_parser()])
     p.add_argument("--model", default=str(PRETRAINED_PATH), help="grasp2vec checkpoint (default: the shipped one)")
     p.add_argument("--data", nargs="+", default=["out/data/train", "out/data/test"], help="collection folders")
     p.add_argument("--ae-steps", type=int, default=2000, help="autoencoder training steps")
@@ -45,8 +45,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--max-triplets", type=int, default=None, help="at most this many triplets a set")
     p.add_argument("--max-train-triplets", type=int, default=None, help="autoencoder / batch-norm training data")
     p.add_argument("--threads", type=int, default=0)
-    p.add_argument("--out", default=str(RESULTS / "embedding_table.json"))
-    return p.parse_args(argv)
+    p.add_argument("--out", default=None, help="the JSON (default: embedding_table.json in --results; and .md)")
+    args = p.parse_args(argv)
+    args.out = str(args.out or results_path("embedding_table", args.results))
+    return args
 
 
 def _pct(x: float | None) -> str:
@@ -117,11 +119,9 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
     result = {"paper": PAPER, "rows": rows, "imagenet": IMAGENET_NOTE, "sizes": sizes, "model": str(args.model),
               "model_training": {k: v for k, v in meta.training.items() if k not in ("history", "heldout_bins")},
               "autoencoder_training": ae_info, "eval_wall_s": time.perf_counter() - t0, "data": args.data}
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=1))
+    out = write_results("embedding_table", result, out=args.out)
     out.with_suffix(".md").write_text(table)
-    print(f"wrote {out} and {out.with_suffix('.md')}")
+    print(f"wrote {out.with_suffix('.md')}")
     return result
 
 

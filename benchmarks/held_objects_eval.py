@@ -21,10 +21,11 @@ from typing import Any
 
 import torch
 
+from benchmarks.common import RESULTS_DIR, parent_parser, provenance, results_path, write_results
 from g2v_sb3.embedding import Grasp2Vec
 from g2v_sb3.evaluate import evaluate_model, evaluation_sets
 
-RESULTS = Path(__file__).resolve().parent / "results"
+RESULTS = RESULTS_DIR
 KEYS = ("n_triplets", "retrieval", "retrieval_by", "outcome_neighbour", "localisation", "localisation_first_object",
         "localisation_single_object", "localisation_chance", "false_positive_triplets", "multi_object_triplets")
 NOTE = ("Models evaluated by benchmarks/held_objects_eval.py on collections that record every object a grasp lifted "
@@ -44,7 +45,9 @@ def evaluate(name: str, path: str, root: Path) -> dict[str, Any]:
     model, meta = Grasp2Vec.load_with_meta(path)
     sets = evaluation_sets([root / "train", root / "test"], meta.training, config=meta.config)
     sets["seen_fresh"] = evaluation_sets([root / "seen_fresh"], config=meta.config)["seen"]
-    entry: dict[str, Any] = {"model": path, "data": [str(root / s) for s in ("train", "test", "seen_fresh")]}
+    stamp = provenance()  # entries of one file are measured at different times
+    entry: dict[str, Any] = {"model": path, "data": [str(root / s) for s in ("train", "test", "seen_fresh")],
+                             "commit": stamp["commit"], "date": stamp["date"]}
     for split, data in sets.items():
         r = evaluate_model(model, data)
         entry[split] = {k: r[k] for k in KEYS}
@@ -55,20 +58,20 @@ def evaluate(name: str, path: str, root: Path) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Evaluate every model, merge into the JSON, write it."""
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], parents=[parent_parser()])
     p.add_argument("--root", type=Path, required=True, help="a folder holding train/, test/ and seen_fresh/")
     p.add_argument("--model", type=_named, action="append", required=True, help="NAME=CHECKPOINT (repeatable)")
     p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--out", type=Path, default=RESULTS / "embedding_eval_held_objects.json")
+    p.add_argument("--out", type=Path, default=None,
+                   help="the JSON, merged into (default: embedding_eval_held_objects.json in --results)")
     args = p.parse_args(argv)
+    args.out = args.out or results_path("embedding_eval_held_objects", args.results)
     torch.set_num_threads(args.threads)
     result = json.loads(args.out.read_text()) if args.out.is_file() else {"models": {}}
     result["note"] = NOTE
     for name, path in args.model:
         result["models"][name] = evaluate(name, path, args.root)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1))
-    print(f"wrote {args.out}")
+    write_results("embedding_eval_held_objects", result, out=args.out)
     return result
 
 

@@ -16,7 +16,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import multiprocessing as mp
 import platform
 import time
@@ -28,6 +27,8 @@ import cv2
 import gymnasium as gym
 import numpy as np
 import torch
+
+from benchmarks.common import RESULTS_DIR, parent_parser, write_results
 
 RUNS = ("qtopt-pose", "qtopt-pose-g2v", "qtopt-continuous", "dqn-discrete")
 SPLITS = ("train", "test")
@@ -53,7 +54,7 @@ class Args:
     """Objects per bin."""
     workers: int = 1
     """Runs in parallel (spawned processes, one torch thread each)."""
-    out: Path = Path("benchmarks/results")
+    out: Path = RESULTS_DIR
     """Folder for the JSON and the PNG."""
 
 
@@ -263,16 +264,16 @@ def plot(results: dict[str, Any], path: Path) -> None:
 def parse_args(argv: list[str] | None = None) -> Args:
     """Command-line arguments as :class:`Args`."""
     d = Args()
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+                                parents=[parent_parser(seed=d.seed)])
     p.add_argument("--steps", "--budget", type=int, default=d.steps, help="env steps of training per run")
     p.add_argument("--eval-every", type=int, default=d.eval_every)
     p.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
     p.add_argument("--random-episodes", type=int, default=d.random_episodes)
     p.add_argument("--runs", default=",".join(d.runs), help=f"comma-separated, of {', '.join(RUNS)}")
-    p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--n-objects", type=int, default=d.n_objects)
     p.add_argument("--workers", type=int, default=d.workers)
-    p.add_argument("--out", type=Path, default=d.out)
+    p.add_argument("--out", type=Path, default=None, help="folder for the JSON and the PNG (default: --results)")
     ns = p.parse_args(argv)
     runs = tuple(r for r in ns.runs.split(",") if r)
     bad = [r for r in runs if r not in RUNS]
@@ -283,7 +284,7 @@ def parse_args(argv: list[str] | None = None) -> Args:
             p.error(f"--{name.replace('_', '-')} {getattr(ns, name)}: expected an integer >= 1")
     return Args(steps=ns.steps, eval_every=ns.eval_every, eval_episodes=ns.eval_episodes,
                 random_episodes=ns.random_episodes, runs=runs, seed=ns.seed, n_objects=ns.n_objects,
-                workers=ns.workers, out=ns.out)
+                workers=ns.workers, out=ns.out or ns.results)
 
 
 def main(args: Args) -> dict[str, Any]:
@@ -305,8 +306,7 @@ def main(args: Args) -> dict[str, Any]:
         "random": {name: value for kind, name, value in done if kind == "random"},
     }
     results["wall_s"] = time.perf_counter() - start
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "learning_curves.json").write_text(json.dumps(results, indent=2))
+    write_results("learning_curves", results, args.out, indent=2)
     plot(results, args.out / "learning_curves.png")
     for name, run in results["runs"].items():
         last = run["curve"][-1]

@@ -17,7 +17,6 @@ Writes ``benchmarks/results/localisation_misses.json``.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import cv2
@@ -25,11 +24,12 @@ import numpy as np
 import torch
 import torch.nn.functional as F  # noqa: N812 - the usual torch alias
 
+from benchmarks.common import RESULTS_DIR, parent_parser, results_path, write_results
 from g2v_sb3.embedding import PRETRAINED_PATH, Grasp2Vec, heatmap_argmax, upsample_heatmap
 from g2v_sb3.evaluate import evaluation_sets
 from g2v_sb3.metrics import heatmaps, localisation_hits
 
-RESULTS = Path(__file__).resolve().parent / "results"
+RESULTS = RESULTS_DIR
 
 
 def argmax_pixels(up: torch.Tensor) -> np.ndarray:
@@ -140,11 +140,12 @@ def by_clutter(hit: np.ndarray, masks: np.ndarray, ids: np.ndarray) -> dict[str,
 
 def main(argv: list[str] | None = None) -> dict:
     """Analyse every evaluation set, print and write JSON."""
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], parents=[parent_parser()])
     p.add_argument("--model", default=str(PRETRAINED_PATH))
     p.add_argument("--data", nargs="+", default=["out/data/train", "out/data/test"])
-    p.add_argument("--out", type=Path, default=RESULTS / "localisation_misses.json")
+    p.add_argument("--out", type=Path, default=None, help="the JSON (default: localisation_misses.json in --results)")
     args = p.parse_args(argv)
+    args.out = args.out or results_path("localisation_misses", args.results)
     model, meta = Grasp2Vec.load_with_meta(args.model)
     result = {"model": args.model, "data": args.data, "sets": {}}
     for name, data in evaluation_sets(args.data, meta.training, config=meta.config).items():
@@ -154,9 +155,7 @@ def main(argv: list[str] | None = None) -> dict:
               f"quartiles {r['miss_distance_px_quartiles']} px; false positives {r['false_positive_triplets']}; by "
               "mapping " + ", ".join(f"{k} {v:.3f}" for k, v in r["hit_by_mapping"].items()) + "; by heatmap "
               + ", ".join(f"{k} {v:.3f}" for k, v in r["hit_by_heatmap"].items()))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1))
-    print(f"wrote {args.out}")
+    write_results("localisation_misses", result, out=args.out)
     return result
 
 

@@ -20,12 +20,10 @@ Writes ``benchmarks/results/localise_grasp.json`` and ``localise_grasp.md``.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -33,11 +31,12 @@ import numpy as np
 import torch
 
 import g2v_envs  # noqa: F401  (registers the ids)
+from benchmarks.common import RESULTS_DIR, parent_parser, results_path, write_results
 from g2v_envs.scripted import reset_with_outcome_goals
 from g2v_sb3.embedding import Grasp2Vec
 from g2v_sb3.instance.localise import LocalisingGrasper, Trial
 
-RESULTS = Path(__file__).resolve().parent / "results"
+RESULTS = RESULTS_DIR
 SPLITS = {"train": "seen", "test": "novel"}
 #: The paper's figures (instance success, %): real-robot localisation + indiscriminate grasping with retries;
 #: composite goals with its trained (row 8) policy in simulation.
@@ -207,10 +206,8 @@ def main(args: argparse.Namespace) -> list[dict[str, Any]]:
                   f"{result['success_1_attempt']:.3f}), wrong kept {result['wrong_kept']:.3f}, attempts "
                   f"{result['attempts']:.2f}, {result['seconds_per_trial']:.2f} s a trial, n={result['n_trials']}",
                   flush=True)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"command": "python benchmarks/localise_grasp.py " + " ".join(args.argv),
-                               "date": time.strftime("%Y-%m-%d"), "results": results}, indent=1))
+    out = write_results("localise_grasp", {"command": "python benchmarks/localise_grasp.py " + " ".join(args.argv),
+                                           "date": time.strftime("%Y-%m-%d"), "results": results}, out=args.out)
     table = markdown(results)
     out.with_suffix(".md").write_text(table)
     print(table)
@@ -219,7 +216,7 @@ def main(args: argparse.Namespace) -> list[dict[str, Any]]:
 
 def parse(argv: list[str] | None = None) -> argparse.Namespace:
     """Command-line arguments."""
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], parents=[parent_parser()])
     p.add_argument("--trials", type=int, default=300, help="trials of each main row (a split, a weight size)")
     p.add_argument("--sizes", type=int, nargs="+", default=[64, 96], choices=[64, 96], help="shipped weights")
     p.add_argument("--ablation-trials", type=int, default=300,
@@ -229,8 +226,9 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--thresholds", type=float, nargs="+", default=[0.6, 0.8, 0.9])
     p.add_argument("--composite-trials", type=int, default=150, help="trials of composite goals (0: skip)")
     p.add_argument("--workers", type=int, default=2, help="processes (one core each)")
-    p.add_argument("--out", default=str(RESULTS / "localise_grasp.json"))
+    p.add_argument("--out", default=None, help="the JSON (default: localise_grasp.json in --results; and .md)")
     args = p.parse_args(argv)
+    args.out = str(args.out or results_path("localise_grasp", args.results))
     for name in ("trials", "ablation_trials", "planner_trials", "curve_trials", "composite_trials"):
         if getattr(args, name) < 0:
             p.error(f"--{name.replace('_', '-')}={getattr(args, name)}: expected a count >= 0")

@@ -23,7 +23,6 @@ Writes ``benchmarks/results/policy_image_use.json`` (or ``--out``).
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import time
 from pathlib import Path
@@ -34,10 +33,11 @@ import numpy as np
 import torch
 
 import g2v_envs  # noqa: F401  (registers the ids)
+from benchmarks.common import RESULTS_DIR, parent_parser, results_path, write_results
 from g2v_sb3 import Grasp2Vec, QTOpt
 from g2v_sb3.qtopt.networks import ACTION_READOUTS
 
-RESULTS = Path(__file__).resolve().parent / "results"
+RESULTS = RESULTS_DIR
 EVAL_SEED = 10_000
 
 
@@ -56,10 +56,9 @@ def rollout(env: gym.Env, act: Any, n: int) -> tuple[float, np.ndarray]:
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Train, compare the three policies, print and write JSON."""
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], parents=[parent_parser(seed=0)])
     p.add_argument("--steps", type=int, default=1000, help="env steps (grasps) of QT-Opt training")
     p.add_argument("--episodes", type=int, default=60, help="evaluation bins")
-    p.add_argument("--seed", type=int, default=0)
     p.add_argument("--learning-starts", type=int, default=None, help="default: min(300, steps // 4)")
     p.add_argument("--exploration-fraction", type=float, default=0.4)
     p.add_argument("--final-eps", type=float, default=0.1, help="epsilon after the exploration fraction")
@@ -67,8 +66,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                    help="the critics' action readout (QTOptPolicy's action_readout)")
     p.add_argument("--scene-features", choices=("own", "grasp2vec"), default="own",
                    help="the critics' own image tower, or the shipped grasp2vec scene tower's frozen phi_spatial")
-    p.add_argument("--out", type=Path, default=RESULTS / "policy_image_use.json")
+    p.add_argument("--out", type=Path, default=None, help="the JSON (default: policy_image_use.json in --results)")
     args = p.parse_args(argv)
+    args.out = args.out or results_path("policy_image_use", args.results)
     if args.steps < 100 or args.episodes < 2:
         p.error(f"--steps={args.steps}, --episodes={args.episodes}: expected at least 100 steps and 2 episodes")
     torch.set_num_threads(1)
@@ -109,9 +109,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
           f"greedy {greedy:.3f}, "
           f"its mean action for every bin {fixed:.3f}, random {random:.3f}; greedy action std across bins "
           f"(x, y, yaw) {np.round(actions.std(0), 3).tolist()}")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1))
-    print(f"wrote {args.out}")
+    write_results("policy_image_use", result, out=args.out)
     return result
 
 

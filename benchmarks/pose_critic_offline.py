@@ -19,7 +19,6 @@ Writes ``benchmarks/results/pose_critic_offline.json``.
 from __future__ import annotations
 
 import argparse
-import json
 import multiprocessing as mp
 import platform
 import time
@@ -33,11 +32,12 @@ import torch
 from torch import nn
 
 import g2v_envs  # noqa: F401  (registers the ids)
+from benchmarks.common import RESULTS_DIR, parent_parser, results_path, write_results
 from g2v_sb3 import Grasp2Vec
 from g2v_sb3.qtopt.cem import cem_maximize
 from g2v_sb3.qtopt.networks import QNetwork
 
-RESULTS = Path(__file__).resolve().parent / "results"
+RESULTS = RESULTS_DIR
 CRITICS = ("own-dense", "blind-dense", "own-spatial", "g2v-dense", "g2v-spatial")
 EVAL_SEED = 10_000
 
@@ -108,7 +108,7 @@ def greedy_success(net: QNetwork, encoder: Grasp2Vec | None, blind: bool, episod
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Collect (or load), train each critic, score, print and write JSON."""
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], parents=[parent_parser()])
     p.add_argument("--grasps", type=int, default=4000)
     p.add_argument("--workers", type=int, default=2, help="collection processes")
     p.add_argument("--steps", type=int, default=3000, help="gradient steps per critic")
@@ -116,8 +116,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--eval-episodes", type=int, default=100)
     p.add_argument("--critics", default=",".join(CRITICS), help=f"comma-separated, of {', '.join(CRITICS)}")
     p.add_argument("--cache", type=Path, default=Path("out/pose_grasps"))
-    p.add_argument("--out", type=Path, default=RESULTS / "pose_critic_offline.json")
+    p.add_argument("--out", type=Path, default=None, help="the JSON (default: pose_critic_offline.json in --results)")
     args = p.parse_args(argv)
+    args.out = args.out or results_path("pose_critic_offline", args.results)
     critics = [c for c in args.critics.split(",") if c]
     bad = [c for c in critics if c not in CRITICS]
     if bad or args.grasps < 50 * args.workers or args.steps < 5:
@@ -139,7 +140,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                                for i in range(0, n, 256)])
     random_rate = float(np.mean(rewards))
     result: dict[str, Any] = {
-        "settings": vars(args) | {"cache": str(args.cache), "out": str(args.out)},
+        "settings": vars(args) | {"cache": str(args.cache), "out": str(args.out), "results": str(args.results)},
         "grasps": n, "train_grasps": len(train), "val_grasps": len(val), "random_success_in_data": random_rate,
         "critics": {},
     }
@@ -186,9 +187,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     result["machine"] = {"platform": platform.platform(), "python": platform.python_version(),
                          "torch": torch.__version__}
     print(f"random actions on the same bins: {result['random_greedy_bins']:.3f}")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1))
-    print(f"wrote {args.out}")
+    write_results("pose_critic_offline", result, out=args.out)
     return result
 
 

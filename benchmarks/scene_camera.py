@@ -6,16 +6,16 @@ Writes ``benchmarks/results/scene_camera.json``. Usage: ``python benchmarks/scen
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
 import g2v_envs  # noqa: F401  (registers the ids)
+from benchmarks.common import RESULTS_DIR, parent_parser, results_path, write_results
 from g2v_envs.cameras import SCENE_CAMERAS
 
-RESULTS = Path(__file__).resolve().parent / "results"
+RESULTS = RESULTS_DIR
 
 
 def object_pixels(camera: str, bins: int, n_objects: int, image_size: int) -> tuple[np.ndarray, np.ndarray]:
@@ -35,18 +35,19 @@ def object_pixels(camera: str, bins: int, n_objects: int, image_size: int) -> tu
 
 def main(argv: list[str] | None = None) -> dict:
     """Measure both cameras on the same bins, print and write JSON."""
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], parents=[parent_parser()])
     p.add_argument("--bins", type=int, default=20)
     p.add_argument("--n-objects", type=int, default=6)
     p.add_argument("--image-size", type=int, default=64)
-    p.add_argument("--out", type=Path, default=RESULTS / "scene_camera.json")
+    p.add_argument("--out", type=Path, default=None, help="the JSON (default: scene_camera.json in --results)")
     args = p.parse_args(argv)
+    args.out = args.out or results_path("scene_camera", args.results)
     if args.bins < 1:
         p.error(f"--bins={args.bins}: expected at least 1")
     per = {name: object_pixels(name, args.bins, args.n_objects, args.image_size) for name in SCENE_CAMERAS}
     ratio = per["tray"][0] / np.maximum(per["anchor"][0], 1)
     result = {
-        "settings": vars(args) | {"out": str(args.out)},
+        "settings": vars(args) | {"out": str(args.out), "results": str(args.results)},
         "object_pixels_mean": {k: float(v[0].mean()) for k, v in per.items()},
         "hidden_objects_total": {k: int(v[1].sum()) for k, v in per.items()},
         "tray_over_anchor_ratio": {"mean": float(ratio.mean()), "min": float(ratio.min()), "max": float(ratio.max())},
@@ -55,9 +56,7 @@ def main(argv: list[str] | None = None) -> dict:
           f"{result['object_pixels_mean']['tray']:.0f}, anchor {result['object_pixels_mean']['anchor']:.0f}; ratio "
           f"{ratio.mean():.2f} (min {ratio.min():.2f}, max {ratio.max():.2f}); hidden objects "
           f"{result['hidden_objects_total']}")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1))
-    print(f"wrote {args.out}")
+    write_results("scene_camera", result, out=args.out)
     return result
 
 

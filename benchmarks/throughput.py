@@ -13,7 +13,6 @@ the machine's drifts in speed fall on all of them alike.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -27,9 +26,10 @@ import gymnasium as gym
 import numpy as np
 
 import g2v_envs
+from benchmarks.common import parent_parser, results_path, write_results
 from g2v_envs.scripted import scripted_pose_action
 
-RESULTS = Path(__file__).resolve().parent / "results" / "throughput.json"
+RESULTS = results_path("throughput")
 
 
 @dataclass
@@ -282,24 +282,23 @@ def main(args: Args) -> dict:
         "machine": {"python": platform.python_version(), "processor": platform.processor(), "cores_used": 1},
         "version": g2v_envs.__version__,
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2))
-    print(f"wrote {args.out}")
+    write_results("throughput", result, out=args.out, indent=2)
     return result
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
     """Command-line flags for :class:`Args`."""
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+                                parents=[parent_parser(seed=Args.seed)])
     p.add_argument("--seconds", type=float, default=Args.seconds)
     p.add_argument("--slice-seconds", type=float, default=Args.slice_seconds)
     p.add_argument("--sizes", type=int, nargs="+", default=list(Args.sizes))
     p.add_argument("--n-objects", type=int, default=Args.n_objects)
     p.add_argument("--n-scripted", type=int, default=Args.n_scripted)
     p.add_argument("--n-paired", type=int, default=Args.n_paired)
-    p.add_argument("--seed", type=int, default=Args.seed)
-    p.add_argument("--out", type=Path, default=RESULTS)
+    p.add_argument("--out", type=Path, default=None, help="the JSON (default: throughput.json in --results)")
     a = p.parse_args(argv)
+    a.out = a.out or results_path("throughput", a.results)
     return Args(a.seconds, a.slice_seconds, tuple(a.sizes), a.n_objects, a.n_scripted, a.n_paired, a.seed, a.out)
 
 

@@ -1,0 +1,132 @@
+"""``g2v-bench``: the list names every benchmark, a smoke run of each writes plausible figures into the folder asked
+for (never benchmarks/results), the report puts them beside the paper's anchors, bad names are one clear error.
+
+ablation's smoke run is tested in tests/test_algorithm1.py; it is left out here.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from benchmarks.suite import BENCHMARKS, NAMES
+
+ROOT = Path(__file__).resolve().parents[1]
+BENCH = Path(sys.executable).parent / "g2v-bench"
+SMOKE = [n for n in NAMES if n != "ablation"]
+
+
+def _bench(*args: str, ok: bool = True) -> subprocess.CompletedProcess[str]:
+    out = subprocess.run([str(BENCH), *args], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    if ok:
+        assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    return out
+
+
+def _rate(x: Any) -> bool:
+    return isinstance(x, (int, float)) and 0.0 <= x <= 1.0
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any], float]:
+    results = tmp_path_factory.mktemp("bench")
+    committed = {p: p.stat().st_mtime for p in (ROOT / "benchmarks" / "results").glob("*.json")}
+    start = time.perf_counter()
+    out = _bench("run", *SMOKE, "--preset", "smoke", "--results", str(results), "--no-progress", "--quiet")
+    wall = time.perf_counter() - start
+    assert {p: p.stat().st_mtime for p in committed} == committed  # the committed results are untouched
+    data = {p.stem: json.loads(p.read_text()) for p in results.glob("*.json")}
+    return results, data | {"_stdout": out.stdout}, wall
+
+
+def test_list_names_every_benchmark_with_a_cost_per_preset() -> None:
+    text = _bench("list").stdout
+    header, *lines = text.splitlines()
+    assert header.split()[-3:] == ["smoke", "cpu", "paper"]
+    rows = {line.split()[0]: line for line in lines if line and not line.startswith(" ")}
+    assert set(NAMES) <= set(rows) and len(NAMES) == 12
+    for b in BENCHMARKS:
+        assert b.measures in rows[b.name]
+        assert rows[b.name].rstrip().endswith("= cpu") == (b.paper is None)  # a paper budget of its own, or said
+
+
+def test_smoke_run_writes_every_benchmark_json_with_plausible_figures(smoke: tuple[Path, dict[str, Any], float]
+                                                                      ) -> None:
+    results, data, wall = smoke
+    expected = {"throughput", "collect_throughput", "buffer_memory", "scene_camera", "embedding_table",
+                "embedding_eval_held_objects", "localisation_misses", "localise_grasp", "learning_curves",
+                "policy_image_use", "pose_critic_offline"}
+    assert expected <= set(data), sorted(data)
+    for name in expected:  # the provenance write_results stamps
+        assert data[name]["commit"] and len(data[name]["date"]) == 10 and data[name]["machine"], name
+    t = data["throughput"]
+    assert t["ratio_ours_over_baseline"]["32"]["episodes_per_s"] > 0 and len(t["measurements"]) == 3
+    assert all(m["episodes_per_s"] > 0 for m in t["measurements"] if m["env"].startswith("g2v"))
+    assert t["early_stop_of_the_lift"]["grasps"] == 4 and t["early_stop_of_the_lift"]["outcomes_that_differ"] == 0
+    ours = data["collect_throughput"]["measurements"][0]
+    assert ours["collector"] == "g2v-collect" and ours["triplets_per_hour_per_core"] > 0 and _rate(ours["success_rate"])
+    row = data["buffer_memory"]["results"][0]
+    assert row["ratio_stock_over_ours_allocated"] > 1 and row["stock_her_bytes_per_transition"] > 6 * 36 * 36 * 3
+    assert data["scene_camera"]["tray_over_anchor_ratio"]["mean"] > 1  # the tray camera sees objects larger
+    table = data["embedding_table"]
+    assert table["paper"]["retrieval"]["seen"] == 0.88 and set(table["rows"]) == {"grasp2vec", "untrained",
+                                                                                  "autoencoder"}
+    assert all(_rate(s["retrieval"]) and _rate(s["localisation"]) for r in table["rows"].values() for s in r.values())
+    held = data["embedding_eval_held_objects"]["models"]["64px_shipped"]
+    assert held["seen_fresh"]["n_triplets"] == 6 and held["novel"]["n_triplets"] == 6
+    assert all(held[s]["localisation"] >= held[s]["localisation_first_object"] for s in ("seen", "novel"))
+    assert {k: _rate(v["hit"]) for k, v in data["localisation_misses"]["sets"].items()} == {"seen": True,
+                                                                                             "novel": True}
+    for r in data["localise_grasp"]["results"]:
+        assert _rate(r["success"]) and 1.0 <= r["attempts"] <= 5.0 and r["success_1_attempt"] <= r["success"]
+    run = data["learning_curves"]["runs"]["qtopt-pose"]
+    assert run["env_steps"] == 8 and run["env_steps_per_s"] > 0
+    assert all(_rate(p[s]) for p in run["curve"] for s in ("train", "test"))
+    assert all(_rate(v) for v in data["policy_image_use"]["success"].values())
+    critics = data["pose_critic_offline"]["critics"]
+    assert len(critics) == 5 and all(_rate(c["final_val_auc"]) and _rate(c["greedy_success"])
+                                     for c in critics.values())
+    assert (results / "learning_curves.png").is_file() and (results / "embedding_table.md").is_file()
+    assert wall < 240, f"the smoke run took {wall:.0f} s"
+
+
+def test_report_puts_the_smoke_figures_beside_the_papers_anchors(smoke: tuple[Path, dict[str, Any], float]) -> None:
+    results, data, _ = smoke
+    page_path = results / "page.md"
+    _bench("report", "--results", str(results), "--out", str(page_path))
+    page = page_path.read_text()
+    ratio = data["throughput"]["ratio_ours_over_baseline"]["32"]["episodes_per_s"]
+    assert f"| {ratio:.1f}x |" in page and "(KukaDiverseObjectEnv)" in page
+    seen = data["embedding_table"]["rows"]["grasp2vec"]["seen"]
+    assert f"| {100 * seen['retrieval']:.1f} %, {100 * seen['localisation']:.1f} % | 88.0 %, 96.0 % (paper, seen) |" \
+        in page  # Table 1
+    assert "80.8 / 62.9 % (paper)" in page and "51.9 / 42.9 % (paper)" in page  # the instance-grasping figures
+    assert "78.4 / 45.4 % (paper)" in page  # Table 2's row 8, shown unmeasured: no ablation JSON in the folder
+    assert page.count("(recorded in the file)") == len([p for p in results.glob("*.json")])
+    assert data["embedding_table"]["commit"] in page
+
+
+def test_unknown_benchmark_or_preset_is_one_clear_error() -> None:
+    out = _bench("run", "throughput", "nosuch", ok=False)
+    assert out.returncode == 2 and "unknown benchmark 'nosuch'" in out.stderr and "pose_critic_offline" in out.stderr
+    assert "Traceback" not in out.stderr
+    out = _bench("run", "throughput", "--preset", "fast", ok=False)
+    assert out.returncode == 2 and "'fast'" in out.stderr and "'smoke', 'cpu', 'paper'" in out.stderr
+
+
+def test_dry_run_prints_each_presets_commands_with_the_results_folder() -> None:
+    out = _bench("run", "all", "--preset", "cpu", "--dry-run").stdout
+    commands = [line for line in out.splitlines() if not line.startswith("#")]
+    assert len(commands) == len(NAMES)
+    assert any(c.endswith(f"learning_curves.py --workers 2 --results {ROOT / 'benchmarks' / 'results'}")
+               for c in commands)  # cpu: the arguments of today's JSON
+    assert any("ablation.py --preset cpu" in c for c in commands)
+    paper = _bench("run", "throughput", "ablation", "--preset", "paper", "--dry-run").stdout.splitlines()
+    assert paper[0].endswith(f"throughput.py --results {ROOT / 'benchmarks' / 'results' / 'paper'}")
+    assert "--preset paper" in paper[1] and paper[1].endswith(f"--results {ROOT / 'benchmarks' / 'results'}")
