@@ -8,8 +8,8 @@ Rows 1 and 8 also run the composite goals (two goals' mean embedding, a success 
 
 Presets:
 - ``smoke``: every Table 2 row end to end on a tiny budget (CI; under 3 minutes): the plumbing, not the figures.
-- ``cpu``: every row on this 2-core machine (~25 min a row: collection on one core beside the learner on the
-  other), 300 trials a split and cell.
+- ``cpu``: every row on this 2-core machine (200 bins, ~3,100 grasps, ~25 min a row: collection on one core
+  beside the learner on the other), 300 trials a split and cell.
 - ``paper``: the paper's evaluation (700 trials) and a budget in the paper's range; ``--dry-run`` prints what it
   would cost here.
 
@@ -55,7 +55,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "batch_size": 8, "validate_every": 1, "val_trials": 2, "eval_trials": 2, "goals_per_eval_bin": 2,
         "ae_bins": 2, "ae_steps": 3, "cem": (16, 4, 2)}},
     "cpu": {"rows": [*TABLE_ROWS, *LABEL_ROWS, "6s"], "config": {
-        "bins": 300, "bins_per_chunk": 10, "validate_every": 3, "val_trials": 60, "eval_trials": 300}},
+        "bins": 200, "bins_per_chunk": 10, "validate_every": 4, "val_trials": 90, "eval_trials": 300}},
     "paper": {"rows": [*TABLE_ROWS, *LABEL_ROWS, "6s"], "config": {
         "bins": 20_000, "bins_per_chunk": 50, "validate_every": 20, "val_trials": 300, "eval_trials": 700,
         "n_goals": 10, "goal_tries": 20, "n_objects": 6}},

@@ -194,7 +194,7 @@ def test_proposals_are_indiscriminate_grasps_across_the_objects_in_view() -> Non
     centres = np.array([[p.x, p.y] for p in plans])
     on_a = np.linalg.norm(centres - [-0.02425, 0.0], axis=1) < 0.001
     on_b = np.linalg.norm(centres - [0.02425, 0.02425], axis=1) < 0.001
-    assert np.all(on_a | on_b) and on_a.sum() > 5 and on_b.sum() > 5  # both objects, in proportion to their area
+    assert np.all(on_a | on_b) and on_a.sum() == on_b.sum() == 20  # both objects, as often each
     yaws = np.array([abs(p.yaw) for p in plans])
     assert np.allclose(yaws[on_a], np.pi / 2, atol=0.05) and np.allclose(yaws[on_b], 0.0, atol=0.05)
 

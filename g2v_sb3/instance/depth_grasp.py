@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from g2v_envs.cameras import CameraCalibration
@@ -113,8 +114,9 @@ def plan_grasp(depth: np.ndarray, calibration: CameraCalibration, seed: tuple[in
 
 def indiscriminate_plan(depth: np.ndarray, calibration: CameraCalibration, rng: np.random.Generator,
                         workspace: tuple[np.ndarray, np.ndarray], radius: float = 0.025) -> GraspPlan:
-    """An indiscriminate grasp: the object under a pixel drawn uniformly among the pixels inside ``workspace``
-    that stand above the floor (so larger objects are chosen more often), planned by :func:`plan_grasp`. No goal,
+    """An indiscriminate grasp: the object under a random pixel of a random blob of the pixels inside
+    ``workspace`` that stand above the floor (:func:`grasp_proposals` with ``n=1``), planned by
+    :func:`plan_grasp`. No goal,
     no learning: the indiscriminate policy of Algorithm 1's goal phase and of its exploration.
 
     Args:
@@ -133,8 +135,10 @@ def indiscriminate_plan(depth: np.ndarray, calibration: CameraCalibration, rng: 
 
 def grasp_proposals(depth: np.ndarray, calibration: CameraCalibration, rng: np.random.Generator,
                     workspace: tuple[np.ndarray, np.ndarray], n: int, radius: float = 0.025) -> list[GraspPlan]:
-    """``n`` indiscriminate grasps (:func:`indiscriminate_plan`), from ``n`` object pixels drawn with replacement:
-    the candidates a critic chooses among.
+    """``n`` indiscriminate grasps: the candidates a critic chooses among. The object pixels in the workspace are
+    split into connected blobs (an object, or objects that touch), and the seeds are spread evenly over the blobs
+    (a random pixel of each, the blobs in a random order), so that a small object is proposed as often as a large
+    one.
     """
     depth = np.asarray(depth, dtype=np.float64)
     if depth.shape != (calibration.height, calibration.width):
@@ -144,12 +148,18 @@ def grasp_proposals(depth: np.ndarray, calibration: CameraCalibration, rng: np.r
     points = calibration.depth_to_points(depth)
     lo, hi = (np.asarray(c, dtype=np.float64) for c in workspace)
     inside = np.all((points[..., :2] >= lo) & (points[..., :2] <= hi), axis=-1)
-    rows, cols = np.nonzero(inside & (points[..., 2] > floor_height(points) + OBJECT_HEIGHT))
-    if rows.size == 0:
+    mask = inside & (points[..., 2] > floor_height(points) + OBJECT_HEIGHT)
+    n_labels, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+    blobs = [np.argwhere(labels == k) for k in range(1, n_labels)]
+    if not blobs:
         seeds = [(int(rng.integers(depth.shape[0])), int(rng.integers(depth.shape[1]))) for _ in range(n)]
     else:
-        picks = rng.integers(rows.size, size=n)
-        seeds = [(int(rows[k]), int(cols[k])) for k in picks]
+        order = rng.permutation(len(blobs))
+        seeds = []
+        for i in range(n):
+            blob = blobs[order[i % len(blobs)]]
+            row, col = blob[int(rng.integers(len(blob)))]
+            seeds.append((int(row), int(col)))
     return [plan_grasp(depth, calibration, seed, radius=radius) for seed in seeds]
 
 
