@@ -109,11 +109,15 @@ def test_the_goal_set_holds_outcome_images_of_the_bins_own_grasped_objects(oracl
             assert r["goal"] in members and (r["other"] in members or r["other"] == -1)
             assert r["goal"] != r["other"]  # drawn without replacement
             goal = grasps[r["goal"]]
-            # The goal image is that earlier grasp's outcome, and it shows what that grasp lifted: an object of
-            # this bin (the registry's record of what the env rendered, not the learner's knowledge).
+            # The goal image is that earlier grasp's outcome, and it shows what that grasp lifted (the registry's
+            # record of what the env rendered, not the learner's knowledge).
             assert IMAGE_IDENTITIES.lookup(goal["outcome"]) == tuple(goal["held"])
-            assert goal["held"] and goal["source"] == "goal_phase"
+            assert goal["source"] == "goal_phase" and goal["grasped"]
     assert commanded > 0
+    # Goals are what the gripper check called a success: nearly always an object of the bin (rarely the check is
+    # fooled and the image shows the empty gripper, a goal nobody can fetch: label-free data has such noise).
+    members = [r for r in records if r["source"] == "goal_phase" and r["grasped"]]
+    assert sum(bool(r["held"]) for r in members) >= 0.8 * len(members)
 
 
 def test_every_stored_label_is_algorithm_1s_and_the_oracles_are_true(oracle_bins) -> None:
@@ -128,8 +132,11 @@ def test_every_stored_label_is_algorithm_1s_and_the_oracles_are_true(oracle_bins
             commanded = records[_index(records, r, r["goal"])]
             assert reward == 0.0 and np.array_equal(store.goal_images[goal], commanded["outcome"])
             continue
+        if np.array_equal(store.goal_images[goal], r["outcome"]):
+            assert reward == 1.0  # PL: this grasp made this outcome image (true whatever it shows)
+            continue
         truth = bool(set(shows[goal]) & set(r["held"]))
-        assert reward == (1.0 if truth else 0.0)  # PL's own outcome and the commanded goal, both true
+        assert reward == (1.0 if truth else 0.0)  # the oracle's commanded goal: did its object rise
         checked += 1
     assert checked > 0
     n_grasped = sum(r["grasped"] for r in records)
@@ -291,3 +298,42 @@ def test_oracle_labels_teach_instance_grasping_beyond_the_indiscriminate_chance(
     blind = run_loop(LoopConfig(row="1", **budget), tmp_path / "blind", workers=1, log=None)
     assert oracle["seen"]["success"] > blind["seen"]["success"] + 0.15, (oracle["seen"], blind["seen"])
     _ = evaluate  # the same evaluation protocol for both
+
+
+def test_the_shipped_policy_scores_grasps_of_the_goal_object_above_the_others() -> None:
+    """On 20 bins of seen objects, with goals made as Algorithm 1 makes them (an indiscriminate grasp's outcome),
+    the shipped critic's mean Q of the proposals that land on the goal object beats that of the other proposals in
+    at least 3 bins of 4 (chance: 1 of 2; it was 18 of 20 when shipped). Which proposal lands on which object is
+    the simulation's truth, for this check only."""
+    from g2v_sb3.instance.algorithm1 import outcome_goals
+
+    policy = InstanceGraspPolicy.pretrained()
+    assert policy.selection == "proposals" and policy.critic.conditioning == "embedding"
+    env = make_env("train", LoopConfig(row="8"))
+    base = env.unwrapped
+    lo, hi = base.pose_workspace
+    wins = n = 0
+    for seed in range(20):
+        _, info = env.reset(seed=seed)
+        rng = np.random.default_rng(seed)
+        images, ids = outcome_goals(env, info, rng, 1, 8)
+        if not ids:
+            continue
+        obs, info = env.reset(options={"goal_image": images[0], "goal_object": -1})
+        if ids[0] not in info["object_ids"]:
+            continue
+        proposals = policy.propose(env, info, rng)
+        xy = lo + (proposals[:, :2] + 1) / 2 * (hi - lo)
+        objects = list(info["object_ids"])
+        centres = np.array([base.world.grasp_pose_of(o)[:2] for o in objects])
+        lands_on = np.array([objects[int(np.argmin(np.linalg.norm(centres - p, axis=1)))] for p in xy])
+        on_goal = lands_on == ids[0]
+        if on_goal.all() or not on_goal.any():
+            continue
+        scene, goal = policy.scene_input(obs["observation"][None]), policy.goal_input(obs["desired_goal"][None])
+        with torch.no_grad():
+            q = policy.critic.head(policy.critic.encode(scene, goal), torch.from_numpy(proposals)[None])[0].numpy()
+        n += 1
+        wins += int(q[on_goal].mean() > q[~on_goal].mean())
+    env.close()
+    assert n >= 12 and wins >= 0.75 * n, (wins, n)

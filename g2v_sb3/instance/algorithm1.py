@@ -710,7 +710,7 @@ def train_row_autoencoder(config: LoopConfig, path: Path) -> Path:
             for k in range(config.n_objects):
                 if k > 0:
                     _, info = env.reset()
-                if not info["object_ids"]:
+                if len(info["object_ids"]) == 0:
                     break
                 obs, _, _, _, step_info = env.step(indiscriminate_action(env, info, rng))
                 if step_info["grasp_success"]:
