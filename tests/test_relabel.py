@@ -377,14 +377,20 @@ def test_stock_sac_learns_with_the_buffer_continuous() -> None:
     assert int(goals.max()) == 100
 
 
+def _small_policy() -> dict:
+    """A fresh SMALL_POLICY (SAC adds ``use_sde`` to the dict it is given, and DQN refuses it)."""
+    return {"net_arch": [32], "features_extractor_kwargs": {"cnn_output_dim": 16}}
+
+
 def test_the_buffer_takes_its_model_from_a_grasp2vec_reward_wrapped_env() -> None:
     from g2v_sb3.rewards import Grasp2VecReward
 
     embedder = QuadrantColourEmbedder()
     env = make_vec_env(ColourGraspEnv, n_envs=2, seed=0, wrapper_class=Grasp2VecReward,
                        wrapper_kwargs={"model": embedder})
-    model = DQN("MultiInputPolicy", env, buffer_size=200, learning_starts=20, batch_size=8, policy_kwargs=SMALL_POLICY,
-                replay_buffer_class=GoalRelabelingReplayBuffer, seed=0, device="cpu")  # no replay_buffer_kwargs
+    model = DQN("MultiInputPolicy", env, buffer_size=200, learning_starts=20, batch_size=8,
+                policy_kwargs=_small_policy(), replay_buffer_class=GoalRelabelingReplayBuffer, seed=0,
+                device="cpu")  # no replay_buffer_kwargs
     assert model.replay_buffer.model is embedder  # type: ignore[union-attr]
     model.learn(60)
     batch = model.replay_buffer.sample_labeled(64)  # type: ignore[union-attr]
@@ -397,4 +403,4 @@ def test_the_buffer_takes_its_model_from_a_grasp2vec_reward_wrapped_env() -> Non
     assert np.allclose(batch.similarity[scored], expected, atol=1e-5)
     with pytest.raises(ValueError, match="Grasp2VecReward"):
         DQN("MultiInputPolicy", make_vec_env(ColourGraspEnv, n_envs=1, seed=0), buffer_size=50,
-            policy_kwargs=SMALL_POLICY, replay_buffer_class=GoalRelabelingReplayBuffer, device="cpu")
+            policy_kwargs=_small_policy(), replay_buffer_class=GoalRelabelingReplayBuffer, device="cpu")
