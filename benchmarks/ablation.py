@@ -173,7 +173,7 @@ _BLUE, _ORANGE, _BLACK, _GREY = (200, 110, 30), (30, 140, 240), (0, 0, 0), (150,
 def bar_plot(rows: dict[str, dict[str, Any]], path: Path) -> None:
     """Seen/unseen bars with standard errors; the paper's figures as black ticks."""
     keys = [k for k in ROWS if k in rows]
-    w, h, left, bottom, top = 80 + 70 * max(len(keys), 1), 420, 60, 60, 40
+    w, h, left, bottom, top = max(720, 80 + 70 * len(keys)), 420, 60, 60, 40
     img = np.full((h, w, 3), 255, np.uint8)
 
     def y(v: float) -> int:
@@ -211,6 +211,11 @@ def curve_plot(rows: dict[str, dict[str, Any]], path: Path) -> None:
     for v in np.linspace(0, 1, 6):
         cv2.line(img, to_px(0, v), to_px(max_g, v), (225, 225, 225), 1)
         cv2.putText(img, f"{int(100 * v)}", (20, to_px(0, v)[1] + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, _BLACK, 1)
+    for g in np.linspace(0, max_g, 5):
+        x, y0 = to_px(g, 0)
+        cv2.line(img, (x, y0), (x, y0 + 5), _BLACK, 1)
+        cv2.putText(img, f"{int(g):,}", (x - 15, y0 + 20), cv2.FONT_HERSHEY_SIMPLEX, 0.4, _BLACK, 1)
+    cv2.putText(img, "training grasps", (left + 200, h - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45, _BLACK, 1)
     rng = np.random.default_rng(3)
     for i, (key, r) in enumerate(rows.items()):
         color = tuple(int(c) for c in rng.integers(0, 200, 3))
