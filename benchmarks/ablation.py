@@ -2,8 +2,9 @@
 and label scheme, evaluated on seen and unseen objects (early stopping on seen objects, as the paper reports).
 
 Rows (``g2v_sb3.instance.algorithm1.ROWS``): ``1``-``8`` as the paper numbers them (rows 2-7 condition on the goal
-image through the critic's own CNN, row 8 on the frozen ``phi_o(g)``); ``2e``-``7e`` are rows 2-7's label schemes
-with ``phi_o(g)`` conditioning; ``6s`` is row 6 with the critic's own scene tower instead of grasp2vec's frozen one.
+image through the critic's own CNN, row 8 on the frozen ``phi_o(g)``); ``2e``, ``3e``, ``4e``, ``5e``, ``7e`` are rows
+2-7's label schemes with ``phi_o(g)`` conditioning (row 6's is row 8); ``6s`` is row 6 with the critic's own scene
+tower instead of grasp2vec's frozen one.
 Rows 1 and 8 also run the composite goals (two goals' mean embedding, a success if either rises).
 
 Presets:
@@ -46,7 +47,7 @@ from g2v_sb3.instance.algorithm1 import PAPER_COMPOSITE, ROWS, LoopConfig, iter_
 
 RESULTS = Path(__file__).resolve().parent / "results"
 TABLE_ROWS = ["1", "2", "3", "4", "5", "6", "7", "8"]
-LABEL_ROWS = ["2e", "3e", "4e", "5e", "6e", "7e"]
+LABEL_ROWS = ["2e", "3e", "4e", "5e", "7e"]  # row 6's scheme with phi_o(g) conditioning is row 8
 
 #: Each preset: the rows it runs by default and the LoopConfig settings of every row.
 PRESETS: dict[str, dict[str, Any]] = {

@@ -176,13 +176,13 @@ _SCHEMES = {
 }
 _PAPER = {"1": (18.3, 21.9), "2": (83.9, 43.7), "3": (50.4, 41.1), "4": (22.1, 19.0), "5": (18.7, 20.9),
           "6": (80.1, 53.9), "7": (78.0, 58.9), "8": (78.4, 45.4)}
-#: Table 2's rows (``"1"``-``"8"``), the label rows 2-7 with ``phi_o(g)`` conditioning (``"2e"``-``"7e"``), and
-#: row 6 with the critic's own scene tower (``"6s"``).
+#: Table 2's rows (``"1"``-``"8"``), the label schemes of rows 2-7 with ``phi_o(g)`` conditioning (``"2e"``-``"7e"``;
+#: row 6's is row 8 itself, so there is no ``"6e"``), and row 6 with the critic's own scene tower (``"6s"``).
 ROWS: dict[str, Row] = {
     "1": Row("1", "none", LabelScheme(goal_free=True), paper=_PAPER["1"]),
     **{k: Row(k, "image", s, paper=_PAPER[k]) for k, s in _SCHEMES.items()},
     "8": Row("8", "embedding", _ES, paper=_PAPER["8"]),
-    **{f"{k}e": Row(f"{k}e", "embedding", s) for k, s in _SCHEMES.items()},
+    **{f"{k}e": Row(f"{k}e", "embedding", s) for k, s in _SCHEMES.items() if k != "6"},
     "6s": Row("6s", "image", _ES, scene="own"),
 }
 #: The paper's composite-goal figures (the row-8 policy).
