@@ -18,7 +18,6 @@ from g2v_sb3.instance.algorithm1 import (
     LoopConfig,
     TupleStore,
     algorithm1_labels,
-    evaluate,
     make_env,
     run_loop,
     success_rate,
@@ -297,7 +296,6 @@ def test_oracle_labels_teach_instance_grasping_beyond_the_indiscriminate_chance(
     oracle = run_loop(LoopConfig(row="2e", **budget), tmp_path / "oracle", workers=1, log=None)
     blind = run_loop(LoopConfig(row="1", **budget), tmp_path / "blind", workers=1, log=None)
     assert oracle["seen"]["success"] > blind["seen"]["success"] + 0.15, (oracle["seen"], blind["seen"])
-    _ = evaluate  # the same evaluation protocol for both
 
 
 def test_the_shipped_policy_scores_grasps_of_the_goal_object_above_the_others() -> None:

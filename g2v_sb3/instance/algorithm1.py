@@ -106,11 +106,6 @@ class LabelScheme:
             parts.append(f"ES ({self.es})")
         return " + ".join(parts)
 
-    @property
-    def needs_similarity(self) -> str | None:
-        """The model whose similarities the labels read (None: none)."""
-        return self.es
-
 
 def algorithm1_labels(scheme: LabelScheme, grasped: bool, goal: Any, other: Any, outcome: Any,
                       goal_similarity: float | None, other_similarity: float | None) -> list[tuple[Any, float]]:
@@ -640,12 +635,8 @@ def evaluate(policy: InstanceGraspPolicy, env: gym.Env, n_trials: int, seed: int
         _, info = env.reset(seed=seed_b)
         rng = np.random.default_rng(np.random.SeedSequence(seed_b, spawn_key=(5,)))
         images, ids = outcome_goals(env, info, rng, goals_per_bin, max_goal_tries)
-        commands: list[tuple[list[int], Any]] = []
-        if composite:
-            commands = [([i, i + 1], None) for i in range(len(ids) - 1)]
-        else:
-            commands = [([i], None) for i in range(len(ids))]
-        for members, _ in commands:
+        commands = [[i, i + 1] for i in range(len(ids) - 1)] if composite else [[i] for i in range(len(ids))]
+        for members in commands:
             if len(trials) >= n_trials:
                 break
             # The env is not told the goal's identity (an object can roll out of the tray when it is dropped
