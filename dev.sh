@@ -11,7 +11,7 @@ if [ ! -f "$stamp" ]; then
   [ -x "$VENV/bin/python" ] || "$PY" -m venv "$VENV"
   "$VENV/bin/pip" install -q --upgrade pip
   "$VENV/bin/pip" install -q torch==2.13.0
-  "$VENV/bin/pip" install -q -e ".[sb3,dev,ray]"
+  "$VENV/bin/pip" install -q -e ".[sb3,dev,ray,minari]"
   rm -f "$VENV"/.installed-*
   touch "$stamp"
 fi

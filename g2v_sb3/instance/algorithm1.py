@@ -398,6 +398,7 @@ class Collector:
                 "bin": b, "k": len(records), "scene": scene, "action": np.asarray(action, np.float32),
                 "grasped": grasped, "held": tuple(lifted_objects(step_info)) if grasped else (),
                 "goal": goal, "other": other, "source": source, "outcome": None,
+                "next_scene": np.array(obs["observation"]),  # the scene after the grasp (for Minari export)
             }
             if grasped:
                 outcome = np.array(obs["achieved_goal"])
