@@ -22,7 +22,8 @@ Usage:
     python benchmarks/ablation.py --preset smoke
     python benchmarks/ablation.py --preset cpu --rows 1,6,8
     python benchmarks/ablation.py --preset cpu --report       # the table, the plots, the JSON from what is cached
-    python benchmarks/ablation.py --preset paper --dry-run
+    python benchmarks/ablation.py --preset paper --dry-run --workers 100      # hours with 100 collectors
+    python benchmarks/ablation.py --preset paper --backend ray --workers 100 --ray-address auto   # on a cluster
 
 Writes ``benchmarks/results/ablation_<preset>.json`` and ``.md``, ``ablation_<preset>.png`` (bars with standard
 errors, the paper's figures marked) and ``ablation_<preset>_curves.png`` (each row's validation curve).
@@ -63,7 +64,7 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 #: Rates measured here when nothing better is cached (cpu preset, this machine): grasps/s of one collector,
 #: seconds of evaluation per trial.
-DEFAULT_RATES = {"collector_grasps_per_s": 5.0, "eval_s_per_trial": 0.5}
+DEFAULT_RATES = {"collector_grasps_per_s": 5.0, "learner_updates_per_s": 20.0, "eval_s_per_trial": 0.5}
 
 
 def preset_config(preset: str, key: str, seed: int = 0) -> LoopConfig:
@@ -86,8 +87,14 @@ def _commit() -> str:
         return "unknown"
 
 
-def run_row(preset: str, key: str, work: Path, workers: int, seed: int, results: Path = RESULTS) -> dict[str, Any]:
-    """Run (or resume, or read back) one row; a finished row's files are copied to the results folder."""
+def run_row(preset: str, key: str, work: Path, workers: int, seed: int, results: Path = RESULTS,
+            backend: str = "local", ray_address: str | None = None) -> dict[str, Any]:
+    """Run (or resume, or read back) one row; a finished row's files are copied to the results folder.
+
+    ``workers`` collectors (0: one, in this process) on ``backend`` (``"local"`` processes or ``"ray"`` actors,
+    on ``ray_address``'s cluster if given). The collector count is part of a row's settings (it sets which
+    weights each chunk is collected with); the backend is not.
+    """
     config = preset_config(preset, key, seed)
     cache = cached_dir(preset, key, results)
     if (cache / "result.json").exists():
@@ -96,6 +103,10 @@ def run_row(preset: str, key: str, work: Path, workers: int, seed: int, results:
             difference = _first_difference(result["config"], config.to_dict())
             raise ValueError(f"{cache} holds row {key} made with other settings ({difference}): delete that folder "
                              "to rerun it, or run with the settings it was made with")
+        made_with = int(result["rates"].get("collectors", 1))
+        if made_with != max(workers, 1):
+            raise ValueError(f"{cache} holds row {key} made with {made_with} collector(s), not {max(workers, 1)}: "
+                             f"run with --workers {made_with}, or delete that folder to rerun it")
         print(f"row {key}: cached ({cache})")
         return result
     out = work / preset / f"row_{key}"
@@ -105,7 +116,7 @@ def run_row(preset: str, key: str, work: Path, workers: int, seed: int, results:
         ae = train_row_autoencoder(config, work / preset / f"autoencoder_seed{seed}.pt")
         print(f"row {key}: autoencoder ready ({time.perf_counter() - t0:.0f} s)")
     t0 = time.perf_counter()
-    result = run_loop(config, out, workers=workers, autoencoder_path=ae)
+    result = run_loop(config, out, workers=workers, autoencoder_path=ae, backend=backend, ray_address=ray_address)
     result.setdefault("wall_s", time.perf_counter() - t0)
     result.setdefault("commit", _commit())
     result.setdefault("date", time.strftime("%Y-%m-%d"))
@@ -252,28 +263,39 @@ def report(preset: str, results: Path = RESULTS) -> dict[str, Any]:
 
 
 def dry_run(preset: str, keys: list[str], workers: int) -> str:
-    """What ``preset`` would cost on this machine, from the collection and evaluation rates measured here."""
+    """What ``preset`` would cost with ``workers`` collectors, from the rates measured here (cpu rows): the
+    collectors' grasps/s (each), the learner's updates/s and the evaluation's seconds a trial.
+    """
     rates = dict(DEFAULT_RATES)
     measured = gather("cpu")
     if measured:
         grasp_rates = [r["rates"]["collector_grasps_per_s"] for r in measured.values()]
+        update_rates = [r["rates"]["learner_updates_per_s"] for r in measured.values()]
         eval_rates = [r["rates"]["eval_s"] / max(1, sum(r[n]["n"] for n in r if n.endswith("seen")))
                       for r in measured.values()]
         rates = {"collector_grasps_per_s": float(np.median(grasp_rates)),
+                 "learner_updates_per_s": float(np.median(update_rates)),
                  "eval_s_per_trial": float(np.median(eval_rates)) * 2}  # two splits ran side by side
+    n = max(workers, 1)
     lines, total = [], 0.0
     for key in keys:
         c = preset_config(preset, key)
         grasps = c.bins * (min(c.goal_tries, c.n_goals + 2) + c.instance_grasps)
-        collect_h = grasps / rates["collector_grasps_per_s"] / max(workers, 1) / 3600
-        evals = c.eval_trials * 2 * (2 if key in ("1", "8") else 1) + c.val_trials * c.n_chunks // c.validate_every
+        collect_h = grasps / rates["collector_grasps_per_s"] / n / 3600
+        learn_h = grasps * c.steps_per_grasp / rates["learner_updates_per_s"] / 3600
+        val_h = c.val_trials * (c.n_chunks // c.validate_every) * rates["eval_s_per_trial"] / 3600
+        evals = c.eval_trials * 2 * (2 if key in ("1", "8") else 1)
         eval_h = evals * rates["eval_s_per_trial"] / 3600
-        total += collect_h + eval_h
-        lines.append(f"row {key}: ~{grasps:,} grasps ({collect_h:.1f} h with {max(workers, 1)} collector(s)), "
-                     f"{evals:,} evaluation trials ({eval_h:.1f} h)")
-    lines.append(f"total ~{total:.1f} h at {rates['collector_grasps_per_s']:.1f} grasps/s a collector and "
-                 f"{rates['eval_s_per_trial']:.2f} s an evaluation trial (measured here"
-                 f"{'' if measured else ': defaults, no cpu rows cached yet'}); the learner is assumed to keep up.")
+        loop_h = max(collect_h, learn_h + val_h)  # collectors and learner work side by side
+        total += loop_h + eval_h
+        bound = "collectors" if collect_h >= learn_h + val_h else "learner"
+        lines.append(f"row {key}: ~{grasps:,} grasps: collection {collect_h:.1f} h with {n} collector(s), learning "
+                     f"{learn_h:.1f} h + validation {val_h:.1f} h ({bound}-bound), {evals:,} evaluation trials "
+                     f"({eval_h:.1f} h)")
+    lines.append(f"total ~{total:.1f} h with {n} collector(s) at {rates['collector_grasps_per_s']:.1f} grasps/s each, "
+                 f"{rates['learner_updates_per_s']:.0f} learner updates/s and {rates['eval_s_per_trial']:.2f} s an "
+                 f"evaluation trial (measured here{'' if measured else ': defaults, no cpu rows cached yet'}); "
+                 "one learner, whatever the number of collectors.")
     return "\n".join(lines)
 
 
@@ -283,7 +305,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--preset", default="smoke", help=f"one of {sorted(PRESETS)}")
     p.add_argument("--rows", default=None, help="comma-separated row keys (default: the preset's rows)")
     p.add_argument("--work", type=Path, default=Path("out/ablation"), help="run folders (resumable)")
-    p.add_argument("--workers", type=int, default=1, help="1: collector beside learner (two cores); 0: one process")
+    p.add_argument("--workers", type=int, default=1,
+                   help="collectors beside the learner (1: the second core); 0: one process")
+    p.add_argument("--backend", default="local", choices=("local", "ray"),
+                   help="collectors as spawned processes (local) or Ray actors (ray)")
+    p.add_argument("--ray-address", default=None, help="join this running Ray cluster (--backend ray); "
+                   "default: start a local one")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--results", type=Path, default=RESULTS, help="where finished rows and the report go")
     p.add_argument("--dry-run", action="store_true", help="print the preset's estimated cost, run nothing")
@@ -295,8 +322,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         args.rows = [r.key for r in iter_rows(args.rows)] if args.rows else list(PRESETS[args.preset]["rows"])
     except ValueError as e:
         p.error(f"--rows: {e}")
-    if args.workers not in (0, 1):
-        p.error(f"--workers {args.workers}: expected 0 or 1 (one machine; see issue 19 for more)")
+    if args.workers < 0:
+        p.error(f"--workers {args.workers}: expected 0 (one process) or a number of collectors")
+    if args.ray_address is not None and args.backend != "ray":
+        p.error(f"--ray-address {args.ray_address}: goes with --backend ray")
     return args
 
 
@@ -310,7 +339,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if not args.report:
         for key in args.rows:
             t0 = time.perf_counter()
-            r = run_row(args.preset, key, args.work, args.workers, args.seed, args.results)
+            r = run_row(args.preset, key, args.work, args.workers, args.seed, args.results, args.backend,
+                        args.ray_address)
             print(f"row {key} done in {time.perf_counter() - t0:.0f} s: seen {100 * r['seen']['success']:.1f} %, "
                   f"unseen {100 * r['unseen']['success']:.1f} %", flush=True)
     return report(args.preset, args.results)

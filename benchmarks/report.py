@@ -126,6 +126,21 @@ def buffer_memory(d: dict[str, Any]) -> list[Row]:
              f"{_num(r['ratio_stock_over_ours_allocated'], 1)}x less") for r in d.get("results", [])]
 
 
+def distributed_loop(d: dict[str, Any]) -> list[Row]:
+    """Algorithm 1's loop with K collectors beside the single-process loop."""
+    runs = d.get("runs", [])
+    base = next((r for r in runs if str(r["backend"]).startswith("inline")), None)
+    rows: list[Row] = []
+    for r in runs:
+        if r is base:
+            continue
+        anchor = f"{_num(base['grasps_per_s'])} (one process)" if base else "—"
+        rows.append((f"Algorithm 1 grasps/s, {r['collectors']} {r['backend']} collector(s)", _num(r["grasps_per_s"]),
+                     anchor, f"{_num(r.get('ratio_over_one_process'), 1)}x; learner "
+                     f"{_num(r['learner_updates_per_s'], 1)} updates/s, lag {_num(r['policy_lag_updates'], 0)}"))
+    return rows
+
+
 def scene_camera(d: dict[str, Any]) -> list[Row]:
     """Object pixels under the tray camera beside the anchor's camera."""
     px, ratio = d.get("object_pixels_mean", {}), d.get("tray_over_anchor_ratio", {})
@@ -273,7 +288,8 @@ SECTIONS: list[tuple[str, str, list[tuple[str, Handler]]]] = [
     ("Speed and memory", "PyBullet's KukaDiverseObjectEnv, a naive collector built as it builds a grasp, SB3's "
      "HerReplayBuffer, the anchor's camera",
      [("throughput.json", throughput), ("collect_throughput.json", collect_throughput),
-      ("buffer_memory.json", buffer_memory), ("scene_camera.json", scene_camera)]),
+      ("buffer_memory.json", buffer_memory), ("scene_camera.json", scene_camera),
+      ("distributed_loop.json", distributed_loop)]),
     ("The embedding (Table 1)", "the paper's Table 1, simulation columns (retrieval and localisation on seen and "
      "novel objects) for grasp2vec models; none for the untrained and autoencoder baselines",
      [("localisation_misses*.json", localisation_misses), ("embedding_*.json", embedding_sets)]),

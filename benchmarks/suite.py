@@ -153,6 +153,10 @@ BENCHMARKS: tuple[Benchmark, ...] = (
                "{work}/pose_grasps"), paper=("--grasps", "20000", "--steps", "15000", "--eval-episodes", "300"),
               outputs=("pose_critic_offline.json",),
               note="cpu: ~9 min once out/pose_grasps holds the grasps (+12 min collecting them); paper: 5x the grasps"),
+    Benchmark("distributed_loop", "Algorithm 1's loop: grasps/s and learner updates/s with 1 and 2 collectors "
+              "beside the single-process loop", Costs(25, 420, 420),
+              ("--bins", "6", "--instance-grasps", "2", "--variants", "inline"),
+              outputs=("distributed_loop.json",), has_seed=True),
     Benchmark("ablation", "Table 2: instance grasping learned with Algorithm 1, every goal conditioning and label "
               "scheme", Costs(180, 24_000, 1_380_000), ("--preset", "smoke", "--work", "{work}/ablation"),
               cpu=("--preset", "cpu", "--work", "{work}/ablation"),

@@ -281,6 +281,19 @@ def test_the_benchmark_refuses_unknown_presets_and_rows() -> None:
         ablation.preset_config("huge", "3")
     text = ablation.dry_run("paper", ["6"], 1)
     assert "row 6" in text and "grasps" in text and " h " in text
+    # Collection hours fall as 1 / collectors; the one learner's hours do not.
+    import re
+
+    def hours(workers: int) -> tuple[float, float]:
+        line = ablation.dry_run("paper", ["6"], workers).splitlines()[0]
+        found = re.search(r"collection ([\d.]+) h .* learning ([\d.]+) h", line)
+        assert found, line
+        return float(found[1]), float(found[2])
+
+    (c1, l1), (c10, l10) = hours(1), hours(10)
+    assert c10 == pytest.approx(c1 / 10, abs=0.1) and l10 == l1
+    with pytest.raises(SystemExit):
+        ablation.parse_args(["--ray-address", "auto"])  # without --backend ray
 
 
 def test_success_rate_and_its_standard_error_by_hand() -> None:

@@ -61,7 +61,7 @@ def test_smoke_run_writes_every_benchmark_json_with_plausible_figures(smoke: tup
     results, data, wall = smoke
     expected = {"throughput", "collect_throughput", "buffer_memory", "scene_camera", "embedding_table",
                 "embedding_eval_held_objects", "localisation_misses", "localise_grasp", "learning_curves",
-                "policy_image_use", "pose_critic_offline"}
+                "policy_image_use", "pose_critic_offline", "distributed_loop"}
     assert expected <= set(data), sorted(data)
     for name in expected:  # the provenance write_results stamps
         assert data[name]["commit"] and len(data[name]["date"]) == 10 and data[name]["machine"], name
@@ -92,6 +92,9 @@ def test_smoke_run_writes_every_benchmark_json_with_plausible_figures(smoke: tup
     critics = data["pose_critic_offline"]["critics"]
     assert len(critics) == 5 and all(_rate(c["final_val_auc"]) and _rate(c["greedy_success"])
                                      for c in critics.values())
+    one = data["distributed_loop"]["runs"][0]
+    assert one["collectors"] == 1 and one["grasps"] > 0 and one["grasps_per_s"] > 0
+    assert one["ratio_over_one_process"] == 1
     assert (results / "learning_curves.png").is_file() and (results / "embedding_table.md").is_file()
     assert wall < 240, f"the smoke run took {wall:.0f} s"
 

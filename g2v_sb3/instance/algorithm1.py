@@ -29,7 +29,7 @@ from the bin's indiscriminate phase, kept only if they show one object, so that 
 
 from __future__ import annotations
 
-import copy
+import collections
 import dataclasses
 import json
 import multiprocessing as mp
@@ -421,67 +421,6 @@ def make_critic(config: LoopConfig) -> GoalGraspCritic:
         return GoalGraspCritic(conditioning=spec.conditioning, scene=spec.scene, grid=config.image_size // 4)
 
 
-def _collector_main(config: dict[str, Any], autoencoder_path: str | None, conn: Any) -> None:
-    collector = Collector(LoopConfig.from_dict(config), autoencoder_path)
-    try:
-        while True:
-            message = conn.recv()
-            if message is None:
-                break
-            chunk, weights = message
-            conn.send(collector.collect(chunk, weights))
-    finally:
-        collector.close()
-
-
-class _InlineCollector:
-    """The collector's protocol run in this process (tests, one core)."""
-
-    def __init__(self, config: LoopConfig, autoencoder_path: str | None) -> None:
-        self.collector = Collector(config, autoencoder_path)
-        self.pending: list[tuple[int, dict[str, torch.Tensor]]] = []
-
-    def send(self, chunk: int, weights: dict[str, torch.Tensor]) -> None:
-        self.pending.append((chunk, copy.deepcopy(weights)))
-
-    def recv(self) -> dict[str, Any]:
-        return self.collector.collect(*self.pending.pop(0))
-
-    def close(self) -> None:
-        self.collector.close()
-
-
-class _ProcessCollector:
-    """The collector in a spawned process (the second core)."""
-
-    def __init__(self, config: LoopConfig, autoencoder_path: str | None) -> None:
-        ctx = mp.get_context("spawn")
-        self.conn, child = ctx.Pipe()
-        self.process = ctx.Process(target=_collector_main, args=(config.to_dict(), autoencoder_path, child),
-                                   daemon=True)
-        self.process.start()
-        child.close()
-
-    def send(self, chunk: int, weights: dict[str, torch.Tensor]) -> None:
-        self.conn.send((chunk, {k: v.clone() for k, v in weights.items()}))
-
-    def recv(self) -> dict[str, Any]:
-        try:
-            return self.conn.recv()
-        except (EOFError, ConnectionResetError) as e:
-            raise RuntimeError(f"the collector process died (exit code {self.process.exitcode}); rerun to resume "
-                               "from the last finished chunk") from e
-
-    def close(self) -> None:
-        try:
-            self.conn.send(None)
-        except (BrokenPipeError, OSError):
-            pass
-        self.process.join(timeout=30)
-        if self.process.is_alive():
-            self.process.terminate()
-
-
 # -- the learner's store --------------------------------------------------------------------------------------
 class TupleStore:
     """Algorithm 1's replay buffer: grasps (scene input, action), goals (images, unit embeddings, what they show)
@@ -735,6 +674,11 @@ class LoopState:
     validate_s: float = 0.0
     grasps: int = 0
     sources: dict[str, list[int]] = dataclasses.field(default_factory=dict)
+    lag_sum: int = 0  # policy lag (learner updates) summed over the chunks learned, and their count
+    lag_n: int = 0
+    collector_rates: list[float] = dataclasses.field(default_factory=list)
+    restarts: int = 0
+    wall_s: float = 0.0  # the loop's wall time (collection, learning and validation together)
 
 
 def _atomic_save(obj: Any, path: Path) -> None:
@@ -762,21 +706,35 @@ def check_run_folder(out: Path, config: LoopConfig) -> None:
 
 def run_loop(config: LoopConfig, out: str | Path, workers: int = 1, stop_after_chunks: int | None = None,
              autoencoder_path: str | Path | None = None,
-             log: Callable[[str], None] | None = print) -> dict[str, Any]:
+             log: Callable[[str], None] | None = print, backend: str = "local",
+             ray_address: str | None = None) -> dict[str, Any]:
     """Train one row with Algorithm 1 and evaluate its best checkpoint (resuming what ``out`` holds).
 
     Args:
         config: the row and its budget.
         out: the row's folder (config, chunks, state, checkpoints, result).
-        workers: 1: the collector runs in a second process beside the learner, and the final evaluation's two
-            splits in two; 0: all in this process (the same results).
+        workers: collectors beside the learner (:class:`~g2v_sb3.instance.collectors.CollectorPool`); the final
+            evaluation's two splits then run in two processes. 0: one collector, run in this process, like
+            ``workers=1, backend="inline"`` (the same results as ``workers=1``).
         stop_after_chunks: stop after this many chunks of this call (a kill, for tests); returns the partial state.
         autoencoder_path: row 5's autoencoder (see :func:`train_row_autoencoder`).
         log: progress lines go here (None: quiet).
+        backend: ``"local"`` (spawned processes), ``"ray"`` (actors) or ``"inline"``. The result depends on
+            ``workers`` (each collector keeps two chunks in flight: chunk ``k + 2 * workers`` is collected with
+            the weights learned up to chunk ``k``), never on the backend, on timing or on restarts.
+        ray_address: a running Ray cluster to join (``backend="ray"``); None starts a local one.
 
     Returns:
         The row's result (also ``out/result.json``).
     """
+    from g2v_sb3.instance.collectors import BACKENDS, CollectorPool  # it imports this module
+
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
+        raise ValueError(f"workers={workers!r}: expected an integer >= 0")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend={backend!r}: expected one of {BACKENDS}")
+    n_collectors, backend = (1, "inline") if workers == 0 else (workers, backend)
+    window = 2 * n_collectors
     torch.set_num_threads(1)
     out = Path(out)
     check_run_folder(out, config)
@@ -794,7 +752,9 @@ def run_loop(config: LoopConfig, out: str | Path, workers: int = 1, stop_after_c
                                for i in range(0, len(images), 64)])
 
     store = TupleStore(config, encode)
-    state, previous = LoopState(), learner.weights()
+    state = LoopState()
+    # The weights (and the learner's update count then) each submitted, not yet learned chunk is collected with.
+    inflight: collections.deque[tuple[dict[str, torch.Tensor], int]] = collections.deque()
     state_path = out / "state.pt"
     if state_path.exists():
         saved = torch.load(state_path, map_location="cpu", weights_only=False)
@@ -802,22 +762,39 @@ def run_loop(config: LoopConfig, out: str | Path, workers: int = 1, stop_after_c
         learner.optimizer.load_state_dict(saved["optimizer"])
         learner.rng.bit_generator.state = saved["rng"]
         learner.n_updates = saved["n_updates"]
-        state, previous = LoopState(**saved["state"]), saved["previous"]
+        state = LoopState(**saved["state"])
+        if "inflight" in saved:
+            if saved["window"] != window:
+                raise ValueError(f"{out} was run with {saved['window'] // 2} collector(s) (a window of "
+                                 f"{saved['window']} chunks), not {n_collectors}: resume it with "
+                                 f"workers={saved['window'] // 2} (the count sets which weights each chunk is "
+                                 "collected with)")
+            inflight.extend((w, u) for w, u in saved["inflight"])
+        else:  # a run saved before the pool: one collector, the next chunk's weights in "previous"
+            if window != 2:
+                raise ValueError(f"{out} was run with 1 collector, not {n_collectors}: resume it with workers=1")
+            inflight.append((saved["previous"], -1))
+            if state.chunk + 1 < config.n_chunks:
+                inflight.append((learner.weights(), learner.n_updates))
         for k in range(state.chunk):
             store.add_chunk(torch.load(_chunk_path(out, k), map_location="cpu", weights_only=False)["records"])
         say(f"row {config.row}: resumed after chunk {state.chunk} of {config.n_chunks}")
+    else:
+        for _ in range(min(window, config.n_chunks)):
+            inflight.append((learner.weights(), 0))
     ae = None if autoencoder_path is None else str(autoencoder_path)
-    collector: Any = None
+    pool: Any = None
     val_env: gym.Env | None = None
     done_here = 0
     try:
         if state.chunk < config.n_chunks:
-            collector = (_ProcessCollector if workers >= 1 else _InlineCollector)(config, ae)
-            collector.send(state.chunk, previous)
-            if state.chunk + 1 < config.n_chunks:
-                collector.send(state.chunk + 1, learner.weights())
+            pool = CollectorPool(config, n_collectors, backend, ae, ray_address)
+            for c, (w, u) in enumerate(inflight):
+                pool.submit(state.chunk + c, w, u)
+        mark = time.perf_counter()  # the loop's wall time, after the collectors' start
         for k in range(state.chunk, config.n_chunks):
-            message = collector.recv()
+            message = pool.result(k)
+            inflight.popleft()
             records = message["records"]
             _atomic_save(message, _chunk_path(out, k))
             store.add_chunk(records)
@@ -827,15 +804,22 @@ def run_loop(config: LoopConfig, out: str | Path, workers: int = 1, stop_after_c
                 state.sources.setdefault(r["source"], [0, 0])
                 state.sources[r["source"]][0] += 1
                 state.sources[r["source"]][1] += int(r["grasped"])
-            previous = learner.weights()  # what chunk k + 1 was sent
+            lag = learner.n_updates - message["weights_updates"] if message["weights_updates"] >= 0 else 0
+            state.lag_sum += lag
+            state.lag_n += 1
             t0 = time.perf_counter()
             losses = [learner.step(store) for _ in range(int(round(config.steps_per_grasp * len(records))))] \
                 if len(store.tuples) >= config.batch_size else []
             state.learn_s += time.perf_counter() - t0
-            if k + 2 < config.n_chunks:
-                collector.send(k + 2, learner.weights())
+            if k + window < config.n_chunks:
+                inflight.append((learner.weights(), learner.n_updates))
+                pool.submit(k + window, *inflight[-1])
+            rates = ", ".join(f"{r:.1f}" for r in pool.rates())
             line = (f"row {config.row}: chunk {k + 1}/{config.n_chunks}, {state.grasps} grasps, "
-                    f"{learner.n_updates} updates, loss {np.mean(losses) if losses else float('nan'):.3f}")
+                    f"{learner.n_updates} updates ({learner.n_updates / max(state.learn_s, 1e-9):.1f}/s), "
+                    f"loss {np.mean(losses) if losses else float('nan'):.3f}; collector {message['collector']}, "
+                    f"policy lag {lag} updates; grasps/s by collector {rates}"
+                    + (f", {pool.restarts} replaced" if pool.restarts else ""))
             if (k + 1) % config.validate_every == 0 or k + 1 == config.n_chunks:
                 t0 = time.perf_counter()
                 if val_env is None:
@@ -854,19 +838,33 @@ def run_loop(config: LoopConfig, out: str | Path, workers: int = 1, stop_after_c
                 best = state.best["val_success"]
                 line += f", validation {100 * p:.1f} +- {100 * se:.1f} % (best {100 * best:.1f})"
             state.chunk = k + 1
+            now = time.perf_counter()
+            state.wall_s += now - mark
+            mark = now
             _atomic_save({"critic": learner.critic.state_dict(), "optimizer": learner.optimizer.state_dict(),
                           "rng": learner.rng.bit_generator.state, "n_updates": learner.n_updates,
-                          "state": dataclasses.asdict(state), "previous": previous}, state_path)
+                          "state": dataclasses.asdict(state), "window": window, "inflight": list(inflight)},
+                         state_path)
             say(line)
             done_here += 1
             if stop_after_chunks is not None and done_here >= stop_after_chunks and state.chunk < config.n_chunks:
+                _pool_figures(state, pool)
                 return {"partial": True, "chunk": state.chunk, "state": dataclasses.asdict(state)}
+        _pool_figures(state, pool)
     finally:
-        if collector is not None:
-            collector.close()
+        if pool is not None:
+            pool.close()
         if val_env is not None:
             val_env.close()
     return _finish(config, out, state, store, learner, workers, say)
+
+
+def _pool_figures(state: LoopState, pool: Any) -> None:
+    """The collectors' rates and replacements of this call, into ``state``."""
+    if pool is not None:
+        state.collector_rates = pool.rates()
+        state.restarts += pool.restarts
+        pool.restarts = 0
 
 
 def _finish(config: LoopConfig, out: Path, state: LoopState, store: TupleStore, learner: Learner, workers: int,
@@ -890,9 +888,12 @@ def _finish(config: LoopConfig, out: Path, state: LoopState, store: TupleStore, 
         "sources": {k: {"grasps": v[0], "held_something": v[1]} for k, v in state.sources.items()},
         "rates": {"collector_grasps_per_s": state.grasps / max(state.collect_s, 1e-9),
                   "learner_updates_per_s": learner.n_updates / max(state.learn_s, 1e-9),
-                  "policy_lag_updates": learner.n_updates / config.n_chunks,
-                  "collect_s": state.collect_s, "learn_s": state.learn_s, "validate_s": state.validate_s,
-                  "eval_s": eval_s},
+                  "grasps_per_s": state.grasps / max(state.wall_s, 1e-9),
+                  "collectors": max(workers, 1), "collector_grasps_per_s_each": state.collector_rates,
+                  "collectors_replaced": state.restarts,
+                  "policy_lag_updates": state.lag_sum / max(state.lag_n, 1),
+                  "collect_s": state.collect_s, "learn_s": state.learn_s, "wall_s": state.wall_s,
+                  "validate_s": state.validate_s, "eval_s": eval_s},
     }
     for (_, _, split, _, composite), trials in zip(jobs, results, strict=True):
         p, se = success_rate(trials)
