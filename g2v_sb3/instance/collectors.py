@@ -51,18 +51,17 @@ Job = tuple[int, dict[str, torch.Tensor], int]  # (chunk, weights, the learner's
 class _InlineHandle:
     def __init__(self, config: LoopConfig, autoencoder_path: str | None) -> None:
         self.collector = Collector(config, autoencoder_path)
-        self.job: tuple[int, dict[str, torch.Tensor]] | None = None
+        self.jobs: collections.deque[tuple[int, dict[str, torch.Tensor]]] = collections.deque()
         self.pid = os.getpid()
 
     def ready(self) -> None:
         """Started in the constructor."""
 
     def start(self, chunk: int, weights: dict[str, torch.Tensor]) -> None:
-        self.job = (chunk, copy.deepcopy(weights))
+        self.jobs.append((chunk, copy.deepcopy(weights)))
 
     def poll(self) -> dict[str, Any] | None:
-        assert self.job is not None  # noqa: S101
-        job, self.job = self.job, None
+        job = self.jobs.popleft()
         try:
             return self.collector.collect(*job)
         except Exception as e:
@@ -178,7 +177,7 @@ class _RayHandle:
         ray = self.ray = _ray()
         actor_class = ray.remote(num_cpus=1, max_restarts=0)(_RayActor)
         self.actor = actor_class.remote(config.to_dict(), autoencoder_path)
-        self.ref: Any = None
+        self.refs: collections.deque[Any] = collections.deque()  # the actor runs its calls in order
         self.pid = -1
 
     def ready(self) -> None:
@@ -191,15 +190,15 @@ class _RayHandle:
             raise CollectorFailed(f"the collector actor could not start: {e}") from None
 
     def start(self, chunk: int, weights: dict[str, torch.Tensor]) -> None:
-        self.ref = self.actor.collect.remote(chunk, weights)
+        self.refs.append(self.actor.collect.remote(chunk, weights))
 
     def poll(self) -> dict[str, Any] | None:
         ray = self.ray
-        ready, _ = ray.wait([self.ref], timeout=0)
+        ready, _ = ray.wait([self.refs[0]], timeout=0)
         if not ready:
             return None
         try:
-            return ray.get(self.ref)
+            return ray.get(self.refs.popleft())
         except ray.exceptions.RayActorError as e:
             raise CollectorDied(f"the collector actor (pid {self.pid}) died: {e}") from None
         except ray.exceptions.RayTaskError as e:
@@ -229,8 +228,12 @@ class CollectorPool:
         max_restarts: collectors that may die over the run before the pool gives up.
 
     The learner keeps :attr:`window` chunks submitted ahead of the one it learns from (two a collector: one being
-    collected, one waiting), so chunk ``k + window`` is collected with the weights learned up to chunk ``k``.
+    collected, one waiting in its mailbox, so that it never idles while the learner learns), so chunk
+    ``k + window`` is collected with the weights learned up to chunk ``k``.
     """
+
+    #: Chunks a collector holds at once: the one it collects and the next.
+    depth = 2
 
     def __init__(self, config: LoopConfig, workers: int = 1, backend: str = "local",
                  autoencoder_path: str | None = None, ray_address: str | None = None, max_restarts: int = 3) -> None:
@@ -263,7 +266,9 @@ class CollectorPool:
             self.close()
             raise
         self.queue: collections.deque[Job] = collections.deque()
-        self.running: dict[int, tuple[Job, float]] = {}  # collector index -> (job, start time)
+        # collector index -> its jobs, oldest (the one it collects) first, with the time each was handed over
+        self.running: dict[int, collections.deque[tuple[Job, float]]] = {i: collections.deque()
+                                                                            for i in range(workers)}
         self.done: dict[int, dict[str, Any]] = {}
         self.grasps = [0] * workers
         self.busy_s = [0.0] * workers
@@ -284,18 +289,28 @@ class CollectorPool:
         self._dispatch()
 
     def _dispatch(self) -> None:
-        for i, handle in enumerate(self.handles):
-            if i not in self.running and self.queue:
-                job = self.queue.popleft()
-                try:
-                    handle.start(job[0], job[1])
-                except CollectorDied:
-                    self.queue.appendleft(job)
-                    self._replace(i, None)
-                    continue
-                self.running[i] = (job, time.perf_counter())
+        while self.queue:
+            i = min(self.running, key=lambda j: len(self.running[j]))  # the least loaded collector
+            if len(self.running[i]) >= self.depth:
+                return
+            job = self.queue.popleft()
+            try:
+                self.handles[i].start(job[0], job[1])
+            except CollectorDied as e:
+                self.queue.appendleft(job)
+                self._lose(i, e)
+                continue
+            self.running[i].append((job, time.perf_counter()))
 
-    def _replace(self, i: int, why: CollectorDied | None) -> None:
+    def _lose(self, i: int, why: CollectorDied) -> None:
+        """Collector ``i`` died: its chunks go back to the queue (collected again, identically, from the same
+        seeds and weights) and a new collector takes its place.
+        """
+        if self.running[i]:
+            self.lost_s += time.perf_counter() - self.running[i][0][1]
+        self.queue.extend(job for job, _ in self.running[i])
+        self.queue = collections.deque(sorted(self.queue, key=lambda job: job[0]))
+        self.running[i].clear()
         self.restarts += 1
         if self.restarts > self.max_restarts:
             raise RuntimeError(f"{self.restarts} collectors died in this run (max_restarts={self.max_restarts}); "
@@ -310,26 +325,26 @@ class CollectorPool:
         """Chunk ``chunk``'s message (records, wall_s, and the ``collector`` and ``weights_updates`` it was
         collected by and with), once it is there; replaces collectors that die on the way.
         """
-        if chunk not in self.done and chunk not in {j[0] for j in self.queue} \
-                and chunk not in {job[0] for job, _ in self.running.values()}:
+        held = {job[0] for jobs in self.running.values() for job, _ in jobs}
+        if chunk not in self.done and chunk not in held and chunk not in {job[0] for job in self.queue}:
             raise ValueError(f"chunk {chunk} was never submitted")
         while chunk not in self.done:
             self._dispatch()
             progressed = False
-            for i in list(self.running):
-                job, start = self.running[i]
+            for i, jobs in self.running.items():
+                if not jobs:
+                    continue
                 try:
                     message = self.handles[i].poll()
                 except CollectorDied as e:
-                    del self.running[i]
-                    self.lost_s += time.perf_counter() - start
-                    self.queue.appendleft(job)  # the same seeds and weights: collected again, identically
-                    self._replace(i, e)
+                    self._lose(i, e)
                     progressed = True
-                    continue
+                    break  # self.running changed
                 if message is None:
                     continue
-                del self.running[i]
+                job, _ = jobs.popleft()
+                if jobs:  # the next one starts now
+                    jobs[0] = (jobs[0][0], time.perf_counter())
                 message = {**message, "collector": i, "weights_updates": job[2]}
                 self.grasps[i] += len(message["records"])
                 self.busy_s[i] += float(message["wall_s"])
