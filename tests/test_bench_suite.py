@@ -50,7 +50,7 @@ def test_list_names_every_benchmark_with_a_cost_per_preset() -> None:
     header, *lines = text.splitlines()
     assert header.split()[-3:] == ["smoke", "cpu", "paper"]
     rows = {line.split()[0]: line for line in lines if line and not line.startswith(" ")}
-    assert set(NAMES) <= set(rows) and len(NAMES) == 12
+    assert set(NAMES) <= set(rows) and len(NAMES) == 13
     for b in BENCHMARKS:
         assert b.measures in rows[b.name]
         assert rows[b.name].rstrip().endswith("= cpu") == (b.paper is None)  # a paper budget of its own, or said
