@@ -50,6 +50,16 @@ def measure(backend: str, workers: int, config: LoopConfig) -> dict[str, Any]:
             "loop_s": state["wall_s"], "with_start_s": total_s}
 
 
+def predicted(run: dict[str, Any], rate: float, steps_per_grasp: float) -> float:
+    """The loop's grasps/s from its parts: one process alternates collecting and learning (``1 / (1 / rate +
+    steps / updates_per_s)``); collectors beside the learner give ``min(K * rate, updates_per_s / steps)``.
+    """
+    learn = run["learner_updates_per_s"] / steps_per_grasp
+    if run["backend"].startswith("inline"):
+        return 1.0 / (1.0 / rate + 1.0 / learn)
+    return min(run["collectors"] * rate, learn)
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Measure the variants, print them and write the JSON."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], parents=[parent_parser(seed=0)])
@@ -81,11 +91,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for r in runs:
         r["ratio_over_one_process"] = r["grasps_per_s"] / base["grasps_per_s"] if base else None
         rate = sum(r["collector_grasps_per_s_each"]) / max(len(r["collector_grasps_per_s_each"]), 1)
-        r["predicted_grasps_per_s"] = min(r["collectors"] * rate, r["learner_updates_per_s"] / config.steps_per_grasp)
+        r["predicted_grasps_per_s"] = predicted(r, rate, config.steps_per_grasp)
     data = {"config": config.to_dict(), "runs": runs,
             "note": "grasps/s over the loop's wall time (collection, learning; no validation), the single-process "
-                    "loop measured in the same invocation; predicted = min(K x collector rate, learner updates/s / "
-                    "updates a grasp)"}
+                    "loop measured in the same invocation; predicted: see predicted()"}
     write_results("distributed_loop", data, args.results)
     return data
 
