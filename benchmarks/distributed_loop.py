@@ -54,10 +54,11 @@ def predicted(run: dict[str, Any], rate: float, steps_per_grasp: float) -> float
     """The loop's grasps/s from its parts: one process alternates collecting and learning (``1 / (1 / rate +
     steps / updates_per_s)``); collectors beside the learner give ``min(K * rate, updates_per_s / steps)``.
     """
-    learn = run["learner_updates_per_s"] / steps_per_grasp
+    collect_s = 1.0 / rate if rate > 0 else float("inf")  # seconds a grasp
+    learn_s = steps_per_grasp / run["learner_updates_per_s"] if run["learner_updates_per_s"] > 0 else 0.0
     if run["backend"].startswith("inline"):
-        return 1.0 / (1.0 / rate + 1.0 / learn)
-    return min(run["collectors"] * rate, learn)
+        return 1.0 / (collect_s + learn_s)
+    return 1.0 / max(collect_s / run["collectors"], learn_s)
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
