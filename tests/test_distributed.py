@@ -74,10 +74,14 @@ def _assert_same_run(out: Path, reference: Path) -> None:
         assert a["weights_updates"] == b["weights_updates"]
 
 
-def test_two_collector_processes_give_the_inline_result_and_use_newer_policies(inline_run: Path,
-                                                                               tmp_path: Path) -> None:
+@pytest.mark.parametrize("backend", ["local", "ray"])
+def test_two_collectors_give_the_inline_result_and_use_newer_policies(backend: str, inline_run: Path,
+                                                                      tmp_path: Path) -> None:
+    if backend == "ray":
+        pytest.importorskip("ray", reason="the Ray backend is an optional extra")
     out = tmp_path / "row"
-    partial = run_loop(CONFIG, out, workers=2, backend="local", stop_after_chunks=CHUNKS, log=None)
+    # Ray: the pool starts a local cluster of two CPUs (two actors) and stops it at the end.
+    partial = run_loop(CONFIG, out, workers=2, backend=backend, stop_after_chunks=CHUNKS, log=None)
     _assert_same_run(out, inline_run)
     chunks = _chunks(out)
     assert {c["collector"] for c in chunks} == {0, 1}, "grasps arrive from both collectors"
