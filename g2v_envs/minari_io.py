@@ -177,7 +177,8 @@ class DatasetWriter:
 
 
 # -- the collector's grasps -----------------------------------------------------------------------------------
-def _pad(ids: Any, n: int) -> np.ndarray:
+def pad_ids(ids: Any, n: int) -> np.ndarray:
+    """Object ids as a ``(n,)`` int64 array padded with -1 (an info of fixed shape)."""
     ids = np.asarray(ids, dtype=np.int64).reshape(-1)
     out = np.full(n, -1, np.int64)
     out[: min(n, ids.size)] = ids[:n]
@@ -203,7 +204,7 @@ class _Recorder(gym.Wrapper):
     def _info(self, info: dict[str, Any]) -> dict[str, Any]:
         out = {"grasp_success": bool(info["grasp_success"]), "is_grasp_attempt": bool(info["is_grasp_attempt"]),
                "grasped_object": np.int64(info["grasped_object"]),
-               "held_objects": _pad(info["held_objects"], self.n_objects), "object_ids": self.objects,
+               "held_objects": pad_ids(info["held_objects"], self.n_objects), "object_ids": self.objects,
                "bin": np.int64(self.bin), "grasp": np.int64(self.grasp)}
         for key, blank in self.blank.items():
             out[key] = np.array(info[key], dtype=blank.dtype) if info["is_grasp_attempt"] else blank
@@ -216,7 +217,7 @@ class _Recorder(gym.Wrapper):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> Any:
         obs, info = self.env.reset(seed=seed, options=options)
         self.grasp += 1
-        self.objects = _pad(info["object_ids"], self.n_objects)
+        self.objects = pad_ids(info["object_ids"], self.n_objects)
         self.episode = EpisodeRecord(obs, self._info(info), seed)
         return obs, info
 

@@ -48,18 +48,18 @@ import numpy as np
 import torch
 
 from g2v_envs.collect import CollectConfig
-from g2v_envs.minari_io import DEFAULT_COLLECTION_ID, DatasetWriter, EpisodeRecord, datasets_root, record_collection
+from g2v_envs.minari_io import (
+    DEFAULT_COLLECTION_ID,
+    DatasetWriter,
+    EpisodeRecord,
+    datasets_root,
+    pad_ids,
+    record_collection,
+)
 from g2v_sb3.instance.algorithm1 import LoopConfig, algorithm1_labels, make_env
 
 #: The ``source`` info's codes.
 SOURCES = ("goal_phase", "indiscriminate", "random", "policy")
-
-
-def _pad(ids: Sequence[int], n: int) -> np.ndarray:
-    out = np.full(n, -1, np.int64)
-    ids = list(ids)[:n]
-    out[: len(ids)] = ids
-    return out
 
 
 def _similarity(es: str | None, goal: dict[str, Any], outcome: dict[str, Any]) -> float | None:
@@ -137,13 +137,13 @@ def export_run(run: str | Path, dataset_id: str | None = None, *, overwrite: boo
                         continue
                     goal = bin_records[r["goal"]]
                     label, similarity = _label(config, bin_records, r)
-                    common = {"goal_objects": _pad(goal["held"], n), "commanded": r["source"] != "goal_phase",
+                    common = {"goal_objects": pad_ids(goal["held"], n), "commanded": r["source"] != "goal_phase",
                               "source": np.int64(SOURCES.index(r["source"])), "bin": np.int64(r["bin"]),
                               "k": np.int64(r["k"]), "goal_k": np.int64(r["goal"]), "other_k": np.int64(r["other"])}
                     before = {"grasp_success": False, "label": np.float32("nan"), "similarity": np.float32("nan"),
-                              "held_objects": _pad([], n), **common}
+                              "held_objects": pad_ids([], n), **common}
                     after = {"grasp_success": bool(r["grasped"]), "label": np.float32(label),
-                             "similarity": np.float32(similarity), "held_objects": _pad(r["held"], n), **common}
+                             "similarity": np.float32(similarity), "held_objects": pad_ids(r["held"], n), **common}
                     outcome = r["outcome"] if r["grasped"] else empty
                     episode = EpisodeRecord({"observation": r["scene"], "desired_goal": goal["outcome"],
                                              "achieved_goal": empty}, before)
