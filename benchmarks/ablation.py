@@ -179,6 +179,156 @@ def markdown(preset: str, rows: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+# -- paired differences and the issue's targets -----------------------------------------------------------------
+def load_trials(preset: str, key: str, name: str, results: Path = RESULTS) -> list[dict[str, Any]] | None:
+    """Row ``key``'s evaluation trials of cell ``name`` (``seen``, ``unseen``, ``composite_seen``...), or None."""
+    path = cached_dir(preset, key, results) / f"trials_{name}.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def _trial_keys(trials: list[dict[str, Any]]) -> list[tuple[int, tuple[int, ...], int]]:
+    seen: dict[tuple[int, tuple[int, ...]], int] = {}
+    keys = []
+    for t in trials:
+        k = (int(t["bin_seed"]), tuple(int(g) for g in t["goals"]))
+        seen[k] = seen.get(k, 0) + 1
+        keys.append((*k, seen[k]))
+    return keys
+
+
+def paired_difference(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> tuple[float, float, int]:
+    """Mean and standard error of ``a``'s success minus ``b``'s over the trials both rows ran: the same bin and
+    the same goal (its n-th trial there). Every row is evaluated on the same bins with the same goals, so the
+    pairing removes the bins' own difficulty from the error. A trial whose goal left the tray (dropped back by an
+    earlier trial of the bin) is not counted, so two rows can differ in a few trials; those go unpaired.
+
+    Returns:
+        ``(mean, se, n)``, ``n`` the trials paired.
+    """
+    index = {k: t for k, t in zip(_trial_keys(b), b, strict=True)}
+    pairs = [(float(x["success"]), float(index[k]["success"]))
+             for k, x in zip(_trial_keys(a), a, strict=True) if k in index]
+    if len(pairs) < 2:
+        raise ValueError(f"paired trials: {len(pairs)} of {len(a)} and {len(b)} trials share a bin and goal; "
+                         "expected rows evaluated on the same bins (the same preset and seed)")
+    d = np.array([x - y for x, y in pairs])
+    return float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d))), len(d)
+
+
+#: The comparisons the report pairs: (row, against, what the paper says of it).
+COMPARISONS: list[tuple[str, str, str]] = [
+    ("3", "1", "PL against indiscriminate"), ("2", "3", "oracle against PL"), ("4", "3", "Aux(0) against PL"),
+    ("5", "3", "ES (autoencoder) against PL"), ("6", "3", "ES (grasp2vec) against PL"),
+    ("7", "3", "Aux + ES against PL"), ("8", "3", "phi_o(g) and ES against PL (raw image CNN)"),
+    ("3e", "1", "PL against indiscriminate"), ("2e", "3e", "oracle against PL"), ("4e", "3e", "Aux(0) against PL"),
+    ("5e", "3e", "ES (autoencoder) against PL"), ("8", "3e", "ES (grasp2vec) against PL"),
+    ("7e", "3e", "Aux + ES against PL"), ("7e", "8", "Aux + ES against ES"), ("6s", "6", "own scene tower against "
+                                                                                       "grasp2vec's"),
+]
+
+
+def comparisons(preset: str, results: Path = RESULTS) -> list[dict[str, Any]]:
+    """Every paired comparison of ``COMPARISONS`` whose two rows are cached, seen and unseen."""
+    out = []
+    for a, b, what in COMPARISONS:
+        cells = {}
+        for name in ("seen", "unseen"):
+            ta, tb = load_trials(preset, a, name, results), load_trials(preset, b, name, results)
+            if ta is not None and tb is not None:
+                cells[name] = dict(zip(("mean", "se", "n"), paired_difference(ta, tb), strict=True))
+        if len(cells) == 2:
+            out.append({"row": a, "against": b, "what": what, **cells})
+    return out
+
+
+def _target(name: str, rows: str, seen: tuple[float, float] | None, unseen: tuple[float, float] | None,
+            met: bool | None, by: str, within_noise: bool = False) -> dict[str, Any]:
+    return {"target": name, "rows": rows, "seen": seen, "unseen": unseen, "met": met, "by": by,
+            "within_2se": bool(met is False and within_noise)}
+
+
+def targets(preset: str, rows: dict[str, dict[str, Any]], results: Path = RESULTS) -> list[dict[str, Any]]:
+    """The issue's targets, checked on what is cached (None: a row it needs is missing). ``seen``/``unseen`` are
+    the figures the check reads (a success or a paired difference, and its standard error); "no better than" is
+    met unless the difference is above zero by more than two standard errors. A missed target whose figure is
+    within two standard errors of it is marked ``within_2se``.
+    """
+    def cell(key: str, name: str) -> tuple[float, float] | None:
+        r = rows.get(key)
+        return (r[name]["success"], r[name]["se"]) if r and name in r else None
+
+    def diff(a: str, b: str, name: str) -> tuple[float, float] | None:
+        ta, tb = load_trials(preset, a, name, results), load_trials(preset, b, name, results)
+        return paired_difference(ta, tb)[:2] if ta is not None and tb is not None else None
+
+    out = []
+    for pl in ("3", "3e"):
+        s, u, b_s = cell(pl, "seen"), cell(pl, "unseen"), cell("1", "seen")
+        ratio = s[0] / b_s[0] if s and b_s and b_s[0] > 0 else None
+        out.append(_target("PL at least 1.5x indiscriminate (seen)", f"{pl} / 1", s, u,
+                           None if ratio is None else ratio >= 1.5,
+                           "-" if ratio is None else f"{ratio:.2f}x"))
+    for es, pl in (("6", "3"), ("7", "3"), ("8", "3"), ("8", "3e"), ("7e", "3e")):
+        s, u = diff(es, pl, "seen"), diff(es, pl, "unseen")
+        out.append(_target("ES rows at least 15 points above PL (seen)", f"{es} - {pl}", s, u,
+                           None if s is None else s[0] >= 0.15,
+                           "-" if s is None else f"{100 * (s[0] - 0.15):+.1f} points",
+                           s is not None and s[0] + 2 * s[1] >= 0.15))
+    for no, pl in (("4", "3"), ("5", "3"), ("4e", "3e"), ("5e", "3e")):
+        s, u = diff(no, pl, "seen"), diff(no, pl, "unseen")
+        out.append(_target("Aux(0) and ES (autoencoder) no better than PL", f"{no} - {pl}", s, u,
+                           None if s is None or u is None else s[0] <= 2 * s[1] and u[0] <= 2 * u[1],
+                           "-" if s is None else f"{100 * s[0]:+.1f} / {100 * u[0]:+.1f} points"))
+    for oracle, es in (("2", "6"), ("2e", "8")):
+        s, u = diff(oracle, es, "seen"), diff(oracle, es, "unseen")
+        out.append(_target("oracle at least row 6 (seen)", f"{oracle} - {es}", s, u,
+                           None if s is None else s[0] >= 0.0,
+                           "-" if s is None else f"{100 * s[0]:+.1f} points",
+                           s is not None and s[0] + 2 * s[1] >= 0.0))
+    for key in ("6", "8"):
+        s, u = cell(key, "seen"), cell(key, "unseen")
+        out.append(_target("row 6 at least 60 % seen, 40 % unseen", key, s, u,
+                           None if s is None or u is None else s[0] >= 0.60 and u[0] >= 0.40,
+                           "-" if s is None or u is None else
+                           f"{100 * (s[0] - 0.60):+.1f} / {100 * (u[0] - 0.40):+.1f} points",
+                           s is not None and u is not None and s[0] + 2 * s[1] >= 0.60 and u[0] + 2 * u[1] >= 0.40))
+    s, u = cell("8", "composite_seen"), cell("8", "composite_unseen")
+    cs, cu = cell("1", "composite_seen"), cell("1", "composite_unseen")
+    ok = None if s is None or u is None or cs is None or cu is None else (
+        s[0] >= 0.50 and u[0] >= 0.40 and s[0] > cs[0] and u[0] > cu[0])
+    out.append(_target("composite goals at least 50 % / 40 %, above row 1's chance", "8 (composite)", s, u, ok,
+                       "-" if s is None or u is None else f"{100 * (s[0] - 0.50):+.1f} / {100 * (u[0] - 0.40):+.1f} "
+                       "points"))
+    return out
+
+
+def _pm(v: tuple[float, float] | None, signed: bool = False) -> str:
+    if v is None:
+        return "-"
+    return f"{100 * v[0]:{'+' if signed else ''}.1f} ± {100 * v[1]:.1f}"
+
+
+def comparison_markdown(found: list[dict[str, Any]], goals: list[dict[str, Any]]) -> str:
+    """The paired differences and the targets, as markdown."""
+    lines = ["Paired differences (points, ± one standard error of the trial-by-trial difference):", "",
+             "| row | against | what | seen | unseen |", "|---|---|---|---|---|"]
+    for c in found:
+        lines.append(f"| {c['row']} | {c['against']} | {c['what']} | "
+                     f"{_pm((c['seen']['mean'], c['seen']['se']), True)} | "
+                     f"{_pm((c['unseen']['mean'], c['unseen']['se']), True)} |")
+    lines += ["", "The issue's targets (a difference for the comparisons, a success otherwise):", "",
+              "| target | rows | seen | unseen | met | by |", "|---|---|---|---|---|---|"]
+    signed = {"ES rows at least 15 points above PL (seen)", "Aux(0) and ES (autoencoder) no better than PL",
+              "oracle at least row 6 (seen)"}
+    for t in goals:
+        met = {True: "yes", False: "**no**", None: "not run"}[t["met"]] + (" (within 2 s.e.)" if t["within_2se"]
+                                                                          else "")
+        sg = t["target"] in signed
+        lines.append(f"| {t['target']} | {t['rows']} | {_pm(t['seen'], sg)} | {_pm(t['unseen'], sg)} | {met} | "
+                     f"{t['by']} |")
+    return "\n".join(lines) + "\n"
+
+
 _BLUE, _ORANGE, _BLACK, _GREY = (200, 110, 30), (30, 140, 240), (0, 0, 0), (150, 150, 150)
 
 
@@ -252,13 +402,16 @@ def report(preset: str, results: Path = RESULTS) -> dict[str, Any]:
                      if n in r} | {n: r[n] for n in ("composite_seen", "composite_unseen") if n in r}
                  for k, r in rows.items()},
     }
+    summary["comparisons"] = comparisons(preset, results)
+    summary["targets"] = targets(preset, rows, results)
+    text = markdown(preset, rows) + "\n" + comparison_markdown(summary["comparisons"], summary["targets"])
     results.mkdir(parents=True, exist_ok=True)
     (results / f"ablation_{preset}.json").write_text(json.dumps(summary, indent=1))
-    (results / f"ablation_{preset}.md").write_text(markdown(preset, rows))
+    (results / f"ablation_{preset}.md").write_text(text)
     if rows:
         bar_plot(rows, results / f"ablation_{preset}.png")
         curve_plot(rows, results / f"ablation_{preset}_curves.png")
-    print(markdown(preset, rows))
+    print(text)
     return summary
 
 

@@ -301,6 +301,45 @@ def test_success_rate_and_its_standard_error_by_hand() -> None:
     assert p == 0.75 and se == pytest.approx(np.sqrt(0.75 * 0.25 / 4))
 
 
+def test_paired_differences_pair_trials_by_bin_and_goal_and_the_targets_read_them(tmp_path: Path) -> None:
+    import ablation
+
+    def trial(seed: int, goal: int, success: bool) -> dict:
+        return {"bin_seed": seed, "goals": [goal], "held": [], "success": success}
+
+    a = [trial(1, 5, True), trial(1, 6, True), trial(2, 7, False), trial(2, 7, True), trial(3, 8, True)]
+    # b lacks (3, 8) (its goal left the tray), and has a trial a lacks; the rest pair by bin, goal and occurrence.
+    b = [trial(1, 5, False), trial(1, 6, True), trial(2, 7, False), trial(2, 7, False), trial(4, 9, True)]
+    mean, se, n = ablation.paired_difference(a, b)
+    d = np.array([1.0, 0.0, 0.0, 1.0])  # by hand
+    assert n == 4 and mean == pytest.approx(d.mean()) and se == pytest.approx(d.std(ddof=1) / 2)
+    with pytest.raises(ValueError, match="share a bin and goal"):
+        ablation.paired_difference(a, [trial(9, 9, True)])
+    # The targets on hand-made rows: PL (row 3e) at 2x indiscriminate meets "1.5x"; row 8 at +10 points over 3e
+    # misses "+15", within two standard errors of it.
+    results = tmp_path / "results"
+    n_trials = 100
+    succ = {"1": 10, "3e": 20, "8": 30}
+    for key, k in succ.items():
+        folder = results / "ablation_cpu" / f"row_{key}"
+        folder.mkdir(parents=True)
+        trials = [trial(i, i, i < k) for i in range(n_trials)]
+        for name in ("seen", "unseen"):
+            (folder / f"trials_{name}.json").write_text(json.dumps(trials))
+        p_, se_ = k / n_trials, np.sqrt(k / n_trials * (1 - k / n_trials) / n_trials)
+        cell = {"success": p_, "se": se_, "n": n_trials}
+        (folder / "result.json").write_text(json.dumps({"seen": cell, "unseen": cell}))
+    rows = ablation.gather("cpu", results)
+    found = {(t["target"], t["rows"]): t for t in ablation.targets("cpu", rows, results)}
+    pl = found[("PL at least 1.5x indiscriminate (seen)", "3e / 1")]
+    assert pl["met"] is True and pl["by"] == "2.00x"
+    es = found[("ES rows at least 15 points above PL (seen)", "8 - 3e")]
+    assert es["met"] is False and es["seen"][0] == pytest.approx(0.10) and es["within_2se"]
+    assert found[("ES rows at least 15 points above PL (seen)", "6 - 3")]["met"] is None  # not run
+    (c,) = [c for c in ablation.comparisons("cpu", results) if (c["row"], c["against"]) == ("8", "3e")]
+    assert c["seen"]["n"] == n_trials and c["seen"]["mean"] == pytest.approx(0.10)
+
+
 @pytest.mark.slow
 def test_oracle_labels_teach_instance_grasping_beyond_the_indiscriminate_chance(tmp_path: Path) -> None:
     """~10 min: goal-conditioned pose QT-Opt (phi_o(g) conditioning, oracle labels) on 60 bins, against the
