@@ -352,8 +352,8 @@ class ShardWriter:
             "pregrasp": triplet.pregrasp, "postgrasp": triplet.postgrasp, "outcome": triplet.outcome,
             "mask": triplet.mask, "object_id": triplet.object_id, "split": triplet.split.encode(),
             "episode": triplet.episode, "grasp": triplet.grasp,
-            "bin_objects": _pad(triplet.bin_objects, width, "bin_objects"),
-            "held_objects": _pad(held, width, "held_objects"),
+            "bin_objects": pad_ids(triplet.bin_objects, width, "bin_objects"),
+            "held_objects": pad_ids(held, width, "held_objects"),
         }
         for name, value in values.items():
             dataset = f[name]
@@ -403,7 +403,10 @@ def _item(batch: TripletBatch, k: int) -> Triplet:
                    batch.held_objects[k])
 
 
-def _pad(ids: np.ndarray | Sequence[int], n: int, what: str) -> np.ndarray:
+def pad_ids(ids: np.ndarray | Sequence[int], n: int, what: str = "ids") -> np.ndarray:
+    """Object ids as a ``(n,)`` int64 array padded with -1 (a field of fixed shape); more than ``n`` is an error
+    that names ``what``.
+    """
     ids = np.asarray(ids, dtype=np.int64).reshape(-1)
     if ids.size > n:
         raise ValueError(f"{what} of size {ids.size}: expected at most n_objects={n} ids")

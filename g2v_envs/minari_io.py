@@ -51,7 +51,7 @@ import numpy as np
 
 from g2v_envs import __version__
 from g2v_envs.collect import ENV_ID, CollectConfig, bin_seed, collect_bin
-from g2v_envs.data import Triplet
+from g2v_envs.data import Triplet, pad_ids
 from g2v_envs.policies import resolve_policy
 
 #: The default id of :func:`record_collection`'s dataset.
@@ -177,14 +177,6 @@ class DatasetWriter:
 
 
 # -- the collector's grasps -----------------------------------------------------------------------------------
-def pad_ids(ids: Any, n: int) -> np.ndarray:
-    """Object ids as a ``(n,)`` int64 array padded with -1 (an info of fixed shape)."""
-    ids = np.asarray(ids, dtype=np.int64).reshape(-1)
-    out = np.full(n, -1, np.int64)
-    out[: min(n, ids.size)] = ids[:n]
-    return out
-
-
 class _Recorder(gym.Wrapper):
     """Records every episode of the env it wraps, with the infos of the module's table."""
 

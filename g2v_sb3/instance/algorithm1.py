@@ -107,6 +107,20 @@ class LabelScheme:
         return " + ".join(parts)
 
 
+def scheme_similarity(es: str | None, goal_held: Sequence[int], outcome_held: Sequence[int],
+                      goal_vector: np.ndarray | None, outcome_vector: np.ndarray | None) -> float | None:
+    """An ES scheme's similarity of a goal and an outcome: the cosine of their unit embeddings (``grasp2vec`` or
+    ``autoencoder``), 1.0 or 0.0 by shared objects (``oracle``, for the oracle row only), None without ES.
+    """
+    if es is None:
+        return None
+    if es == "oracle":
+        return 1.0 if set(goal_held) & set(outcome_held) else 0.0
+    if goal_vector is None or outcome_vector is None:
+        raise ValueError(f"es={es!r}: expected the goal's and the outcome's embeddings, got None")
+    return float(np.asarray(goal_vector) @ np.asarray(outcome_vector))
+
+
 def algorithm1_labels(scheme: LabelScheme, grasped: bool, goal: Any, other: Any, outcome: Any,
                       goal_similarity: float | None, other_similarity: float | None) -> list[tuple[Any, float]]:
     """The labelled goals of one grasp, as Algorithm 1 stores them.
@@ -471,12 +485,8 @@ class TupleStore:
 
     def _similarity(self, goal: int, outcome: int) -> float | None:
         """The scheme's similarity of goal slot ``goal`` and outcome slot ``outcome`` (oracle: shared objects)."""
-        es = self.config.spec.scheme.es
-        if es is None:
-            return None
-        if es == "oracle":
-            return 1.0 if set(self.goal_shows[goal]) & set(self.goal_shows[outcome]) else 0.0
-        return float(self.similarity_embeddings[goal] @ self.similarity_embeddings[outcome])
+        return scheme_similarity(self.config.spec.scheme.es, self.goal_shows[goal], self.goal_shows[outcome],
+                                 self.similarity_embeddings[goal], self.similarity_embeddings[outcome])
 
     def flat(self) -> tuple[np.ndarray, ...]:
         """(scenes, actions, goal images, goal embeddings, tuple grasp, tuple goal, tuple reward) as arrays."""

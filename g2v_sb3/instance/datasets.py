@@ -48,27 +48,23 @@ import numpy as np
 import torch
 
 from g2v_envs.collect import CollectConfig
+from g2v_envs.data import pad_ids
 from g2v_envs.minari_io import (
     DEFAULT_COLLECTION_ID,
     DatasetWriter,
     EpisodeRecord,
     datasets_root,
-    pad_ids,
     record_collection,
 )
-from g2v_sb3.instance.algorithm1 import LoopConfig, algorithm1_labels, make_env
+from g2v_sb3.instance.algorithm1 import LoopConfig, algorithm1_labels, make_env, scheme_similarity
 
 #: The ``source`` info's codes.
 SOURCES = ("goal_phase", "indiscriminate", "random", "policy")
 
 
-def _similarity(es: str | None, goal: dict[str, Any], outcome: dict[str, Any]) -> float | None:
-    if es is None:
-        return None
-    if es == "oracle":
-        return 1.0 if set(goal["held"]) & set(outcome["held"]) else 0.0
+def _vectors(es: str | None, goal: dict[str, Any], outcome: dict[str, Any]) -> tuple[Any, Any]:
     key = "ae" if es == "autoencoder" else "emb"
-    return float(np.asarray(goal[key]) @ np.asarray(outcome[key]))
+    return goal.get(key), outcome.get(key)
 
 
 def _label(config: LoopConfig, bin_records: Sequence[dict[str, Any]], r: dict[str, Any]) -> tuple[float, float]:
@@ -77,7 +73,8 @@ def _label(config: LoopConfig, bin_records: Sequence[dict[str, Any]], r: dict[st
     goal, other = bin_records[r["goal"]], bin_records[r["other"]] if r["other"] >= 0 else None
     sims: list[float | None] = [None, None]
     if r["grasped"]:
-        sims = [_similarity(scheme.es, g, r) if g is not None else None for g in (goal, other)]
+        sims = [scheme_similarity(scheme.es, g["held"], r["held"], *_vectors(scheme.es, g, r))
+                if g is not None else None for g in (goal, other)]
     labels = algorithm1_labels(scheme, r["grasped"], r["goal"], r["other"] if other is not None else None,
                                r["k"], sims[0], sims[1])
     label = next((reward for g, reward in labels if g == r["goal"] and g != r["k"]), float("nan"))
