@@ -744,7 +744,7 @@ def run_loop(config: LoopConfig, out: str | Path, workers: int = 1, stop_after_c
     if backend not in BACKENDS:
         raise ValueError(f"backend={backend!r}: expected one of {BACKENDS}")
     n_collectors, backend = (1, "inline") if workers == 0 else (workers, backend)
-    window = 2 * n_collectors
+    window = CollectorPool.window_for(n_collectors)
     torch.set_num_threads(1)
     out = Path(out)
     check_run_folder(out, config)
@@ -775,10 +775,10 @@ def run_loop(config: LoopConfig, out: str | Path, workers: int = 1, stop_after_c
         state = LoopState(**saved["state"])
         if "inflight" in saved:
             if saved["window"] != window:
-                raise ValueError(f"{out} was run with {saved['window'] // 2} collector(s) (a window of "
-                                 f"{saved['window']} chunks), not {n_collectors}: resume it with "
-                                 f"workers={saved['window'] // 2} (the count sets which weights each chunk is "
-                                 "collected with)")
+                was = saved["window"] // CollectorPool.depth
+                raise ValueError(f"{out} was run with {was} collector(s) (a window of {saved['window']} chunks), not "
+                                 f"{n_collectors}: resume it with workers={was} (the count sets which weights each "
+                                 "chunk is collected with)")
             inflight.extend((w, u) for w, u in saved["inflight"])
         else:  # a run saved before the pool: one collector, the next chunk's weights in "previous"
             if window != 2:

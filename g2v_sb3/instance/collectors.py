@@ -235,6 +235,11 @@ class CollectorPool:
     #: Chunks a collector holds at once: the one it collects and the next.
     depth = 2
 
+    @classmethod
+    def window_for(cls, workers: int) -> int:
+        """The chunks submitted ahead of the one the learner learns from, with ``workers`` collectors."""
+        return cls.depth * workers
+
     def __init__(self, config: LoopConfig, workers: int = 1, backend: str = "local",
                  autoencoder_path: str | None = None, ray_address: str | None = None, max_restarts: int = 3) -> None:
         if backend not in BACKENDS:
@@ -245,7 +250,7 @@ class CollectorPool:
             raise ValueError(f"ray_address={ray_address!r} goes with backend='ray', not {backend!r}")
         self.config, self.workers, self.backend = config, workers, backend
         self.autoencoder_path, self.max_restarts = autoencoder_path, max_restarts
-        self.window = 2 * workers
+        self.window = self.window_for(workers)
         self.restarts = 0
         self.lost_s = 0.0  # collection time lost to dead collectors
         self._started_ray = False
