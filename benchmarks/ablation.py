@@ -217,7 +217,9 @@ def paired_difference(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> tuple
 
 #: The comparisons the report pairs: (row, against, what the paper says of it).
 COMPARISONS: list[tuple[str, str, str]] = [
-    ("3", "1", "PL against indiscriminate"), ("2", "3", "oracle against PL"), ("4", "3", "Aux(0) against PL"),
+    ("3", "1", "PL against indiscriminate"), ("2", "1", "oracle against indiscriminate"),
+    ("6", "1", "ES (grasp2vec) against indiscriminate"), ("5", "1", "ES (autoencoder) against indiscriminate"),
+    ("2", "3", "oracle against PL"), ("4", "3", "Aux(0) against PL"),
     ("5", "3", "ES (autoencoder) against PL"), ("6", "3", "ES (grasp2vec) against PL"),
     ("7", "3", "Aux + ES against PL"), ("8", "3", "phi_o(g) and ES against PL (raw image CNN)"),
     ("3e", "1", "PL against indiscriminate"), ("2e", "3e", "oracle against PL"), ("4e", "3e", "Aux(0) against PL"),
