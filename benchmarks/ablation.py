@@ -243,6 +243,25 @@ def comparisons(preset: str, results: Path = RESULTS) -> list[dict[str, Any]]:
     return out
 
 
+def grasp_breakdown(preset: str, keys: list[str], results: Path = RESULTS) -> list[dict[str, Any]]:
+    """Each row's success split into grasp quality and discrimination, from its evaluation trials: the share of
+    trials whose grasp held something, and of those, the share that held the goal (success = the product).
+    """
+    out = []
+    for key in keys:
+        row: dict[str, Any] = {"row": key}
+        for name in ("seen", "unseen"):
+            trials = load_trials(preset, key, name, results)
+            if not trials:
+                break
+            held = [t for t in trials if t["held"]]
+            row[name] = {"held": len(held) / len(trials), "goal_given_held": (
+                sum(bool(t["success"]) for t in held) / len(held) if held else float("nan")), "n": len(trials)}
+        else:
+            out.append(row)
+    return out
+
+
 def _target(name: str, rows: str, seen: tuple[float, float] | None, unseen: tuple[float, float] | None,
             met: bool | None, by: str, within_noise: bool = False) -> dict[str, Any]:
     return {"target": name, "rows": rows, "seen": seen, "unseen": unseen, "met": met, "by": by,
@@ -310,9 +329,20 @@ def _pm(v: tuple[float, float] | None, signed: bool = False) -> str:
     return f"{100 * v[0]:{'+' if signed else ''}.1f} ± {100 * v[1]:.1f}"
 
 
-def comparison_markdown(found: list[dict[str, Any]], goals: list[dict[str, Any]]) -> str:
-    """The paired differences and the targets, as markdown."""
-    lines = ["Paired differences (points, ± one standard error of the trial-by-trial difference):", "",
+def comparison_markdown(found: list[dict[str, Any]], goals: list[dict[str, Any]],
+                        breakdown: list[dict[str, Any]] | None = None) -> str:
+    """The paired differences, the targets and the grasp breakdown, as markdown."""
+    lines = []
+    if breakdown:
+        lines += ["Grasp quality and discrimination (evaluation trials; success = held something x held the goal "
+                  "given a hold), %:", "",
+                  "| row | held something, seen | held the goal given a hold, seen | held something, unseen | "
+                  "held the goal given a hold, unseen |", "|---|---|---|---|---|"]
+        for b in breakdown:
+            lines.append(f"| {b['row']} | {100 * b['seen']['held']:.1f} | {100 * b['seen']['goal_given_held']:.1f} | "
+                         f"{100 * b['unseen']['held']:.1f} | {100 * b['unseen']['goal_given_held']:.1f} |")
+        lines.append("")
+    lines += ["Paired differences (points, ± one standard error of the trial-by-trial difference):", "",
              "| row | against | what | seen | unseen |", "|---|---|---|---|---|"]
     for c in found:
         lines.append(f"| {c['row']} | {c['against']} | {c['what']} | "
@@ -406,7 +436,9 @@ def report(preset: str, results: Path = RESULTS) -> dict[str, Any]:
     }
     summary["comparisons"] = comparisons(preset, results)
     summary["targets"] = targets(preset, rows, results)
-    text = markdown(preset, rows) + "\n" + comparison_markdown(summary["comparisons"], summary["targets"])
+    summary["grasp_breakdown"] = grasp_breakdown(preset, list(rows), results)
+    text = markdown(preset, rows) + "\n" + comparison_markdown(summary["comparisons"], summary["targets"],
+                                                                summary["grasp_breakdown"])
     results.mkdir(parents=True, exist_ok=True)
     (results / f"ablation_{preset}.json").write_text(json.dumps(summary, indent=1))
     (results / f"ablation_{preset}.md").write_text(text)
