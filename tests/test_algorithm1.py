@@ -338,6 +338,15 @@ def test_paired_differences_pair_trials_by_bin_and_goal_and_the_targets_read_the
     assert found[("ES rows at least 15 points above PL (seen)", "6 - 3")]["met"] is None  # not run
     (c,) = [c for c in ablation.comparisons("cpu", results) if (c["row"], c["against"]) == ("8", "3e")]
     assert c["seen"]["n"] == n_trials and c["seen"]["mean"] == pytest.approx(0.10)
+    # The breakdown: 3 of 4 grasps held something, 2 of those 3 the goal (success 2 of 4 = 3/4 x 2/3).
+    folder = results / "ablation_cpu" / "row_7e"
+    folder.mkdir()
+    held = [{"bin_seed": 1, "goals": [g], "held": h, "success": g in h}
+            for g, h in ((1, [1]), (5, [2]), (6, []), (3, [3, 4]))]
+    for name in ("seen", "unseen"):
+        (folder / f"trials_{name}.json").write_text(json.dumps(held))
+    (b,) = ablation.grasp_breakdown("cpu", ["7e", "5e"], results)  # 5e has no trials: left out
+    assert b["row"] == "7e" and b["seen"]["held"] == 0.75 and b["seen"]["goal_given_held"] == pytest.approx(2 / 3)
 
 
 @pytest.mark.slow
