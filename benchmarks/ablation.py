@@ -174,8 +174,10 @@ def markdown(preset: str, rows: dict[str, dict[str, Any]]) -> str:
                      f"{paper[1]} |")
     n = {r["seen"]["n"] for r in rows.values()} | {r["unseen"]["n"] for r in rows.values()}
     lines += ["", f"Trials a cell: {sorted(n)}; the evaluation bins are the same for every row (paired)."
-              " 'grasps': collected in training; 'best at': grasps at the checkpoint chosen on seen-object validation.",
-              f"Missing rows (`-`) are not run yet: `python benchmarks/ablation.py --preset {preset} --rows KEYS`."]
+              " 'grasps': collected in training; 'best at': grasps at the checkpoint chosen on seen-object validation."]
+    if any(key not in rows for key in TABLE_ROWS):
+        lines.append(f"Missing rows (`-`) are not run yet: `python benchmarks/ablation.py --preset {preset} --rows "
+                     "KEYS`.")
     return "\n".join(lines) + "\n"
 
 
