@@ -217,6 +217,12 @@ def paired_difference(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> tuple
     return float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d))), len(d)
 
 
+def paired_rows(preset: str, a: str, b: str, name: str, results: Path = RESULTS) -> tuple[float, float, int] | None:
+    """:func:`paired_difference` of rows ``a`` and ``b`` in cell ``name``; None if either is not cached."""
+    ta, tb = load_trials(preset, a, name, results), load_trials(preset, b, name, results)
+    return None if ta is None or tb is None else paired_difference(ta, tb)
+
+
 #: The comparisons the report pairs: (row, against, what the paper says of it).
 COMPARISONS: list[tuple[str, str, str]] = [
     ("3", "1", "PL against indiscriminate"), ("2", "1", "oracle against indiscriminate"),
@@ -237,9 +243,9 @@ def comparisons(preset: str, results: Path = RESULTS) -> list[dict[str, Any]]:
     for a, b, what in COMPARISONS:
         cells = {}
         for name in ("seen", "unseen"):
-            ta, tb = load_trials(preset, a, name, results), load_trials(preset, b, name, results)
-            if ta is not None and tb is not None:
-                cells[name] = dict(zip(("mean", "se", "n"), paired_difference(ta, tb), strict=True))
+            found = paired_rows(preset, a, b, name, results)
+            if found is not None:
+                cells[name] = dict(zip(("mean", "se", "n"), found, strict=True))
         if len(cells) == 2:
             out.append({"row": a, "against": b, "what": what, **cells})
     return out
@@ -281,8 +287,8 @@ def targets(preset: str, rows: dict[str, dict[str, Any]], results: Path = RESULT
         return (r[name]["success"], r[name]["se"]) if r and name in r else None
 
     def diff(a: str, b: str, name: str) -> tuple[float, float] | None:
-        ta, tb = load_trials(preset, a, name, results), load_trials(preset, b, name, results)
-        return paired_difference(ta, tb)[:2] if ta is not None and tb is not None else None
+        found = paired_rows(preset, a, b, name, results)
+        return None if found is None else found[:2]
 
     out = []
     for pl in ("3", "3e"):
