@@ -21,7 +21,7 @@ shift || true
 case "$cmd" in
   demo)
     g2v-demo "$@"
-    python -m g2v_sb3.demo
+    python -m g2v_sb3.representation.demo
     python -m g2v_sb3.instance.demo ;;
   test)
     ruff check .

@@ -6,7 +6,7 @@ simulate, the episodes are tiled: each copy gets its own scene and goal images (
 deduplication gets no credit beyond the structure real data has (a goal repeated over its episode, the empty
 gripper shown before every grasp and after every miss, each scene handed on from ``s'`` to the next ``s``).
 
-Both buffers are measured with :func:`g2v_sb3.relabel.replay_buffer_nbytes`: every numpy array they hold, the
+Both buffers are measured with :func:`g2v_sb3.reward.relabel.replay_buffer_nbytes`: every numpy array they hold, the
 image stores, and the info dicts of SB3's object array. "allocated" is what the process holds (an image store
 grows by a quarter when full); "live" counts only the distinct images in use.
 
@@ -29,8 +29,8 @@ from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
 import g2v_envs  # noqa: F401  (registers the ids)
 from benchmarks.common import parent_parser, results_path, write_results
-from g2v_sb3.embedding import Grasp2Vec
-from g2v_sb3.relabel import GoalRelabelingReplayBuffer, replay_buffer_nbytes
+from g2v_sb3.representation.embedding import Grasp2Vec
+from g2v_sb3.reward.relabel import GoalRelabelingReplayBuffer, replay_buffer_nbytes
 
 RESULTS = results_path("buffer_memory")
 Step = tuple[dict[str, np.ndarray], dict[str, np.ndarray], Any, float, bool, dict[str, Any]]

@@ -21,11 +21,11 @@ import torch
 
 from benchmarks.common import RESULTS_DIR, parent_parser, results_path, write_results
 from g2v_sb3 import Grasp2Vec
-from g2v_sb3.autoencoder import train_autoencoder
-from g2v_sb3.embedding import PRETRAINED_PATH
-from g2v_sb3.evaluate import check_image_sizes, evaluate_model, evaluation_sets
-from g2v_sb3.train import recalibrate_batch_norm
-from g2v_sb3.triplets import load_triplets
+from g2v_sb3.representation.autoencoder import train_autoencoder
+from g2v_sb3.representation.embedding import PRETRAINED_PATH
+from g2v_sb3.representation.evaluate import check_image_sizes, evaluate_model, evaluation_sets
+from g2v_sb3.representation.train import recalibrate_batch_norm
+from g2v_sb3.representation.triplets import load_triplets
 
 RESULTS = RESULTS_DIR
 #: Table 1 of the paper, simulation columns.

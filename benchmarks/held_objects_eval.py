@@ -22,8 +22,8 @@ from typing import Any
 import torch
 
 from benchmarks.common import RESULTS_DIR, parent_parser, provenance, results_path, write_results
-from g2v_sb3.embedding import Grasp2Vec
-from g2v_sb3.evaluate import evaluate_model, evaluation_sets
+from g2v_sb3.representation.embedding import Grasp2Vec
+from g2v_sb3.representation.evaluate import evaluate_model, evaluation_sets
 
 RESULTS = RESULTS_DIR
 KEYS = ("n_triplets", "retrieval", "retrieval_by", "outcome_neighbour", "localisation", "localisation_first_object",

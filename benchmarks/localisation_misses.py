@@ -25,9 +25,9 @@ import torch
 import torch.nn.functional as F  # noqa: N812 - the usual torch alias
 
 from benchmarks.common import RESULTS_DIR, parent_parser, results_path, write_results
-from g2v_sb3.embedding import PRETRAINED_PATH, Grasp2Vec, heatmap_argmax, upsample_heatmap
-from g2v_sb3.evaluate import evaluation_sets
-from g2v_sb3.metrics import heatmaps, localisation_hits
+from g2v_sb3.representation.embedding import PRETRAINED_PATH, Grasp2Vec, heatmap_argmax, upsample_heatmap
+from g2v_sb3.representation.evaluate import evaluation_sets
+from g2v_sb3.representation.metrics import heatmaps, localisation_hits
 
 RESULTS = RESULTS_DIR
 

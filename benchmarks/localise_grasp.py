@@ -33,8 +33,8 @@ import torch
 import g2v_envs  # noqa: F401  (registers the ids)
 from benchmarks.common import RESULTS_DIR, parent_parser, results_path, write_results
 from g2v_envs.scripted import reset_with_outcome_goals
-from g2v_sb3.embedding import Grasp2Vec
 from g2v_sb3.instance.localise import LocalisingGrasper, Trial
+from g2v_sb3.representation.embedding import Grasp2Vec
 
 RESULTS = RESULTS_DIR
 SPLITS = {"train": "seen", "test": "novel"}

@@ -20,8 +20,8 @@ from stable_baselines3 import DQN
 from stable_baselines3.common.env_util import make_vec_env
 
 import g2v_envs  # noqa: F401  (registers the ids)
-from g2v_sb3.embedding import Grasp2Vec
-from g2v_sb3.relabel import GoalRelabelingReplayBuffer, Label
+from g2v_sb3.representation.embedding import Grasp2Vec
+from g2v_sb3.reward.relabel import GoalRelabelingReplayBuffer, Label
 
 
 @dataclass(frozen=True)

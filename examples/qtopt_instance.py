@@ -3,7 +3,7 @@
 The env is ``g2v/KukaInstanceGrasp-v0`` with ``control="pose"`` (one top-down grasp per episode). The critic is
 ``Q(s, a, g)`` with the goal entering as the frozen grasp2vec outcome embedding ``phi_o(g)`` (``--goal embedding``,
 as in the paper) or through the critic's own goal-image CNN (``--goal image``). The replay buffer is
-``g2v_sb3.relabel.GoalRelabelingReplayBuffer`` (posthoc labels, embedding-similarity rewards, auxiliary goals);
+``g2v_sb3.reward.relabel.GoalRelabelingReplayBuffer`` (posthoc labels, embedding-similarity rewards, auxiliary goals);
 no object identity reaches the learner. Evaluation reports the oracle instance success and the grasp success.
 
 Usage: ``python examples/qtopt_instance.py --timesteps 3000 --schemes pl,es``
@@ -20,9 +20,9 @@ import torch
 from stable_baselines3.common.env_util import make_vec_env
 
 import g2v_envs  # noqa: F401  (registers the ids)
-from g2v_sb3.embedding import Grasp2Vec
 from g2v_sb3.qtopt import QTOpt
-from g2v_sb3.relabel import GoalRelabelingReplayBuffer
+from g2v_sb3.representation.embedding import Grasp2Vec
+from g2v_sb3.reward.relabel import GoalRelabelingReplayBuffer
 
 
 @dataclass(frozen=True)

@@ -20,8 +20,8 @@ import torch
 
 import g2v_envs  # noqa: F401  (registers the ids)
 from g2v_envs.scripted import scripted_pose_action
-from g2v_sb3.embedding import Grasp2Vec
-from g2v_sb3.rewards import Grasp2VecReward
+from g2v_sb3.representation.embedding import Grasp2Vec
+from g2v_sb3.reward.rewards import Grasp2VecReward
 
 
 @dataclass(frozen=True)

@@ -3,10 +3,10 @@
 This package depends on ``g2v_envs`` only through the public env contracts. Its public names load lazily, so that
 ``import g2v_sb3`` stays cheap and the embedding works without Stable-Baselines3 imported:
 
-- ``Grasp2Vec``, ``Grasp2VecConfig``: the embedding (:mod:`g2v_sb3.embedding`);
-- ``grasp2vec_loss``: its n-pairs objective (:mod:`g2v_sb3.losses`);
-- ``Grasp2VecReward``: the reward wrapper (:mod:`g2v_sb3.rewards`);
-- ``GoalRelabelingReplayBuffer``: the relabeling buffer (:mod:`g2v_sb3.relabel`);
+- ``Grasp2Vec``, ``Grasp2VecConfig``: the embedding (:mod:`g2v_sb3.representation.embedding`);
+- ``grasp2vec_loss``: its n-pairs objective (:mod:`g2v_sb3.representation.losses`);
+- ``Grasp2VecReward``: the reward wrapper (:mod:`g2v_sb3.reward.rewards`);
+- ``GoalRelabelingReplayBuffer``: the relabeling buffer (:mod:`g2v_sb3.reward.relabel`);
 - ``QTOpt``: the algorithm (:mod:`g2v_sb3.qtopt`);
 - ``LocalisingGrasper``: instance grasping with no policy training: localise, grasp, check, retry
   (:mod:`g2v_sb3.instance.localise`);
@@ -21,11 +21,11 @@ import importlib
 from typing import Any
 
 _PUBLIC = {
-    "Grasp2Vec": "g2v_sb3.embedding",
-    "Grasp2VecConfig": "g2v_sb3.embedding",
-    "grasp2vec_loss": "g2v_sb3.losses",
-    "Grasp2VecReward": "g2v_sb3.rewards",
-    "GoalRelabelingReplayBuffer": "g2v_sb3.relabel",
+    "Grasp2Vec": "g2v_sb3.representation.embedding",
+    "Grasp2VecConfig": "g2v_sb3.representation.embedding",
+    "grasp2vec_loss": "g2v_sb3.representation.losses",
+    "Grasp2VecReward": "g2v_sb3.reward.rewards",
+    "GoalRelabelingReplayBuffer": "g2v_sb3.reward.relabel",
     "QTOpt": "g2v_sb3.qtopt",
     "OutcomeEmbedder": "g2v_sb3.protocols",
     "LocalisingGrasper": "g2v_sb3.instance.localise",

@@ -1,6 +1,7 @@
 """The interface the reward wrapper and the relabeling buffer need from an embedding model.
 
-:class:`g2v_sb3.embedding.Grasp2Vec` satisfies it; so does any object with the same method, e.g. a test double.
+:class:`g2v_sb3.representation.embedding.Grasp2Vec` satisfies it; so does any object with the same method, e.g. a
+test double.
 
 Example:
     >>> import numpy as np
@@ -56,7 +57,7 @@ def check_embedder(embedder: object, name: str = "model") -> OutcomeEmbedder:
     """
     if not callable(getattr(embedder, "embed_outcome", None)):
         raise ValueError(f"{name}={embedder!r}: expected an OutcomeEmbedder (an object with embed_outcome(images), "
-                         "such as g2v_sb3.embedding.Grasp2Vec)")
+                         "such as g2v_sb3.representation.embedding.Grasp2Vec)")
     if isinstance(embedder, torch.nn.Module) and embedder.training:
         raise ValueError(f"{name} is a torch module in training mode: its batch-norm statistics would change with "
                          "every reward; call model.eval() before handing it over")

@@ -11,17 +11,17 @@ import torch
 
 from g2v_envs.collect import CollectConfig, collect
 from g2v_sb3 import Grasp2Vec, grasp2vec_loss
-from g2v_sb3.embedding import CheckpointError, Grasp2VecConfig, heatmap_argmax, upsample_heatmap
-from g2v_sb3.losses import grasp2vec_loss_terms, npairs_loss
-from g2v_sb3.metrics import (
+from g2v_sb3.representation.embedding import CheckpointError, Grasp2VecConfig, heatmap_argmax, upsample_heatmap
+from g2v_sb3.representation.losses import grasp2vec_loss_terms, npairs_loss
+from g2v_sb3.representation.metrics import (
     embed_triplets,
     localisation_hits,
     outcome_neighbour_accuracy,
     retrieval_accuracy,
 )
-from g2v_sb3.resnet import RESNET50, SMALL, SMALL_STRIDE2, ResNetConfig, ResNetTrunk
-from g2v_sb3.train import BatchSampler, TrainConfig, train
-from g2v_sb3.triplets import _shift, load_triplets, split_by_bin
+from g2v_sb3.representation.resnet import RESNET50, SMALL, SMALL_STRIDE2, ResNetConfig, ResNetTrunk
+from g2v_sb3.representation.train import BatchSampler, TrainConfig, train
+from g2v_sb3.representation.triplets import _shift, load_triplets, split_by_bin
 
 
 def _np_npairs(a: np.ndarray, p: np.ndarray, lam: float) -> float:
@@ -274,7 +274,7 @@ def test_a_folder_without_triplets_is_a_clear_error(tmp_path: Path) -> None:
 
 
 def test_augmentation_moves_and_flips_a_grasps_two_scenes_together() -> None:
-    from g2v_sb3.triplets import augment_triplets
+    from g2v_sb3.representation.triplets import augment_triplets
 
     g = torch.Generator().manual_seed(0)
     scenes = torch.rand(32, 3, 16, 16, generator=g)
@@ -321,8 +321,8 @@ def test_pictures_draw_scenes_and_smaller_outcomes_side_by_side(tmp_path: Path) 
     """The 96 px weights see 96 px scenes and 64 px outcomes: each row pads the outcome to the scene's height."""
     import cv2
 
-    from g2v_sb3.pictures import GREEN, SCALE, save_heatmaps, save_retrievals
-    from g2v_sb3.triplets import Triplets
+    from g2v_sb3.representation.pictures import GREEN, SCALE, save_heatmaps, save_retrievals
+    from g2v_sb3.representation.triplets import Triplets
 
     rng = np.random.default_rng(0)
     n, big, small = 3, 24, 16

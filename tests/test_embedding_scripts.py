@@ -12,9 +12,9 @@ from types import ModuleType, SimpleNamespace
 import numpy as np
 import pytest
 
-from g2v_sb3.embedding import Grasp2Vec, Grasp2VecConfig
-from g2v_sb3.evaluate import check_image_sizes
-from g2v_sb3.triplets import load_triplets
+from g2v_sb3.representation.embedding import Grasp2Vec, Grasp2VecConfig
+from g2v_sb3.representation.evaluate import check_image_sizes
+from g2v_sb3.representation.triplets import load_triplets
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent

@@ -11,10 +11,10 @@ import torch
 
 from g2v_envs.collect import CollectConfig, collect
 from g2v_sb3 import Grasp2Vec
-from g2v_sb3.embedding import PRETRAINED_PATH, PRETRAINED_PATHS, Grasp2VecConfig
-from g2v_sb3.evaluate import evaluate_model, main, parse_args
-from g2v_sb3.train import recalibrate_batch_norm
-from g2v_sb3.triplets import load_triplets
+from g2v_sb3.representation.embedding import PRETRAINED_PATH, PRETRAINED_PATHS, Grasp2VecConfig
+from g2v_sb3.representation.evaluate import evaluate_model, main, parse_args
+from g2v_sb3.representation.train import recalibrate_batch_norm
+from g2v_sb3.representation.triplets import load_triplets
 
 
 @pytest.fixture(scope="module", params=[64, 96], ids=["64px", "96px"])

@@ -14,7 +14,7 @@ from stable_baselines3 import DQN, SAC
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
-from g2v_sb3.relabel import GoalRelabelingReplayBuffer, Label, replay_buffer_nbytes
+from g2v_sb3.reward.relabel import GoalRelabelingReplayBuffer, Label, replay_buffer_nbytes
 from tests.goal_toy_env import (
     BLUE,
     EMPTY,
@@ -383,7 +383,7 @@ def _small_policy() -> dict:
 
 
 def test_the_buffer_takes_its_model_from_a_grasp2vec_reward_wrapped_env() -> None:
-    from g2v_sb3.rewards import Grasp2VecReward
+    from g2v_sb3.reward.rewards import Grasp2VecReward
 
     embedder = QuadrantColourEmbedder()
     env = make_vec_env(ColourGraspEnv, n_envs=2, seed=0, wrapper_class=Grasp2VecReward,

@@ -15,8 +15,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecTran
 
 import g2v_envs  # noqa: F401
 from g2v_envs.scripted import scripted_pose_action
-from g2v_sb3.embedding import Grasp2Vec
-from g2v_sb3.rewards import Grasp2VecReward
+from g2v_sb3.representation.embedding import Grasp2Vec
+from g2v_sb3.reward.rewards import Grasp2VecReward
 from tests.goal_toy_env import (
     BLUE,
     COLOURS,

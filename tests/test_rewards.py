@@ -11,8 +11,8 @@ from stable_baselines3 import HerReplayBuffer
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecTransposeImage
 
 from g2v_envs.scripted import scripted_pose_action
-from g2v_sb3.relabel import GoalRelabelingReplayBuffer, Label
-from g2v_sb3.rewards import Grasp2VecReward
+from g2v_sb3.reward.relabel import GoalRelabelingReplayBuffer, Label
+from g2v_sb3.reward.rewards import Grasp2VecReward
 from tests.goal_toy_env import QuadrantColourEmbedder
 
 KW = {"control": "pose", "n_objects": 3, "image_size": 32}

@@ -47,9 +47,9 @@ import torch.nn.functional as F  # noqa: N812 - the usual torch alias
 
 from g2v_envs.collect import bin_seed
 from g2v_envs.envs import lifted_objects
-from g2v_sb3.embedding import Grasp2Vec, to_float_images
 from g2v_sb3.instance.critic import GoalGraspCritic, InstanceGraspPolicy
 from g2v_sb3.instance.depth_grasp import indiscriminate_plan
+from g2v_sb3.representation.embedding import Grasp2Vec, to_float_images
 
 ES_MODELS = ("grasp2vec", "autoencoder", "oracle")
 AUX_REWARDS = ("es", "zero")
@@ -631,12 +631,12 @@ def _evaluate_file(args: tuple[str, dict[str, Any], str, int, bool]) -> list[dic
 
 # -- the autoencoder of row 5 ---------------------------------------------------------------------------------
 def train_row_autoencoder(config: LoopConfig, path: Path) -> Path:
-    """Row 5's similarity model: grasp2vec's towers trained as autoencoders (:mod:`g2v_sb3.autoencoder`) on
+    """Row 5's similarity model: grasp2vec's towers trained as autoencoders (:mod:`g2v_sb3.representation.autoencoder`) on
     triplets of ``ae_bins`` bins of indiscriminate grasps of the training split (label-free, like grasp2vec's own
     data). Cached at ``path``.
     """
-    from g2v_sb3.autoencoder import train_autoencoder
-    from g2v_sb3.triplets import Triplets
+    from g2v_sb3.representation.autoencoder import train_autoencoder
+    from g2v_sb3.representation.triplets import Triplets
 
     if path.exists():
         return path

@@ -35,9 +35,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from g2v_sb3.embedding import Grasp2Vec, to_float_images
 from g2v_sb3.qtopt.cem import cem_maximize, check_cem_settings
 from g2v_sb3.qtopt.networks import GoalImageEncoder, QNetwork
+from g2v_sb3.representation.embedding import Grasp2Vec, to_float_images
 
 CONDITIONINGS = ("none", "image", "embedding")
 #: How the policy picks its action: the CEM over the whole action box, or the best of the indiscriminate

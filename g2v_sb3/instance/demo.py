@@ -22,8 +22,8 @@ import torch
 
 import g2v_envs  # noqa: F401  (registers the ids)
 from g2v_envs.scripted import reset_with_outcome_goals
-from g2v_sb3.embedding import Grasp2Vec
 from g2v_sb3.instance.localise import Attempt, LocalisingGrasper, Trial
+from g2v_sb3.representation.embedding import Grasp2Vec
 
 TILE = 192
 GREEN, RED, GREY = (40, 170, 40), (200, 40, 40), (110, 110, 110)

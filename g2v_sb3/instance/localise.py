@@ -32,8 +32,8 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from g2v_sb3.embedding import Grasp2Vec, upsample_heatmap
 from g2v_sb3.instance.depth_grasp import GraspPlan, across, plan_grasp
+from g2v_sb3.representation.embedding import Grasp2Vec, upsample_heatmap
 
 #: The paper's keep threshold on the cosine of the outcome's and the goal's embeddings.
 DEFAULT_THRESHOLD = 0.7

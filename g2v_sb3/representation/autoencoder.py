@@ -1,8 +1,8 @@
 """The autoencoder baseline of Table 1 / Table 2: grasp2vec's towers trained to reconstruct their own images.
 
 The scene tower learns to reconstruct scenes and the outcome tower outcomes, each through its own small decoder
-from the ReLU feature map; the towers then go into a :class:`~g2v_sb3.embedding.Grasp2Vec` and are evaluated exactly
-as grasp2vec is. Nothing ties the two spaces together, which is the point of the baseline: features that describe
+from the ReLU feature map; the towers then go into a :class:`~g2v_sb3.representation.embedding.Grasp2Vec` and are
+evaluated exactly as grasp2vec is. Nothing ties the two spaces together, which is the point of the baseline: features that describe
 images well are not features in which ``phi_s(pre) - phi_s(post)`` equals ``phi_o(outcome)``.
 
 Example:
@@ -22,8 +22,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from g2v_sb3.embedding import Grasp2Vec, Grasp2VecConfig, to_float_images
-from g2v_sb3.triplets import Triplets
+from g2v_sb3.representation.embedding import Grasp2Vec, Grasp2VecConfig, to_float_images
+from g2v_sb3.representation.triplets import Triplets
 
 
 class Decoder(nn.Module):
@@ -65,7 +65,7 @@ def train_autoencoder(data: Triplets, steps: int, batch_size: int = 16, lr: floa
     Returns:
         The model (eval mode, batch-norm statistics recalibrated) and a summary.
     """
-    from g2v_sb3.train import recalibrate_batch_norm
+    from g2v_sb3.representation.train import recalibrate_batch_norm
 
     torch.manual_seed(seed)
     size, outcome_size = int(data.pregrasp.shape[1]), int(data.outcome.shape[1])

@@ -15,7 +15,7 @@ import numpy as np
 from gymnasium import spaces
 
 from g2v_sb3.protocols import OutcomeEmbedder, check_embedder
-from g2v_sb3.similarity import (
+from g2v_sb3.reward.similarity import (
     CacheInfo,
     EmbeddingCache,
     Layout,

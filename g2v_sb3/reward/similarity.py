@@ -1,4 +1,5 @@
-"""Grasp2vec's embedding-similarity (ES) reward, shared by :mod:`g2v_sb3.rewards` and :mod:`g2v_sb3.relabel`.
+"""Grasp2vec's embedding-similarity (ES) reward, shared by :mod:`g2v_sb3.reward.rewards` and
+:mod:`g2v_sb3.reward.relabel`.
 
 The reward of a grasp that held something is ``cos(phi_o(goal), phi_o(outcome))`` (Jang et al. 2018, section 4,
 "Embedding Similarity"), optionally thresholded to 0/1; a grasp that held nothing earns 0 whatever the goal.

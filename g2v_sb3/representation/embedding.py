@@ -1,6 +1,6 @@
 """The grasp2vec model: a scene tower phi_s (shared by the pre- and post-grasp scenes) and an outcome tower phi_o.
 
-Each tower is a ResNet trunk (:mod:`g2v_sb3.resnet`) followed by a ReLU, which gives the spatial map
+Each tower is a ResNet trunk (:mod:`g2v_sb3.representation.resnet`) followed by a ReLU, which gives the spatial map
 ``phi_spatial`` (``[B, D, h, w]``, non-negative), and a global mean pool, which gives the embedding (``[B, D]``,
 non-negative, not normalised). Images go in as uint8 ``[B, H, W, 3]`` arrays or tensors (as the envs and the
 datasets hold them) or as float ``[B, 3, H, W]`` tensors in [0, 1] (as SB3 hands them to a policy).
@@ -25,13 +25,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from g2v_sb3.resnet import CONFIGS, SMALL, SMALL_STRIDE2, ResNetConfig, ResNetTrunk
+from g2v_sb3.representation.resnet import CONFIGS, SMALL, SMALL_STRIDE2, ResNetConfig, ResNetTrunk
 
 #: Checkpoint format tag and version; :meth:`Grasp2Vec.load` refuses anything else.
 CHECKPOINT_FORMAT = "g2v-grasp2vec"
 CHECKPOINT_VERSION = 1
 #: The shipped weights by the side of the scene images they were trained on (made by the commands in the README).
-PRETRAINED_PATHS = {size: Path(__file__).resolve().parent / "weights" / f"grasp2vec_small_{size}.pt"
+PRETRAINED_PATHS = {size: Path(__file__).resolve().parents[1] / "weights" / f"grasp2vec_small_{size}.pt"
                     for size in (64, 96)}
 #: The weights for the envs' default 64 px scenes (``Grasp2Vec.pretrained()``).
 PRETRAINED_PATH = PRETRAINED_PATHS[64]

@@ -26,10 +26,10 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 
-from g2v_sb3.embedding import Grasp2Vec, Grasp2VecConfig, to_float_images
-from g2v_sb3.losses import REG_LAMBDA, grasp2vec_loss_terms
-from g2v_sb3.metrics import embed_triplets, retrieval_accuracy
-from g2v_sb3.triplets import Triplets, augment_triplets, load_triplets, split_by_bin
+from g2v_sb3.representation.embedding import Grasp2Vec, Grasp2VecConfig, to_float_images
+from g2v_sb3.representation.losses import REG_LAMBDA, grasp2vec_loss_terms
+from g2v_sb3.representation.metrics import embed_triplets, retrieval_accuracy
+from g2v_sb3.representation.triplets import Triplets, augment_triplets, load_triplets, split_by_bin
 
 
 @dataclass(frozen=True)
@@ -52,7 +52,7 @@ class TrainConfig:
         reg_lambda: weight of the squared-norm regulariser (the paper's 0.0005).
         augment: the authors' random crops and flips.
         flip_scenes_together: pre and post share their random flips (see
-            :func:`g2v_sb3.triplets.augment_triplets`; False is the authors' independent flips).
+            :func:`g2v_sb3.representation.triplets.augment_triplets`; False is the authors' independent flips).
         val_fraction: fraction of bins held out for validation (and the "seen objects" evaluation).
         val_every: steps between validation passes (0: only at the end).
         checkpoint_every: steps between resumable checkpoints.

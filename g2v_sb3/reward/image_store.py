@@ -14,7 +14,7 @@ import sys
 
 import numpy as np
 
-from g2v_sb3.similarity import image_digest
+from g2v_sb3.reward.similarity import image_digest
 
 
 class ImageStore:

@@ -1,6 +1,6 @@
 """Pictures of an embedding at work: localisation heatmaps (the paper's Figure 5) and retrievals (Appendix A).
 
-Drawing only (opencv); the numbers come from :mod:`g2v_sb3.metrics`.
+Drawing only (opencv); the numbers come from :mod:`g2v_sb3.representation.metrics`.
 """
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ import cv2
 import numpy as np
 import torch
 
-from g2v_sb3.embedding import upsample_heatmap
-from g2v_sb3.metrics import heatmap_pixels, localisation_hits
-from g2v_sb3.triplets import Triplets
+from g2v_sb3.representation.embedding import upsample_heatmap
+from g2v_sb3.representation.metrics import heatmap_pixels, localisation_hits
+from g2v_sb3.representation.triplets import Triplets
 
 SCALE = 4
 GREEN, RED = (0, 200, 0), (0, 0, 230)  # BGR
@@ -54,7 +54,7 @@ def save_heatmaps(path: str | Path, data: Triplets, maps: np.ndarray) -> Path:
     Args:
         path: the PNG to write.
         data: the grasps.
-        maps: ``[N, h, w]`` their heatmaps (:func:`g2v_sb3.metrics.heatmaps`).
+        maps: ``[N, h, w]`` their heatmaps (:func:`g2v_sb3.representation.metrics.heatmaps`).
     """
     size = data.pregrasp.shape[1:3]
     pixels = heatmap_pixels(maps, size)

@@ -15,7 +15,7 @@ The reward lands on the grasp step (the one whose ``info["grasp_success"]`` is t
 carry the same goal with reward 0. :meth:`GoalRelabelingReplayBuffer.sample` draws uniformly among all those
 tuples, as if Algorithm 1 had stored each: an episode that grasped something is drawn as often as it has labels.
 
-Images are stored once (:class:`g2v_sb3.image_store.ImageStore`): each transition holds slot indices, the goal
+Images are stored once (:class:`g2v_sb3.reward.image_store.ImageStore`): each transition holds slot indices, the goal
 and outcome images of an episode, its empty-gripper frames and each scene handed on from ``s'`` to the next ``s``
 are one copy each. Embeddings are computed in-process, once per distinct image, when first needed.
 """
@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
-from enum import IntEnum
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -36,24 +35,14 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
 from g2v_envs.envs import lifted_objects
-from g2v_sb3.image_store import ImageStore
 from g2v_sb3.protocols import OutcomeEmbedder, check_embedder
-from g2v_sb3.similarity import check_threshold, embed_unit, image_layout, similarity_reward
+from g2v_sb3.reward.image_store import ImageStore
+from g2v_sb3.reward.labels import AUX_REWARDS, SCHEMES, Label, LabelScheme
+from g2v_sb3.reward.similarity import check_threshold, embed_unit, image_layout, similarity_reward
 
-#: The relabeling schemes, by the paper's abbreviations.
-SCHEMES = ("pl", "es", "aux")
-AUX_REWARDS = ("es", "zero")
 _GOAL_KEYS = ("desired_goal", "achieved_goal")
 #: Lifted objects the oracle keeps per grasp (a grasp lifts one, sometimes two).
 MAX_HELD = 4
-
-
-class Label(IntEnum):
-    """Which goal a sampled transition carries."""
-
-    COMMANDED = 0  #: the goal the episode ran with
-    POSTHOC = 1  #: the episode's own outcome (PL)
-    AUXILIARY = 2  #: another goal of the buffer (Aux)
 
 
 class LabeledSamples(NamedTuple):
@@ -115,36 +104,22 @@ class _GoalSet:
         return sum(sys.getsizeof(x) for x in (self._count, self._members, self._pos)) + 56 * len(self._members)
 
 
-def _check_schemes(schemes: Sequence[str], aux_reward: str, oracle: bool, has_model: bool) -> tuple[str, ...]:
-    if isinstance(schemes, str) or not all(isinstance(s, str) for s in schemes):
-        raise ValueError(f"schemes={schemes!r}: expected a sequence of names from {SCHEMES}, e.g. ('pl', 'es')")
-    chosen = tuple(schemes)
-    unknown = sorted(set(chosen) - set(SCHEMES))
-    if unknown or len(set(chosen)) != len(chosen):
-        raise ValueError(f"schemes={schemes!r}: expected distinct names from {SCHEMES}")
-    if aux_reward not in AUX_REWARDS:
-        raise ValueError(f"aux_reward={aux_reward!r}: expected one of {AUX_REWARDS}")
-    if oracle and "es" in chosen:
-        raise ValueError("schemes with 'es' and oracle=True: the oracle already scores the commanded goal from the "
-                         "true identities; drop 'es' (the oracle baseline is schemes=(), oracle=True)")
-    if not oracle and not {"pl", "es"} & set(chosen):
-        raise ValueError(f"schemes={schemes!r} without oracle: a grasp that held something would have no label for "
-                         "its own episode; include 'pl' and/or 'es', or set oracle=True")
-    needs_model = not oracle and ("es" in chosen or ("aux" in chosen and aux_reward == "es"))
-    if needs_model and not has_model:
-        raise ValueError(f"schemes={chosen!r} with aux_reward={aux_reward!r} score goals by embedding similarity: "
-                         "pass model= (an OutcomeEmbedder such as Grasp2Vec.pretrained()), or hand the algorithm an "
-                         "env wrapped in g2v_sb3.Grasp2VecReward (its model is then used)")
-    return chosen
+def _check_schemes(schemes: Sequence[str], aux_reward: str, oracle: bool, has_model: bool) -> LabelScheme:
+    scheme = LabelScheme.from_flags(schemes, aux_reward, oracle)
+    if scheme.needs_similarity and not has_model:
+        raise ValueError(f"schemes={tuple(schemes)!r} with aux_reward={aux_reward!r} score goals by embedding "
+                         "similarity: pass model= (an OutcomeEmbedder such as Grasp2Vec.pretrained()), or hand the "
+                         "algorithm an env wrapped in g2v_sb3.Grasp2VecReward (its model is then used)")
+    return scheme
 
 
 def model_from_env(env: VecEnv | None) -> OutcomeEmbedder | None:
-    """The embedder of the first :class:`~g2v_sb3.rewards.Grasp2VecReward` wrapper around ``env``'s first env
+    """The embedder of the first :class:`~g2v_sb3.reward.rewards.Grasp2VecReward` wrapper around ``env``'s first env
     (SB3 hands the buffer the algorithm's VecEnv), or None (no env, or no such wrapper).
     """
     if env is None:
         return None
-    from g2v_sb3.rewards import Grasp2VecReward
+    from g2v_sb3.reward.rewards import Grasp2VecReward
 
     try:
         wrapped = env.env_is_wrapped(Grasp2VecReward, indices=[0])[0]
@@ -220,7 +195,9 @@ class GoalRelabelingReplayBuffer(HerReplayBuffer):
         self.goal_layout = image_layout(desired.shape)
         if model is None:
             model = model_from_env(env)
-        self.schemes = _check_schemes(schemes, aux_reward, oracle, model is not None)
+        #: The labelling rules (:mod:`g2v_sb3.reward.labels`), shared with Algorithm 1.
+        self.scheme = _check_schemes(schemes, aux_reward, oracle, model is not None)
+        self.schemes = tuple(schemes)
         self.aux_reward = aux_reward
         self.oracle = bool(oracle)
         self.threshold = check_threshold(threshold)
@@ -343,11 +320,7 @@ class GoalRelabelingReplayBuffer(HerReplayBuffer):
 
     def _available_labels(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         held = self._grasp_success[self._final_rows(rows, cols), cols]  # the episode's grasp held something
-        available = np.zeros((len(rows), len(Label)), bool)
-        available[:, Label.COMMANDED] = True if (self.oracle or "es" in self.schemes) else ~held
-        available[:, Label.POSTHOC] = held & ("pl" in self.schemes)
-        available[:, Label.AUXILIARY] = held & ("aux" in self.schemes) & (len(self._goals) >= 2)
-        return available
+        return self.scheme.available(held, has_goal=True, has_other=len(self._goals) >= 2)
 
     def _labeled_samples(self, rows: np.ndarray, cols: np.ndarray, labels: np.ndarray,
                          env: VecNormalize | None) -> LabeledSamples:
@@ -370,24 +343,24 @@ class GoalRelabelingReplayBuffer(HerReplayBuffer):
 
     def _rewards(self, rows: np.ndarray, cols: np.ndarray, labels: np.ndarray,
                  goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The rewards of the sampled tuples (:meth:`LabelScheme.rewards`) and the cosines that scored them."""
         held = self._grasp_success[rows, cols]  # this step is the grasp, and it held something
-        rewards = np.zeros(len(rows), np.float32)
+        score = np.full(len(rows), np.nan, np.float32)
         similarity = np.full(len(rows), np.nan, np.float32)
-        rewards[held & (labels == Label.POSTHOC)] = 1.0
-        commanded = held & (labels == Label.COMMANDED)
-        aux = held & (labels == Label.AUXILIARY) & (self.aux_reward == "es")
+        commanded = held & (labels == Label.COMMANDED) & self.scheme.es
+        aux = held & (labels == Label.AUXILIARY) & (self.scheme.aux == "es")
         if self.oracle:
-            rewards[commanded] = self._is_success[rows[commanded], cols[commanded]]
-            held = self._held_objects[rows[aux], cols[aux]]  # [M, MAX_HELD]
+            score[commanded] = self._is_success[rows[commanded], cols[commanded]]
+            lifted = self._held_objects[rows[aux], cols[aux]]  # [M, MAX_HELD]
             goal_object = self._slot_object[goal[aux]]
-            rewards[aux] = ((held >= 0) & (held == goal_object[:, None])).any(axis=1)
-            return rewards, similarity
-        scored = commanded | aux
-        if scored.any():
-            outcome = self._next_slots["achieved_goal"][rows[scored], cols[scored]].astype(np.int64)
-            similarity[scored] = self._cosine(goal[scored], outcome)
-            rewards[scored] = similarity_reward(similarity[scored], self.threshold)
-        return rewards, similarity
+            score[aux] = ((lifted >= 0) & (lifted == goal_object[:, None])).any(axis=1)
+        else:
+            scored = commanded | aux
+            if scored.any():
+                outcome = self._next_slots["achieved_goal"][rows[scored], cols[scored]].astype(np.int64)
+                similarity[scored] = self._cosine(goal[scored], outcome)
+                score[scored] = similarity_reward(similarity[scored], self.threshold)
+        return self.scheme.rewards(labels, held, score), similarity
 
     def _cosine(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Cosine similarity of goal-store slots ``a`` and ``b``, embedding each distinct image once."""
@@ -472,5 +445,5 @@ def replay_buffer_nbytes(buffer: object) -> int:
     return total
 
 
-__all__ = ["AUX_REWARDS", "SCHEMES", "GoalRelabelingReplayBuffer", "Label", "LabeledSamples",
+__all__ = ["AUX_REWARDS", "SCHEMES", "GoalRelabelingReplayBuffer", "Label", "LabelScheme", "LabeledSamples",
            "replay_buffer_nbytes"]

@@ -2,7 +2,8 @@
 
 Collects a few bins of scripted grasps on the ``test`` object split, then with ``Grasp2Vec.pretrained()``
 retrieves each grasped object's outcome from the scene difference and localises it in the pre-grasp scene; writes
-``embedding_heatmaps.png``, ``embedding_retrievals.png`` and ``embedding_demo.json`` (``python -m g2v_sb3.demo``).
+``embedding_heatmaps.png``, ``embedding_retrievals.png`` and ``embedding_demo.json``
+(``python -m g2v_sb3.representation.demo``).
 """
 
 from __future__ import annotations
@@ -16,11 +17,11 @@ from typing import Any
 import numpy as np
 
 from g2v_envs.collect import CollectConfig, collect
-from g2v_sb3.embedding import Grasp2Vec
-from g2v_sb3.evaluate import evaluate_model
-from g2v_sb3.metrics import embed_triplets, heatmaps, retrieve
-from g2v_sb3.pictures import save_heatmaps, save_retrievals
-from g2v_sb3.triplets import load_triplets
+from g2v_sb3.representation.embedding import Grasp2Vec
+from g2v_sb3.representation.evaluate import evaluate_model
+from g2v_sb3.representation.metrics import embed_triplets, heatmaps, retrieve
+from g2v_sb3.representation.pictures import save_heatmaps, save_retrievals
+from g2v_sb3.representation.triplets import load_triplets
 
 
 def run(out: Path, n_grasps: int, seed: int) -> dict[str, Any]:
@@ -42,7 +43,7 @@ def run(out: Path, n_grasps: int, seed: int) -> dict[str, Any]:
 
 
 def cli(argv: list[str] | None = None) -> None:
-    """``python -m g2v_sb3.demo [--out out] [--n-grasps 60]``."""
+    """``python -m g2v_sb3.representation.demo [--out out] [--n-grasps 60]``."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default="out")
     p.add_argument("--n-grasps", type=int, default=60)

@@ -25,8 +25,8 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from g2v_sb3.embedding import Grasp2Vec, heatmap_argmax
-from g2v_sb3.triplets import Triplets
+from g2v_sb3.representation.embedding import Grasp2Vec, heatmap_argmax
+from g2v_sb3.representation.triplets import Triplets
 
 Array = np.ndarray | torch.Tensor
 
@@ -151,5 +151,5 @@ def heatmaps(model: Grasp2Vec, data: Triplets, batch_size: int = 128) -> np.ndar
 
 
 def heatmap_pixels(maps: np.ndarray, image_size: tuple[int, int]) -> np.ndarray:
-    """:func:`g2v_sb3.embedding.heatmap_argmax` on numpy heatmaps."""
+    """:func:`g2v_sb3.representation.embedding.heatmap_argmax` on numpy heatmaps."""
     return heatmap_argmax(torch.from_numpy(maps), image_size)

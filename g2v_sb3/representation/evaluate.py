@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from g2v_sb3.embedding import PRETRAINED_PATHS, CheckpointError, Grasp2Vec, Grasp2VecConfig
-from g2v_sb3.metrics import (
+from g2v_sb3.representation.embedding import PRETRAINED_PATHS, CheckpointError, Grasp2Vec, Grasp2VecConfig
+from g2v_sb3.representation.metrics import (
     embed_triplets,
     heatmap_pixels,
     heatmaps,
@@ -30,7 +30,7 @@ from g2v_sb3.metrics import (
     retrieval_accuracy,
     retrieve,
 )
-from g2v_sb3.triplets import Triplets, load_triplets
+from g2v_sb3.representation.triplets import Triplets, load_triplets
 
 SIMILARITIES = ("dot", "cosine", "l2")
 
@@ -158,7 +158,7 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
               f"{r['outcome_neighbour']:.3f}, localisation {r['localisation']:.3f} "
               f"(chance {r['localisation_chance']:.3f})")
         if args.pictures:
-            from g2v_sb3.pictures import save_heatmaps, save_retrievals
+            from g2v_sb3.representation.pictures import save_heatmaps, save_retrievals
 
             folder = Path(args.pictures)
             emb = embed_triplets(model, data)
