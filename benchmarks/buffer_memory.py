@@ -15,7 +15,6 @@ Usage: ``python benchmarks/buffer_memory.py --episodes 8 --transitions 4096``
 
 from __future__ import annotations
 
-import argparse
 import platform
 import time
 from dataclasses import asdict, dataclass
@@ -28,7 +27,7 @@ from gymnasium import spaces
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
 import g2v_envs  # noqa: F401  (registers the ids)
-from benchmarks.common import parent_parser, results_path, write_results
+from benchmarks.common import args_from, dataclass_parser, parent_parser, results_path, write_results
 from g2v_sb3.representation.embedding import Grasp2Vec
 from g2v_sb3.reward.relabel import GoalRelabelingReplayBuffer, replay_buffer_nbytes
 
@@ -49,6 +48,7 @@ class Args:
     controls: str = "discrete,pose"
     """comma-separated control modes"""
     seed: int = 0
+    """seed of the env and of the random actions"""
     out: str = str(RESULTS)
     """where the JSON goes"""
 
@@ -167,16 +167,11 @@ def main(args: Args) -> dict[str, Any]:
 
 def parse_args(argv: list[str] | None = None) -> Args:
     """Command-line arguments as :class:`Args`."""
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
-                                     parents=[parent_parser(seed=Args.seed)])
-    for name, default in asdict(Args()).items():
-        if name not in ("seed", "out"):
-            parser.add_argument("--" + name.replace("_", "-"), type=type(default), default=default)
-    parser.add_argument("--out", default=None, help="the JSON (default: buffer_memory.json in --results)")
-    ns = vars(parser.parse_args(argv))
-    results = ns.pop("results")
-    ns["out"] = str(ns["out"] or results_path("buffer_memory", results))
-    return Args(**ns)
+    p = dataclass_parser(Args, description=__doc__, parents=[parent_parser(seed=Args.seed)], exclude=("seed", "out"))
+    p.add_argument("--out", default=None, help="the JSON (default: buffer_memory.json in --results)")
+    ns = p.parse_args(argv)
+    ns.out = str(ns.out or results_path("buffer_memory", ns.results))
+    return args_from(ns, Args)
 
 
 if __name__ == "__main__":

@@ -16,7 +16,6 @@ settings, measured in the same run, on one core.
 
 from __future__ import annotations
 
-import argparse
 import os
 import platform
 import tempfile
@@ -30,7 +29,7 @@ import pybullet_data
 from pybullet_utils import bullet_client
 
 import g2v_envs
-from benchmarks.common import parent_parser, results_path, write_results
+from benchmarks.common import args_from, dataclass_parser, parent_parser, results_path, write_results
 from g2v_envs.collect import CollectConfig, run_worker
 from g2v_envs.data import package_versions
 from g2v_envs.objects import MESH_SCALE, mesh_vertices, object_set
@@ -54,8 +53,11 @@ class Args:
     image_size: int = 64
     """scene and outcome image side (pixels)"""
     grasps_per_bin: int = 10
+    """grasp attempts in a bin before the next bin"""
     seed: int = 0
+    """seed of the bins (both collectors)"""
     out: Path = RESULTS
+    """where the JSON goes"""
 
 
 @dataclass
@@ -294,19 +296,11 @@ def main(args: Args) -> dict:
 
 def parse_args(argv: list[str] | None = None) -> Args:
     """Command-line flags for :class:`Args`."""
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
-                                parents=[parent_parser(seed=Args.seed)])
-    p.add_argument("--seconds", type=float, default=Args.seconds)
-    p.add_argument("--baseline-seconds", type=float, default=Args.baseline_seconds)
-    p.add_argument("--settings", nargs="+", default=list(Args.settings), help="split:after_grasp, e.g. train:remove")
-    p.add_argument("--n-objects", type=int, default=Args.n_objects)
-    p.add_argument("--image-size", type=int, default=Args.image_size)
-    p.add_argument("--grasps-per-bin", type=int, default=Args.grasps_per_bin)
+    p = dataclass_parser(Args, description=__doc__, parents=[parent_parser(seed=Args.seed)], exclude=("seed", "out"))
     p.add_argument("--out", type=Path, default=None, help="the JSON (default: collect_throughput.json in --results)")
-    a = p.parse_args(argv)
-    a.out = a.out or results_path("collect_throughput", a.results)
-    return Args(a.seconds, a.baseline_seconds, tuple(a.settings), a.n_objects, a.image_size, a.grasps_per_bin,
-                a.seed, a.out)
+    ns = p.parse_args(argv)
+    ns.out = ns.out or results_path("collect_throughput", ns.results)
+    return args_from(ns, Args)
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
-"""What the benchmark scripts share: where their JSON goes, the provenance stamped on it, and the common flags.
+"""What the benchmark scripts share: where their JSON goes, the provenance stamped on it, the common flags, the
+flags built from a script's ``Args`` dataclass, and paired differences between two runs on the same trials.
 
 Example:
     >>> results_path("throughput", "/tmp/r").as_posix()
@@ -10,12 +11,24 @@ Example:
 from __future__ import annotations
 
 import argparse
+import ast
+import dataclasses
+import inspect
 import json
 import platform
+import re
 import subprocess
+import textwrap
 import time
+import types
+import typing
+from collections.abc import Collection, Hashable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
+
+import numpy as np
+
+T = TypeVar("T")
 
 #: The checkout's root (the scripts' relative defaults, such as ``out/data/train``, are relative to it).
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -95,3 +108,196 @@ def parent_parser(seed: int | None = None) -> argparse.ArgumentParser:
     if seed is not None:
         group.add_argument("--seed", type=int, default=seed, help=f"seed (default: {seed})")
     return p
+
+
+# -- flags from a dataclass ------------------------------------------------------------------------------------------
+def field_docs(cls: type) -> dict[str, str]:
+    """The docstrings of a dataclass's fields (the string literal under each annotated field, as CleanRL's ``Args``
+    documents its fields), each on one line with its reST literals and roles made plain text; base classes'
+    first; ``{}`` where the source cannot be read.
+
+    Example:
+        >>> field_docs(_ExampleArgs)
+        {'steps': 'Env steps of training.'}
+    """
+    docs: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):
+        if not dataclasses.is_dataclass(klass):
+            continue
+        try:
+            tree = ast.parse(textwrap.dedent(inspect.getsource(klass)))
+        except (OSError, TypeError, SyntaxError):
+            continue
+        body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+        for node, after in zip(body, body[1:], strict=False):
+            if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(after, ast.Expr)
+                    and isinstance(after.value, ast.Constant) and isinstance(after.value.value, str)):
+                text = " ".join(inspect.cleandoc(after.value.value).split())
+                docs[node.target.id] = re.sub(r":\w+:`~?([^`]*)`", r"\1", text).replace("``", "")
+    return docs
+
+
+def _flag_type(hint: Any, where: str) -> tuple[Any, int | str | None]:
+    """``(element type, nargs)`` of a field's annotation: ``X | None`` is ``X``; ``tuple[X, ...]`` and ``list[X]``
+    take one or more values, ``tuple[X, X]`` exactly two.
+    """
+    args = [a for a in typing.get_args(hint) if a is not type(None)]
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        if len(args) != 1:
+            raise TypeError(f"{where}: annotation {hint}: expected one type or that type | None")
+        hint = args[0]
+        args = list(typing.get_args(hint))
+    origin = typing.get_origin(hint)
+    if origin in (tuple, list):
+        if origin is tuple and len(args) == 2 and args[1] is Ellipsis or origin is list and len(args) == 1:
+            return args[0], "+"
+        if origin is tuple and args and all(a == args[0] for a in args):
+            return args[0], len(args)
+        raise TypeError(f"{where}: annotation {hint}: expected tuple[X, ...], tuple[X, X, ...] or list[X]")
+    if not callable(hint) or origin is not None:
+        raise TypeError(f"{where}: annotation {hint}: expected int, float, str, bool, a path, or a tuple of one"
+                        " of them")
+    return hint, None
+
+
+def _shown(value: Any) -> str:
+    text = " ".join(map(str, value)) if isinstance(value, (tuple, list)) else str(value)
+    return text.replace("%", "%%")
+
+
+def dataclass_parser(cls: type, *, description: str | None = None,
+                     parents: Sequence[argparse.ArgumentParser] = (), exclude: Collection[str] = (),
+                     formatter_class: type[argparse.HelpFormatter] = argparse.RawDescriptionHelpFormatter
+                     ) -> argparse.ArgumentParser:
+    """An ``argparse`` parser with a flag per field of the dataclass ``cls``; read it back with :func:`args_from`.
+
+    Field ``n_objects`` is ``--n-objects``: its type from the annotation, its default the field's, its help the
+    field's ``metadata["help"]`` (an ``argparse`` help: ``%(default)s`` works) or else its docstring, and the
+    default shown. A ``bool`` is ``--flag/--no-flag``; ``tuple[X, ...]`` or ``list[X]`` takes one or more values
+    (``--sizes 48 64``), ``tuple[X, X]`` exactly two; ``X | None`` is an ``X`` that defaults to None; a field
+    without a default is a required flag. ``metadata["aliases"]`` adds other spellings (``("--budget",)``).
+
+    Args:
+        cls: the dataclass (a script's ``Args``).
+        description: the parser's description (a script's ``__doc__``).
+        parents: parsers whose flags come first (:func:`parent_parser`); a field they define goes in ``exclude``.
+        exclude: fields with no flag of their own here (a parent's ``--seed``, or an ``--out`` the script adds
+            itself because its default depends on another flag).
+        formatter_class: as ``argparse.ArgumentParser``'s (default: the description keeps its line breaks).
+
+    Raises:
+        TypeError: ``cls`` is not a dataclass, or a field's annotation is none of the above.
+        ValueError: a name in ``exclude`` is not a field of ``cls``.
+
+    Example:
+        >>> parser = dataclass_parser(_ExampleArgs, description="An example.")
+        >>> args_from(parser.parse_args(["--budget", "8", "--sizes", "32", "48", "--no-render"]), _ExampleArgs)
+        _ExampleArgs(steps=8, sizes=(32, 48), render=False, name=None)
+        >>> args_from(parser.parse_args([]), _ExampleArgs) == _ExampleArgs()
+        True
+    """
+    if not (isinstance(cls, type) and dataclasses.is_dataclass(cls)):
+        raise TypeError(f"dataclass_parser({cls!r}): expected a dataclass type, such as a script's Args")
+    fields = [f for f in dataclasses.fields(cls) if f.init]
+    unknown = sorted(set(exclude) - {f.name for f in fields})
+    if unknown:
+        raise ValueError(f"exclude={unknown}: not fields of {cls.__name__} (its fields: "
+                         f"{', '.join(f.name for f in fields)})")
+    hints, docs = typing.get_type_hints(cls), field_docs(cls)
+    p = argparse.ArgumentParser(description=description, parents=list(parents), formatter_class=formatter_class)
+    for f in fields:
+        if f.name in exclude:
+            continue
+        element, nargs = _flag_type(hints[f.name], f"{cls.__name__}.{f.name}")
+        flags = ["--" + f.name.replace("_", "-"), *f.metadata.get("aliases", ())]
+        doc = docs[f.name].replace("%", "%%") if f.name in docs else None  # argparse %-formats the help
+        kwargs: dict[str, Any] = {"dest": f.name, "help": f.metadata.get("help", doc)}
+        if f.default is not dataclasses.MISSING:
+            kwargs["default"] = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            kwargs["default"] = f.default_factory()
+        else:
+            kwargs["required"] = True
+        if element is bool and nargs is None:
+            kwargs["action"] = argparse.BooleanOptionalAction
+        else:
+            kwargs.update(type=element, nargs=nargs)
+            if nargs is not None:
+                kwargs["metavar"] = f.name.upper()
+        action = p.add_argument(*flags, **kwargs)
+        if "default" in kwargs and "%(default)" not in (action.help or ""):  # BooleanOptionalAction adds its own
+            shown = f"(default: {_shown(kwargs['default'])})"
+            action.help = f"{action.help} {shown}" if action.help else shown
+    return p
+
+
+def args_from(namespace: argparse.Namespace, cls: type[T]) -> T:
+    """The dataclass ``cls`` from the parsed flags of :func:`dataclass_parser`: each field from the attribute of
+    its name (a list made a tuple where the field is a tuple), its default where the namespace has none; other
+    attributes (``results``) are left out.
+    """
+    values = vars(namespace)
+    hints = typing.get_type_hints(cls)
+    kwargs: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+        if f.init and f.name in values:
+            value = values[f.name]
+            if isinstance(value, list) and _is_tuple(hints[f.name]):
+                value = tuple(value)
+            kwargs[f.name] = value
+    return cls(**kwargs)
+
+
+def _is_tuple(hint: Any) -> bool:
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        return any(_is_tuple(a) for a in typing.get_args(hint))
+    return typing.get_origin(hint) is tuple
+
+
+@dataclasses.dataclass(frozen=True)
+class _ExampleArgs:
+    """A toy ``Args`` for the examples above."""
+
+    steps: int = dataclasses.field(default=2000, metadata={"aliases": ("--budget",)})
+    """Env steps of training."""
+    sizes: tuple[int, ...] = (48, 64)
+    render: bool = True
+    name: str | None = dataclasses.field(default=None, metadata={"help": "a run name"})
+
+
+# -- paired statistics ---------------------------------------------------------------------------------------------
+def paired_difference(a: Mapping[Hashable, float], b: Mapping[Hashable, float]) -> tuple[float, float, int]:
+    """Mean and standard error of ``a[k] - b[k]`` over the keys both hold, and how many they are.
+
+    Two runs measured on the same trials (the same bin seed, the same goal) differ by less noise than two
+    independent runs: the pairing removes each trial's own difficulty from the error. Keys one run lacks (a trial
+    it skipped) are left out.
+
+    Args:
+        a: a figure per trial key (1.0 / 0.0 for success), e.g. ``{seed: success}``.
+        b: the same of the run ``a`` is compared with.
+
+    Returns:
+        ``(mean, se, n)``: the mean difference, its standard error (standard deviation with ``ddof=1`` over
+        ``sqrt(n)``) and the ``n`` keys paired.
+
+    Raises:
+        ValueError: fewer than 2 keys pair (no standard error), naming how many of how many.
+
+    Example:
+        Differences 1, 0, 1 (key 9 is ``a``'s alone): mean 2/3; deviations 1/3, -2/3, 1/3 give a variance of
+        (1/9 + 4/9 + 1/9) / 2 = 1/3, so se = sqrt(1/3) / sqrt(3) = 1/3.
+
+        >>> mean, se, n = paired_difference({1: 1.0, 2: 0.0, 3: 1.0, 9: 1.0}, {1: 0.0, 2: 0.0, 3: 0.0})
+        >>> round(mean, 6), round(se, 6), n
+        (0.666667, 0.333333, 3)
+        >>> paired_difference({1: 1.0, 2: 0.0}, {2: 1.0, 5: 0.0})
+        Traceback (most recent call last):
+        ...
+        ValueError: paired difference: 1 key of 2 and 2 paired (held by both); expected at least 2
+    """
+    d = np.array([a[k] - b[k] for k in a if k in b], dtype=np.float64)
+    if len(d) < 2:
+        raise ValueError(f"paired difference: {len(d)} key{'' if len(d) == 1 else 's'} of {len(a)} and {len(b)} "
+                         "paired (held by both); expected at least 2")
+    return float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d))), len(d)

@@ -15,11 +15,10 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import multiprocessing as mp
 import platform
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +27,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from benchmarks.common import RESULTS_DIR, parent_parser, write_results
+from benchmarks.common import RESULTS_DIR, args_from, dataclass_parser, parent_parser, write_results
 
 RUNS = ("qtopt-pose", "qtopt-pose-g2v", "qtopt-continuous", "dqn-discrete")
 SPLITS = ("train", "test")
@@ -38,7 +37,7 @@ SPLITS = ("train", "test")
 class Args:
     """Benchmark settings."""
 
-    steps: int = 2000
+    steps: int = field(default=2000, metadata={"aliases": ("--budget",)})
     """Env steps of training per run."""
     eval_every: int = 500
     """Env steps between greedy evaluations (one also at step 0)."""
@@ -47,7 +46,8 @@ class Args:
     random_episodes: int = 100
     """Episodes per split for the random-policy baseline."""
     runs: tuple[str, ...] = RUNS
-    """Which runs, of ``qtopt-pose``, ``qtopt-continuous``, ``dqn-discrete``."""
+    """Which runs, of ``qtopt-pose``, ``qtopt-pose-g2v``, ``qtopt-continuous``, ``dqn-discrete`` (space- or
+    comma-separated)."""
     seed: int = 0
     """Seed of the algorithms and of the training envs (evaluation envs use fixed seeds of their own)."""
     n_objects: int = 5
@@ -263,28 +263,19 @@ def plot(results: dict[str, Any], path: Path) -> None:
 # -- main ----------------------------------------------------------------------------------------------------------
 def parse_args(argv: list[str] | None = None) -> Args:
     """Command-line arguments as :class:`Args`."""
-    d = Args()
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
-                                parents=[parent_parser(seed=d.seed)])
-    p.add_argument("--steps", "--budget", type=int, default=d.steps, help="env steps of training per run")
-    p.add_argument("--eval-every", type=int, default=d.eval_every)
-    p.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
-    p.add_argument("--random-episodes", type=int, default=d.random_episodes)
-    p.add_argument("--runs", default=",".join(d.runs), help=f"comma-separated, of {', '.join(RUNS)}")
-    p.add_argument("--n-objects", type=int, default=d.n_objects)
-    p.add_argument("--workers", type=int, default=d.workers)
+    p = dataclass_parser(Args, description=__doc__, parents=[parent_parser(seed=Args.seed)], exclude=("seed", "out"))
     p.add_argument("--out", type=Path, default=None, help="folder for the JSON and the PNG (default: --results)")
     ns = p.parse_args(argv)
-    runs = tuple(r for r in ns.runs.split(",") if r)
-    bad = [r for r in runs if r not in RUNS]
-    if bad or not runs:
-        p.error(f"--runs {ns.runs!r}: expected a comma-separated subset of {RUNS}")
+    given = " ".join(ns.runs)
+    ns.runs = tuple(r for item in ns.runs for r in item.split(",") if r)  # `--runs a,b` as well as `--runs a b`
+    bad = [r for r in ns.runs if r not in RUNS]
+    if bad or not ns.runs:
+        p.error(f"--runs {given!r}: expected a comma-separated subset of {RUNS}")
     for name in ("steps", "eval_every", "workers"):
         if getattr(ns, name) < 1:
             p.error(f"--{name.replace('_', '-')} {getattr(ns, name)}: expected an integer >= 1")
-    return Args(steps=ns.steps, eval_every=ns.eval_every, eval_episodes=ns.eval_episodes,
-                random_episodes=ns.random_episodes, runs=runs, seed=ns.seed, n_objects=ns.n_objects,
-                workers=ns.workers, out=ns.out or ns.results)
+    ns.out = ns.out or ns.results
+    return args_from(ns, Args)
 
 
 def main(args: Args) -> dict[str, Any]:

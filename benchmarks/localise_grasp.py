@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 import g2v_envs  # noqa: F401  (registers the ids)
-from benchmarks.common import RESULTS_DIR, parent_parser, results_path, write_results
+from benchmarks.common import RESULTS_DIR, paired_difference, parent_parser, results_path, write_results
 from g2v_envs.scripted import reset_with_outcome_goals
 from g2v_sb3.instance.localise import LocalisingGrasper, Trial
 from g2v_sb3.representation.embedding import Grasp2Vec
@@ -145,17 +145,11 @@ def configs(args: argparse.Namespace) -> list[Config]:
     return rows
 
 
-def paired_difference(row: dict[str, Any], reference: dict[str, Any]) -> tuple[float, float, int]:
-    """Mean and standard error of ``row``'s success minus ``reference``'s over the trials both ran (same seeds:
-    the same bins and goals), and how many.
+def successes(row: dict[str, Any]) -> dict[int, float]:
+    """A row's success per trial, keyed by the trial's bin seed (the same seed is the same bin and goal in every
+    row, so two rows pair on it: :func:`benchmarks.common.paired_difference`).
     """
-    a = {t[0]: t[1] for t in reference["trials"]}
-    b = {t[0]: t[1] for t in row["trials"]}
-    common = sorted(set(a) & set(b))
-    if len(common) < 2:
-        return float("nan"), float("nan"), len(common)
-    d = np.array([b[k] - a[k] for k in common], dtype=np.float64)
-    return float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d))), len(common)
+    return {seed: float(success) for seed, success, *_ in row["trials"]}
 
 
 def markdown(results: list[dict[str, Any]], reference: str = "depth_64px") -> str:
@@ -176,8 +170,12 @@ def markdown(results: list[dict[str, Any]], reference: str = "depth_64px") -> st
         paired = "-"
         refs = [by.get((reference, s)) for s in SPLITS]
         if name != reference and not name.startswith("composite") and all(refs):
-            diffs = [paired_difference(r, ref) for r, ref in zip(cells, refs, strict=True)]  # type: ignore[arg-type]
-            paired = " / ".join(f"{100 * m:+.1f} +- {100 * se:.1f}" for m, se, _ in diffs)
+            try:
+                diffs = [paired_difference(successes(r), successes(ref))  # type: ignore[arg-type]
+                         for r, ref in zip(cells, refs, strict=True)]
+                paired = " / ".join(f"{100 * m:+.1f} +- {100 * se:.1f}" for m, se, _ in diffs)
+            except ValueError:  # fewer than 2 trials pair with the reference's (a tiny --*-trials): no figure
+                paired = "-"
 
         def pair(key: str, r1: dict = seen, r2: dict = novel) -> str:
             return f"{100 * r1[key]:.1f} / {100 * r2[key]:.1f}"

@@ -12,7 +12,6 @@ the machine's drifts in speed fall on all of them alike.
 
 from __future__ import annotations
 
-import argparse
 import os
 import platform
 import sys
@@ -26,7 +25,7 @@ import gymnasium as gym
 import numpy as np
 
 import g2v_envs
-from benchmarks.common import parent_parser, results_path, write_results
+from benchmarks.common import args_from, dataclass_parser, parent_parser, results_path, write_results
 from g2v_envs.scripted import scripted_pose_action
 
 RESULTS = results_path("throughput")
@@ -49,7 +48,9 @@ class Args:
     n_paired: int = 100
     """seeded bins grasped with and without the early stop of the lift (see :func:`early_stop_check`)"""
     seed: int = 0
+    """seed of the bins and of the random actions"""
     out: Path = RESULTS
+    """where the JSON goes"""
 
 
 def install_gym_shim() -> None:
@@ -288,18 +289,11 @@ def main(args: Args) -> dict:
 
 def parse_args(argv: list[str] | None = None) -> Args:
     """Command-line flags for :class:`Args`."""
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
-                                parents=[parent_parser(seed=Args.seed)])
-    p.add_argument("--seconds", type=float, default=Args.seconds)
-    p.add_argument("--slice-seconds", type=float, default=Args.slice_seconds)
-    p.add_argument("--sizes", type=int, nargs="+", default=list(Args.sizes))
-    p.add_argument("--n-objects", type=int, default=Args.n_objects)
-    p.add_argument("--n-scripted", type=int, default=Args.n_scripted)
-    p.add_argument("--n-paired", type=int, default=Args.n_paired)
+    p = dataclass_parser(Args, description=__doc__, parents=[parent_parser(seed=Args.seed)], exclude=("seed", "out"))
     p.add_argument("--out", type=Path, default=None, help="the JSON (default: throughput.json in --results)")
-    a = p.parse_args(argv)
-    a.out = a.out or results_path("throughput", a.results)
-    return Args(a.seconds, a.slice_seconds, tuple(a.sizes), a.n_objects, a.n_scripted, a.n_paired, a.seed, a.out)
+    ns = p.parse_args(argv)
+    ns.out = ns.out or results_path("throughput", ns.results)
+    return args_from(ns, Args)
 
 
 if __name__ == "__main__":
