@@ -29,6 +29,7 @@ from g2v_envs import objects as catalogue
 from g2v_envs.cameras import SCENE_CAMERAS
 from g2v_envs.core import GraspOutcome, GraspWorld
 from g2v_envs.identities import IMAGE_IDENTITIES
+from g2v_envs.info import holds_goal, lifted_objects
 from g2v_envs.objects import OBJECT_SETS, SPLITS
 from g2v_envs.robot import OPEN
 
@@ -53,23 +54,6 @@ def _check_choice(name: str, value: object, choices: tuple[str, ...]) -> str:
     if value not in choices:
         raise ValueError(f"{name}={value!r}: expected one of {choices}")
     return str(value)
-
-
-def lifted_objects(info: dict[str, Any]) -> list[int]:
-    """Every object a step's ``info`` says rose with the gripper (a grasp sometimes lifts two, and the outcome image
-    then shows both). Infos without ``held_objects`` (recorded by an older version) name ``grasped_object`` alone.
-    """
-    held = info.get("held_objects")
-    if held is None:
-        held = [info.get("grasped_object", -1)]
-    return [int(o) for o in held if int(o) >= 0]
-
-
-def holds_goal(info: dict[str, Any], goal_object: int) -> bool:
-    """Whether a step's ``info`` says the gripper lifted the goal object, alone or with another
-    (:func:`lifted_objects`).
-    """
-    return bool(info.get("grasp_success", False)) and goal_object >= 0 and goal_object in lifted_objects(info)
 
 
 class KukaBinGraspEnv(gym.Env):
@@ -412,7 +396,7 @@ class KukaInstanceGraspEnv(KukaBinGraspEnv):
     empty, closed gripper.
 
     Reward (oracle, from the simulation's identities): 1.0 when the gripper lifted the goal object (alone or with
-    another: :func:`holds_goal`).
+    another: :func:`~g2v_envs.info.holds_goal`).
 
     :meth:`compute_reward` scores the pair of images it is handed, whatever goal the episode ran with: 1.0 when
     the desired goal image shows an object that the achieved outcome lifted. The env records what every goal and
