@@ -4,8 +4,8 @@ Minari (``pip install "grasp2vec-gym[minari]"``) stores episodes of a registered
 the actions: the reset's first), actions, rewards, terminations, truncations and per-step infos, with the env's
 spec so that ``dataset.recover_environment()`` makes the env again. Two exports write such datasets:
 
-- :func:`record_collection` (here): the collector's protocol (:func:`g2v_envs.collect.collect_bin`) run on the
-  bins of a :class:`~g2v_envs.collect.CollectConfig`, every episode recorded, failed grasps included. The seed
+- :func:`record_collection` (here): the collector's protocol (:func:`g2v_envs.protocol.collect_bin`) run on the
+  bins of a :class:`~g2v_envs.protocol.CollectConfig`, every episode recorded, failed grasps included. The seed
   contract makes these exactly the grasps ``g2v-collect`` makes for that configuration: the successful steps'
   infos hold the triplets of its shards, byte for byte (:func:`triplets_from_episode` rebuilds them).
 - ``g2v_sb3.instance.datasets.export_run``: the grasps of an Algorithm 1 run (the Table 2 loop).
@@ -50,9 +50,9 @@ import gymnasium as gym
 import numpy as np
 
 from g2v_envs import __version__
-from g2v_envs.collect import ENV_ID, CollectConfig, bin_seed, collect_bin
-from g2v_envs.data import Triplet, pad_ids
 from g2v_envs.policies import resolve_policy
+from g2v_envs.protocol import ENV_ID, CollectConfig, bin_seed, collect_bin
+from g2v_envs.shards import Triplet, pad_ids
 
 #: The default id of :func:`record_collection`'s dataset.
 DEFAULT_COLLECTION_ID = "g2v/KukaBinGrasp/scripted-train-v0"

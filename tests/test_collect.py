@@ -18,16 +18,11 @@ import h5py
 import numpy as np
 import pytest
 
-from g2v_envs.collect import (
-    CollectConfig,
-    RandomPolicy,
-    ScriptedGrasper,
-    bin_seed,
-    cli,
-    collect,
-    collect_bin,
-)
-from g2v_envs.data import SHARD_GLOB, ShardError, ShardWriter, TripletDataset, TripletShapes, shard_path
+from g2v_envs.collect import cli, collect
+from g2v_envs.data import TripletDataset
+from g2v_envs.policies import RandomPolicy, ScriptedGrasper
+from g2v_envs.protocol import CollectConfig, bin_seed, collect_bin
+from g2v_envs.shards import SHARD_GLOB, ShardError, ShardWriter, TripletShapes, shard_path
 
 N, WORKERS, SEED = 24, 2, 3
 SMALL = {"image_size": 32, "n_objects": 4}
@@ -420,3 +415,30 @@ def test_without_tqdm_progress_is_a_periodic_line(monkeypatch: pytest.MonkeyPatc
     progress.close()
     last = capsys.readouterr().err.strip().splitlines()[-1]
     assert last.startswith("g2v-collect: 3/3 triplets") and "grasps/s, success 0.67" in last
+
+
+def test_the_old_import_paths_name_the_moved_objects() -> None:
+    # The protocol moved to g2v_envs.protocol and the shard format to g2v_envs.shards; the old paths still work.
+    import g2v_envs.collect as collect_module
+    import g2v_envs.data as data_module
+    import g2v_envs.envs as envs_module
+    import g2v_envs.info as info_module
+    import g2v_envs.protocol as protocol_module
+    import g2v_envs.shards as shards_module
+
+    for name in ("ENV_ID", "CollectConfig", "GraspAttempt", "bin_seed", "collect_bin"):
+        assert getattr(collect_module, name) is getattr(protocol_module, name), name
+    for name in ("SHARD_GLOB", "ShardError", "ShardWriter", "Triplet", "TripletShapes", "shard_path", "pad_ids",
+                 "package_versions", "read_shard_info", "check_same_config"):
+        assert getattr(data_module, name) is getattr(shards_module, name), name
+    for name in ("lifted_objects", "holds_goal"):
+        assert getattr(envs_module, name) is getattr(info_module, name), name
+    assert callable(collect_module.run_worker) and callable(collect_module.collect)
+
+
+def test_bin_seed_is_a_function_of_its_arguments_and_refuses_negative_ones() -> None:
+    seeds = {bin_seed(SEED, k, b) for k in range(3) for b in range(3)}
+    assert len(seeds) == 9 and bin_seed(SEED, 1, 2) == bin_seed(SEED, 1, 2)
+    assert bin_seed(0, 0, 0) == int(np.random.SeedSequence(0, spawn_key=(0, 0)).generate_state(1, np.uint64)[0])
+    with pytest.raises(ValueError, match="worker=-1: expected an integer >= 0"):
+        bin_seed(SEED, -1, 0)

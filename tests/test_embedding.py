@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from g2v_envs.collect import CollectConfig, collect
+from g2v_envs.collect import collect
+from g2v_envs.protocol import CollectConfig
 from g2v_sb3 import Grasp2Vec, grasp2vec_loss
 from g2v_sb3.representation.embedding import CheckpointError, Grasp2VecConfig, heatmap_argmax, upsample_heatmap
 from g2v_sb3.representation.losses import grasp2vec_loss_terms, npairs_loss

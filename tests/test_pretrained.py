@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from g2v_envs.collect import CollectConfig, collect
+from g2v_envs.collect import collect
+from g2v_envs.protocol import CollectConfig
 from g2v_sb3 import Grasp2Vec
 from g2v_sb3.representation.embedding import PRETRAINED_PATH, PRETRAINED_PATHS, Grasp2VecConfig
 from g2v_sb3.representation.evaluate import evaluate_model, main, parse_args
