@@ -15,13 +15,14 @@ Example:
 
 from __future__ import annotations
 
-from collections.abc import Collection
+from collections.abc import Collection, Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from g2v_envs.envs import KukaBinGraspEnv
+from g2v_envs.goals import Grasper, outcome_goals
 
 
 def _unwrap(env: gym.Env) -> KukaBinGraspEnv:
@@ -66,11 +67,32 @@ def scripted_pose_action(env: gym.Env, object_id: int | None = None, exclude: Co
     return base.pose_action(x, y, yaw)
 
 
+def scripted_goal_grasper(env: gym.Env, rng: np.random.Generator) -> Grasper:
+    """The scripted grasper of goal sets (:func:`g2v_envs.goals.outcome_goals`): each grasp is at an object of the
+    bin not found yet, chosen by ``rng.choice`` among them in the simulation's order (it reads the simulation, not
+    the ``info`` it is handed); None (stop) when every object of the bin is found.
+
+    Args:
+        env: a g2v_envs env with ``control="pose"`` (wrapped or not).
+        rng: chooses the objects (one draw per grasp).
+    """
+    base = _unwrap(env)
+
+    def grasper(info: dict[str, Any] | None, found_ids: Sequence[int]) -> np.ndarray | None:
+        candidates = [o for o in base.world.scene.in_bin if o not in found_ids]
+        if not candidates:
+            return None
+        return scripted_pose_action(env, object_id=int(rng.choice(candidates)))
+
+    return grasper
+
+
 def scripted_outcome_goals(env: gym.Env, n_goals: int, rng: np.random.Generator,
                            max_tries: int = 8) -> tuple[list[np.ndarray], list[int]]:
     """Goals from outcome images, as Algorithm 1's indiscriminate phase makes them: grasp objects of the bin with
-    the scripted grasper and keep the outcome images of grasps that lifted exactly one object (each of another
-    object), dropping every object back (the env must have ``after_grasp="return"``).
+    the scripted grasper (:func:`scripted_goal_grasper`) and keep the outcome images of grasps that lifted exactly
+    one object (each of another object), dropping every object back (the env must have ``after_grasp="return"``):
+    :func:`g2v_envs.goals.outcome_goals`.
 
     Args:
         env: a ``g2v/KukaInstanceGrasp-v0`` env with ``control="pose"``, after ``reset``; it is left after a
@@ -86,21 +108,7 @@ def scripted_outcome_goals(env: gym.Env, n_goals: int, rng: np.random.Generator,
     if base.after_grasp != "return":
         raise ValueError(f"after_grasp={base.after_grasp!r}: goals from outcomes need after_grasp='return' (the "
                          "grasped objects go back into the bin)")
-    images: list[np.ndarray] = []
-    ids: list[int] = []
-    for k in range(max_tries):
-        if len(ids) >= n_goals:
-            break
-        if k > 0:
-            env.reset(options={"same_goal": True})
-        candidates = [o for o in base.world.scene.in_bin if o not in ids]
-        if not candidates:
-            break
-        obs, _, _, _, info = env.step(scripted_pose_action(env, object_id=int(rng.choice(candidates))))
-        if info["grasp_success"] and len(info["held_objects"]) == 1 and info["held_objects"][0] not in ids:
-            images.append(np.array(obs["achieved_goal"]))
-            ids.append(int(info["held_objects"][0]))
-    return images, ids
+    return outcome_goals(env, scripted_goal_grasper(env, rng), n_goals, max_tries)
 
 
 def reset_with_outcome_goals(env: gym.Env, seed: int, n_goals: int = 1
