@@ -30,9 +30,10 @@ from pybullet_utils import bullet_client
 
 import g2v_envs
 from benchmarks.common import args_from, dataclass_parser, parent_parser, results_path, write_results
-from g2v_envs.collect import CollectConfig, run_worker
-from g2v_envs.data import package_versions
+from g2v_envs.collect import run_worker
 from g2v_envs.objects import MESH_SCALE, mesh_vertices, object_set
+from g2v_envs.protocol import CollectConfig
+from g2v_envs.shards import package_versions
 
 RESULTS = results_path("collect_throughput")
 TARGET_PER_HOUR = 20_000

@@ -252,7 +252,8 @@ def missing_data(benchmarks: Sequence[Benchmark], preset: str) -> list[str]:
 
 def prepare_smoke_data(work: Path) -> None:
     """The smoke preset's tiny collections (64 px, the shipped model's size), reused when already there."""
-    from g2v_envs.collect import CollectConfig, collect
+    from g2v_envs.collect import collect
+    from g2v_envs.protocol import CollectConfig
 
     for folder, (split, n, seed) in SMOKE_DATA.items():
         config = CollectConfig(n_grasps=n, object_split=split, seed=seed, n_objects=4, grasps_per_bin=3)

@@ -17,9 +17,10 @@ import torch
 
 minari = pytest.importorskip("minari")
 
-from g2v_envs.collect import ENV_ID, CollectConfig, bin_seed, collect  # noqa: E402
+from g2v_envs.collect import collect  # noqa: E402
 from g2v_envs.data import TripletDataset  # noqa: E402
 from g2v_envs.minari_io import record_collection, triplets_from_episode  # noqa: E402
+from g2v_envs.protocol import ENV_ID, CollectConfig, bin_seed  # noqa: E402
 from g2v_sb3.instance.algorithm1 import LoopConfig, TupleStore, run_loop  # noqa: E402
 from g2v_sb3.instance.datasets import SOURCES, cli, export_run  # noqa: E402
 
