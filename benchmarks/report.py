@@ -242,7 +242,7 @@ def _composite_anchor(key: str) -> str:
     if key != "8":
         return "—"
     try:
-        from g2v_sb3.instance.algorithm1 import PAPER_COMPOSITE
+        from benchmarks.ablation_rows import PAPER_COMPOSITE
     except ImportError:
         return "—"
     return f"{PAPER_COMPOSITE[0]} / {PAPER_COMPOSITE[1]} % (paper)"
@@ -359,11 +359,11 @@ def table2_unmeasured() -> list[str]:
     lines = ["### Table 2 (no `ablation_<preset>.json` here)", "",
              "Not measured yet: `g2v-bench run ablation --preset cpu` (`g2v-bench list` gives the cost).", ""]
     try:
-        from g2v_sb3.instance.algorithm1 import PAPER_COMPOSITE, ROWS
+        from benchmarks.ablation_rows import PAPER_COMPOSITE, ROWS
     except ImportError:
         return lines
     lines += ["| figure | ours | anchor | note |", "|---|---|---|---|"]
-    lines += [f"| row {key}: {spec.title} ({spec.scheme.name}), seen / unseen | not run | "
+    lines += [f"| row {key}: {spec.title} ({spec.labels_name}), seen / unseen | not run | "
               f"{spec.paper[0]} / {spec.paper[1]} % (paper) | |" for key, spec in ROWS.items() if spec.paper]
     lines += [f"| row 8: composite goals, seen / unseen | not run | {PAPER_COMPOSITE[0]} / {PAPER_COMPOSITE[1]} % "
               "(paper) | |", ""]

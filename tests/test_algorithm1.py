@@ -1,9 +1,11 @@
-"""Algorithm 1 (``g2v_sb3.instance.algorithm1``) and the Table 2 benchmark: labels, goal sets, resume, errors."""
+"""Algorithm 1 (``g2v_sb3.instance.algorithm1``): labels, goal sets, the store, the critic, resume, errors.
+
+The Table 2 benchmark built on it (``benchmarks/ablation.py``) is tested in ``test_ablation.py``.
+"""
 
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,19 +14,17 @@ import torch
 
 from g2v_envs.identities import IMAGE_IDENTITIES
 from g2v_sb3.instance.algorithm1 import (
-    ROWS,
     Collector,
-    LabelScheme,
     LoopConfig,
     TupleStore,
     algorithm1_labels,
+    make_critic,
     make_env,
     run_loop,
     success_rate,
 )
 from g2v_sb3.instance.critic import GoalGraspCritic, InstanceGraspPolicy
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from g2v_sb3.reward.labels import LabelScheme
 
 TINY = {"bins": 2, "bins_per_chunk": 1, "goal_tries": 4, "n_goals": 3, "instance_grasps": 3, "steps_per_grasp": 1.0,
         "batch_size": 8, "validate_every": 1, "val_trials": 2, "eval_trials": 2, "goals_per_eval_bin": 2,
@@ -33,11 +33,16 @@ TINY = {"bins": 2, "bins_per_chunk": 1, "goal_tries": 4, "n_goals": 3, "instance
 
 # -- labels: Algorithm 1 by hand ------------------------------------------------------------------------------
 PL = LabelScheme(pl=True)
-ES = LabelScheme(pl=True, es="grasp2vec")
-AUX = LabelScheme(pl=True, es="grasp2vec", aux="es")
+ES = LabelScheme(pl=True, es=True)
+AUX = LabelScheme(pl=True, es=True, aux="es")
 AUX0 = LabelScheme(pl=True, aux="zero")
-ORACLE = LabelScheme(pl=True, es="oracle")
+ORACLE = LabelScheme(pl=True, es=True, oracle=True)
 INDISCRIMINATE = LabelScheme(goal_free=True)
+#: Settings of runs the tests make (Table 2's rows 2e, 6, 8 and 1 as benchmarks/ablation_rows.py names them).
+ORACLE_EMBEDDING = {"conditioning": "embedding", "labels": ORACLE}
+ES_IMAGE = {"conditioning": "image", "labels": ES}
+ES_EMBEDDING = {"conditioning": "embedding", "labels": ES, "composite": True}
+INDISCRIMINATE_RUN = {"conditioning": "none", "labels": INDISCRIMINATE, "composite": True}
 
 
 def test_a_failed_grasp_is_a_failure_for_the_commanded_goal_under_every_scheme() -> None:
@@ -62,26 +67,40 @@ def test_a_grasp_that_held_something_gets_the_papers_tuples() -> None:
     assert algorithm1_labels(ORACLE, True, "g", "g2", "o", 0.0, None) == [("o", 1.0), ("g", 0.0)]
 
 
-def test_schemes_and_rows_are_named_as_in_the_paper_and_bad_ones_are_refused() -> None:
-    assert [ROWS[k].scheme.name for k in "12345678"] == [
-        "n/a", "oracle labels", "PL", "PL + Aux(0)", "PL + ES (autoencoder)", "PL + ES (grasp2vec)",
-        "PL + Aux + ES (grasp2vec)", "PL + ES (grasp2vec)"]
-    assert [ROWS[k].conditioning for k in "12345678"] == ["none", *["image"] * 6, "embedding"]
+def test_a_scored_label_without_its_score_is_refused() -> None:
+    with pytest.raises(ValueError, match="commanded goal is scored"):
+        algorithm1_labels(ES, True, "g", None, "o", None, None)
+    with pytest.raises(ValueError, match="auxiliary goal is scored"):
+        algorithm1_labels(AUX, True, "g", "g2", "o", 0.5, None)
+
+
+def test_settings_that_contradict_each_other_are_refused_and_survive_a_round_trip() -> None:
     with pytest.raises(ValueError, match="neither pl nor es"):
         LabelScheme(aux="zero")
     with pytest.raises(ValueError, match="es='cosine'"):
-        LabelScheme(pl=True, es="cosine")
-    with pytest.raises(ValueError, match="row '9'"):
-        LoopConfig(row="9")
+        LabelScheme(pl=True, es="cosine")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="conditioning='telepathy'"):
+        LoopConfig(conditioning="telepathy")
+    with pytest.raises(ValueError, match="goal-free labels go with conditioning='none'"):
+        LoopConfig(conditioning="image", labels=INDISCRIMINATE)
+    with pytest.raises(ValueError, match="goal-free labels go with conditioning='none'"):
+        LoopConfig(conditioning="none", labels=PL)
+    with pytest.raises(ValueError, match="es_model='bert'"):
+        LoopConfig(es_model="bert")
     with pytest.raises(ValueError, match="bins=0"):
-        LoopConfig(row="6", bins=0)
+        LoopConfig(**ES_IMAGE, bins=0)
+    config = LoopConfig(name="x", **{**ES_EMBEDDING, "labels": AUX}, es_model="autoencoder", **TINY)
+    assert LoopConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
+    assert config.uses_autoencoder and not LoopConfig(labels=AUX0, es_model="autoencoder").uses_autoencoder
+    with pytest.raises(ValueError, match=r"settings \['row'\] are not LoopConfig fields"):
+        LoopConfig.from_dict({"row": "8", "cem": [64, 6, 3]})
 
 
 # -- the goal set and the store on the real env ---------------------------------------------------------------
 @pytest.fixture(scope="module")
 def oracle_bins() -> tuple[LoopConfig, list[dict]]:
     torch.manual_seed(0)
-    config = LoopConfig(row="2e", **{**TINY, "instance_grasps": 6})
+    config = LoopConfig(**ORACLE_EMBEDDING, **{**TINY, "instance_grasps": 6})
     collector = Collector(config)
     try:
         weights = collector.policy.critic.state_dict()
@@ -164,9 +183,8 @@ def test_the_critic_reads_the_heatmap_of_the_goal_it_is_given() -> None:
 def test_deterministic_actions_repeat_and_survive_save_and_load(tmp_path: Path) -> None:
     from g2v_sb3 import Grasp2Vec
 
-    config = LoopConfig(row="6", **TINY)
+    config = LoopConfig(**ES_IMAGE, **TINY)
     model = Grasp2Vec.pretrained()
-    from g2v_sb3.instance.algorithm1 import make_critic
 
     policy = InstanceGraspPolicy(make_critic(config), model, 32, 4, 2, seed=3)
     env = make_env("train", config)
@@ -207,9 +225,8 @@ def test_proposals_are_indiscriminate_grasps_across_the_objects_in_view() -> Non
 
 def test_a_proposals_policy_gives_the_same_grasp_twice_and_prefers_what_its_critic_scores() -> None:
     from g2v_sb3 import Grasp2Vec
-    from g2v_sb3.instance.algorithm1 import make_critic
 
-    config = LoopConfig(row="8", **TINY)
+    config = LoopConfig(**ES_EMBEDDING, **TINY)
     policy = config.make_policy(make_critic(config), Grasp2Vec.pretrained())
     env = make_env("train", config)
     obs, info = env.reset(seed=5)
@@ -230,7 +247,7 @@ def test_a_proposals_policy_gives_the_same_grasp_twice_and_prefers_what_its_crit
 
 # -- runs -----------------------------------------------------------------------------------------------------
 def test_a_killed_run_resumes_to_the_same_result_and_other_settings_are_refused(tmp_path: Path) -> None:
-    config = LoopConfig(row="8", **{**TINY, "bins": 3})
+    config = LoopConfig(**ES_EMBEDDING, **{**TINY, "bins": 3})
     full = run_loop(config, tmp_path / "full", workers=1, log=None)
     partial = run_loop(config, tmp_path / "resumed", workers=1, stop_after_chunks=1, log=None)
     assert partial["partial"] and partial["chunk"] == 1
@@ -241,59 +258,12 @@ def test_a_killed_run_resumes_to_the_same_result_and_other_settings_are_refused(
     b = torch.load(tmp_path / "resumed" / "best.pt", weights_only=False)["state_dict"]
     assert all(torch.equal(a[k], b[k]) for k in a)
     with pytest.raises(ValueError, match="bins=3, not 4"):
-        run_loop(LoopConfig(row="8", **{**TINY, "bins": 4}), tmp_path / "full", log=None)
-
-
-def test_the_smoke_preset_runs_every_row_and_writes_the_report(tmp_path: Path) -> None:
-    import ablation
-
-    summary = ablation.main(["--preset", "smoke", "--work", str(tmp_path / "work"), "--results",
-                             str(tmp_path / "results")])
-    assert sorted(summary["rows"]) == sorted(ablation.TABLE_ROWS)
-    for key, r in summary["rows"].items():
-        assert r["seen"]["n"] == 2 and r["unseen"]["n"] == 2, key
-        assert 0.0 <= r["seen"]["success"] <= 1.0
-        assert r["grasps"] > 0 and r["curve"], key
-    assert {"composite_seen", "composite_unseen"} <= set(summary["rows"]["8"])
-    md = (tmp_path / "results" / "ablation_smoke.md").read_text()
-    assert "| 6 | raw image CNN | PL + ES (grasp2vec) |" in md and "80.1" in md
-    for name in ("ablation_smoke.png", "ablation_smoke_curves.png", "ablation_smoke.json"):
-        assert (tmp_path / "results" / name).stat().st_size > 0
-    # Cached rows are read back, not rerun; a cached row made with other settings is refused.
-    again = ablation.run_row("smoke", "3", tmp_path / "work", 0, 0, tmp_path / "results")
-    assert again["seen"] == summary["rows"]["3"]["seen"]
-    cached = tmp_path / "results" / "ablation_smoke" / "row_3" / "result.json"
-    data = json.loads(cached.read_text())
-    data["config"]["bins"] = 99
-    cached.write_text(json.dumps(data))
-    with pytest.raises(ValueError, match="bins=99, not 2"):
-        ablation.run_row("smoke", "3", tmp_path / "work", 0, 0, tmp_path / "results")
-
-
-def test_the_benchmark_refuses_unknown_presets_and_rows() -> None:
-    import ablation
-
-    with pytest.raises(SystemExit):
-        ablation.parse_args(["--preset", "huge"])
-    with pytest.raises(SystemExit):
-        ablation.parse_args(["--rows", "3,9"])
-    with pytest.raises(ValueError, match="preset 'huge'"):
-        ablation.preset_config("huge", "3")
-    text = ablation.dry_run("paper", ["6"], 1)
-    assert "row 6" in text and "grasps" in text and " h " in text
-    # Collection hours fall as 1 / collectors; the one learner's hours do not.
-    import re
-
-    def hours(workers: int) -> tuple[float, float]:
-        line = ablation.dry_run("paper", ["6"], workers).splitlines()[0]
-        found = re.search(r"collection ([\d.]+) h .* learning ([\d.]+) h", line)
-        assert found, line
-        return float(found[1]), float(found[2])
-
-    (c1, l1), (c10, l10) = hours(1), hours(10)
-    assert c10 == pytest.approx(c1 / 10, abs=0.1) and l10 == l1
-    with pytest.raises(SystemExit):
-        ablation.parse_args(["--ray-address", "auto"])  # without --backend ray
+        run_loop(LoopConfig(**ES_EMBEDDING, **{**TINY, "bins": 4}), tmp_path / "full", log=None)
+    # The composite goals are evaluated because the settings ask for them, and only then.
+    assert {"composite_seen", "composite_unseen"} <= set(full)
+    other = run_loop(LoopConfig(**{**ES_EMBEDDING, "composite": False}, **{**TINY, "bins": 1}), tmp_path / "plain",
+                     workers=0, log=None)
+    assert "composite_seen" not in other and other["labels"] == "PL + ES" and other["name"] == "run"
 
 
 def test_success_rate_and_its_standard_error_by_hand() -> None:
@@ -301,61 +271,13 @@ def test_success_rate_and_its_standard_error_by_hand() -> None:
     assert p == 0.75 and se == pytest.approx(np.sqrt(0.75 * 0.25 / 4))
 
 
-def test_paired_differences_pair_trials_by_bin_and_goal_and_the_targets_read_them(tmp_path: Path) -> None:
-    import ablation
-
-    def trial(seed: int, goal: int, success: bool) -> dict:
-        return {"bin_seed": seed, "goals": [goal], "held": [], "success": success}
-
-    a = [trial(1, 5, True), trial(1, 6, True), trial(2, 7, False), trial(2, 7, True), trial(3, 8, True)]
-    # b lacks (3, 8) (its goal left the tray), and has a trial a lacks; the rest pair by bin, goal and occurrence.
-    b = [trial(1, 5, False), trial(1, 6, True), trial(2, 7, False), trial(2, 7, False), trial(4, 9, True)]
-    mean, se, n = ablation.paired_difference(a, b)
-    d = np.array([1.0, 0.0, 0.0, 1.0])  # by hand
-    assert n == 4 and mean == pytest.approx(d.mean()) and se == pytest.approx(d.std(ddof=1) / 2)
-    with pytest.raises(ValueError, match="share a bin and goal"):
-        ablation.paired_difference(a, [trial(9, 9, True)])
-    # The targets on hand-made rows: PL (row 3e) at 2x indiscriminate meets "1.5x"; row 8 at +10 points over 3e
-    # misses "+15", within two standard errors of it.
-    results = tmp_path / "results"
-    n_trials = 100
-    succ = {"1": 10, "3e": 20, "8": 30}
-    for key, k in succ.items():
-        folder = results / "ablation_cpu" / f"row_{key}"
-        folder.mkdir(parents=True)
-        trials = [trial(i, i, i < k) for i in range(n_trials)]
-        for name in ("seen", "unseen"):
-            (folder / f"trials_{name}.json").write_text(json.dumps(trials))
-        p_, se_ = k / n_trials, np.sqrt(k / n_trials * (1 - k / n_trials) / n_trials)
-        cell = {"success": p_, "se": se_, "n": n_trials}
-        (folder / "result.json").write_text(json.dumps({"seen": cell, "unseen": cell}))
-    rows = ablation.gather("cpu", results)
-    found = {(t["target"], t["rows"]): t for t in ablation.targets("cpu", rows, results)}
-    pl = found[("PL at least 1.5x indiscriminate (seen)", "3e / 1")]
-    assert pl["met"] is True and pl["by"] == "2.00x"
-    es = found[("ES rows at least 15 points above PL (seen)", "8 - 3e")]
-    assert es["met"] is False and es["seen"][0] == pytest.approx(0.10) and es["within_2se"]
-    assert found[("ES rows at least 15 points above PL (seen)", "6 - 3")]["met"] is None  # not run
-    (c,) = [c for c in ablation.comparisons("cpu", results) if (c["row"], c["against"]) == ("8", "3e")]
-    assert c["seen"]["n"] == n_trials and c["seen"]["mean"] == pytest.approx(0.10)
-    # The breakdown: 3 of 4 grasps held something, 2 of those 3 the goal (success 2 of 4 = 3/4 x 2/3).
-    folder = results / "ablation_cpu" / "row_7e"
-    folder.mkdir()
-    held = [{"bin_seed": 1, "goals": [g], "held": h, "success": g in h}
-            for g, h in ((1, [1]), (5, [2]), (6, []), (3, [3, 4]))]
-    for name in ("seen", "unseen"):
-        (folder / f"trials_{name}.json").write_text(json.dumps(held))
-    (b,) = ablation.grasp_breakdown("cpu", ["7e", "5e"], results)  # 5e has no trials: left out
-    assert b["row"] == "7e" and b["seen"]["held"] == 0.75 and b["seen"]["goal_given_held"] == pytest.approx(2 / 3)
-
-
 @pytest.mark.slow
 def test_oracle_labels_teach_instance_grasping_beyond_the_indiscriminate_chance(tmp_path: Path) -> None:
     """~10 min: goal-conditioned pose QT-Opt (phi_o(g) conditioning, oracle labels) on 60 bins, against the
     indiscriminate row trained the same way, on the same 90 evaluation trials of seen objects."""
     budget = {"bins": 60, "bins_per_chunk": 10, "validate_every": 6, "val_trials": 30, "eval_trials": 90}
-    oracle = run_loop(LoopConfig(row="2e", **budget), tmp_path / "oracle", workers=1, log=None)
-    blind = run_loop(LoopConfig(row="1", **budget), tmp_path / "blind", workers=1, log=None)
+    oracle = run_loop(LoopConfig(**ORACLE_EMBEDDING, **budget), tmp_path / "oracle", workers=1, log=None)
+    blind = run_loop(LoopConfig(**INDISCRIMINATE_RUN, **budget), tmp_path / "blind", workers=1, log=None)
     assert oracle["seen"]["success"] > blind["seen"]["success"] + 0.15, (oracle["seen"], blind["seen"])
 
 
@@ -368,7 +290,7 @@ def test_the_shipped_policy_scores_grasps_of_the_goal_object_above_the_others() 
 
     policy = InstanceGraspPolicy.pretrained()
     assert policy.selection == "proposals" and policy.critic.conditioning == "embedding"
-    env = make_env("train", LoopConfig(row="8"))
+    env = make_env("train", LoopConfig(**ES_EMBEDDING))
     base = env.unwrapped
     lo, hi = base.pose_workspace
     wins = n = 0

@@ -1,4 +1,4 @@
-"""Algorithm 1 with several collectors (``g2v_sb3.instance.collectors``): processes and Ray actors collect what the
+"""Algorithm 1 with several collectors (``g2v_sb3.instance.algorithm1.pool``): processes and Ray actors collect what the
 inline reference does, the learner's store gets every chunk with the right labels, the policy the collectors use
 moves as the learner trains, and a killed collector is replaced without changing the result.
 """
@@ -15,12 +15,13 @@ import pytest
 import torch
 
 from g2v_sb3.instance.algorithm1 import LoopConfig, TupleStore, make_critic, run_loop
-from g2v_sb3.instance.collectors import CollectorFailed, CollectorPool
+from g2v_sb3.instance.algorithm1.pool import CollectorFailed, CollectorPool
+from g2v_sb3.reward.labels import LabelScheme
 
 TINY = {"bins": 6, "bins_per_chunk": 1, "goal_tries": 3, "n_goals": 2, "instance_grasps": 3, "steps_per_grasp": 1.0,
         "batch_size": 4, "validate_every": 6, "val_trials": 2, "eval_trials": 2, "goals_per_eval_bin": 2,
         "cem": (16, 4, 2)}
-CONFIG = LoopConfig(row="3e", **TINY)
+CONFIG = LoopConfig(conditioning="embedding", labels=LabelScheme(pl=True), **TINY)  # PL, phi_o(g)
 #: Runs stop after 5 of their 6 chunks (before the validation and the evaluation): chunk 4 is the first that
 #: two collectors collect with learned weights.
 CHUNKS = 5
@@ -125,7 +126,8 @@ def test_a_killed_collector_process_is_replaced_and_its_chunk_collected_again(we
 
 def test_a_collector_that_raises_stops_the_run_with_its_reason() -> None:
     with pytest.raises(CollectorFailed, match="autoencoder_path"):
-        CollectorPool(LoopConfig(row="5", **TINY), workers=1, backend="local")
+        CollectorPool(LoopConfig(conditioning="image", es_model="autoencoder", **TINY), workers=1,
+                      backend="local")
     with pytest.raises(ValueError, match="backend='gpu'"):
         CollectorPool(CONFIG, backend="gpu")
     with pytest.raises(ValueError, match="workers=0"):

@@ -23,6 +23,7 @@ from g2v_envs.minari_io import record_collection, triplets_from_episode  # noqa:
 from g2v_envs.protocol import ENV_ID, CollectConfig, bin_seed  # noqa: E402
 from g2v_sb3.instance.algorithm1 import LoopConfig, TupleStore, run_loop  # noqa: E402
 from g2v_sb3.instance.datasets import SOURCES, cli, export_run  # noqa: E402
+from g2v_sb3.reward.labels import LabelScheme  # noqa: E402
 
 CONFIG = CollectConfig(n_grasps=1, n_objects=5, image_size=32, grasps_per_bin=6, seed=3)
 N_BINS = 3
@@ -108,7 +109,8 @@ def test_the_dataset_recovers_its_env_and_refuses_to_overwrite(datasets_root: Pa
 # -- Algorithm 1 ------------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def a1_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[LoopConfig, Path]:
-    config = LoopConfig(row="7e", **TINY)  # PL + Aux + ES: every kind of label
+    # PL + Aux + ES with phi_o(g) conditioning: every kind of label
+    config = LoopConfig(conditioning="embedding", labels=LabelScheme(pl=True, es=True, aux="es"), **TINY)
     out = tmp_path_factory.mktemp("a1") / "row_7e"
     run_loop(config, out, workers=0, stop_after_chunks=2, log=None)
     return config, out

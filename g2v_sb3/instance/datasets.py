@@ -18,9 +18,9 @@ Infos (one entry per observation; the reset's entry has no outcome: ``grasp_succ
 key                shape, dtype            meaning
 =================  ======================  ==================================================================
 ``grasp_success``  bool                    the gripper holds something (the label-free ``r_any``)
-``label``          float32                 the row's label for the desired goal (PL / ES / Aux / oracle, as the
+``label``          float32                 the run's label for the desired goal (PL / ES / Aux / oracle, as the
                                            learner was trained); NaN where its scheme labels that goal nothing
-``similarity``     float32                 the row's ES similarity of goal and outcome (NaN: no outcome or no ES)
+``similarity``     float32                 the run's ES similarity of goal and outcome (NaN: no outcome or no ES)
 ``held_objects``   ``(n_objects,)`` int64  what rose with the gripper, -1 padded (simulation truth)
 ``goal_objects``   ``(n_objects,)`` int64  what the goal image shows, -1 padded (simulation truth)
 ``commanded``      bool                    the instance phase (the goal was commanded); False: goal phase
@@ -56,24 +56,25 @@ from g2v_envs.minari_io import (
     datasets_root,
     record_collection,
 )
-from g2v_sb3.instance.algorithm1 import LoopConfig, algorithm1_labels, make_env, scheme_similarity
+from g2v_sb3.instance.algorithm1.config import LoopConfig, make_env
+from g2v_sb3.instance.algorithm1.labels import algorithm1_labels, grasp_score
 
 #: The ``source`` info's codes.
 SOURCES = ("goal_phase", "indiscriminate", "random", "policy")
 
 
-def _vectors(es: str | None, goal: dict[str, Any], outcome: dict[str, Any]) -> tuple[Any, Any]:
-    key = "ae" if es == "autoencoder" else "emb"
+def _vectors(config: LoopConfig, goal: dict[str, Any], outcome: dict[str, Any]) -> tuple[Any, Any]:
+    key = "ae" if config.uses_autoencoder else "emb"
     return goal.get(key), outcome.get(key)
 
 
 def _label(config: LoopConfig, bin_records: Sequence[dict[str, Any]], r: dict[str, Any]) -> tuple[float, float]:
-    """The row's label of ``r`` for its goal, and the ES similarity (NaN where there is none)."""
-    scheme = config.spec.scheme
+    """The run's label of ``r`` for its goal, and the ES similarity (NaN where there is none)."""
+    scheme = config.labels
     goal, other = bin_records[r["goal"]], bin_records[r["other"]] if r["other"] >= 0 else None
     sims: list[float | None] = [None, None]
     if r["grasped"]:
-        sims = [scheme_similarity(scheme.es, g["held"], r["held"], *_vectors(scheme.es, g, r))
+        sims = [grasp_score(scheme, g["held"], r["held"], *_vectors(config, g, r))
                 if g is not None else None for g in (goal, other)]
     labels = algorithm1_labels(scheme, r["grasped"], r["goal"], r["other"] if other is not None else None,
                                r["k"], sims[0], sims[1])
@@ -95,7 +96,8 @@ def export_run(run: str | Path, dataset_id: str | None = None, *, overwrite: boo
 
     Args:
         run: the run's folder (finished or not: its chunks so far).
-        dataset_id: the Minari id; default ``g2v/KukaInstanceGrasp/algorithm1-row<row>-v0``.
+        dataset_id: the Minari id; default ``g2v/KukaInstanceGrasp/algorithm1-<name>-v0`` (the run's name,
+            letters and digits only, e.g. ``row8`` for ``benchmarks/ablation.py``'s ``"row 8"``).
         overwrite: replace a dataset of that id.
         progress: called with ``(chunks done, chunks)``.
 
@@ -105,17 +107,17 @@ def export_run(run: str | Path, dataset_id: str | None = None, *, overwrite: boo
     run = Path(run)
     paths = _chunks(run)
     config = LoopConfig.from_dict(json.loads((run / "config.json").read_text()))
-    dataset_id = dataset_id or f"g2v/KukaInstanceGrasp/algorithm1-row{config.row}-v0"
+    slug = "".join(ch for ch in config.name if ch.isalnum()) or "run"
+    dataset_id = dataset_id or f"g2v/KukaInstanceGrasp/algorithm1-{slug}-v0"
     env = make_env("train", config)
     empty = np.array(env.unwrapped.world.empty_outcome)  # type: ignore[attr-defined]
     n = config.n_objects
-    spec = config.spec
-    description = (f"Algorithm 1 (Jang et al. 2018), Table 2 row {config.row} ({spec.title}, labels "
-                   f"{spec.scheme.name}): every grasp of {len(paths)} chunks of the run "
+    description = (f"Algorithm 1 (Jang et al. 2018), run {config.name!r} (goal conditioning {config.conditioning}, "
+                   f"scene {config.scene}, labels {config.labels.name}): every grasp of {len(paths)} chunks of the run "
                    f"{json.dumps(config.to_dict())}; "
                    "one-step episodes, reward = instance success by identity; infos as in "
                    "g2v_sb3.instance.datasets")
-    writer = DatasetWriter(dataset_id, env, overwrite=overwrite, algorithm_name=f"Algorithm 1, row {config.row}",
+    writer = DatasetWriter(dataset_id, env, overwrite=overwrite, algorithm_name=f"Algorithm 1, {config.name}",
                            description=description)
     skipped = 0
     try:
@@ -179,7 +181,7 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--overwrite", action="store_true", help="replace a dataset of that id")
     r = sub.add_parser("run", help="an Algorithm 1 run folder (benchmarks/ablation.py --work ROW folder)")
     r.add_argument("folder", type=Path)
-    r.add_argument("--id", default=None, help="dataset id (default: g2v/KukaInstanceGrasp/algorithm1-row<row>-v0)")
+    r.add_argument("--id", default=None, help="dataset id (default: g2v/KukaInstanceGrasp/algorithm1-<run name>-v0)")
     r.add_argument("--overwrite", action="store_true", help="replace a dataset of that id")
     return p
 

@@ -2,8 +2,9 @@
 
 The scene tower learns to reconstruct scenes and the outcome tower outcomes, each through its own small decoder
 from the ReLU feature map; the towers then go into a :class:`~g2v_sb3.representation.embedding.Grasp2Vec` and are
-evaluated exactly as grasp2vec is. Nothing ties the two spaces together, which is the point of the baseline: features that describe
-images well are not features in which ``phi_s(pre) - phi_s(post)`` equals ``phi_o(outcome)``.
+evaluated exactly as grasp2vec is. Nothing ties the two spaces together, which is the point of the baseline:
+features that describe images well are not features in which ``phi_s(pre) - phi_s(post)`` equals
+``phi_o(outcome)``.
 
 Example:
     >>> import torch

@@ -20,7 +20,7 @@ Example (the paper's PL + ES, a grasp that held something, the commanded goal sc
     >>> scheme.labels_of(held=True, has_goal=True, has_other=True)
     [<Label.POSTHOC: 1>, <Label.COMMANDED: 0>]
     >>> scheme.rewards(np.array([Label.POSTHOC, Label.COMMANDED]), np.array([True, True]), np.array([np.nan, 0.8]))
-    array([1. , 0.8], dtype=float32)
+    array([1. , 0.8])
     >>> LabelScheme.from_flags(("pl", "aux"), aux_reward="zero").name
     'PL + Aux(0)'
 """
@@ -178,12 +178,12 @@ class LabelScheme:
                 ``aux="es"``; NaN or anything elsewhere).
 
         Returns:
-            ``[N]`` float32.
+            ``[N]``, float32 (float64 for float64 scores).
         """
         labels = np.asarray(labels).reshape(-1)
         held = np.asarray(held, bool).reshape(-1)
-        score = np.asarray(score, np.float32).reshape(-1)
-        rewards = np.zeros(labels.shape, np.float32)
+        score = np.asarray(score).reshape(-1)
+        rewards = np.zeros(labels.shape, np.result_type(score.dtype, np.float32))
         if self.goal_free:
             rewards[held] = 1.0
             return rewards

@@ -31,7 +31,8 @@ from typing import Any
 
 import torch
 
-from g2v_sb3.instance.algorithm1 import Collector, LoopConfig
+from g2v_sb3.instance.algorithm1.collector import Collector
+from g2v_sb3.instance.algorithm1.config import LoopConfig
 
 BACKENDS = ("inline", "local", "ray")
 

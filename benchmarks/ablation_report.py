@@ -1,0 +1,358 @@
+"""Table 2's report from the cached rows: the table beside the paper's figures, paired differences between
+rows, the issue's targets checked, each row's grasp quality and discrimination, and two plots.
+
+``python benchmarks/ablation.py --preset cpu --report`` writes ``benchmarks/results/ablation_<preset>.json`` and
+``.md``, ``ablation_<preset>.png`` (bars with standard errors, the paper's figures marked) and
+``ablation_<preset>_curves.png`` (each row's validation curve). Nothing here runs a row.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from benchmarks import common
+from benchmarks.ablation_rows import PAPER_COMPOSITE, ROWS, TABLE_ROWS
+
+RESULTS = common.RESULTS_DIR
+
+
+def cached_dir(preset: str, key: str, results: Path = RESULTS) -> Path:
+    """Where a finished row of ``preset`` is kept (committed)."""
+    return results / f"ablation_{preset}" / f"row_{key}"
+
+
+# -- the table -----------------------------------------------------------------------------------------------
+def gather(preset: str, results: Path = RESULTS) -> dict[str, dict[str, Any]]:
+    """Every cached row of ``preset``, in the table's order."""
+    rows = {}
+    for key in ROWS:
+        path = cached_dir(preset, key, results) / "result.json"
+        if path.exists():
+            rows[key] = json.loads(path.read_text())
+    return rows
+
+
+def _cell(r: dict[str, Any] | None, name: str) -> str:
+    if r is None or name not in r:
+        return "-"
+    return f"{100 * r[name]['success']:.1f} ± {100 * r[name]['se']:.1f}"
+
+
+def markdown(preset: str, rows: dict[str, dict[str, Any]]) -> str:
+    """Table 2 with the paper's figures beside ours."""
+    lines = [f"# Table 2 (`--preset {preset}`): instance grasping success, %, ± one standard error", "",
+             "| # | goal conditioning | labels | seen | unseen | paper seen | paper unseen | grasps | best at | wall |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for key, spec in ROWS.items():
+        r = rows.get(key)
+        if r is None and key not in TABLE_ROWS:
+            continue
+        paper = spec.paper or ("", "")
+        wall = f"{r.get('wall_s', float('nan')) / 60:.0f} min" if r else "-"
+        best = f"{r['best']['grasps']}" if r else "-"
+        lines.append(f"| {key} | {spec.title} | {spec.labels_name} | {_cell(r, 'seen')} | {_cell(r, 'unseen')} | "
+                     f"{paper[0]} | {paper[1]} | {r['grasps'] if r else '-'} | {best} | {wall} |")
+    lines += ["", "Composite goals (mean of two goals' unit embeddings; success if either rises):", "",
+              "| policy | seen | unseen | paper seen | paper unseen |", "|---|---|---|---|---|"]
+    for key, name in (("8", "row 8 (phi_o(g))"), ("1", "row 1 (indiscriminate: the chance of lifting either)")):
+        r = rows.get(key)
+        paper = PAPER_COMPOSITE if key == "8" else ("", "")
+        lines.append(f"| {name} | {_cell(r, 'composite_seen')} | {_cell(r, 'composite_unseen')} | {paper[0]} | "
+                     f"{paper[1]} |")
+    n = {r["seen"]["n"] for r in rows.values()} | {r["unseen"]["n"] for r in rows.values()}
+    lines += ["", f"Trials a cell: {sorted(n)}; the evaluation bins are the same for every row (paired)."
+              " 'grasps': collected in training; 'best at': grasps at the checkpoint chosen on seen-object validation."]
+    if any(key not in rows for key in TABLE_ROWS):
+        lines.append(f"Missing rows (`-`) are not run yet: `python benchmarks/ablation.py --preset {preset} --rows "
+                     "KEYS`.")
+    return "\n".join(lines) + "\n"
+
+
+# -- paired differences and the issue's targets -----------------------------------------------------------------
+def load_trials(preset: str, key: str, name: str, results: Path = RESULTS) -> list[dict[str, Any]] | None:
+    """Row ``key``'s evaluation trials of cell ``name`` (``seen``, ``unseen``, ``composite_seen``...), or None."""
+    path = cached_dir(preset, key, results) / f"trials_{name}.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def _trial_keys(trials: list[dict[str, Any]]) -> list[tuple[int, tuple[int, ...], int]]:
+    seen: dict[tuple[int, tuple[int, ...]], int] = {}
+    keys = []
+    for t in trials:
+        k = (int(t["bin_seed"]), tuple(int(g) for g in t["goals"]))
+        seen[k] = seen.get(k, 0) + 1
+        keys.append((*k, seen[k]))
+    return keys
+
+
+def paired_difference(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> tuple[float, float, int]:
+    """Mean and standard error of ``a``'s success minus ``b``'s over the trials both rows ran: the same bin and
+    the same goal (its n-th trial there). Every row is evaluated on the same bins with the same goals, so the
+    pairing removes the bins' own difficulty from the error. A trial whose goal left the tray (dropped back by an
+    earlier trial of the bin) is not counted, so two rows can differ in a few trials; those go unpaired.
+
+    Returns:
+        ``(mean, se, n)``, ``n`` the trials paired (:func:`benchmarks.common.paired_difference`).
+
+    Raises:
+        ValueError: fewer than two trials pair (rows evaluated on other bins: another preset or seed).
+    """
+    try:
+        return common.paired_difference(
+            {k: float(t["success"]) for k, t in zip(_trial_keys(a), a, strict=True)},
+            {k: float(t["success"]) for k, t in zip(_trial_keys(b), b, strict=True)})
+    except ValueError as e:
+        raise ValueError(f"paired trials of {len(a)} and {len(b)}: {e}; expected rows evaluated on the same bins "
+                         "(the same preset and seed)") from e
+
+
+def paired_rows(preset: str, a: str, b: str, name: str, results: Path = RESULTS) -> tuple[float, float, int] | None:
+    """:func:`paired_difference` of rows ``a`` and ``b`` in cell ``name``; None if either is not cached."""
+    ta, tb = load_trials(preset, a, name, results), load_trials(preset, b, name, results)
+    return None if ta is None or tb is None else paired_difference(ta, tb)
+
+
+#: The comparisons the report pairs: (row, against, what the paper says of it).
+COMPARISONS: list[tuple[str, str, str]] = [
+    ("3", "1", "PL against indiscriminate"), ("2", "1", "oracle against indiscriminate"),
+    ("6", "1", "ES (grasp2vec) against indiscriminate"), ("5", "1", "ES (autoencoder) against indiscriminate"),
+    ("2", "3", "oracle against PL"), ("4", "3", "Aux(0) against PL"),
+    ("5", "3", "ES (autoencoder) against PL"), ("6", "3", "ES (grasp2vec) against PL"),
+    ("7", "3", "Aux + ES against PL"), ("8", "3", "phi_o(g) and ES against PL (raw image CNN)"),
+    ("3e", "1", "PL against indiscriminate"), ("2e", "3e", "oracle against PL"), ("4e", "3e", "Aux(0) against PL"),
+    ("5e", "3e", "ES (autoencoder) against PL"), ("8", "3e", "ES (grasp2vec) against PL"),
+    ("7e", "3e", "Aux + ES against PL"), ("7e", "8", "Aux + ES against ES"), ("6s", "6", "own scene tower against "
+                                                                                       "grasp2vec's"),
+]
+
+
+def comparisons(preset: str, results: Path = RESULTS) -> list[dict[str, Any]]:
+    """Every paired comparison of ``COMPARISONS`` whose two rows are cached, seen and unseen."""
+    out = []
+    for a, b, what in COMPARISONS:
+        cells = {}
+        for name in ("seen", "unseen"):
+            found = paired_rows(preset, a, b, name, results)
+            if found is not None:
+                cells[name] = dict(zip(("mean", "se", "n"), found, strict=True))
+        if len(cells) == 2:
+            out.append({"row": a, "against": b, "what": what, **cells})
+    return out
+
+
+def grasp_breakdown(preset: str, keys: list[str], results: Path = RESULTS) -> list[dict[str, Any]]:
+    """Each row's success split into grasp quality and discrimination, from its evaluation trials: the share of
+    trials whose grasp held something, and of those, the share that held the goal (success = the product).
+    """
+    out = []
+    for key in keys:
+        row: dict[str, Any] = {"row": key}
+        for name in ("seen", "unseen"):
+            trials = load_trials(preset, key, name, results)
+            if not trials:
+                break
+            held = [t for t in trials if t["held"]]
+            row[name] = {"held": len(held) / len(trials), "goal_given_held": (
+                sum(bool(t["success"]) for t in held) / len(held) if held else float("nan")), "n": len(trials)}
+        else:
+            out.append(row)
+    return out
+
+
+def _target(name: str, rows: str, seen: tuple[float, float] | None, unseen: tuple[float, float] | None,
+            met: bool | None, by: str, within_noise: bool = False) -> dict[str, Any]:
+    return {"target": name, "rows": rows, "seen": seen, "unseen": unseen, "met": met, "by": by,
+            "within_2se": bool(met is False and within_noise)}
+
+
+def targets(preset: str, rows: dict[str, dict[str, Any]], results: Path = RESULTS) -> list[dict[str, Any]]:
+    """The issue's targets, checked on what is cached (None: a row it needs is missing). ``seen``/``unseen`` are
+    the figures the check reads (a success or a paired difference, and its standard error); "no better than" is
+    met unless the difference is above zero by more than two standard errors. A missed target whose figure is
+    within two standard errors of it is marked ``within_2se``.
+    """
+    def cell(key: str, name: str) -> tuple[float, float] | None:
+        r = rows.get(key)
+        return (r[name]["success"], r[name]["se"]) if r and name in r else None
+
+    def diff(a: str, b: str, name: str) -> tuple[float, float] | None:
+        found = paired_rows(preset, a, b, name, results)
+        return None if found is None else found[:2]
+
+    out = []
+    for pl in ("3", "3e"):
+        s, u, b_s = cell(pl, "seen"), cell(pl, "unseen"), cell("1", "seen")
+        ratio = s[0] / b_s[0] if s and b_s and b_s[0] > 0 else None
+        out.append(_target("PL at least 1.5x indiscriminate (seen)", f"{pl} / 1", s, u,
+                           None if ratio is None else ratio >= 1.5,
+                           "-" if ratio is None else f"{ratio:.2f}x"))
+    for es, pl in (("6", "3"), ("7", "3"), ("8", "3"), ("8", "3e"), ("7e", "3e")):
+        s, u = diff(es, pl, "seen"), diff(es, pl, "unseen")
+        out.append(_target("ES rows at least 15 points above PL (seen)", f"{es} - {pl}", s, u,
+                           None if s is None else s[0] >= 0.15,
+                           "-" if s is None else f"{100 * (s[0] - 0.15):+.1f} points",
+                           s is not None and s[0] + 2 * s[1] >= 0.15))
+    for no, pl in (("4", "3"), ("5", "3"), ("4e", "3e"), ("5e", "3e")):
+        s, u = diff(no, pl, "seen"), diff(no, pl, "unseen")
+        out.append(_target("Aux(0) and ES (autoencoder) no better than PL", f"{no} - {pl}", s, u,
+                           None if s is None or u is None else s[0] <= 2 * s[1] and u[0] <= 2 * u[1],
+                           "-" if s is None else f"{100 * s[0]:+.1f} / {100 * u[0]:+.1f} points"))
+    for oracle, es in (("2", "6"), ("2e", "8")):
+        s, u = diff(oracle, es, "seen"), diff(oracle, es, "unseen")
+        out.append(_target("oracle at least row 6 (seen)", f"{oracle} - {es}", s, u,
+                           None if s is None else s[0] >= 0.0,
+                           "-" if s is None else f"{100 * s[0]:+.1f} points",
+                           s is not None and s[0] + 2 * s[1] >= 0.0))
+    for key in ("6", "8"):
+        s, u = cell(key, "seen"), cell(key, "unseen")
+        out.append(_target("row 6 at least 60 % seen, 40 % unseen", key, s, u,
+                           None if s is None or u is None else s[0] >= 0.60 and u[0] >= 0.40,
+                           "-" if s is None or u is None else
+                           f"{100 * (s[0] - 0.60):+.1f} / {100 * (u[0] - 0.40):+.1f} points",
+                           s is not None and u is not None and s[0] + 2 * s[1] >= 0.60 and u[0] + 2 * u[1] >= 0.40))
+    s, u = cell("8", "composite_seen"), cell("8", "composite_unseen")
+    cs, cu = cell("1", "composite_seen"), cell("1", "composite_unseen")
+    ok = None if s is None or u is None or cs is None or cu is None else (
+        s[0] >= 0.50 and u[0] >= 0.40 and s[0] > cs[0] and u[0] > cu[0])
+    out.append(_target("composite goals at least 50 % / 40 %, above row 1's chance", "8 (composite)", s, u, ok,
+                       "-" if s is None or u is None else f"{100 * (s[0] - 0.50):+.1f} / {100 * (u[0] - 0.40):+.1f} "
+                       "points"))
+    return out
+
+
+def _pm(v: tuple[float, float] | None, signed: bool = False) -> str:
+    if v is None:
+        return "-"
+    return f"{100 * v[0]:{'+' if signed else ''}.1f} ± {100 * v[1]:.1f}"
+
+
+def comparison_markdown(found: list[dict[str, Any]], goals: list[dict[str, Any]],
+                        breakdown: list[dict[str, Any]] | None = None) -> str:
+    """The paired differences, the targets and the grasp breakdown, as markdown."""
+    lines = []
+    if breakdown:
+        lines += ["Grasp quality and discrimination (evaluation trials; success = held something x held the goal "
+                  "given a hold), %:", "",
+                  "| row | held something, seen | held the goal given a hold, seen | held something, unseen | "
+                  "held the goal given a hold, unseen |", "|---|---|---|---|---|"]
+        for b in breakdown:
+            lines.append(f"| {b['row']} | {100 * b['seen']['held']:.1f} | {100 * b['seen']['goal_given_held']:.1f} | "
+                         f"{100 * b['unseen']['held']:.1f} | {100 * b['unseen']['goal_given_held']:.1f} |")
+        lines.append("")
+    lines += ["Paired differences (points, ± one standard error of the trial-by-trial difference):", "",
+             "| row | against | what | seen | unseen |", "|---|---|---|---|---|"]
+    for c in found:
+        lines.append(f"| {c['row']} | {c['against']} | {c['what']} | "
+                     f"{_pm((c['seen']['mean'], c['seen']['se']), True)} | "
+                     f"{_pm((c['unseen']['mean'], c['unseen']['se']), True)} |")
+    lines += ["", "The issue's targets (a difference for the comparisons, a success otherwise):", "",
+              "| target | rows | seen | unseen | met | by |", "|---|---|---|---|---|---|"]
+    signed = {"ES rows at least 15 points above PL (seen)", "Aux(0) and ES (autoencoder) no better than PL",
+              "oracle at least row 6 (seen)"}
+    for t in goals:
+        met = {True: "yes", False: "**no**", None: "not run"}[t["met"]] + (" (within 2 s.e.)" if t["within_2se"]
+                                                                          else "")
+        sg = t["target"] in signed
+        lines.append(f"| {t['target']} | {t['rows']} | {_pm(t['seen'], sg)} | {_pm(t['unseen'], sg)} | {met} | "
+                     f"{t['by']} |")
+    return "\n".join(lines) + "\n"
+
+
+_BLUE, _ORANGE, _BLACK, _GREY = (200, 110, 30), (30, 140, 240), (0, 0, 0), (150, 150, 150)
+
+
+def bar_plot(rows: dict[str, dict[str, Any]], path: Path) -> None:
+    """Seen/unseen bars with standard errors; the paper's figures as black ticks."""
+    keys = [k for k in ROWS if k in rows]
+    w, h, left, bottom, top = max(720, 80 + 70 * len(keys)), 420, 60, 60, 40
+    img = np.full((h, w, 3), 255, np.uint8)
+
+    def y(v: float) -> int:
+        return int(round(h - bottom - v * (h - bottom - top)))
+
+    for v in np.linspace(0, 1, 6):
+        cv2.line(img, (left, y(v)), (w - 10, y(v)), (225, 225, 225), 1)
+        cv2.putText(img, f"{int(100 * v)}", (20, y(v) + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, _BLACK, 1)
+    for i, key in enumerate(keys):
+        r, x0 = rows[key], left + 20 + 70 * i
+        for j, (name, color) in enumerate((("seen", _BLUE), ("unseen", _ORANGE))):
+            p, se = r[name]["success"], r[name]["se"]
+            xa = x0 + 24 * j
+            cv2.rectangle(img, (xa, y(p)), (xa + 20, y(0)), color, -1)
+            cv2.line(img, (xa + 10, y(min(p + se, 1))), (xa + 10, y(max(p - se, 0))), _BLACK, 1)
+            if r.get("paper"):
+                py = y(r["paper"][j] / 100)
+                cv2.line(img, (xa - 2, py), (xa + 22, py), _BLACK, 2)
+        cv2.putText(img, key, (x0 + 12, h - bottom + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, _BLACK, 1)
+    cv2.putText(img, "instance success (%): seen (blue), unseen (orange), paper (black ticks)", (left, 24),
+                cv2.FONT_HERSHEY_SIMPLEX, 0.45, _BLACK, 1)
+    cv2.putText(img, "row", (left, h - 15), cv2.FONT_HERSHEY_SIMPLEX, 0.45, _BLACK, 1)
+    cv2.imwrite(str(path), img)
+
+
+def curve_plot(rows: dict[str, dict[str, Any]], path: Path) -> None:
+    """Each row's seen-object validation success against training grasps."""
+    w, h, left, bottom, top = 720, 420, 60, 50, 30
+    img = np.full((h, w, 3), 255, np.uint8)
+    max_g = max([p["grasps"] for r in rows.values() for p in r["curve"]] or [1])
+
+    def to_px(g: float, v: float) -> tuple[int, int]:
+        return (int(left + g / max_g * (w - left - 150)), int(round(h - bottom - v * (h - bottom - top))))
+
+    for v in np.linspace(0, 1, 6):
+        cv2.line(img, to_px(0, v), to_px(max_g, v), (225, 225, 225), 1)
+        cv2.putText(img, f"{int(100 * v)}", (20, to_px(0, v)[1] + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, _BLACK, 1)
+    for g in np.linspace(0, max_g, 5):
+        x, y0 = to_px(g, 0)
+        cv2.line(img, (x, y0), (x, y0 + 5), _BLACK, 1)
+        cv2.putText(img, f"{int(g):,}", (x - 15, y0 + 20), cv2.FONT_HERSHEY_SIMPLEX, 0.4, _BLACK, 1)
+    cv2.putText(img, "training grasps", (left + 200, h - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45, _BLACK, 1)
+    rng = np.random.default_rng(3)
+    for i, (key, r) in enumerate(rows.items()):
+        color = tuple(int(c) for c in rng.integers(0, 200, 3))
+        pts = [to_px(p["grasps"], p["val_success"]) for p in r["curve"]]
+        for a, b in zip(pts, pts[1:], strict=False):
+            cv2.line(img, a, b, color, 2)
+        for p in pts:
+            cv2.circle(img, p, 3, color, -1)
+        cv2.putText(img, f"row {key}", (w - 140, top + 16 * i + 10), cv2.FONT_HERSHEY_SIMPLEX, 0.45, color, 1)
+    cv2.putText(img, f"validation success on seen objects (%) against grasps (0 - {max_g})", (left, 20),
+                cv2.FONT_HERSHEY_SIMPLEX, 0.45, _BLACK, 1)
+    cv2.imwrite(str(path), img)
+
+
+def report(preset: str, results: Path = RESULTS) -> dict[str, Any]:
+    """Write the JSON, the markdown table and the plots from the cached rows."""
+    rows = gather(preset, results)
+    summary = {
+        "preset": preset, "date": time.strftime("%Y-%m-%d"), "commit": common.git_commit(),
+        "machine": platform.platform(),
+        "rows": {k: {n: r[n] for n in ("title", "labels", "paper", "seen", "unseen", "grasps", "best", "rates",
+                                         "label_counts", "sources", "curve", "wall_s", "commit", "date")
+                     if n in r} | {n: r[n] for n in ("composite_seen", "composite_unseen") if n in r}
+                 for k, r in rows.items()},
+    }
+    summary["comparisons"] = comparisons(preset, results)
+    summary["targets"] = targets(preset, rows, results)
+    summary["grasp_breakdown"] = grasp_breakdown(preset, list(rows), results)
+    text = markdown(preset, rows) + "\n" + comparison_markdown(summary["comparisons"], summary["targets"],
+                                                                summary["grasp_breakdown"])
+    results.mkdir(parents=True, exist_ok=True)
+    (results / f"ablation_{preset}.json").write_text(json.dumps(summary, indent=1))
+    (results / f"ablation_{preset}.md").write_text(text)
+    if rows:
+        bar_plot(rows, results / f"ablation_{preset}.png")
+        curve_plot(rows, results / f"ablation_{preset}_curves.png")
+    print(text)
+    return summary
+
+
+__all__ = ["COMPARISONS", "bar_plot", "cached_dir", "comparison_markdown", "comparisons", "curve_plot", "gather",
+           "grasp_breakdown", "load_trials", "markdown", "paired_difference", "paired_rows", "report", "targets"]

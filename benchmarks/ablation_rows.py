@@ -1,0 +1,112 @@
+"""The paper's Table 2 as data: each row's goal conditioning, labels and scene encoder, and the paper's figures.
+
+A row is a name for :class:`~g2v_sb3.instance.algorithm1.LoopConfig` settings: the library knows no rows, only
+settings (:func:`Row.settings`). Rows ``1``-``8`` are the paper's (rows 2-7 condition on the goal image through the
+critic's own CNN, row 8 on the frozen ``phi_o(g)``); ``2e``, ``3e``, ``4e``, ``5e``, ``7e`` are rows 2-7's label
+schemes with ``phi_o(g)`` conditioning (row 6's is row 8, so there is no ``6e``); ``6s`` is row 6 with the critic's
+own scene tower instead of grasp2vec's frozen one. Rows 1 and 8 also run the composite goals.
+
+Example:
+    >>> ROWS["7"].settings()["labels"]
+    LabelScheme(pl=True, es=True, aux='es', oracle=False, goal_free=False)
+    >>> ROWS["5"].settings()["es_model"], ROWS["8"].settings()["composite"]
+    ('autoencoder', True)
+    >>> [r.key for r in iter_rows("1, 6s")]
+    ['1', '6s']
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from g2v_sb3.reward.labels import LabelScheme
+
+
+@dataclass(frozen=True)
+class Row:
+    """One row of Table 2.
+
+    Attributes:
+        key: the row's key (``"1"``-``"8"``, ``"2e"``..., ``"6s"``).
+        conditioning: ``"none"``, ``"image"`` (raw image CNN) or ``"embedding"`` (``phi_o(g)``).
+        labels: the label scheme.
+        labels_name: the paper's name of the scheme (Table 2's column).
+        es_model: the embedding that scores ES (``"grasp2vec"`` or ``"autoencoder"``).
+        scene: the critic's scene encoder (``"grasp2vec"`` or ``"own"``).
+        composite: the row also evaluates composite goals.
+        paper: the paper's (seen, unseen) success, %, where it reports the row.
+    """
+
+    key: str
+    conditioning: str
+    labels: LabelScheme
+    labels_name: str
+    es_model: str = "grasp2vec"
+    scene: str = "grasp2vec"
+    composite: bool = False
+    paper: tuple[float, float] | None = None
+
+    @property
+    def title(self) -> str:
+        """The goal-conditioning column of the table."""
+        cond = {"none": "indiscriminate grasping", "image": "raw image CNN", "embedding": "phi_o(g)"}[
+            self.conditioning]
+        scene = "" if self.scene == "grasp2vec" else ", own scene tower"
+        return f"{cond}{scene}"
+
+    def settings(self) -> dict[str, Any]:
+        """The row's :class:`~g2v_sb3.instance.algorithm1.LoopConfig` settings (its name included)."""
+        return {"name": f"row {self.key}", "conditioning": self.conditioning, "scene": self.scene,
+                "labels": self.labels, "es_model": self.es_model, "composite": self.composite}
+
+
+#: The label schemes of rows 2-7: (labels, the paper's name, the ES model).
+_SCHEMES: dict[str, tuple[LabelScheme, str, str]] = {
+    "2": (LabelScheme(pl=True, es=True, oracle=True), "oracle labels", "grasp2vec"),
+    "3": (LabelScheme(pl=True), "PL", "grasp2vec"),
+    "4": (LabelScheme(pl=True, aux="zero"), "PL + Aux(0)", "grasp2vec"),
+    "5": (LabelScheme(pl=True, es=True), "PL + ES (autoencoder)", "autoencoder"),
+    "6": (LabelScheme(pl=True, es=True), "PL + ES (grasp2vec)", "grasp2vec"),
+    "7": (LabelScheme(pl=True, es=True, aux="es"), "PL + Aux + ES (grasp2vec)", "grasp2vec"),
+}
+#: The paper's Table 2 (seen, unseen), %.
+PAPER: dict[str, tuple[float, float]] = {
+    "1": (18.3, 21.9), "2": (83.9, 43.7), "3": (50.4, 41.1), "4": (22.1, 19.0), "5": (18.7, 20.9),
+    "6": (80.1, 53.9), "7": (78.0, 58.9), "8": (78.4, 45.4)}
+#: The paper's composite-goal figures (the row-8 policy).
+PAPER_COMPOSITE = (51.9, 42.9)
+
+#: Every row, in the table's order.
+ROWS: dict[str, Row] = {
+    "1": Row("1", "none", LabelScheme(goal_free=True), "n/a", composite=True, paper=PAPER["1"]),
+    **{k: Row(k, "image", s, name, es, paper=PAPER[k]) for k, (s, name, es) in _SCHEMES.items()},
+    "8": Row("8", "embedding", _SCHEMES["6"][0], _SCHEMES["6"][1], composite=True, paper=PAPER["8"]),
+    **{f"{k}e": Row(f"{k}e", "embedding", s, name, es) for k, (s, name, es) in _SCHEMES.items() if k != "6"},
+    "6s": Row("6s", "image", _SCHEMES["6"][0], _SCHEMES["6"][1], scene="own"),
+}
+#: The paper's rows, and rows 2-7's schemes with phi_o(g) conditioning (row 6's is row 8).
+TABLE_ROWS = ["1", "2", "3", "4", "5", "6", "7", "8"]
+LABEL_ROWS = ["2e", "3e", "4e", "5e", "7e"]
+
+
+def row(key: str) -> Row:
+    """The row named ``key``.
+
+    Raises:
+        ValueError: no such row.
+    """
+    if key not in ROWS:
+        raise ValueError(f"row {key!r}: expected one of {list(ROWS)}")
+    return ROWS[key]
+
+
+def iter_rows(keys: str | Sequence[str]) -> Iterator[Row]:
+    """Rows from ``"1,6,8"`` or a list of keys (each checked)."""
+    parts = keys.split(",") if isinstance(keys, str) else list(keys)
+    for key in parts:
+        yield row(key.strip())
+
+
+__all__ = ["LABEL_ROWS", "PAPER", "PAPER_COMPOSITE", "ROWS", "TABLE_ROWS", "Row", "iter_rows", "row"]

@@ -1,0 +1,200 @@
+"""What one Algorithm 1 run depends on: :class:`LoopConfig`, and the env and critic it makes.
+
+A run's behaviour comes from these settings alone (its goal conditioning, its labels, its scene encoder, whether
+it evaluates composite goals); its ``name`` only labels logs and files. ``benchmarks/ablation.py`` maps the paper's
+Table 2 rows onto them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import torch
+
+from g2v_sb3.instance.critic import CONDITIONINGS, SCENES, GoalGraspCritic, InstanceGraspPolicy
+from g2v_sb3.representation.embedding import Grasp2Vec
+from g2v_sb3.reward.labels import LabelScheme
+
+ENV_ID = "g2v/KukaInstanceGrasp-v0"
+#: The embeddings whose cosine can score a goal against an outcome (``LoopConfig.es_model``): the shipped grasp2vec
+#: ``phi_o``, or an autoencoder's outcome tower (:func:`~g2v_sb3.instance.algorithm1.labels.train_es_autoencoder`).
+ES_MODELS = ("grasp2vec", "autoencoder")
+#: ``bin_seed`` worker indices of the bins each use draws (training bins use worker 0).
+VALIDATION_WORKER, EVALUATION_WORKER, AUTOENCODER_WORKER = 1, 2, 3
+#: Evaluation bins are the same for every run (paired comparisons across runs).
+EVALUATION_SEED = 20181029
+
+_POSITIVE_INTS = ("bins", "bins_per_chunk", "goal_tries", "n_goals", "instance_grasps", "batch_size",
+                  "validate_every", "val_trials", "eval_trials", "goals_per_eval_bin", "n_objects")
+_PROBABILITIES = ("explore_initial", "explore_final", "explore_fraction", "random_eps")
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Everything a run depends on (saved beside it; a resumed run must match).
+
+    Attributes:
+        name: what logs, checkpoints' metadata and exports call the run (no behaviour depends on it).
+        conditioning: how the critic reads the goal (:data:`~g2v_sb3.instance.critic.CONDITIONINGS`): ``"none"``
+            (indiscriminate grasping), ``"image"`` (a CNN of the critic's own, trained from scratch) or
+            ``"embedding"`` (the frozen ``phi_o(g)``).
+        scene: the critic's scene encoder (:data:`~g2v_sb3.instance.critic.SCENES`): ``"grasp2vec"`` (the frozen
+            ``phi_spatial``) or ``"own"``.
+        labels: the labelling rules (:class:`~g2v_sb3.reward.labels.LabelScheme`); ``goal_free`` exactly when
+            ``conditioning="none"``.
+        es_model: the embedding whose cosine scores goals (:data:`ES_MODELS`), where ``labels`` scores by
+            similarity.
+        composite: the final evaluation also commands composite goals (pairs of goals, their mean unit
+            embedding; a success if either rises).
+        seed: seeds the bins, the exploration, the CEM, the critic and the minibatches.
+        n_objects: objects a bin.
+        image_size: scene image side (64: the shipped grasp2vec model's).
+        bins: training bins.
+        bins_per_chunk: bins a collection chunk (the unit of the pipeline, of checkpoints and of the policy lag).
+        goal_tries: most indiscriminate grasps of a bin's goal phase.
+        n_goals: goals the goal phase collects.
+        instance_grasps: goal-commanded grasps a bin.
+        steps_per_grasp: gradient steps a collected grasp.
+        batch_size: tuples a gradient step.
+        lr: Adam's learning rate.
+        explore_initial: probability of an indiscriminate grasp instead of the policy's at the first bin.
+        explore_final: the same after ``explore_fraction`` of the bins (linear decay).
+        explore_fraction: fraction of the bins the decay takes.
+        random_eps: probability of a uniform random action.
+        validate_every: chunks between validations (early stopping).
+        val_trials: seen-object trials a validation.
+        eval_trials: trials per split of the final evaluation (and of the composite goals).
+        goals_per_eval_bin: goals (trials) an evaluation bin.
+        cem: (samples, elites, iterations) of the CEM.
+        selection: how the policy picks its grasp (:data:`~g2v_sb3.instance.critic.SELECTIONS`): ``"proposals"``,
+            the critic's best of ``n_proposals`` indiscriminate depth grasps and perturbations of them, or
+            ``"cem"`` over the whole action box.
+        n_proposals: proposals a grasp.
+        ae_bins: bins of indiscriminate grasps that train the autoencoder of ``es_model="autoencoder"``.
+        ae_steps: its training steps.
+
+    Raises:
+        ValueError: a setting out of range, or settings that contradict each other (named in the message).
+    """
+
+    name: str = "run"
+    conditioning: str = "embedding"
+    scene: str = "grasp2vec"
+    labels: LabelScheme = field(default_factory=lambda: LabelScheme(pl=True, es=True))
+    es_model: str = "grasp2vec"
+    composite: bool = False
+    seed: int = 0
+    n_objects: int = 5
+    image_size: int = 64
+    bins: int = 300
+    bins_per_chunk: int = 10
+    goal_tries: int = 6
+    n_goals: int = 4
+    instance_grasps: int = 10
+    steps_per_grasp: float = 3.0
+    batch_size: int = 64
+    lr: float = 1e-3
+    explore_initial: float = 1.0
+    explore_final: float = 0.2
+    explore_fraction: float = 0.5
+    random_eps: float = 0.05
+    validate_every: int = 5
+    val_trials: int = 60
+    eval_trials: int = 300
+    goals_per_eval_bin: int = 3
+    cem: tuple[int, int, int] = (64, 6, 3)
+    selection: str = "proposals"
+    n_proposals: int = 16
+    ae_bins: int = 150
+    ae_steps: int = 1500
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"name={self.name!r}: expected a non-empty string")
+        if self.conditioning not in CONDITIONINGS:
+            raise ValueError(f"conditioning={self.conditioning!r}: expected one of {CONDITIONINGS}")
+        if self.scene not in SCENES:
+            raise ValueError(f"scene={self.scene!r}: expected one of {SCENES}")
+        if not isinstance(self.labels, LabelScheme):
+            raise ValueError(f"labels={self.labels!r}: expected a g2v_sb3.reward.labels.LabelScheme")
+        if self.labels.goal_free != (self.conditioning == "none"):
+            raise ValueError(f"labels={self.labels} with conditioning={self.conditioning!r}: goal-free labels go "
+                             "with conditioning='none' and only with it")
+        if self.es_model not in ES_MODELS:
+            raise ValueError(f"es_model={self.es_model!r}: expected one of {ES_MODELS}")
+        if not isinstance(self.composite, bool):
+            raise ValueError(f"composite={self.composite!r}: expected True or False")
+        for name in _POSITIVE_INTS:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name}={value!r}: expected an integer >= 1")
+        for name in _PROBABILITIES:
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"{name}={value!r}: expected a probability in [0, 1]")
+        if self.steps_per_grasp < 0 or self.lr <= 0:
+            raise ValueError(f"steps_per_grasp={self.steps_per_grasp!r}, lr={self.lr!r}: expected >= 0 and > 0")
+
+    @property
+    def uses_autoencoder(self) -> bool:
+        """Goals are scored by the autoencoder's embedding (it must be trained first)."""
+        return self.labels.needs_similarity and self.es_model == "autoencoder"
+
+    def make_policy(self, critic: GoalGraspCritic, model: Grasp2Vec) -> InstanceGraspPolicy:
+        """The policy acting with ``critic`` under these settings."""
+        return InstanceGraspPolicy(critic, model, *self.cem, seed=self.seed, selection=self.selection,
+                                   n_proposals=self.n_proposals)
+
+    @property
+    def n_chunks(self) -> int:
+        """Collection chunks of the run."""
+        return -(-self.bins // self.bins_per_chunk)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able form (saved beside a run)."""
+        d = dataclasses.asdict(self)
+        d["cem"] = list(self.cem)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> LoopConfig:
+        """The inverse of :meth:`to_dict`.
+
+        Raises:
+            ValueError: a dict without these settings (e.g. a run saved before runs named their settings).
+        """
+        d = dict(d)
+        unknown = sorted(set(d) - {f.name for f in dataclasses.fields(cls)})
+        if unknown:
+            raise ValueError(f"settings {unknown} are not LoopConfig fields: a run saved by another version "
+                             "(before runs named their conditioning and labels); rerun it")
+        d["cem"] = tuple(d["cem"])
+        if isinstance(d.get("labels"), dict):
+            d["labels"] = LabelScheme(**d["labels"])
+        return cls(**d)
+
+    def exploration(self, bin_index: int) -> float:
+        """The probability of an indiscriminate grasp at ``bin_index``."""
+        span = max(self.explore_fraction * self.bins, 1e-9)
+        frac = min(bin_index / span, 1.0)
+        return self.explore_initial + frac * (self.explore_final - self.explore_initial)
+
+
+def make_env(split: str, config: LoopConfig) -> gym.Env:
+    """The instance env of the loop and its evaluation."""
+    return gym.make(ENV_ID, object_split=split, n_objects=config.n_objects, image_size=config.image_size,
+                    outcome_size=64, control="pose", depth=True, after_grasp="return", episodes_per_bin=10**9)
+
+
+def make_critic(config: LoopConfig) -> GoalGraspCritic:
+    """The run's critic, initialised from the run's seed."""
+    with torch.random.fork_rng():
+        torch.manual_seed(config.seed)
+        return GoalGraspCritic(conditioning=config.conditioning, scene=config.scene, grid=config.image_size // 4)
+
+
+__all__ = ["AUTOENCODER_WORKER", "ENV_ID", "ES_MODELS", "EVALUATION_SEED", "EVALUATION_WORKER", "VALIDATION_WORKER",
+           "LoopConfig", "make_critic", "make_env"]

@@ -1,0 +1,136 @@
+"""Algorithm 1's learner: the store of labelled tuples and the critic's gradient steps.
+
+Every collected grasp becomes the labelled tuples of :func:`~g2v_sb3.instance.algorithm1.labels.algorithm1_labels`
+(the run's :class:`~g2v_sb3.reward.labels.LabelScheme`), stored once each, and the critic trains on tuples drawn
+uniformly. With one-step pose episodes QT-Opt's target is the reward itself, so training is a cross-entropy fit of
+``Q(s, a, g)`` to the labels (ES rewards, cosines, are clipped to [0, 1]).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F  # noqa: N812 - the usual torch alias
+
+from g2v_sb3.instance.algorithm1.config import LoopConfig, make_critic
+from g2v_sb3.instance.algorithm1.labels import algorithm1_labels, grasp_score
+from g2v_sb3.instance.critic import InstanceGraspPolicy
+from g2v_sb3.representation.embedding import Grasp2Vec, to_float_images
+
+
+class TupleStore:
+    """Algorithm 1's replay buffer: grasps (scene input, action), goals (images, unit embeddings, what they show)
+    and the labelled ``(grasp, goal, reward)`` tuples, each stored once.
+
+    Args:
+        config: the run (its labels, scene encoder and ES model).
+        scene_encoder: scene images ``[N, H, W, 3]`` uint8 to the critic's scene input (float16 maps), used
+            unless the critic has its own scene tower.
+    """
+
+    def __init__(self, config: LoopConfig, scene_encoder: Callable[[np.ndarray], np.ndarray]) -> None:
+        self.config, self.scene_encoder = config, scene_encoder
+        self.scenes: list[np.ndarray] = []  # per chunk: float16 maps, or uint8 images (own scene tower)
+        self.actions: list[np.ndarray] = []
+        self.goal_images: list[np.ndarray] = []
+        self.goal_embeddings: list[np.ndarray] = []  # unit phi_o (the "embedding" conditioning's input)
+        self.similarity_embeddings: list[np.ndarray] = []  # unit embeddings of the run's ES model
+        self.goal_shows: list[tuple[int, ...]] = []
+        self.tuples: list[tuple[int, int, float]] = []
+        self.n_grasps = 0
+        self.label_counts: dict[str, int] = {"positive": 0, "zero": 0, "soft": 0}
+        self._flat: tuple[np.ndarray, ...] | None = None
+
+    def add_chunk(self, records: Sequence[dict[str, Any]]) -> None:
+        """Label a chunk's grasps by the run's scheme and store them."""
+        if not records:
+            return
+        scheme = self.config.labels
+        images = np.stack([r["scene"] for r in records])
+        self.scenes.append(images if self.config.scene == "own" else self.scene_encoder(images))
+        self.actions.append(np.stack([r["action"] for r in records]))
+        goal_slot: dict[tuple[int, int], int] = {}
+        base = self.n_grasps
+        for i, r in enumerate(records):
+            if r["grasped"]:
+                goal_slot[(r["bin"], r["k"])] = len(self.goal_images)
+                self.goal_images.append(r["outcome"])
+                self.goal_embeddings.append(r["emb"])
+                self.similarity_embeddings.append(r["ae"] if self.config.uses_autoencoder else r["emb"])
+                self.goal_shows.append(tuple(r["held"]))
+            slot = goal_slot.get((r["bin"], r["k"]))
+            goal = goal_slot.get((r["bin"], r["goal"])) if r["goal"] >= 0 else None
+            other = goal_slot.get((r["bin"], r["other"])) if r["other"] >= 0 else None
+            scores = [self._score(g, slot) if (g is not None and slot is not None) else None for g in (goal, other)]
+            for g, reward in algorithm1_labels(scheme, r["grasped"], goal, other, slot, *scores):
+                self.tuples.append((base + i, -1 if g is None else g, reward))
+                key = "positive" if reward == 1.0 else "zero" if reward == 0.0 else "soft"
+                self.label_counts[key] += 1
+        self.n_grasps += len(records)
+        self._flat = None
+
+    def _score(self, goal: int, outcome: int) -> float | None:
+        """Goal slot ``goal`` scored against outcome slot ``outcome`` (:func:`grasp_score`)."""
+        return grasp_score(self.config.labels, self.goal_shows[goal], self.goal_shows[outcome],
+                           self.similarity_embeddings[goal], self.similarity_embeddings[outcome])
+
+    def flat(self) -> tuple[np.ndarray, ...]:
+        """(scenes, actions, goal images, goal embeddings, tuple grasp, tuple goal, tuple reward) as arrays."""
+        if self._flat is None:
+            t = np.asarray(self.tuples, dtype=np.float64).reshape(-1, 3)
+            images = np.stack(self.goal_images) if self.goal_images else np.zeros((0, 64, 64, 3), np.uint8)
+            embeddings = np.stack(self.goal_embeddings) if self.goal_embeddings else np.zeros((0, 128), np.float32)
+            self._flat = (np.concatenate(self.scenes), np.concatenate(self.actions), images, embeddings,
+                          t[:, 0].astype(np.int64), t[:, 1].astype(np.int64), t[:, 2].astype(np.float32))
+        return self._flat
+
+
+class Learner:
+    """The critic, its optimiser and the minibatch generator."""
+
+    def __init__(self, config: LoopConfig, g2v: Grasp2Vec) -> None:
+        self.config = config
+        self.critic = make_critic(config)
+        self.optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.lr)
+        self.rng = np.random.default_rng(np.random.SeedSequence(config.seed, spawn_key=(11,)))
+        self.g2v = g2v
+        self.n_updates = 0
+        self.losses: list[float] = []
+
+    def step(self, store: TupleStore) -> float:
+        """One gradient step on a uniform minibatch of the store's tuples."""
+        scenes, actions, goal_images, goal_embeddings, t_grasp, t_goal, t_reward = store.flat()
+        idx = self.rng.integers(0, len(t_grasp), self.config.batch_size)
+        grasp, goal = t_grasp[idx], t_goal[idx]
+        c = self.config
+        scene = torch.from_numpy(scenes[grasp].astype(np.float32)) if c.scene == "grasp2vec" \
+            else to_float_images(scenes[grasp]).contiguous()
+        goal_input = None
+        if c.conditioning == "image":
+            goal_input = to_float_images(goal_images[goal]).contiguous()
+        elif c.conditioning == "embedding":
+            goal_input = torch.from_numpy(goal_embeddings[goal])
+        logits = self.critic(scene, torch.from_numpy(actions[grasp]), goal_input)
+        loss = F.binary_cross_entropy_with_logits(logits, torch.from_numpy(t_reward[idx]))
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.critic.parameters(), 10.0)
+        self.optimizer.step()
+        self.n_updates += 1
+        return float(loss.item())
+
+    def weights(self) -> dict[str, torch.Tensor]:
+        """A copy of the critic's weights."""
+        return {k: v.detach().clone() for k, v in self.critic.state_dict().items()}
+
+    def policy(self, weights: dict[str, torch.Tensor] | None = None) -> InstanceGraspPolicy:
+        """The greedy policy of ``weights`` (default: the critic's now), on a copy of the critic."""
+        critic = make_critic(self.config)
+        critic.load_state_dict(weights if weights is not None else self.critic.state_dict())
+        return self.config.make_policy(critic, self.g2v)
+
+
+__all__ = ["Learner", "TupleStore"]

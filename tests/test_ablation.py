@@ -1,0 +1,148 @@
+"""The Table 2 benchmark (``benchmarks/ablation.py``, its rows and its report): every row end to end on the smoke
+budget, rows as settings, cached rows read back, paired differences and targets by hand.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks import ablation, ablation_report, ablation_rows
+from g2v_sb3.reward.labels import LabelScheme
+
+COMMITTED = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
+
+
+def test_rows_are_named_as_in_the_paper_and_are_settings_not_ids() -> None:
+    rows = ablation_rows.ROWS
+    assert [rows[k].labels_name for k in "12345678"] == [
+        "n/a", "oracle labels", "PL", "PL + Aux(0)", "PL + ES (autoencoder)", "PL + ES (grasp2vec)",
+        "PL + Aux + ES (grasp2vec)", "PL + ES (grasp2vec)"]
+    assert [rows[k].conditioning for k in "12345678"] == ["none", *["image"] * 6, "embedding"]
+    assert [k for k, r in rows.items() if r.composite] == ["1", "8"]
+    # Rows 6 and 8 differ by their conditioning only; 6 and 6s by the scene tower; 3 and 3e by the conditioning.
+    six, eight = ablation.preset_config("cpu", "6"), ablation.preset_config("cpu", "8")
+    assert six.labels == eight.labels == LabelScheme(pl=True, es=True) and six.es_model == eight.es_model
+    assert (six.conditioning, eight.conditioning) == ("image", "embedding") and eight.composite
+    assert ablation.preset_config("cpu", "6s").scene == "own" and ablation.preset_config("cpu", "5").uses_autoencoder
+    assert ablation.preset_config("cpu", "2").labels.oracle and ablation.preset_config("cpu", "6").name == "row 6"
+    with pytest.raises(ValueError, match="row '9'"):
+        ablation_rows.row("9")
+
+
+def test_the_committed_cpu_rows_read_back_to_the_committed_report(tmp_path: Path) -> None:
+    """The cached rows were made before rows were settings (their configs name a row key): the report made from
+    them now is the committed one, byte for byte, and a run of a cached row reads it back instead of rerunning."""
+    results = tmp_path / "results"
+    shutil.copytree(COMMITTED / "ablation_cpu", results / "ablation_cpu", ignore=shutil.ignore_patterns("*.pt"))
+    summary = ablation.main(["--preset", "cpu", "--report", "--results", str(results)])
+    assert (results / "ablation_cpu.md").read_text() == (COMMITTED / "ablation_cpu.md").read_text()
+    committed = json.loads((COMMITTED / "ablation_cpu.json").read_text())
+    for key in ("commit", "date"):
+        committed.pop(key)
+        summary.pop(key)
+    assert json.loads(json.dumps(summary)) == committed
+    for key in ("1", "6s"):
+        cached = ablation.run_row("cpu", key, tmp_path / "work", 1, 0, results)
+        assert cached["seen"] == summary["rows"][key]["seen"]
+    assert not (tmp_path / "work").exists()  # nothing ran
+
+
+def test_the_smoke_preset_runs_every_row_and_writes_the_report(tmp_path: Path) -> None:
+    summary = ablation.main(["--preset", "smoke", "--work", str(tmp_path / "work"), "--results",
+                             str(tmp_path / "results")])
+    assert sorted(summary["rows"]) == sorted(ablation_rows.TABLE_ROWS)
+    for key, r in summary["rows"].items():
+        assert r["seen"]["n"] == 2 and r["unseen"]["n"] == 2, key
+        assert 0.0 <= r["seen"]["success"] <= 1.0
+        assert r["grasps"] > 0 and r["curve"], key
+    assert {"composite_seen", "composite_unseen"} <= set(summary["rows"]["8"])
+    md = (tmp_path / "results" / "ablation_smoke.md").read_text()
+    assert "| 6 | raw image CNN | PL + ES (grasp2vec) |" in md and "80.1" in md
+    for name in ("ablation_smoke.png", "ablation_smoke_curves.png", "ablation_smoke.json"):
+        assert (tmp_path / "results" / name).stat().st_size > 0
+    # Cached rows are read back, not rerun; a cached row made with other settings is refused.
+    again = ablation.run_row("smoke", "3", tmp_path / "work", 0, 0, tmp_path / "results")
+    assert again["seen"] == summary["rows"]["3"]["seen"]
+    cached = tmp_path / "results" / "ablation_smoke" / "row_3" / "result.json"
+    data = json.loads(cached.read_text())
+    data["config"]["bins"] = 99
+    cached.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="bins=99, not 2"):
+        ablation.run_row("smoke", "3", tmp_path / "work", 0, 0, tmp_path / "results")
+
+
+def test_the_benchmark_refuses_unknown_presets_and_rows() -> None:
+    with pytest.raises(SystemExit):
+        ablation.parse_args(["--preset", "huge"])
+    with pytest.raises(SystemExit):
+        ablation.parse_args(["--rows", "3,9"])
+    with pytest.raises(ValueError, match="preset 'huge'"):
+        ablation.preset_config("huge", "3")
+    text = ablation.dry_run("paper", ["6"], 1)
+    assert "row 6" in text and "grasps" in text and " h " in text
+    # Collection hours fall as 1 / collectors; the one learner's hours do not.
+    import re
+
+    def hours(workers: int) -> tuple[float, float]:
+        line = ablation.dry_run("paper", ["6"], workers).splitlines()[0]
+        found = re.search(r"collection ([\d.]+) h .* learning ([\d.]+) h", line)
+        assert found, line
+        return float(found[1]), float(found[2])
+
+    (c1, l1), (c10, l10) = hours(1), hours(10)
+    assert c10 == pytest.approx(c1 / 10, abs=0.1) and l10 == l1
+    with pytest.raises(SystemExit):
+        ablation.parse_args(["--ray-address", "auto"])  # without --backend ray
+
+
+def test_paired_differences_pair_trials_by_bin_and_goal_and_the_targets_read_them(tmp_path: Path) -> None:
+    def trial(seed: int, goal: int, success: bool) -> dict:
+        return {"bin_seed": seed, "goals": [goal], "held": [], "success": success}
+
+    a = [trial(1, 5, True), trial(1, 6, True), trial(2, 7, False), trial(2, 7, True), trial(3, 8, True)]
+    # b lacks (3, 8) (its goal left the tray), and has a trial a lacks; the rest pair by bin, goal and occurrence.
+    b = [trial(1, 5, False), trial(1, 6, True), trial(2, 7, False), trial(2, 7, False), trial(4, 9, True)]
+    mean, se, n = ablation_report.paired_difference(a, b)
+    d = np.array([1.0, 0.0, 0.0, 1.0])  # by hand
+    assert n == 4 and mean == pytest.approx(d.mean()) and se == pytest.approx(d.std(ddof=1) / 2)
+    with pytest.raises(ValueError, match="paired trials of 5 and 1"):
+        ablation_report.paired_difference(a, [trial(9, 9, True)])
+    # The targets on hand-made rows: PL (row 3e) at 2x indiscriminate meets "1.5x"; row 8 at +10 points over 3e
+    # misses "+15", within two standard errors of it.
+    results = tmp_path / "results"
+    n_trials = 100
+    succ = {"1": 10, "3e": 20, "8": 30}
+    for key, k in succ.items():
+        folder = results / "ablation_cpu" / f"row_{key}"
+        folder.mkdir(parents=True)
+        trials = [trial(i, i, i < k) for i in range(n_trials)]
+        for name in ("seen", "unseen"):
+            (folder / f"trials_{name}.json").write_text(json.dumps(trials))
+        p_, se_ = k / n_trials, np.sqrt(k / n_trials * (1 - k / n_trials) / n_trials)
+        cell = {"success": p_, "se": se_, "n": n_trials}
+        (folder / "result.json").write_text(json.dumps({"seen": cell, "unseen": cell}))
+    rows = ablation_report.gather("cpu", results)
+    found = {(t["target"], t["rows"]): t for t in ablation_report.targets("cpu", rows, results)}
+    pl = found[("PL at least 1.5x indiscriminate (seen)", "3e / 1")]
+    assert pl["met"] is True and pl["by"] == "2.00x"
+    es = found[("ES rows at least 15 points above PL (seen)", "8 - 3e")]
+    assert es["met"] is False and es["seen"][0] == pytest.approx(0.10) and es["within_2se"]
+    assert found[("ES rows at least 15 points above PL (seen)", "6 - 3")]["met"] is None  # not run
+    (c,) = [c for c in ablation_report.comparisons("cpu", results) if (c["row"], c["against"]) == ("8", "3e")]
+    assert c["seen"]["n"] == n_trials and c["seen"]["mean"] == pytest.approx(0.10)
+    # The breakdown: 3 of 4 grasps held something, 2 of those 3 the goal (success 2 of 4 = 3/4 x 2/3).
+    folder = results / "ablation_cpu" / "row_7e"
+    folder.mkdir()
+    held = [{"bin_seed": 1, "goals": [g], "held": h, "success": g in h}
+            for g, h in ((1, [1]), (5, [2]), (6, []), (3, [3, 4]))]
+    for name in ("seen", "unseen"):
+        (folder / f"trials_{name}.json").write_text(json.dumps(held))
+    (b,) = ablation_report.grasp_breakdown("cpu", ["7e", "5e"], results)  # 5e has no trials: left out
+    assert b["row"] == "7e" and b["seen"]["held"] == 0.75 and b["seen"]["goal_given_held"] == pytest.approx(2 / 3)
+
+
