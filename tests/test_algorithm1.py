@@ -163,6 +163,42 @@ def test_every_stored_label_is_algorithm_1s_and_the_oracles_are_true(oracle_bins
     assert len(store.tuples) == n_grasped + commanded_grasped + failed_commanded
 
 
+def test_evaluation_goals_are_the_one_goal_set_loop_with_the_indiscriminate_grasper() -> None:
+    """``outcome_goals`` (g2v_envs.goals' loop with the depth grasper) against the loop Algorithm 1 had before
+    (copied here as the slow reference): the same images, byte for byte, and the same objects."""
+    from g2v_envs.info import lifted_objects
+    from g2v_sb3.instance.algorithm1 import indiscriminate_action, outcome_goals
+
+    def reference(env, info, rng, n_goals, max_tries):
+        images, ids = [], []
+        for k in range(max_tries):
+            if len(ids) >= n_goals:
+                break
+            if k > 0:
+                _, info = env.reset(options={"same_goal": True})
+            obs, _, _, _, step_info = env.step(indiscriminate_action(env, info, rng))
+            held = lifted_objects(step_info) if step_info["grasp_success"] else []
+            if len(held) == 1 and held[0] not in ids:
+                images.append(np.array(obs["achieved_goal"]))
+                ids.append(int(held[0]))
+        return images, ids
+
+    env = make_env("train", LoopConfig(**ES_EMBEDDING))
+    try:
+        found = 0
+        for seed in (3, 4):
+            got = []
+            for loop in (outcome_goals, reference):
+                _, info = env.reset(seed=seed)
+                got.append(loop(env, info, np.random.default_rng(seed), 3, 6))
+            (images, ids), (ref_images, ref_ids) = got
+            assert ids == ref_ids and all(np.array_equal(a, b) for a, b in zip(images, ref_images, strict=True))
+            found += len(ids)
+        assert found > 0
+    finally:
+        env.close()
+
+
 def _index(records: list[dict], r: dict, k: int) -> int:
     return next(i for i, x in enumerate(records) if x["bin"] == r["bin"] and x["k"] == k)
 

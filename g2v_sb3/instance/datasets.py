@@ -47,8 +47,6 @@ from typing import Any
 import numpy as np
 import torch
 
-from g2v_envs.collect import CollectConfig
-from g2v_envs.data import pad_ids
 from g2v_envs.minari_io import (
     DEFAULT_COLLECTION_ID,
     DatasetWriter,
@@ -56,6 +54,8 @@ from g2v_envs.minari_io import (
     datasets_root,
     record_collection,
 )
+from g2v_envs.protocol import CollectConfig
+from g2v_envs.shards import pad_ids
 from g2v_sb3.instance.algorithm1.config import LoopConfig, make_env
 from g2v_sb3.instance.algorithm1.labels import algorithm1_labels, grasp_score
 

@@ -34,7 +34,7 @@ from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
-from g2v_envs.envs import lifted_objects
+from g2v_envs.info import lifted_objects
 from g2v_sb3.protocols import OutcomeEmbedder, check_embedder
 from g2v_sb3.reward.image_store import ImageStore
 from g2v_sb3.reward.labels import AUX_REWARDS, SCHEMES, Label, LabelScheme

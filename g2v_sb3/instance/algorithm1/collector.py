@@ -24,8 +24,8 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from g2v_envs.collect import bin_seed
-from g2v_envs.envs import lifted_objects
+from g2v_envs.info import lifted_objects
+from g2v_envs.protocol import bin_seed
 from g2v_sb3.instance.algorithm1.config import LoopConfig, make_critic, make_env
 from g2v_sb3.instance.depth_grasp import indiscriminate_plan
 from g2v_sb3.representation.embedding import Grasp2Vec

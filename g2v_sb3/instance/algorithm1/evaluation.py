@@ -14,8 +14,9 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from g2v_envs.collect import bin_seed
-from g2v_envs.envs import lifted_objects
+from g2v_envs.goals import outcome_goals as goal_set
+from g2v_envs.info import lifted_objects
+from g2v_envs.protocol import bin_seed
 from g2v_sb3.instance.algorithm1.collector import indiscriminate_action
 from g2v_sb3.instance.algorithm1.config import EVALUATION_SEED, EVALUATION_WORKER, LoopConfig, make_env
 from g2v_sb3.instance.critic import InstanceGraspPolicy
@@ -23,23 +24,17 @@ from g2v_sb3.instance.critic import InstanceGraspPolicy
 
 def outcome_goals(env: gym.Env, info: dict[str, Any], rng: np.random.Generator, n_goals: int,
                   max_tries: int) -> tuple[list[np.ndarray], list[int]]:
-    """Evaluation goals made as training makes them: indiscriminate grasps of the bin, keeping the outcome
-    images that show one object (each of another object; the identity is the evaluation's, never a learner's).
-    Leaves the env after a grasp (objects are dropped back at the next reset).
+    """Evaluation goals made as training makes them: indiscriminate grasps of the bin
+    (:func:`~g2v_sb3.instance.algorithm1.collector.indiscriminate_action`, drawing from ``rng``), keeping the outcome
+    images that show one object (each of another object; the identity is the evaluation's, never a learner's), by
+    :func:`g2v_envs.goals.outcome_goals`. Leaves the env after a grasp (objects are dropped back at the next reset).
     """
-    images: list[np.ndarray] = []
-    ids: list[int] = []
-    for k in range(max_tries):
-        if len(ids) >= n_goals:
-            break
-        if k > 0:
-            _, info = env.reset(options={"same_goal": True})
-        obs, _, _, _, step_info = env.step(indiscriminate_action(env, info, rng))
-        held = lifted_objects(step_info) if step_info["grasp_success"] else []
-        if len(held) == 1 and held[0] not in ids:
-            images.append(np.array(obs["achieved_goal"]))
-            ids.append(int(held[0]))
-    return images, ids
+    def grasper(scene: dict[str, Any] | None, _found: Sequence[int]) -> np.ndarray:
+        if scene is None:  # only the first grasp's info comes from the caller
+            raise ValueError("info=None: the indiscriminate grasper reads the depth image of the reset's info")
+        return indiscriminate_action(env, scene, rng)
+
+    return goal_set(env, grasper, n_goals, max_tries, info)
 
 
 def evaluate(policy: InstanceGraspPolicy, env: gym.Env, n_trials: int, seed: int, worker: int,

@@ -13,7 +13,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from g2v_envs.collect import bin_seed
+from g2v_envs.protocol import bin_seed
 from g2v_sb3.instance.algorithm1.collector import indiscriminate_action
 from g2v_sb3.instance.algorithm1.config import AUTOENCODER_WORKER, ENV_ID, LoopConfig
 from g2v_sb3.reward.labels import Label, LabelScheme
