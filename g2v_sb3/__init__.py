@@ -1,4 +1,11 @@
-"""The learned part of grasp2vec-gym (PyTorch, Stable-Baselines3 extensions).
+"""The learned part of grasp2vec-gym (PyTorch, Stable-Baselines3 extensions), one subpackage a stage of the paper's
+loop, each importing only the stages before it:
+
+1. :mod:`g2v_sb3.representation`: the grasp2vec embedding learned from grasp triplets (Table 1);
+2. :mod:`g2v_sb3.reward`: goal images scored against outcomes, and the paper's labels (PL, ES, Aux) for a
+   replay buffer;
+3. :mod:`g2v_sb3.qtopt`: the learners (QT-Opt); it meets the reward stage only at :mod:`g2v_sb3.protocols`;
+4. :mod:`g2v_sb3.instance`: instance grasping: localisation, the depth grasp planner, Algorithm 1 and its policy.
 
 This package depends on ``g2v_envs`` only through the public env contracts. Its public names load lazily, so that
 ``import g2v_sb3`` stays cheap and the embedding works without Stable-Baselines3 imported:
