@@ -1,5 +1,6 @@
-"""The learned part of grasp2vec-gym (PyTorch, Stable-Baselines3 extensions), one subpackage a stage of the paper's
-loop, each importing only the stages before it:
+"""The learned part of grasp2vec-gym (PyTorch, Stable-Baselines3 extensions), a subpackage a stage.
+
+The stages follow the paper's loop, each importing only the stages before it:
 
 1. :mod:`g2v_sb3.representation`: the grasp2vec embedding learned from grasp triplets (Table 1);
 2. :mod:`g2v_sb3.reward`: goal images scored against outcomes, and the paper's labels (PL, ES, Aux) for a
