@@ -16,8 +16,10 @@ Usage: ``python benchmarks/buffer_memory.py --episodes 8 --transitions 4096``
 from __future__ import annotations
 
 import platform
+import sys
 import time
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -25,6 +27,9 @@ import numpy as np
 import torch
 from gymnasium import spaces
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
+
+if __package__ in (None, ""):  # run as `python benchmarks/<name>.py`: `benchmarks` is the checkout's, not installed
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import g2v_envs  # noqa: F401  (registers the ids)
 from benchmarks.common import args_from, dataclass_parser, parent_parser, results_path, write_results

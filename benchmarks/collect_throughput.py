@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 import platform
+import sys
 import tempfile
 import time
 from dataclasses import asdict, dataclass
@@ -27,6 +28,9 @@ import numpy as np
 import pybullet
 import pybullet_data
 from pybullet_utils import bullet_client
+
+if __package__ in (None, ""):  # run as `python benchmarks/<name>.py`: `benchmarks` is the checkout's, not installed
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import g2v_envs
 from benchmarks.common import args_from, dataclass_parser, parent_parser, results_path, write_results

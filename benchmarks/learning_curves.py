@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import platform
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -26,6 +27,9 @@ import cv2
 import gymnasium as gym
 import numpy as np
 import torch
+
+if __package__ in (None, ""):  # run as `python benchmarks/<name>.py`: `benchmarks` is the checkout's, not installed
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.common import RESULTS_DIR, args_from, dataclass_parser, parent_parser, write_results
 

@@ -17,12 +17,16 @@ Writes ``benchmarks/results/localisation_misses.json``.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 import torch
 import torch.nn.functional as F  # noqa: N812 - the usual torch alias
+
+if __package__ in (None, ""):  # run as `python benchmarks/<name>.py`: `benchmarks` is the checkout's, not installed
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.common import RESULTS_DIR, parent_parser, results_path, write_results
 from g2v_sb3.representation.embedding import PRETRAINED_PATH, Grasp2Vec, heatmap_argmax, upsample_heatmap

@@ -20,15 +20,20 @@ Writes ``benchmarks/results/localise_grasp.json`` and ``localise_grasp.md``.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch
+
+if __package__ in (None, ""):  # run as `python benchmarks/<name>.py`: `benchmarks` is the checkout's, not installed
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import g2v_envs  # noqa: F401  (registers the ids)
 from benchmarks.common import RESULTS_DIR, paired_difference, parent_parser, results_path, write_results

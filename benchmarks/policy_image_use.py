@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import platform
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -31,6 +32,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
+
+if __package__ in (None, ""):  # run as `python benchmarks/<name>.py`: `benchmarks` is the checkout's, not installed
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import g2v_envs  # noqa: F401  (registers the ids)
 from benchmarks.common import RESULTS_DIR, parent_parser, results_path, write_results

@@ -6,10 +6,14 @@ Writes ``benchmarks/results/scene_camera.json``. Usage: ``python benchmarks/scen
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+
+if __package__ in (None, ""):  # run as `python benchmarks/<name>.py`: `benchmarks` is the checkout's, not installed
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import g2v_envs  # noqa: F401  (registers the ids)
 from benchmarks.common import RESULTS_DIR, parent_parser, results_path, write_results

@@ -24,6 +24,9 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+if __package__ in (None, ""):  # run as `python benchmarks/<name>.py`: `benchmarks` is the checkout's, not installed
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 import g2v_envs
 from benchmarks.common import args_from, dataclass_parser, parent_parser, results_path, write_results
 from g2v_envs.scripted import scripted_pose_action

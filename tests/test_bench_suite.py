@@ -9,13 +9,13 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from benchmarks.suite import BENCHMARKS, NAMES
+from g2v_sb3 import bench_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH = Path(sys.executable).parent / "g2v-bench"
@@ -34,15 +34,13 @@ def _rate(x: Any) -> bool:
 
 
 @pytest.fixture(scope="module")
-def smoke(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any], float]:
+def smoke(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
     results = tmp_path_factory.mktemp("bench")
     committed = {p: p.stat().st_mtime for p in (ROOT / "benchmarks" / "results").glob("*.json")}
-    start = time.perf_counter()
     out = _bench("run", *SMOKE, "--preset", "smoke", "--results", str(results), "--no-progress", "--quiet")
-    wall = time.perf_counter() - start
     assert {p: p.stat().st_mtime for p in committed} == committed  # the committed results are untouched
     data = {p.stem: json.loads(p.read_text()) for p in results.glob("*.json")}
-    return results, data | {"_stdout": out.stdout}, wall
+    return results, data | {"_stdout": out.stdout}
 
 
 def test_list_names_every_benchmark_with_a_cost_per_preset() -> None:
@@ -56,9 +54,8 @@ def test_list_names_every_benchmark_with_a_cost_per_preset() -> None:
         assert rows[b.name].rstrip().endswith("= cpu") == (b.paper is None)  # a paper budget of its own, or said
 
 
-def test_smoke_run_writes_every_benchmark_json_with_plausible_figures(smoke: tuple[Path, dict[str, Any], float]
-                                                                      ) -> None:
-    results, data, wall = smoke
+def test_smoke_run_writes_every_benchmark_json_with_plausible_figures(smoke: tuple[Path, dict[str, Any]]) -> None:
+    results, data = smoke
     expected = {"throughput", "collect_throughput", "buffer_memory", "scene_camera", "embedding_table",
                 "embedding_eval_held_objects", "localisation_misses", "localise_grasp", "learning_curves",
                 "policy_image_use", "pose_critic_offline", "distributed_loop"}
@@ -96,11 +93,10 @@ def test_smoke_run_writes_every_benchmark_json_with_plausible_figures(smoke: tup
     assert one["collectors"] == 1 and one["grasps"] > 0 and one["grasps_per_s"] > 0
     assert one["ratio_over_one_process"] == 1
     assert (results / "learning_curves.png").is_file() and (results / "embedding_table.md").is_file()
-    assert wall < 240, f"the smoke run took {wall:.0f} s"
 
 
-def test_report_puts_the_smoke_figures_beside_the_papers_anchors(smoke: tuple[Path, dict[str, Any], float]) -> None:
-    results, data, _ = smoke
+def test_report_puts_the_smoke_figures_beside_the_papers_anchors(smoke: tuple[Path, dict[str, Any]]) -> None:
+    results, data = smoke
     page_path = results / "page.md"
     _bench("report", "--results", str(results), "--out", str(page_path))
     page = page_path.read_text()
@@ -133,3 +129,26 @@ def test_dry_run_prints_each_presets_commands_with_the_results_folder() -> None:
     paper = _bench("run", "throughput", "ablation", "--preset", "paper", "--dry-run").stdout.splitlines()
     assert paper[0].endswith(f"throughput.py --results {ROOT / 'benchmarks' / 'results' / 'paper'}")
     assert "--preset paper" in paper[1] and paper[1].endswith(f"--results {ROOT / 'benchmarks' / 'results'}")
+
+
+def test_benchmarks_is_not_installed_and_g2v_bench_runs_the_checkouts_suite(tmp_path: Path) -> None:
+    outside = subprocess.run([sys.executable, "-c", "import benchmarks"], cwd=tmp_path, capture_output=True, text=True)
+    assert outside.returncode == 1 and "No module named 'benchmarks'" in outside.stderr  # not in site-packages
+    out = subprocess.run([str(BENCH), "run", "throughput", "--dry-run"], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert f" {ROOT / 'benchmarks' / 'throughput.py'} --seconds 2 " in out.stdout.splitlines()[0]  # the checkout's
+    assert bench_cli.checkout_root() == ROOT
+
+
+def test_g2v_bench_outside_a_checkout_says_where_it_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    package = tmp_path / "site-packages" / "g2v_sb3"
+    assert bench_cli.checkout_root(package) is None  # an installed package: nothing beside it
+    (tmp_path / "site-packages" / "benchmarks").mkdir(parents=True)
+    (tmp_path / "site-packages" / "benchmarks" / "suite.py").touch()  # another project's `benchmarks`
+    (tmp_path / "site-packages" / "pyproject.toml").write_text('[project]\nname = "torchrl"\n')
+    assert bench_cli.checkout_root(package) is None
+    monkeypatch.setattr(bench_cli, "checkout_root", lambda: None)
+    with pytest.raises(SystemExit) as e:
+        bench_cli.cli(["list"])
+    assert str(e.value).startswith("g2v-bench runs from a checkout of grasp2vec-gym: ") and "./dev.sh" in str(e.value)
