@@ -28,6 +28,7 @@ import torch
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchmarks.ablation_rows import row  # noqa: E402
 from benchmarks.common import parent_parser, write_results  # noqa: E402
 from g2v_sb3.instance.algorithm1 import LoopConfig, run_loop  # noqa: E402
 
@@ -78,8 +79,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.bins < 6:
         p.error(f"--bins {args.bins}: expected at least 6 (3 chunks)")
     torch.set_num_threads(1)
-    config = LoopConfig(row="8", seed=args.seed, bins=args.bins, bins_per_chunk=2, validate_every=10**6,
-                        instance_grasps=args.instance_grasps)
+    config = LoopConfig(**row("8").settings(), seed=args.seed, bins=args.bins, bins_per_chunk=2,
+                        validate_every=10**6, instance_grasps=args.instance_grasps)
     runs = []
     for backend, workers in variants:
         r = measure("local" if backend == "inline" else backend, workers, config)
