@@ -26,6 +26,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 
+from g2v_sb3.checks import check_positive_int
 from g2v_sb3.representation.embedding import Grasp2Vec, Grasp2VecConfig, to_float_images
 from g2v_sb3.representation.losses import REG_LAMBDA, grasp2vec_loss_terms
 from g2v_sb3.representation.metrics import embed_triplets, retrieval_accuracy
@@ -87,8 +88,7 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         for name in ("steps", "batch_size", "grasps_per_bin", "checkpoint_every"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name}={getattr(self, name)}: expected >= 1")
+            check_positive_int(name, getattr(self, name))
         if self.batch_size < 2:
             raise ValueError(f"batch_size={self.batch_size}: the n-pairs loss needs >= 2 grasps a batch")
         if self.lr <= 0:

@@ -14,6 +14,7 @@ from typing import Any
 import gymnasium as gym
 import torch
 
+from g2v_sb3.checks import check_positive_int, check_probability
 from g2v_sb3.instance.critic import CONDITIONINGS, SCENES, GoalGraspCritic, InstanceGraspPolicy
 from g2v_sb3.representation.embedding import Grasp2Vec
 from g2v_sb3.reward.labels import LabelScheme
@@ -128,13 +129,9 @@ class LoopConfig:
         if not isinstance(self.composite, bool):
             raise ValueError(f"composite={self.composite!r}: expected True or False")
         for name in _POSITIVE_INTS:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name}={value!r}: expected an integer >= 1")
+            check_positive_int(name, getattr(self, name))
         for name in _PROBABILITIES:
-            value = getattr(self, name)
-            if not 0.0 <= value <= 1.0:
-                raise ValueError(f"{name}={value!r}: expected a probability in [0, 1]")
+            check_probability(name, getattr(self, name))
         if self.steps_per_grasp < 0 or self.lr <= 0:
             raise ValueError(f"steps_per_grasp={self.steps_per_grasp!r}, lr={self.lr!r}: expected >= 0 and > 0")
 

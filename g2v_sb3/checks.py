@@ -1,0 +1,35 @@
+"""Argument checks shared by every stage: each raises ``ValueError`` naming the value and what was expected.
+
+Example:
+    >>> check_positive_int("bins", 3)
+    3
+    >>> check_positive_int("bins", 0)
+    Traceback (most recent call last):
+    ...
+    ValueError: bins=0: expected an integer >= 1
+    >>> check_probability("random_eps", 1.5)
+    Traceback (most recent call last):
+    ...
+    ValueError: random_eps=1.5: expected a probability in [0, 1]
+"""
+
+from __future__ import annotations
+
+import numbers
+
+
+def check_positive_int(name: str, value: object) -> int:
+    """``value`` as an int if it is an integer >= 1 (not a bool)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
+        raise ValueError(f"{name}={value!r}: expected an integer >= 1")
+    return int(value)
+
+
+def check_probability(name: str, value: object) -> float:
+    """``value`` as a float if it is a number in [0, 1]."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0.0 <= float(value) <= 1.0:
+        raise ValueError(f"{name}={value!r}: expected a probability in [0, 1]")
+    return float(value)
+
+
+__all__ = ["check_positive_int", "check_probability"]
