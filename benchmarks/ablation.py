@@ -42,10 +42,13 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks import common
-from benchmarks.ablation_report import RESULTS, cached_dir, gather, report
-from benchmarks.ablation_rows import LABEL_ROWS, TABLE_ROWS, iter_rows, row
-from g2v_sb3.instance.algorithm1 import LoopConfig, run_loop, train_es_autoencoder
+if __package__ in (None, ""):  # run as `python benchmarks/ablation.py`: `benchmarks` is the checkout's, not installed
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks import common  # noqa: E402
+from benchmarks.ablation_report import RESULTS, cached_dir, gather, report  # noqa: E402
+from benchmarks.ablation_rows import LABEL_ROWS, TABLE_ROWS, iter_rows, row  # noqa: E402
+from g2v_sb3.instance.algorithm1 import LoopConfig, run_loop, train_es_autoencoder  # noqa: E402
 
 #: Each preset: the rows it runs by default and the LoopConfig settings of every row.
 PRESETS: dict[str, dict[str, Any]] = {
