@@ -32,7 +32,7 @@ if __package__ in (None, ""):  # run as `python benchmarks/<name>.py`: `benchmar
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import g2v_envs  # noqa: F401  (registers the ids)
-from benchmarks.common import args_from, dataclass_parser, parent_parser, results_path, write_results
+from benchmarks.common import parse_script_args, results_path, write_results
 from g2v_sb3.representation.embedding import Grasp2Vec
 from g2v_sb3.reward.relabel import GoalRelabelingReplayBuffer, replay_buffer_nbytes
 
@@ -171,12 +171,8 @@ def main(args: Args) -> dict[str, Any]:
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
-    """Command-line arguments as :class:`Args`."""
-    p = dataclass_parser(Args, description=__doc__, parents=[parent_parser(seed=Args.seed)], exclude=("seed", "out"))
-    p.add_argument("--out", default=None, help="the JSON (default: buffer_memory.json in --results)")
-    ns = p.parse_args(argv)
-    ns.out = str(ns.out or results_path("buffer_memory", ns.results))
-    return args_from(ns, Args)
+    """Command-line flags for :class:`Args`."""
+    return parse_script_args(Args, "buffer_memory", __doc__, argv, out_type=str)
 
 
 if __name__ == "__main__":

@@ -33,7 +33,7 @@ if __package__ in (None, ""):  # run as `python benchmarks/<name>.py`: `benchmar
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import g2v_envs
-from benchmarks.common import args_from, dataclass_parser, parent_parser, results_path, write_results
+from benchmarks.common import parse_script_args, results_path, write_results
 from g2v_envs.collect import run_worker
 from g2v_envs.objects import MESH_SCALE, mesh_vertices, object_set
 from g2v_envs.protocol import CollectConfig
@@ -301,11 +301,7 @@ def main(args: Args) -> dict:
 
 def parse_args(argv: list[str] | None = None) -> Args:
     """Command-line flags for :class:`Args`."""
-    p = dataclass_parser(Args, description=__doc__, parents=[parent_parser(seed=Args.seed)], exclude=("seed", "out"))
-    p.add_argument("--out", type=Path, default=None, help="the JSON (default: collect_throughput.json in --results)")
-    ns = p.parse_args(argv)
-    ns.out = ns.out or results_path("collect_throughput", ns.results)
-    return args_from(ns, Args)
+    return parse_script_args(Args, "collect_throughput", __doc__, argv)
 
 
 if __name__ == "__main__":

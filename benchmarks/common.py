@@ -248,6 +248,28 @@ def args_from(namespace: argparse.Namespace, cls: type[T]) -> T:
     return cls(**kwargs)
 
 
+def script_parser(cls: type, description: str | None, out_help: str, out_type: type = Path
+                  ) -> argparse.ArgumentParser:
+    """The parser of a script whose flags are its ``Args`` dataclass ``cls`` (:func:`dataclass_parser`), with the
+    common ``--results``/``--seed`` (:func:`parent_parser`, ``cls.seed`` the default) and its own ``--out``.
+    """
+    seed = getattr(cls, "seed", None)
+    p = dataclass_parser(cls, description=description, parents=[parent_parser(seed=seed)], exclude=("seed", "out"))
+    p.add_argument("--out", type=out_type, default=None, help=out_help)
+    return p
+
+
+def parse_script_args(cls: type[T], name: str, description: str | None, argv: Sequence[str] | None = None,
+                      out_type: type = Path) -> T:
+    """``cls`` from the command line of :func:`script_parser`; ``--out`` defaults to ``name``'s JSON in
+    ``--results`` (:func:`results_path`).
+    """
+    p = script_parser(cls, description, f"the JSON (default: {name}.json in --results)", out_type)
+    ns = p.parse_args(argv)
+    ns.out = out_type(ns.out or results_path(name, ns.results))
+    return args_from(ns, cls)
+
+
 def _is_tuple(hint: Any) -> bool:
     if typing.get_origin(hint) in (typing.Union, types.UnionType):
         return any(_is_tuple(a) for a in typing.get_args(hint))

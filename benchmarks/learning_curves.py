@@ -31,7 +31,7 @@ import torch
 if __package__ in (None, ""):  # run as `python benchmarks/<name>.py`: `benchmarks` is the checkout's, not installed
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.common import RESULTS_DIR, args_from, dataclass_parser, parent_parser, write_results
+from benchmarks.common import RESULTS_DIR, args_from, script_parser, write_results
 
 RUNS = ("qtopt-pose", "qtopt-pose-g2v", "qtopt-continuous", "dqn-discrete")
 SPLITS = ("train", "test")
@@ -267,8 +267,7 @@ def plot(results: dict[str, Any], path: Path) -> None:
 # -- main ----------------------------------------------------------------------------------------------------------
 def parse_args(argv: list[str] | None = None) -> Args:
     """Command-line arguments as :class:`Args`."""
-    p = dataclass_parser(Args, description=__doc__, parents=[parent_parser(seed=Args.seed)], exclude=("seed", "out"))
-    p.add_argument("--out", type=Path, default=None, help="folder for the JSON and the PNG (default: --results)")
+    p = script_parser(Args, __doc__, "folder for the JSON and the PNG (default: --results)")
     ns = p.parse_args(argv)
     given = " ".join(ns.runs)
     ns.runs = tuple(r for item in ns.runs for r in item.split(",") if r)  # `--runs a,b` as well as `--runs a b`
