@@ -163,6 +163,121 @@ def grasp_proposals(depth: np.ndarray, calibration: CameraCalibration, rng: np.r
     return [plan_grasp(depth, calibration, seed, radius=radius) for seed in seeds]
 
 
+#: Height steps (metres) between neighbouring pixels from which two touching objects are told apart.
+EDGE_HEIGHT = 0.008
+#: Segments of fewer pixels are noise (a corner of the tray, a sliver between two objects).
+MIN_SEGMENT_PIXELS = 4
+#: Clearance (metres) beyond which another object no longer makes a segment harder to grasp.
+CLEARANCE_CAP = 0.03
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One object as the depth image shows it, and the grasp planned for it.
+
+    Attributes:
+        label: its label in :func:`segment_objects`' image.
+        plan: the grasp: the centre of the segment's box along its principal axes, the fingers closing across the
+            minor axis (the privileged scripted grasp's rule, on what the camera sees).
+        n_pixels: pixels of the segment.
+        top: its highest point above the floor (metres).
+        width: its extent across the minor axis, along which the fingers close (metres).
+        length: its extent along the major axis (metres).
+        clearance: horizontal distance (metres) from the grasp centre to the nearest pixel of another object.
+        score: how likely the grasp holds, for ranking (:data:`n_pixels` times the clearance, capped at
+            :data:`CLEARANCE_CAP`: large, free-standing objects hold most often).
+    """
+
+    label: int
+    plan: GraspPlan
+    n_pixels: int
+    top: float
+    width: float
+    length: float
+    clearance: float
+    score: float
+
+
+def segment_objects(depth: np.ndarray, calibration: CameraCalibration, workspace: tuple[np.ndarray, np.ndarray],
+                    edge: float = EDGE_HEIGHT, min_pixels: int = MIN_SEGMENT_PIXELS) -> tuple[np.ndarray, np.ndarray]:
+    """Objects segmented from a depth image: the pixels inside ``workspace`` that stand above the tray floor, split
+    where the height steps by ``edge`` or more between neighbours (one object on or beside another), each part
+    then grown back over the step pixels it borders.
+
+    Args:
+        depth: ``(H, W)`` metres along the optical axis (an env's ``info["scene_depth"]``).
+        calibration: the scene camera's (``info["scene_calibration"]``).
+        workspace: (low, high) world (x, y) corners where grasps may go (an env's ``pose_workspace``).
+        edge: the height step (metres) that separates two objects.
+        min_pixels: smaller parts are noise (their pixels join a neighbour, or nothing).
+
+    Returns:
+        ``(labels, points)``: ``(H, W)`` int32 labels (0: floor, walls and noise; 1..K: one segment each) and the
+        ``(H, W, 3)`` world points of the pixels.
+
+    Raises:
+        ValueError: a depth image that is not the calibration's size.
+    """
+    depth = np.asarray(depth, dtype=np.float64)
+    if depth.shape != (calibration.height, calibration.width):
+        raise ValueError(f"depth of shape {depth.shape}: expected ({calibration.height}, {calibration.width})")
+    points = calibration.depth_to_points(depth)
+    lo, hi = (np.asarray(c, dtype=np.float64) for c in workspace)
+    inside = np.all((points[..., :2] >= lo) & (points[..., :2] <= hi), axis=-1)
+    height = (points[..., 2] - floor_height(points)).astype(np.float32)
+    mask = inside & (height > OBJECT_HEIGHT)
+    kernel = np.ones((3, 3), np.uint8)
+    step = cv2.dilate(height, kernel) - cv2.erode(height, kernel)  # the largest height step to a neighbour
+    n, labels = cv2.connectedComponents((mask & (step < edge)).astype(np.uint8), connectivity=4)
+    sizes = np.bincount(labels.ravel(), minlength=n)
+    keep = sizes >= min_pixels
+    keep[0] = False
+    labels = np.where(keep[labels], labels, 0).astype(np.int32)
+    for _ in range(max(depth.shape)):  # grow the parts back over the step pixels, a ring at a time
+        todo = mask & (labels == 0)
+        grown = cv2.dilate(labels.astype(np.float32), kernel).astype(np.int32)
+        new = todo & (grown > 0)
+        if not new.any():
+            break
+        labels[new] = grown[new]
+    rest = mask & (labels == 0)  # parts with no core at all (a thin object is all edge): each its own segment
+    if rest.any():
+        n_rest, rest_labels = cv2.connectedComponents(rest.astype(np.uint8), connectivity=8)
+        sizes = np.bincount(rest_labels[rest], minlength=n_rest)
+        big = rest & (sizes[rest_labels] >= min_pixels)
+        labels[big] = rest_labels[big] + labels.max()
+    _, dense = np.unique(labels, return_inverse=True)  # 1..K without gaps (0 stays 0: it is the smallest)
+    dense = dense.reshape(labels.shape).astype(np.int32)
+    return (dense if (labels == 0).any() else dense + 1), points
+
+
+def segment_grasps(depth: np.ndarray, calibration: CameraCalibration,
+                   workspace: tuple[np.ndarray, np.ndarray]) -> list[Segment]:
+    """Every segment of :func:`segment_objects` with its grasp, best :attr:`Segment.score` first."""
+    labels, points = segment_objects(depth, calibration, workspace)
+    height = points[..., 2] - floor_height(points)
+    segments = []
+    for label in range(1, int(labels.max()) + 1):
+        inside = labels == label
+        if not inside.any():
+            continue
+        xy = points[..., :2][inside]
+        centroid, yaw = across(xy, np.ones(len(xy)))
+        minor = np.array([np.cos(-yaw), np.sin(-yaw)])  # the closing direction (see across)
+        major = np.array([-minor[1], minor[0]])
+        a, b = (xy - centroid) @ minor, (xy - centroid) @ major
+        centre = centroid + minor * 0.5 * (a.min() + a.max()) + major * 0.5 * (b.min() + b.max())
+        others = points[..., :2][(labels > 0) & ~inside]
+        clearance = float(np.min(np.linalg.norm(others - centre, axis=1))) if len(others) else 1.0
+        row, col = np.argwhere(inside)[int(np.argmin(np.linalg.norm(xy - centre, axis=1)))]
+        plan = GraspPlan(float(centre[0]), float(centre[1]), yaw, (int(row), int(col)), points[row, col], True,
+                         int(inside.sum()))
+        segments.append(Segment(label, plan, int(inside.sum()), float(height[inside].max()),
+                                float(a.max() - a.min()), float(b.max() - b.min()), clearance,
+                                float(inside.sum() * min(clearance, CLEARANCE_CAP))))
+    return sorted(segments, key=lambda s: -s.score)
+
+
 def across(xy: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, float]:
     """The weighted centroid of ``(N, 2)`` world points and the gripper yaw (radians, in [-pi/2, pi/2)) that closes
     the fingers along their minor principal axis.
@@ -178,4 +293,5 @@ def across(xy: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, float]:
     return centre, (yaw + np.pi / 2) % np.pi - np.pi / 2
 
 
-__all__ = ["GraspPlan", "across", "floor_height", "grasp_proposals", "indiscriminate_plan", "plan_grasp"]
+__all__ = ["GraspPlan", "Segment", "across", "floor_height", "grasp_proposals", "indiscriminate_plan", "plan_grasp",
+           "segment_grasps", "segment_objects"]

@@ -1,0 +1,68 @@
+"""The depth-only grasp planner's segments on hand-made depth images, checked against a hand computation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from g2v_envs.cameras import CameraCalibration
+from g2v_sb3.instance.depth_grasp import segment_grasps, segment_objects
+
+# A camera 1 m above the floor z = 0 looking straight down, 640 px focal length: at the floor a pixel spans
+# 1/640 m; at height z it spans (1 - z)/640 m. Image rows grow towards -y, columns towards +x.
+K = np.array([[640.0, 0, 31.5], [0, 640.0, 31.5], [0, 0, 1]])
+DOWN = np.diag([1.0, -1.0, -1.0, 1.0]) @ np.array([[1.0, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, -1], [0, 0, 0, 1]])
+CAL = CameraCalibration(K, DOWN, 64, 64)
+WORKSPACE = (np.array([-0.045, -0.045]), np.array([0.045, 0.045]))
+
+
+def _floor() -> np.ndarray:
+    return np.full((64, 64), 1.0)
+
+
+def _x(col: float, z: float) -> float:
+    return (col - 31.5) * (1.0 - z) / 640.0
+
+
+def test_one_box_is_one_segment_grasped_at_its_centre_across_its_narrow_side() -> None:
+    depth = _floor()
+    depth[24:40, 12:52] = 0.97  # 3 cm high, 40 px along x, 16 px along y: the fingers close along y (yaw +-pi/2)
+    (seg,) = segment_grasps(depth, CAL, WORKSPACE)
+    centre_x = (_x(12, 0.03) + _x(51, 0.03)) / 2  # the box's end pixels' centres
+    assert seg.plan.x == pytest.approx(centre_x, abs=1e-6) and seg.plan.y == pytest.approx(0.0, abs=1e-6)
+    assert abs(seg.plan.yaw) == pytest.approx(np.pi / 2, abs=1e-6)
+    assert seg.n_pixels == 16 * 40 and seg.top == pytest.approx(0.03, abs=1e-6)
+    assert seg.width == pytest.approx(15 * 0.97 / 640, abs=1e-6) and seg.length == pytest.approx(39 * 0.97 / 640)
+    assert seg.clearance == 1.0  # nothing else in the bin
+
+
+def test_two_touching_boxes_of_different_heights_are_two_segments() -> None:
+    depth = _floor()
+    depth[20:44, 10:30] = 0.97  # 3 cm high, columns 10-29
+    depth[20:44, 30:46] = 0.98  # 2 cm high, touching it: columns 30-45
+    labels, _ = segment_objects(depth, CAL, WORKSPACE)
+    assert labels.max() == 2
+    assert len(np.unique(labels[20:44, 10:30])) == 1 and len(np.unique(labels[20:44, 30:46])) == 1
+    assert labels[30, 20] != labels[30, 40] and labels[0, 0] == 0
+    tall, low = sorted(segment_grasps(depth, CAL, WORKSPACE), key=lambda s: -s.top)
+    assert tall.plan.x == pytest.approx((_x(10, 0.03) + _x(29, 0.03)) / 2, abs=1e-6)
+    assert low.plan.x == pytest.approx((_x(30, 0.02) + _x(45, 0.02)) / 2, abs=1e-6)
+    assert tall.clearance < 0.02 and low.clearance < 0.02  # they touch: each is close to the other
+    # Both are taller along y than wide along x: the fingers close along x (yaw 0).
+    assert abs(tall.plan.yaw) < 1e-6 and abs(low.plan.yaw) < 1e-6
+    # The larger, with the same clearance, ranks first.
+    assert segment_grasps(depth, CAL, WORKSPACE)[0].label == tall.label
+
+
+def test_a_thin_object_is_kept_and_grasped_across() -> None:
+    depth = _floor()
+    depth[31:33, 14:50] = 0.99  # a 1 cm high rod two pixels wide along x: all of it is edge
+    (seg,) = segment_grasps(depth, CAL, WORKSPACE)
+    assert seg.n_pixels == 2 * 36 and abs(seg.plan.yaw) == pytest.approx(np.pi / 2, abs=1e-6)
+    assert seg.plan.y == pytest.approx(0.0, abs=1e-6)
+
+
+def test_an_empty_bin_has_no_segments_and_bad_input_is_refused() -> None:
+    assert segment_grasps(_floor(), CAL, WORKSPACE) == []
+    with pytest.raises(ValueError, match=r"depth of shape \(32, 32\): expected \(64, 64\)"):
+        segment_objects(np.ones((32, 32)), CAL, WORKSPACE)
