@@ -66,3 +66,49 @@ def test_an_empty_bin_has_no_segments_and_bad_input_is_refused() -> None:
     assert segment_grasps(_floor(), CAL, WORKSPACE) == []
     with pytest.raises(ValueError, match=r"depth of shape \(32, 32\): expected \(64, 64\)"):
         segment_objects(np.ones((32, 32)), CAL, WORKSPACE)
+
+
+def test_a_seen_bin_where_the_blob_pixel_planner_misses_and_the_segment_planner_holds() -> None:
+    """Seen bin 20 of 6 objects (found by trying bins 20 onwards): the random blob pixel's grasp holds nothing,
+    the best segment's holds an object. Both from the same fresh bin, the depth image alone."""
+    import gymnasium as gym
+
+    import g2v_envs  # noqa: F401
+    from g2v_sb3.instance.depth_grasp import indiscriminate_plan
+
+    env = gym.make("g2v/KukaBinGrasp-v0", object_split="train", n_objects=6, control="pose", depth=True)
+    base = env.unwrapped
+    try:
+        held = []
+        for planner in ("blob_pixel", "segments"):
+            _, info = env.reset(seed=20)
+            if planner == "segments":
+                plan = segment_grasps(info["scene_depth"], info["scene_calibration"], base.pose_workspace)[0].plan
+            else:
+                plan = indiscriminate_plan(info["scene_depth"], info["scene_calibration"], np.random.default_rng(20),
+                                           base.pose_workspace)
+            held.append(bool(env.step(base.pose_action(plan.x, plan.y, plan.yaw))[4]["grasp_success"]))
+    finally:
+        env.close()
+    assert held == [False, True]
+
+
+def test_the_hold_benchmark_pairs_every_planner_on_the_same_bins(tmp_path) -> None:
+    import json
+
+    from benchmarks import grasp_hold
+
+    result = grasp_hold.main(["--bins", "2", "--seed", "20", "--results", str(tmp_path)])
+    saved = json.loads((tmp_path / "grasp_hold.json").read_text())
+    assert saved["splits"]["train"]["rates"] == result["splits"]["train"]["rates"]
+    for split in ("train", "test"):
+        r = result["splits"][split]
+        assert set(r["rates"]) == {"scripted", "blob_pixel", "segments"}
+        for name, trials in r["trials"].items():
+            assert len(trials) == 2 and r["rates"][name]["held"] == sum(trials) / 2
+        pair = r["paired"]["segments - blob_pixel"]
+        d = np.array(r["trials"]["segments"]) - np.array(r["trials"]["blob_pixel"])
+        assert pair["n"] == 2 and pair["mean"] == d.mean()
+    # seen bin 20, as in the test above: the blob pixel misses, the segment holds
+    assert result["splits"]["train"]["trials"]["blob_pixel"][0] == 0.0
+    assert result["splits"]["train"]["trials"]["segments"][0] == 1.0
