@@ -139,6 +139,10 @@ BENCHMARKS: tuple[Benchmark, ...] = (
               paper=("--trials", "700", "--ablation-trials", "700", "--planner-trials", "700", "--curve-trials", "300",
                      "--composite-trials", "700"), outputs=("localise_grasp.json",),
               note="paper: the paper's 700 trials a cell (300 per other threshold)"),
+    Benchmark("grasp_hold", "how often the first grasp of a bin holds something: the depth-segment planner beside "
+              "today's planner and the privileged scripted grasp", Costs(10, 1140, 1140), ("--bins", "2"),
+              outputs=("grasp_hold.json",), has_seed=True,
+              note="its default seeds (7000 on) are bins the planner was not designed on"),
     Benchmark("learning_curves", "indiscriminate grasp success against env steps: QT-Opt and DQN beside a random "
               "policy", Costs(8, 1500, 15000),
               ("--steps", "8", "--eval-every", "4", "--eval-episodes", "1", "--random-episodes", "2", "--runs",

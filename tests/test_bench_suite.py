@@ -48,7 +48,7 @@ def test_list_names_every_benchmark_with_a_cost_per_preset() -> None:
     header, *lines = text.splitlines()
     assert header.split()[-3:] == ["smoke", "cpu", "paper"]
     rows = {line.split()[0]: line for line in lines if line and not line.startswith(" ")}
-    assert set(NAMES) <= set(rows) and len(NAMES) == 13
+    assert set(NAMES) <= set(rows) and len(NAMES) == 14
     for b in BENCHMARKS:
         assert b.measures in rows[b.name]
         assert rows[b.name].rstrip().endswith("= cpu") == (b.paper is None)  # a paper budget of its own, or said
@@ -58,7 +58,7 @@ def test_smoke_run_writes_every_benchmark_json_with_plausible_figures(smoke: tup
     results, data = smoke
     expected = {"throughput", "collect_throughput", "buffer_memory", "scene_camera", "embedding_table",
                 "embedding_eval_held_objects", "localisation_misses", "localise_grasp", "learning_curves",
-                "policy_image_use", "pose_critic_offline", "distributed_loop"}
+                "policy_image_use", "pose_critic_offline", "distributed_loop", "grasp_hold"}
     assert expected <= set(data), sorted(data)
     for name in expected:  # the provenance write_results stamps
         assert data[name]["commit"] and len(data[name]["date"]) == 10 and data[name]["machine"], name
@@ -89,6 +89,8 @@ def test_smoke_run_writes_every_benchmark_json_with_plausible_figures(smoke: tup
     critics = data["pose_critic_offline"]["critics"]
     assert len(critics) == 5 and all(_rate(c["final_val_auc"]) and _rate(c["greedy_success"])
                                      for c in critics.values())
+    hold = data["grasp_hold"]["splits"]
+    assert all(_rate(r["rates"][p]["held"]) and r["rates"][p]["n"] == 2 for r in hold.values() for p in r["rates"])
     one = data["distributed_loop"]["runs"][0]
     assert one["collectors"] == 1 and one["grasps"] > 0 and one["grasps_per_s"] > 0
     assert one["ratio_over_one_process"] == 1
