@@ -6,7 +6,16 @@ import numpy as np
 import pytest
 
 from g2v_envs.cameras import CameraCalibration
-from g2v_sb3.instance.depth_grasp import segment_grasps, segment_objects
+from g2v_sb3.instance.depth_grasp import (
+    CELL,
+    KINDS,
+    GraspPlan,
+    grasp_candidates,
+    grasp_crop,
+    height_map,
+    segment_grasps,
+    segment_objects,
+)
 
 # A camera 1 m above the floor z = 0 looking straight down, 640 px focal length: at the floor a pixel spans
 # 1/640 m; at height z it spans (1 - z)/640 m. Image rows grow towards -y, columns towards +x.
@@ -66,6 +75,58 @@ def test_an_empty_bin_has_no_segments_and_bad_input_is_refused() -> None:
     assert segment_grasps(_floor(), CAL, WORKSPACE) == []
     with pytest.raises(ValueError, match=r"depth of shape \(32, 32\): expected \(64, 64\)"):
         segment_objects(np.ones((32, 32)), CAL, WORKSPACE)
+
+
+def test_two_touching_boxes_of_one_height_are_one_segment_whose_halves_are_the_boxes() -> None:
+    depth = _floor()
+    depth[24:40, 8:28] = 0.97  # two 3 cm boxes side by side along x, 20 px each, touching: one segment
+    depth[24:40, 28:48] = 0.97
+    cands = grasp_candidates(depth, CAL, WORKSPACE)
+    assert {c.segment.label for c in cands} == {1}
+    kinds = [KINDS[c.kind] for c in cands]
+    assert kinds == ["box", "box_turned", "centroid", "half", "half"]  # flat: no separate top part
+    box, turned, centroid, *halves = (c.plan for c in cands)
+    assert box.x == pytest.approx((_x(8, 0.03) + _x(47, 0.03)) / 2, abs=1e-6)
+    assert abs(box.yaw) == pytest.approx(np.pi / 2, abs=1e-6) and abs(turned.yaw) < 1e-6
+    assert centroid.x == pytest.approx(box.x, abs=1e-6)
+    # The 1-D 2-means cuts between the boxes: each half's box centre is a box's centre.
+    xs = sorted(h.x for h in halves)
+    assert xs[0] == pytest.approx((_x(8, 0.03) + _x(27, 0.03)) / 2, abs=1e-6)
+    assert xs[1] == pytest.approx((_x(28, 0.03) + _x(47, 0.03)) / 2, abs=1e-6)
+
+
+def test_a_sloping_object_gets_a_grasp_of_its_top_part() -> None:
+    depth = _floor()
+    cols = np.arange(16, 48)
+    depth[24:40, 16:48] = 1.0 - (0.01 + 0.002 * (cols - 16))  # rising 2 mm a column, 1 to 7.2 cm: no edge step
+    cands = grasp_candidates(depth, CAL, WORKSPACE)
+    assert {c.segment.label for c in cands} == {1}
+    (top,) = [c.plan for c in cands if KINDS[c.kind] == "top"]
+    (box,) = [c.plan for c in cands if KINDS[c.kind] == "box"]
+    # The top part is the columns within 1.5 cm of the 7.2 cm top, 40-47 (5.8-7.2 cm): grasped at their middle.
+    lo, hi = _x(40, 0.058), _x(47, 0.072)
+    assert lo - 1e-6 <= top.x <= hi + 1e-6 and top.x > box.x + 0.01
+
+
+def test_the_height_map_and_the_crop_in_the_gripper_frame() -> None:
+    depth = _floor()
+    depth[24:40, 12:52] = 0.97  # 3 cm high, long along x
+    points = CAL.depth_to_points(depth)
+    heights, origin = height_map(points, WORKSPACE)
+    # The box's cells read 3 cm, the floor's 0, with no holes left where no pixel fell.
+    ij = np.floor((np.array([0.0, 0.0]) - origin) / CELL).astype(int)
+    assert heights[ij[0], ij[1]] == pytest.approx(0.03, abs=1e-6) and heights[1, 1] == pytest.approx(0.0, abs=1e-6)
+    box = heights[ij[0] - 4:ij[0] + 4, ij[1] - 2:ij[1] + 2]
+    assert np.all(box == pytest.approx(0.03, abs=1e-6))
+    # Fingers closing along y (yaw pi/2): the crop's columns run along y, its rows along x. The box, 6 cm along x
+    # (40 px of 1.5 mm) and 2.4 cm along y, covers the crop's middle 15 rows (6 cm of 4 mm cells) and ~6 columns;
+    # turned by a quarter, the other way round.
+    across = grasp_crop(heights, origin, GraspPlan(0.0, 0.0, np.pi / 2, (32, 32), points[32, 32], True, 1))
+    along = grasp_crop(heights, origin, GraspPlan(0.0, 0.0, 0.0, (32, 32), points[32, 32], True, 1))
+    assert np.all(across[5:19, 12] > 0.029) and np.all(across[:3, 12] < 0.001) and np.all(across[21:, 12] < 0.001)
+    assert (across[12] > 0.015).sum() in (5, 6, 7)
+    # Yaw 0: columns along +x, rows along +y; yaw pi/2: columns along -y, rows along +x.
+    assert np.array_equal(along > 0.015, np.flipud(across.T) > 0.015)
 
 
 def test_a_seen_bin_where_the_blob_pixel_planner_misses_and_the_segment_planner_holds() -> None:

@@ -255,23 +255,24 @@ def segment_grasps(depth: np.ndarray, calibration: CameraCalibration,
                    workspace: tuple[np.ndarray, np.ndarray]) -> list[Segment]:
     """Every segment of :func:`segment_objects` with its grasp, best :attr:`Segment.score` first."""
     labels, points = segment_objects(depth, calibration, workspace)
-    height = points[..., 2] - floor_height(points)
+    return _segments(labels, points, points[..., 2] - floor_height(points))
+
+
+def _segments(labels: np.ndarray, points: np.ndarray, height: np.ndarray) -> list[Segment]:
     segments = []
     for label in range(1, int(labels.max()) + 1):
         inside = labels == label
         if not inside.any():
             continue
         xy = points[..., :2][inside]
+        plan = _box_plan(xy, points, inside)
         centroid, yaw = across(xy, np.ones(len(xy)))
         minor = np.array([np.cos(-yaw), np.sin(-yaw)])  # the closing direction (see across)
         major = np.array([-minor[1], minor[0]])
         a, b = (xy - centroid) @ minor, (xy - centroid) @ major
-        centre = centroid + minor * 0.5 * (a.min() + a.max()) + major * 0.5 * (b.min() + b.max())
+        centre = np.array([plan.x, plan.y])
         others = points[..., :2][(labels > 0) & ~inside]
         clearance = float(np.min(np.linalg.norm(others - centre, axis=1))) if len(others) else 1.0
-        row, col = np.argwhere(inside)[int(np.argmin(np.linalg.norm(xy - centre, axis=1)))]
-        plan = GraspPlan(float(centre[0]), float(centre[1]), yaw, (int(row), int(col)), points[row, col], True,
-                         int(inside.sum()))
         segments.append(Segment(label, plan, int(inside.sum()), float(height[inside].max()),
                                 float(a.max() - a.min()), float(b.max() - b.min()), clearance,
                                 float(inside.sum() * min(clearance, CLEARANCE_CAP))))
@@ -293,5 +294,146 @@ def across(xy: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, float]:
     return centre, (yaw + np.pi / 2) % np.pi - np.pi / 2
 
 
-__all__ = ["GraspPlan", "Segment", "across", "floor_height", "grasp_proposals", "indiscriminate_plan", "plan_grasp",
+#: Heightmap cell (metres) of :func:`height_map` and of the critic's crops.
+CELL = 0.004
+#: Crop side (cells) around a grasp centre, in the gripper's frame (:func:`grasp_crop`): 9.6 cm.
+CROP = 24
+#: Segments of at least this many pixels also get grasps at the centres of their two halves (2-means), since
+#: most large segments are two touching objects.
+SPLIT_PIXELS = 24
+#: How each candidate of :func:`grasp_candidates` was made (its index is the ``kind`` feature).
+KINDS = ("box", "box_turned", "centroid", "half", "top")
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A grasp proposal from a segment, for a grasp-success critic to rank.
+
+    Attributes:
+        segment: the segment it comes from.
+        plan: the grasp.
+        kind: index into :data:`KINDS`.
+    """
+
+    segment: Segment
+    plan: GraspPlan
+    kind: int
+
+
+def _box_plan(xy: np.ndarray, points: np.ndarray, inside: np.ndarray, turn: bool = False) -> GraspPlan:
+    centroid, yaw = across(xy, np.ones(len(xy)))
+    minor = np.array([np.cos(-yaw), np.sin(-yaw)])
+    major = np.array([-minor[1], minor[0]])
+    a, b = (xy - centroid) @ minor, (xy - centroid) @ major
+    centre = centroid + minor * 0.5 * (a.min() + a.max()) + major * 0.5 * (b.min() + b.max())
+    if turn:
+        yaw = (yaw + np.pi) % np.pi - np.pi / 2
+    return _plan_at(centre, yaw, points, inside)
+
+
+def _plan_at(centre: np.ndarray, yaw: float, points: np.ndarray, inside: np.ndarray) -> GraspPlan:
+    rows, cols = np.nonzero(inside)
+    k = int(np.argmin(np.linalg.norm(points[rows, cols, :2] - centre, axis=1)))
+    row, col = int(rows[k]), int(cols[k])
+    return GraspPlan(float(centre[0]), float(centre[1]), float(yaw), (row, col), points[row, col], True,
+                     int(inside.sum()))
+
+
+def grasp_candidates(depth: np.ndarray, calibration: CameraCalibration,
+                     workspace: tuple[np.ndarray, np.ndarray]) -> list[Candidate]:
+    """Several grasps of every segment of :func:`segment_grasps`: its box centre across the minor axis (the
+    segment plan) and across the major axis, its centroid, the box centres of its two halves when it is large
+    (:data:`SPLIT_PIXELS`), and the box centre of its top part (the pixels within 1.5 cm of its highest point: the
+    object on top of a pile). Segments in :func:`segment_grasps`' order, their candidates in :data:`KINDS` order.
+    """
+    labels, points = segment_objects(depth, calibration, workspace)
+    height = points[..., 2] - floor_height(points)
+    out = []
+    for seg in _segments(labels, points, height):
+        inside = labels == seg.label
+        xy = points[..., :2][inside]
+        out.append(Candidate(seg, seg.plan, 0))
+        out.append(Candidate(seg, _box_plan(xy, points, inside, turn=True), 1))
+        centroid, yaw = across(xy, np.ones(len(xy)))
+        out.append(Candidate(seg, _plan_at(centroid, yaw, points, inside), 2))
+        if seg.n_pixels >= SPLIT_PIXELS:
+            assignment = _halves(xy)
+            for part in (0, 1):
+                half = assignment == part
+                if half.sum() >= MIN_SEGMENT_PIXELS:
+                    sub = inside.copy()
+                    sub[inside] = half
+                    out.append(Candidate(seg, _box_plan(xy[half], points, sub), 3))
+        top = inside & (height > seg.top - 0.015)
+        if MIN_SEGMENT_PIXELS <= top.sum() < seg.n_pixels:
+            out.append(Candidate(seg, _box_plan(points[..., :2][top], points, top), 4))
+    return out
+
+
+def _halves(xy: np.ndarray) -> np.ndarray:
+    """0/1 for each of ``(N, 2)`` points: the split along their major axis that leaves the least variance of
+    their projections on it (a 1-D 2-means, exact and deterministic).
+    """
+    d = xy - xy.mean(axis=0)
+    major = np.linalg.eigh(d.T @ d)[1][:, 1]
+    t = d @ major
+    order = np.argsort(t, kind="stable")
+    ts = t[order]
+    n = len(ts)
+    k = np.arange(1, n)
+    c1, c2 = np.cumsum(ts)[:-1], ts.sum() - np.cumsum(ts)[:-1]
+    between = c1 ** 2 / k + c2 ** 2 / (n - k)  # maximising it minimises the within-halves variance
+    cut = int(np.argmax(between)) + 1
+    out = np.ones(n, dtype=np.int64)
+    out[order[:cut]] = 0
+    return out
+
+
+def height_map(points: np.ndarray, workspace: tuple[np.ndarray, np.ndarray], cell: float = CELL,
+               margin: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """A top-down heightmap (metres above the floor) of ``(H, W, 3)`` world points over ``workspace`` plus
+    ``margin``: the highest point in each ``cell``, cells that no point falls in filled from their neighbours.
+
+    Returns:
+        ``(heights, origin)``: the ``(rows, cols)`` float32 map, row ``i`` at world x ``origin[0] + (i + 0.5) *
+        cell``, column ``j`` at world y ``origin[1] + (j + 0.5) * cell``; and the ``(2,)`` origin.
+    """
+    lo = np.asarray(workspace[0], dtype=np.float64) - margin
+    hi = np.asarray(workspace[1], dtype=np.float64) + margin
+    shape = np.ceil((hi - lo) / cell).astype(int)
+    z = points[..., 2] - floor_height(points)
+    ij = np.floor((points[..., :2].reshape(-1, 2) - lo) / cell).astype(int)
+    ok = np.all((ij >= 0) & (ij < shape), axis=1)
+    flat = np.full(int(shape[0] * shape[1]), -np.inf, dtype=np.float64)
+    np.maximum.at(flat, ij[ok, 0] * shape[1] + ij[ok, 1], z.reshape(-1)[ok])
+    heights = flat.reshape(shape)
+    empty = ~np.isfinite(heights)
+    heights[empty] = 0.0
+    heights = heights.astype(np.float32)
+    for _ in range(4):  # a camera pixel covers more than a cell: fill the gaps ring by ring, from the highest
+        if not empty.any():
+            break
+        filled = cv2.dilate(heights, np.ones((3, 3), np.uint8))
+        new = empty & (filled > 0)
+        heights[new] = filled[new]
+        empty &= ~new
+    return heights, lo
+
+
+def grasp_crop(heights: np.ndarray, origin: np.ndarray, plan: GraspPlan, size: int = CROP,
+               cell: float = CELL) -> np.ndarray:
+    """The ``(size, size)`` patch of a :func:`height_map` around ``plan``'s centre in the gripper's frame: columns
+    run along the fingers' closing direction, rows along the fingers' faces, one ``cell`` apart.
+    """
+    c, s = np.cos(-plan.yaw), np.sin(-plan.yaw)
+    close, face = np.array([c, s]), np.array([-s, c])
+    k = (np.arange(size) - (size - 1) / 2) * cell
+    world = np.array([plan.x, plan.y]) + k[:, None, None] * face + k[None, :, None] * close
+    map_xy = ((world - origin) / cell - 0.5).astype(np.float32)
+    # cv2.remap reads (x: column, y: row): the map's columns are world y, its rows world x.
+    return cv2.remap(heights, map_xy[..., 1], map_xy[..., 0], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+__all__ = ["CELL", "CROP", "KINDS", "Candidate", "GraspPlan", "Segment", "across", "floor_height",
+           "grasp_candidates", "grasp_crop", "grasp_proposals", "height_map", "indiscriminate_plan", "plan_grasp",
            "segment_grasps", "segment_objects"]
