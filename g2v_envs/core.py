@@ -88,6 +88,10 @@ class GraspOutcome:
     postgrasp_depth: np.ndarray | None = None
 
 
+def _copied(r: RenderResult) -> RenderResult:
+    return RenderResult(r.rgb.copy(), r.segmentation.copy(), r.depth.copy())
+
+
 class GraspWorld:
     """One simulated bin-grasping cell.
 
@@ -110,6 +114,7 @@ class GraspWorld:
         self.timing = timing or GraspTiming()
         self.sim = Simulator(use_gui=use_gui)
         self.scene_camera = SCENE_CAMERA
+        self._arm_free: tuple[tuple, RenderResult] | None = None  # the last arm-free scene, by what it shows
         self._build()
 
     def _build(self) -> None:
@@ -209,18 +214,26 @@ class GraspWorld:
         """A scene image without the arm: the arm is hidden for the render (it shows nothing of the arm's own
         pixels and does not move anything).
         """
+        view, proj = self._scene_matrices
+        key = (self.sim.version, self.sim.hidden - {self.robot.body}, tuple(view), tuple(proj), self.image_size)
+        if self._arm_free is not None and self._arm_free[0] == key:
+            # Nothing has moved since the last one (the next episode of a bin that the grasp left alone).
+            return _copied(self._arm_free[1])
         self.sim.set_visible(self.robot.body, False)
         try:
-            return self.render_scene()
+            result = self.render_scene()
         finally:
             self.sim.set_visible(self.robot.body, True)
+        self._arm_free = (key, _copied(result))
+        return result
 
     def object_mask(self, segmentation: np.ndarray) -> np.ndarray:
         """Turn a body-id segmentation into object ids (int16, -1 where no object of the bin is)."""
-        mask = np.full(segmentation.shape, -1, dtype=np.int16)
-        for body, object_id in self.scene.object_of_body().items():
-            mask[segmentation == body] = object_id
-        return mask
+        by_body = self.scene.object_of_body()
+        lookup = np.full(max(by_body, default=0) + 2, -1, dtype=np.int16)  # index body + 1: -1 is background
+        lookup[np.fromiter(by_body, dtype=np.int64) + 1] = np.fromiter(by_body.values(), dtype=np.int64)
+        seg = np.asarray(segmentation)
+        return lookup[np.clip(seg, -1, len(lookup) - 2) + 1]
 
     # ------------------------------------------------------------------------------------------------------
     # bins

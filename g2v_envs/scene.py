@@ -49,6 +49,7 @@ class TrayConfig:
 
 #: Resting orientations computed per object (see :func:`stable_orientations`).
 N_STABLE_ORIENTATIONS = 12
+_STABLE: dict[Path, np.ndarray] = {}  # read from their cache files, by file
 
 
 def stable_orientations(urdf: Path, object_id: int) -> np.ndarray:
@@ -60,9 +61,13 @@ def stable_orientations(urdf: Path, object_id: int) -> np.ndarray:
     substeps a free tumble takes, while objects that land on each other still bounce and slide.
     """
     cache = urdf.with_name(f"stable_orientations_{N_STABLE_ORIENTATIONS}.npy")
+    if cache in _STABLE:  # a rebuilt world (every seeded reset) loads its objects again: read each file once
+        return _STABLE[cache]
     if cache.exists():
         try:
-            return np.load(cache)
+            _STABLE[cache] = np.load(cache)
+            _STABLE[cache].setflags(write=False)
+            return _STABLE[cache]
         except (OSError, ValueError):
             pass  # a torn write by a parallel worker: recompute
     rng = np.random.default_rng([2018, 11, object_id])
@@ -242,7 +247,7 @@ class BinScene:
             while n < max_substeps:
                 self.sim.step(check_every)
                 n += check_every
-                if all(max(self.sim.get_speed(b)[0], 0.1 * self.sim.get_speed(b)[1]) < speed for b in bodies):
+                if all(max(lin, 0.1 * ang) < speed for lin, ang in map(self.sim.get_speed, bodies)):
                     break
         finally:
             self.sim.set_solver_iterations()

@@ -57,6 +57,18 @@ Quat = tuple[float, float, float, float]
 TIME_STEP = 1.0 / 240.0
 
 
+class _BoundClient(bullet_client.BulletClient):
+    """A ``BulletClient`` that binds each pybullet function to its physics client once: the stock one builds a
+    ``functools.partial`` on every attribute access (~1.5 us, some 1,500 times a grasp).
+    """
+
+    def __getattr__(self, name: str) -> object:
+        attribute = super().__getattr__(name)
+        if name != "disconnect":  # the stock client marks itself disconnected on that lookup
+            self.__dict__[name] = attribute
+        return attribute
+
+
 @dataclass(frozen=True)
 class RenderResult:
     """One camera image.
@@ -85,11 +97,14 @@ class Simulator:
     def __init__(self, use_gui: bool = False, n_solver_iterations: int = 20) -> None:
         mode = pybullet.GUI if use_gui else pybullet.DIRECT
         with quiet_output():
-            self._client: bullet_client.BulletClient | None = bullet_client.BulletClient(connection_mode=mode)
+            self._client: bullet_client.BulletClient | None = _BoundClient(connection_mode=mode)
         self._colours: dict[int, list[tuple[int, tuple[float, ...]]]] = {}
         self._hidden: set[int] = set()
         #: Physics substeps run so far (a cost counter for benchmarks and tests).
         self.substeps = 0
+        #: Bumped by every call that can move or change a body (stepping, teleports of bases and joints, loading,
+        #: textures, a reset): two renders at the same version, camera and :attr:`hidden` bodies are the same image.
+        self.version = 0
         #: Called after every :meth:`step` (a video recorder hooks in here); None: nothing.
         self.step_hook: Callable[[], None] | None = None
         self.use_gui = use_gui
@@ -122,6 +137,7 @@ class Simulator:
 
     def reset_world(self) -> None:
         """Empty the world, freeing every shape and texture (``removeBody`` alone leaks memory)."""
+        self.version += 1
         self.client.resetSimulation()
         self._colours.clear()
         self._hidden.clear()
@@ -142,10 +158,12 @@ class Simulator:
         use_fixed_base: bool = False,
     ) -> int:
         """Load a URDF file (path relative to ``pybullet_data`` or absolute) and return its body id."""
+        self.version += 1
         return int(self.client.loadURDF(file_name, position, orientation, useFixedBase=use_fixed_base))
 
     def load_sdf(self, file_name: str) -> list[int]:
         """Load an SDF file and return its body ids."""
+        self.version += 1
         return [int(b) for b in self.client.loadSDF(file_name)]
 
     def create_boxes(
@@ -153,6 +171,7 @@ class Simulator:
         lateral_friction: float = 0.5,
     ) -> int:
         """A static body made of boxes (positions relative to the world origin); returns its body id."""
+        self.version += 1
         c = self.client
         n = len(half_extents)
         col = c.createCollisionShapeArray(
@@ -169,6 +188,7 @@ class Simulator:
 
     def apply_texture(self, body: int, png: str) -> None:
         """Load a PNG texture and put it on a body's visual shape (white base colour, so the texture shows)."""
+        self.version += 1
         tex = self.client.loadTexture(png)
         self.client.changeVisualShape(body, -1, textureUniqueId=tex, rgbaColor=[1.0, 1.0, 1.0, 1.0])
         self._colours.pop(body, None)
@@ -183,6 +203,11 @@ class Simulator:
             self._hidden.discard(body)
         else:
             self._hidden.add(body)
+
+    @property
+    def hidden(self) -> frozenset[int]:
+        """Bodies hidden with :meth:`set_visible`."""
+        return frozenset(self._hidden)
 
     def _link_colours(self, body: int) -> list[tuple[int, tuple[float, ...]]]:
         if body not in self._colours:
@@ -204,6 +229,7 @@ class Simulator:
 
     def set_pose(self, body: int, position: Floats, orientation: Floats) -> None:
         """Teleport a body's base and zero its velocity."""
+        self.version += 1
         c = self.client
         c.resetBasePositionAndOrientation(body, list(position), list(orientation))
         c.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
@@ -268,24 +294,31 @@ class Simulator:
 
     def reset_joints(self, body: int, joints: Sequence[int], positions: Floats) -> None:
         """Teleport joints (zero velocity) without simulating."""
-        c = self.client
+        self.version += 1
+        # One call a joint: resetJointStatesMultiDof leaves the world in another state (seeded rollouts differ).
+        reset = self.client.resetJointState
         for j, q in zip(joints, positions, strict=True):
-            c.resetJointState(body, j, float(q), 0.0)
+            reset(body, j, float(q), 0.0)
 
     def position_control(
         self, body: int, joints: Sequence[int], targets: Floats, forces: Floats,
         max_velocity: float | None = None, position_gain: float = 0.3, velocity_gain: float = 1.0,
     ) -> None:
-        """Drive joints towards targets with PD position motors (one call per joint: pybullet's array form has no
-        max-velocity argument).
+        """Drive joints towards targets with PD position motors (one call for all without ``max_velocity``; one call
+        per joint with it: pybullet's array form has no max-velocity argument).
         """
         c = self.client
-        for j, q, f in zip(joints, targets, forces, strict=True):
-            kwargs = {} if max_velocity is None else {"maxVelocity": max_velocity}
-            c.setJointMotorControl2(
-                body, j, pybullet.POSITION_CONTROL, targetPosition=float(q), force=float(f),
-                positionGain=position_gain, velocityGain=velocity_gain, **kwargs,
+        if max_velocity is None:
+            n = len(joints)
+            c.setJointMotorControlArray(
+                body, list(joints), pybullet.POSITION_CONTROL, targetPositions=[float(q) for q in targets],
+                forces=[float(f) for f in forces], positionGains=[position_gain] * n, velocityGains=[velocity_gain] * n,
             )
+            return
+        control = c.setJointMotorControl2
+        for j, q, f in zip(joints, targets, forces, strict=True):
+            control(body, j, pybullet.POSITION_CONTROL, targetPosition=float(q), force=float(f),
+                    positionGain=position_gain, velocityGain=velocity_gain, maxVelocity=max_velocity)
 
     def link_pose(self, body: int, link: int) -> tuple[np.ndarray, np.ndarray]:
         """World position and quaternion of a link's frame."""
@@ -313,6 +346,7 @@ class Simulator:
         for _ in range(n):
             step()
         self.substeps += n
+        self.version += 1
         if self.step_hook is not None:
             self.step_hook()
 

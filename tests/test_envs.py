@@ -240,3 +240,36 @@ def test_after_grasp_return_drops_back_every_object_a_grasp_lifted() -> None:
     _, after = env.reset()
     assert set(held) <= set(after["object_ids"])
     env.close()
+
+
+def test_a_reused_arm_free_scene_is_the_image_a_fresh_render_makes() -> None:
+    # After a grasp whose object is removed, nothing moves before the next episode's pre-grasp scene: the world
+    # hands back the post-grasp render (a copy) instead of rendering again. It must be that render's bytes, and
+    # anything that moves a body must make it render again.
+    from g2v_envs.scripted import scripted_pose_action
+
+    env = gym.make("g2v/KukaBinGrasp-v0", control="pose", n_objects=4, image_size=32, episodes_per_bin=5,
+                   after_grasp="remove", depth=True)
+    env.reset(seed=3)
+    w = env.unwrapped.world
+    reused = 0
+    for _ in range(4):
+        _, _, _, _, info = env.step(scripted_pose_action(env))
+        version = w.sim.version
+        obs, reset_info = env.reset()
+        reused += int(w.sim.version == version)  # nothing moved: the reset's scene was the post-grasp one
+        cached = w.arm_free_scene()
+        w._arm_free = None  # forget it: a fresh render
+        fresh = w.arm_free_scene()
+        for a, b in ((cached.rgb, fresh.rgb), (cached.segmentation, fresh.segmentation), (cached.depth, fresh.depth)):
+            assert a.tobytes() == b.tobytes()
+        assert obs.tobytes() == fresh.rgb.tobytes() and reset_info["scene_depth"].tobytes() == fresh.depth.tobytes()
+        assert obs is not info["postgrasp_scene"]  # a copy: writing into one image leaves the other as it is
+    assert reused >= 1
+    # A teleported object is seen at its new place.
+    before = w.arm_free_scene()
+    body = max((w.scene.body_of(o) for o in w.scene.in_bin), key=lambda b: int((before.segmentation == b).sum()))
+    pos, orn = w.sim.get_pose(body)
+    w.sim.set_pose(body, pos + np.array([0.0, 0.0, 0.05]), orn)
+    assert w.arm_free_scene().rgb.tobytes() != before.rgb.tobytes()
+    env.close()
