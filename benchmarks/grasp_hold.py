@@ -8,7 +8,10 @@ every planner, so the planners grasp the same scene and their difference is pair
 - ``blob_pixel``: today's indiscriminate planner (:func:`~g2v_sb3.instance.depth_grasp.indiscriminate_plan`: a
   random pixel of a random blob, the points within 2.5 cm of it);
 - ``segments``: objects segmented from the depth image, the best-scored segment's box centre across its minor axis
-  (:func:`~g2v_sb3.instance.depth_grasp.segment_grasps`), depth alone, no simulation truth.
+  (:func:`~g2v_sb3.instance.depth_grasp.segment_grasps`), depth alone, no simulation truth;
+- ``critic``: the candidates of every segment (:func:`~g2v_sb3.instance.depth_grasp.grasp_candidates`), the one
+  the shipped grasp-success critic ranks first (:mod:`g2v_sb3.instance.grasp_critic`, trained on its own outcomes
+  in bins of seen objects, seeds 20000 on), depth alone.
 
 Writes ``benchmarks/results/grasp_hold.json``. Usage: ``python benchmarks/grasp_hold.py --bins 300 --seed 7000``
 (the default seeds are a range the planner was not designed on: bins 1000-1079 of both splits were).
@@ -17,6 +20,7 @@ Writes ``benchmarks/results/grasp_hold.json``. Usage: ``python benchmarks/grasp_
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import time
 from collections.abc import Callable
@@ -33,6 +37,7 @@ import g2v_envs  # noqa: F401, E402  (registers the ids)
 from benchmarks.common import paired_difference, parent_parser, results_path, write_results  # noqa: E402
 from g2v_envs.scripted import scripted_pose_action  # noqa: E402
 from g2v_sb3.instance.depth_grasp import indiscriminate_plan, segment_grasps  # noqa: E402
+from g2v_sb3.instance.grasp_critic import GraspCritic, load_critic, ranked_candidates  # noqa: E402
 
 Planner = Callable[[gym.Env, dict[str, Any], np.random.Generator], np.ndarray]
 
@@ -56,7 +61,22 @@ def _segments(env: gym.Env, info: dict[str, Any], rng: np.random.Generator) -> n
     return base.pose_action(plan.x, plan.y, plan.yaw)
 
 
-PLANNERS: dict[str, Planner] = {"scripted": _scripted, "blob_pixel": _blob_pixel, "segments": _segments}
+def _critic(env: gym.Env, info: dict[str, Any], rng: np.random.Generator) -> np.ndarray:
+    base: Any = env.unwrapped
+    ranked = ranked_candidates(info["scene_depth"], info["scene_calibration"], base.pose_workspace, _shipped())
+    if not ranked:
+        return rng.uniform(-1.0, 1.0, 3).astype(np.float32)
+    plan = ranked[0][0].plan
+    return base.pose_action(plan.x, plan.y, plan.yaw)
+
+
+@functools.cache
+def _shipped() -> GraspCritic:
+    return load_critic()
+
+
+PLANNERS: dict[str, Planner] = {"scripted": _scripted, "blob_pixel": _blob_pixel, "segments": _segments,
+                                "critic": _critic}
 
 
 def first_grasps(split: str, seeds: range, n_objects: int, image_size: int) -> dict[str, Any]:
@@ -64,6 +84,7 @@ def first_grasps(split: str, seeds: range, n_objects: int, image_size: int) -> d
     env = gym.make("g2v/KukaBinGrasp-v0", object_split=split, n_objects=n_objects, image_size=image_size,
                    control="pose", depth=True)
     held: dict[str, dict[int, float]] = {name: {} for name in PLANNERS}
+    lifted: dict[str, dict[int, float]] = {name: {} for name in PLANNERS}
     plan_ms: dict[str, list[float]] = {name: [] for name in PLANNERS}
     try:
         for seed in seeds:
@@ -72,16 +93,22 @@ def first_grasps(split: str, seeds: range, n_objects: int, image_size: int) -> d
                 t0 = time.perf_counter()
                 action = planner(env, info, np.random.default_rng(seed))
                 plan_ms[name].append(1000 * (time.perf_counter() - t0))
-                held[name][seed] = float(env.step(action)[4]["grasp_success"])
+                info = env.step(action)[4]
+                held[name][seed] = float(info["grasp_success"])
+                # The simulation's truth, for the record: an object rose with the fingers (they can also read
+                # "holding" when jammed open on nothing that rises).
+                lifted[name][seed] = float(len(info["held_objects"]) > 0)
     finally:
         env.close()
     rates = {}
     for name, h in held.items():
         p = float(np.mean(list(h.values())))
         rates[name] = {"held": p, "se": float(np.sqrt(p * (1 - p) / len(h))), "n": len(h),
+                       "lifted": float(np.mean(list(lifted[name].values()))),
                        "plan_ms": float(np.median(plan_ms[name]))}
     paired = {f"{a} - {b}": dict(zip(("mean", "se", "n"), paired_difference(held[a], held[b]), strict=True))
-              for a, b in (("segments", "blob_pixel"), ("segments", "scripted"), ("blob_pixel", "scripted"))}
+              for a, b in (("critic", "segments"), ("critic", "scripted"), ("segments", "blob_pixel"),
+                           ("segments", "scripted"), ("blob_pixel", "scripted"))}
     return {"rates": rates, "paired": paired, "trials": {k: [v[s] for s in seeds] for k, v in held.items()}}
 
 
@@ -103,9 +130,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
               "target_held": 0.85, "splits": splits, "wall_s": time.perf_counter() - t0}
     for split, r in splits.items():
         line = ", ".join(f"{name} {100 * v['held']:.1f} +- {100 * v['se']:.1f} %" for name, v in r["rates"].items())
-        pair = r["paired"]["segments - blob_pixel"]
-        print(f"{split}: first grasp held something: {line}; segments - blob_pixel {100 * pair['mean']:+.1f} +- "
-              f"{100 * pair['se']:.1f} points ({pair['n']} bins)")
+        pairs = "; ".join(f"{k} {100 * v['mean']:+.1f} +- {100 * v['se']:.1f}" for k, v in r["paired"].items()
+                          if k in ("critic - segments", "segments - blob_pixel"))
+        print(f"{split}: first grasp held something: {line}; {pairs} points ({args.bins} bins)")
     write_results("grasp_hold", result, out=args.out)
     return result
 

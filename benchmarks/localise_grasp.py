@@ -10,6 +10,7 @@ object, the goal rejected by the similarity check, a wrong object kept).
 
 Configurations: the shipped 64 and 96 px weights with the depth planner (the main rows); the same without
 steering later heatmaps away from dropped objects (``avoid_rejected=0``, 64 px); the heatmap-only planner (64 px);
+the critic planner (64 px: the grasp critic's choice among the depth segments' candidates on the heatmap's blob);
 keep thresholds other than the paper's 0.7 (64 px; fewer trials); composite goals (the average of two goals'
 embeddings, success if either object is kept).
 
@@ -143,6 +144,8 @@ def configs(args: argparse.Namespace) -> list[Config]:
             rows.append(Config("no_avoid_rejected_64px", split, avoid_rejected=0.0, n_trials=args.ablation_trials))
         if args.planner_trials:
             rows.append(Config("heatmap_planner_64px", split, planner="heatmap", n_trials=args.planner_trials))
+        if args.critic_trials:
+            rows.append(Config("critic_planner_64px", split, planner="critic", n_trials=args.critic_trials))
         for thr in args.thresholds if args.curve_trials else ():
             rows.append(Config(f"threshold_{thr:.2f}_64px", split, threshold=thr, n_trials=args.curve_trials))
         if args.composite_trials:
@@ -225,6 +228,9 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--ablation-trials", type=int, default=300,
                    help="trials of the 64 px row without avoid_rejected (0: skip)")
     p.add_argument("--planner-trials", type=int, default=300, help="trials of the heatmap-only planner (0: skip)")
+    p.add_argument("--critic-trials", type=int, default=300,
+                   help="trials of the critic planner (the grasp critic's ranking of the depth segments' candidates "
+                        "on the heatmap's blob; 0: skip)")
     p.add_argument("--curve-trials", type=int, default=100, help="trials per other keep threshold (0: skip)")
     p.add_argument("--thresholds", type=float, nargs="+", default=[0.6, 0.8, 0.9])
     p.add_argument("--composite-trials", type=int, default=150, help="trials of composite goals (0: skip)")
@@ -232,7 +238,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--out", default=None, help="the JSON (default: localise_grasp.json in --results; and .md)")
     args = p.parse_args(argv)
     args.out = str(args.out or results_path("localise_grasp", args.results))
-    for name in ("trials", "ablation_trials", "planner_trials", "curve_trials", "composite_trials"):
+    for name in ("trials", "ablation_trials", "planner_trials", "critic_trials", "curve_trials", "composite_trials"):
         if getattr(args, name) < 0:
             p.error(f"--{name.replace('_', '-')}={getattr(args, name)}: expected a count >= 0")
     if args.trials < 1 or args.workers < 1:

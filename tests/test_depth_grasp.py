@@ -164,12 +164,13 @@ def test_the_hold_benchmark_pairs_every_planner_on_the_same_bins(tmp_path) -> No
     assert saved["splits"]["train"]["rates"] == result["splits"]["train"]["rates"]
     for split in ("train", "test"):
         r = result["splits"][split]
-        assert set(r["rates"]) == {"scripted", "blob_pixel", "segments"}
+        assert set(r["rates"]) == {"scripted", "blob_pixel", "segments", "critic"}
         for name, trials in r["trials"].items():
             assert len(trials) == 2 and r["rates"][name]["held"] == sum(trials) / 2
-        pair = r["paired"]["segments - blob_pixel"]
-        d = np.array(r["trials"]["segments"]) - np.array(r["trials"]["blob_pixel"])
-        assert pair["n"] == 2 and pair["mean"] == d.mean()
+        for a, b in (("segments", "blob_pixel"), ("critic", "segments")):
+            pair = r["paired"][f"{a} - {b}"]
+            d = np.array(r["trials"][a]) - np.array(r["trials"][b])
+            assert pair["n"] == 2 and pair["mean"] == d.mean()
     # seen bin 20, as in the test above: the blob pixel misses, the segment holds
     assert result["splits"]["train"]["trials"]["blob_pixel"][0] == 0.0
     assert result["splits"]["train"]["trials"]["segments"][0] == 1.0

@@ -48,3 +48,32 @@ def test_a_saved_critic_loads_to_the_same_probabilities_and_a_missing_one_is_nam
         load_critic(tmp_path / "missing.pt")
     with pytest.raises(ValueError, match="lengths 8, 8, 3"):
         train_critic(crops, scalars, np.zeros(3))
+
+
+def test_on_a_fixed_seen_bin_the_segment_plan_misses_and_the_shipped_critics_choice_holds() -> None:
+    import gymnasium as gym
+
+    import g2v_envs  # noqa: F401
+    from g2v_sb3.instance.depth_grasp import segment_grasps
+    from g2v_sb3.instance.grasp_critic import ranked_candidates
+
+    env = gym.make("g2v/KukaBinGrasp-v0", object_split="train", n_objects=6, control="pose", depth=True)
+    base = env.unwrapped
+    critic = load_critic()
+    try:
+        held = []
+        for planner in ("segments", "critic"):
+            _, info = env.reset(seed=7003)  # a benchmark bin (grasp_hold.py), not a training one (20000 on)
+            args = (info["scene_depth"], info["scene_calibration"], base.pose_workspace)
+            if planner == "segments":
+                plan = segment_grasps(*args)[0].plan
+            else:
+                ranked = ranked_candidates(*args, critic)
+                probabilities = [p for _, p in ranked]
+                assert probabilities == sorted(probabilities, reverse=True) and 0.0 < probabilities[-1] < 1.0
+                plan = ranked[0][0].plan
+            info = env.step(base.pose_action(plan.x, plan.y, plan.yaw))[4]
+            held.append((bool(info["grasp_success"]), len(info["held_objects"])))
+    finally:
+        env.close()
+    assert held[0] == (False, 0) and held[1][0] and held[1][1] >= 1

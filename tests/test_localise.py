@@ -110,6 +110,30 @@ def test_localising_grasper_fetches_seen_goals_and_checks_each_outcome() -> None
     assert np.mean([t.success_within(1) for t in trials]) < success
 
 
+def test_the_critic_planner_grasps_the_critics_best_candidate_on_the_heatmaps_blob() -> None:
+    """planner="critic": every attempt's grasp is one of the depth segments' candidates (the one the shipped
+    critic likes best among those on the peak's blob), never one like a grasp that held nothing, and it fetches
+    seen goals as the depth planner does (the same bins)."""
+    from g2v_sb3.instance.depth_grasp import grasp_candidates
+
+    grasper = LocalisingGrasper(Grasp2Vec.pretrained(), planner="critic")
+    trials = _trials(grasper, "train", range(100, 112))
+    assert len(trials) >= 10 and np.mean([t.success for t in trials]) >= 0.6
+    workspace = gym.make("g2v/KukaInstanceGrasp-v0", control="pose", depth=True).unwrapped.pose_workspace
+    for t in trials:
+        failed = []
+        for a in t.attempts:
+            plans = [c.plan for c in grasp_candidates(a.scene_depth, a.calibration, workspace)]
+            assert any(np.allclose([p.x, p.y, p.yaw], [a.plan.x, a.plan.y, a.plan.yaw]) for p in plans)
+            assert not any(np.hypot(f.x - a.plan.x, f.y - a.plan.y) < 0.01 and abs(f.yaw - a.plan.yaw) < 0.3
+                           for f in failed)
+            if not a.grasp_success:
+                failed.append(a.plan)
+    with pytest.raises(ValueError, match="workspace"):
+        a = trials[0].attempts[0]
+        grasper.plan(a.scene, a.scene_depth, a.calibration, grasper.goal_embedding(a.outcome))
+
+
 def test_composite_goal_fetches_either_object() -> None:
     grasper = LocalisingGrasper(Grasp2Vec.pretrained())
     trials = _trials(grasper, "train", range(200, 206), n_goals=2)

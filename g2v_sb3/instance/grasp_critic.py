@@ -264,7 +264,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seed", type=int, default=20000, help="first bin seed (default: 20000)")
     p.add_argument("--chunk", type=int, default=50, help="bins a chunk file (default: 50)")
     p.add_argument("--split", default="train", help="object split of the bins (default: train, the seen objects)")
-    p.add_argument("--epochs", type=int, default=40)
+    p.add_argument("--epochs", type=int, default=30)
     p.add_argument("--out", type=Path, default=SHIPPED, help=f"the critic (default: {SHIPPED})")
     args = p.parse_args(argv)
     if args.bins < 1 or args.chunk < 1:

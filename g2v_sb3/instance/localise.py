@@ -28,11 +28,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import cv2
 import gymnasium as gym
 import numpy as np
 import torch
 
 from g2v_sb3.instance.depth_grasp import GraspPlan, across, plan_grasp
+from g2v_sb3.instance.grasp_critic import GraspCritic, bin_inputs, load_critic
 from g2v_sb3.representation.embedding import Grasp2Vec, upsample_heatmap
 
 #: The paper's keep threshold on the cosine of the outcome's and the goal's embeddings.
@@ -47,7 +49,7 @@ OBJECT_RADIUS = 0.025
 DEFAULT_AVOID_REJECTED = 0.5
 #: A plan this close (metres) to a grasp that held nothing is turned and shifted before it is tried again.
 RETRY_RADIUS = 0.02
-PLANNERS = ("depth", "heatmap")
+PLANNERS = ("depth", "heatmap", "critic")
 
 
 @dataclass(frozen=True)
@@ -67,6 +69,7 @@ class Attempt:
         outcome: ``(h, w, 3)`` outcome image.
         similarity: cosine of the outcome's embedding and the goal's (NaN after a grasp that held nothing).
         kept: the similarity reached the threshold; the trial ended with this object.
+        scene_depth: ``(H, W)`` the depth image it was planned on.
     """
 
     plan: GraspPlan
@@ -80,6 +83,7 @@ class Attempt:
     outcome: np.ndarray
     similarity: float
     kept: bool
+    scene_depth: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -155,7 +159,11 @@ class LocalisingGrasper:
             the first grasp that holds something.
         max_attempts: grasps per trial.
         planner: ``"depth"`` (the object points near the heatmap's peak, weighted by the heatmap, give centre
-            and yaw) or ``"heatmap"`` (the peak's 3-D point, the yaw from the heatmap blob's principal axis).
+            and yaw), ``"heatmap"`` (the peak's 3-D point, the yaw from the heatmap blob's principal axis) or
+            ``"critic"`` (of the depth segments' candidates, the one with the highest product of the grasp
+            critic's probability that it holds and the heatmap's height at it, relative to the peak; candidates
+            like a grasp that held nothing are left out).
+        critic: the grasp-success critic of ``planner="critic"`` (default: the shipped one).
         avoid_rejected: after the check drops an object, later heatmaps of the trial use the goal vector minus
             this weight times the mean of the dropped outcomes' unit embeddings (scaled to the goal's norm), so
             that the peak leaves an object already judged wrong (it went back into the bin); 0 turns it off.
@@ -163,7 +171,7 @@ class LocalisingGrasper:
 
     def __init__(self, model: Grasp2Vec, threshold: float | None = DEFAULT_THRESHOLD,
                  max_attempts: int = DEFAULT_MAX_ATTEMPTS, planner: str = "depth",
-                 avoid_rejected: float = DEFAULT_AVOID_REJECTED) -> None:
+                 avoid_rejected: float = DEFAULT_AVOID_REJECTED, critic: GraspCritic | None = None) -> None:
         if threshold is not None and not (np.isfinite(threshold) and -1.0 <= threshold <= 1.0):
             raise ValueError(f"threshold={threshold!r}: expected None or a cosine in [-1, 1]")
         if isinstance(max_attempts, bool) or not isinstance(max_attempts, int) or max_attempts < 1:
@@ -177,6 +185,7 @@ class LocalisingGrasper:
         if not (np.isfinite(avoid_rejected) and avoid_rejected >= 0.0):
             raise ValueError(f"avoid_rejected={avoid_rejected!r}: expected a weight >= 0")
         self.avoid_rejected = float(avoid_rejected)
+        self.critic = critic if critic is not None or planner != "critic" else load_critic()
 
     # -- embedding ------------------------------------------------------------------------------------------
     @torch.no_grad()
@@ -208,7 +217,8 @@ class LocalisingGrasper:
 
     # -- planning -------------------------------------------------------------------------------------------
     def plan(self, scene: np.ndarray, depth: np.ndarray | None, calibration: Any, goal: np.ndarray,
-             failed: Sequence[GraspPlan] = (), rejected: Sequence[np.ndarray] = ()) -> tuple[GraspPlan, np.ndarray]:
+             failed: Sequence[GraspPlan] = (), rejected: Sequence[np.ndarray] = (),
+             workspace: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[GraspPlan, np.ndarray]:
         """The next grasp for ``goal`` in this scene, and the heatmap it came from.
 
         Args:
@@ -218,6 +228,8 @@ class LocalisingGrasper:
             goal: the goal vector (:meth:`goal_embedding`).
             failed: earlier plans of this trial whose grasps held nothing.
             rejected: unit outcome embeddings of this trial's grasps that the check dropped.
+            workspace: (low, high) world (x, y) where grasps may go (the env's ``pose_workspace``); the critic
+                planner needs it.
         """
         if depth is None:
             raise ValueError("planning needs info['scene_depth']: make the env with depth=True")
@@ -227,7 +239,13 @@ class LocalisingGrasper:
         heat = self.heatmap(scene, query)
         row, col = np.unravel_index(int(np.argmax(heat)), heat.shape)
         weights = np.clip(heat - 0.5 * heat.max(), 0.0, None)  # the peak's blob
-        if self.planner == "depth":
+        if self.planner == "critic":
+            if workspace is None:
+                raise ValueError("planner='critic' needs the workspace (the env's pose_workspace)")
+            chosen = self._critic_plan(weights, depth, calibration, workspace, failed)
+            if chosen is not None:
+                return chosen, heat
+        if self.planner in ("depth", "critic"):
             plan = plan_grasp(depth, calibration, (int(row), int(col)), weights=weights, radius=OBJECT_RADIUS)
         else:
             plan = _heatmap_plan(heat, weights, depth, calibration, (int(row), int(col)))
@@ -235,6 +253,24 @@ class LocalisingGrasper:
         if near:
             plan = retry_plan(plan, len(near))
         return plan, heat
+
+    def _critic_plan(self, weights: np.ndarray, depth: np.ndarray, calibration: Any,
+                     workspace: tuple[np.ndarray, np.ndarray], failed: Sequence[GraspPlan]) -> GraspPlan | None:
+        """The candidate that most likely holds the object under the heatmap's peak blob (None: no candidate on
+        the blob is left).
+        """
+        assert self.critic is not None
+        candidates, crops, scalars = bin_inputs(depth, calibration, workspace)
+        if not candidates or weights.max() <= 0:
+            return None
+        hot = cv2.blur((weights / weights.max()).astype(np.float32), (3, 3))
+        score = self.critic.probabilities(crops, scalars) * np.array([hot[c.plan.seed_pixel] for c in candidates])
+        for i, c in enumerate(candidates):
+            if any(np.hypot(f.x - c.plan.x, f.y - c.plan.y) < 0.01
+                   and abs((f.yaw - c.plan.yaw + np.pi / 2) % np.pi - np.pi / 2) < 0.3 for f in failed):
+                score[i] = 0.0
+        best = int(np.argmax(score))
+        return candidates[best].plan if score[best] > 0 else None
 
     # -- a trial --------------------------------------------------------------------------------------------
     def run(self, env: gym.Env, obs: dict[str, np.ndarray], info: dict[str, Any],
@@ -263,7 +299,9 @@ class LocalisingGrasper:
         rejected: list[np.ndarray] = []
         for k in range(self.max_attempts):
             scene, calibration = obs["observation"], info["scene_calibration"]
-            plan, heat = self.plan(scene, info["scene_depth"], calibration, goal_vec, failed, rejected)
+            depth = info["scene_depth"]
+            plan, heat = self.plan(scene, depth, calibration, goal_vec, failed, rejected,
+                                   base.pose_workspace)  # type: ignore[attr-defined]
             action = base.pose_action(plan.x, plan.y, plan.yaw)  # type: ignore[attr-defined]
             obs, _, _, _, info = env.step(action)
             held = bool(info["grasp_success"])
@@ -273,7 +311,7 @@ class LocalisingGrasper:
             mask = info.get("pregrasp_mask")
             seed_object = int(mask[plan.seed_pixel]) if mask is not None else -1
             attempts.append(Attempt(plan, action, heat, scene, calibration, held, tuple(info.get("held_objects", ())),
-                                    seed_object, obs["achieved_goal"], sim, kept))
+                                    seed_object, obs["achieved_goal"], sim, kept, depth))
             if kept or k == self.max_attempts - 1:
                 break
             if not held:
