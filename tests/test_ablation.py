@@ -42,7 +42,7 @@ def test_the_committed_cpu_rows_read_back_to_the_committed_report(tmp_path: Path
     summary = ablation.main(["--preset", "cpu", "--report", "--results", str(results)])
     assert (results / "ablation_cpu.md").read_text() == (COMMITTED / "ablation_cpu.md").read_text()
     committed = json.loads((COMMITTED / "ablation_cpu.json").read_text())
-    for key in ("commit", "date"):
+    for key in ("commit", "date", "machine"):  # provenance: this run's, not the rows' (the kernel changes by day)
         committed.pop(key)
         summary.pop(key)
     assert json.loads(json.dumps(summary)) == committed
