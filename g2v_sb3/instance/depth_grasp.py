@@ -265,16 +265,12 @@ def _segments(labels: np.ndarray, points: np.ndarray, height: np.ndarray) -> lis
         if not inside.any():
             continue
         xy = points[..., :2][inside]
-        plan = _box_plan(xy, points, inside)
-        centroid, yaw = across(xy, np.ones(len(xy)))
-        minor = np.array([np.cos(-yaw), np.sin(-yaw)])  # the closing direction (see across)
-        major = np.array([-minor[1], minor[0]])
-        a, b = (xy - centroid) @ minor, (xy - centroid) @ major
-        centre = np.array([plan.x, plan.y])
+        _, centre, yaw, width, length = _box(xy)
+        plan = _plan_at(centre, yaw, points, inside)
         others = points[..., :2][(labels > 0) & ~inside]
         clearance = float(np.min(np.linalg.norm(others - centre, axis=1))) if len(others) else 1.0
         segments.append(Segment(label, plan, int(inside.sum()), float(height[inside].max()),
-                                float(a.max() - a.min()), float(b.max() - b.min()), clearance,
+                                width, length, clearance,
                                 float(inside.sum() * min(clearance, CLEARANCE_CAP))))
     return sorted(segments, key=lambda s: -s.score)
 
@@ -320,14 +316,20 @@ class Candidate:
     kind: int
 
 
-def _box_plan(xy: np.ndarray, points: np.ndarray, inside: np.ndarray, turn: bool = False) -> GraspPlan:
+def _box(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float, float]:
+    """``(N, 2)`` points' centroid, the centre of their box along their principal axes, the yaw that closes the
+    fingers across the minor axis (:func:`across`), and the box's extent across and along (metres).
+    """
     centroid, yaw = across(xy, np.ones(len(xy)))
-    minor = np.array([np.cos(-yaw), np.sin(-yaw)])
+    minor = np.array([np.cos(-yaw), np.sin(-yaw)])  # the closing direction (see across)
     major = np.array([-minor[1], minor[0]])
     a, b = (xy - centroid) @ minor, (xy - centroid) @ major
     centre = centroid + minor * 0.5 * (a.min() + a.max()) + major * 0.5 * (b.min() + b.max())
-    if turn:
-        yaw = (yaw + np.pi) % np.pi - np.pi / 2
+    return centroid, centre, yaw, float(a.max() - a.min()), float(b.max() - b.min())
+
+
+def _box_plan(xy: np.ndarray, points: np.ndarray, inside: np.ndarray) -> GraspPlan:
+    _, centre, yaw, _, _ = _box(xy)
     return _plan_at(centre, yaw, points, inside)
 
 
@@ -353,8 +355,9 @@ def grasp_candidates(depth: np.ndarray, calibration: CameraCalibration,
         inside = labels == seg.label
         xy = points[..., :2][inside]
         out.append(Candidate(seg, seg.plan, 0))
-        out.append(Candidate(seg, _box_plan(xy, points, inside, turn=True), 1))
-        centroid, yaw = across(xy, np.ones(len(xy)))
+        centroid, centre, yaw, _, _ = _box(xy)
+        turned = (yaw + np.pi) % np.pi - np.pi / 2  # a quarter turn, folded into [-pi/2, pi/2)
+        out.append(Candidate(seg, _plan_at(centre, turned, points, inside), 1))
         out.append(Candidate(seg, _plan_at(centroid, yaw, points, inside), 2))
         if seg.n_pixels >= SPLIT_PIXELS:
             assignment = _halves(xy)
