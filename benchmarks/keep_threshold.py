@@ -52,7 +52,8 @@ def split_curve(model: Grasp2Vec, folder: str, split: str, seed: int) -> tuple[A
     same, other = outcome_pairs(data.object_id, data.bin_key, data.held, seed=seed)
     units = unit_outcomes(model, data.outcome)
     curve = calibration_curve(pair_cosines(units, same), pair_cosines(units, other))
-    return curve, {"folder": folder, "grasps": len(data), "objects": int(np.unique(data.object_id[data.object_id >= 0]).size)}
+    n_objects = int(np.unique(data.object_id[data.object_id >= 0]).size)
+    return curve, {"folder": folder, "grasps": len(data), "objects": n_objects}
 
 
 def _at(curve: Any, threshold: float) -> dict[str, float]:

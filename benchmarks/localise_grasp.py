@@ -64,6 +64,8 @@ class Config:
     n_trials: int = 300
     n_objects: int = 6
     avoid_rejected: float = 0.5
+    model: str = ""  # a checkpoint; "" is the shipped weights of image_size
+    seed_offset: int = 0  # added to SEEDS (a second, untouched range of bins)
 
 
 def _attempt_class(trial: Trial, k: int) -> str:
@@ -85,11 +87,12 @@ def run_config(config: Config) -> dict[str, Any]:
     torch.set_num_threads(1)
     env = gym.make("g2v/KukaInstanceGrasp-v0", object_split=config.split, image_size=config.image_size,
                    outcome_size=64, n_objects=config.n_objects, control="pose", depth=True, after_grasp="return")
-    grasper = LocalisingGrasper(Grasp2Vec.pretrained(image_size=config.image_size), threshold=config.threshold,
+    model = Grasp2Vec.load(config.model) if config.model else Grasp2Vec.pretrained(image_size=config.image_size)
+    grasper = LocalisingGrasper(model, threshold=config.threshold,
                                 planner=config.planner, avoid_rejected=config.avoid_rejected)
     trials, seconds, seeds, skipped = [], [], [], 0
     for t in range(config.n_trials):
-        seed = SEEDS[config.split] + t
+        seed = SEEDS[config.split] + config.seed_offset + t
         start_trial = reset_with_outcome_goals(env, seed, config.n_goals)
         if start_trial is None:
             skipped += 1
@@ -136,20 +139,28 @@ def run_config(config: Config) -> dict[str, Any]:
 def configs(args: argparse.Namespace) -> list[Config]:
     """Every row the arguments ask for."""
     rows = []
+    off = {"seed_offset": args.seed_offset}
     for size in args.sizes:
         for split in SPLITS:
-            rows.append(Config(f"depth_{size}px", split, size, n_trials=args.trials))
+            rows.append(Config(f"depth_{size}px", split, size, n_trials=args.trials, **off))
+    for spec in args.candidate:
+        name, _, path = spec.partition("=")
+        for split in SPLITS:
+            rows.append(Config(name, split, planner=args.candidate_planner, threshold=args.candidate_threshold,
+                               n_trials=args.trials, model=path, **off))
     for split in SPLITS:
         if args.ablation_trials:
-            rows.append(Config("no_avoid_rejected_64px", split, avoid_rejected=0.0, n_trials=args.ablation_trials))
+            rows.append(Config("no_avoid_rejected_64px", split, avoid_rejected=0.0, n_trials=args.ablation_trials,
+                               **off))
         if args.planner_trials:
-            rows.append(Config("heatmap_planner_64px", split, planner="heatmap", n_trials=args.planner_trials))
+            rows.append(Config("heatmap_planner_64px", split, planner="heatmap", n_trials=args.planner_trials, **off))
         if args.critic_trials:
-            rows.append(Config("critic_planner_64px", split, planner="critic", n_trials=args.critic_trials))
+            rows.append(Config("critic_planner_64px", split, planner="critic", n_trials=args.critic_trials, **off))
         for thr in args.thresholds if args.curve_trials else ():
-            rows.append(Config(f"threshold_{thr:.2f}_64px", split, threshold=thr, n_trials=args.curve_trials))
+            rows.append(Config(f"threshold_{thr:.2f}_64px", split, threshold=thr, n_trials=args.curve_trials,
+                               **off))
         if args.composite_trials:
-            rows.append(Config("composite_64px", split, n_goals=2, n_trials=args.composite_trials))
+            rows.append(Config("composite_64px", split, n_goals=2, n_trials=args.composite_trials, **off))
     return rows
 
 
@@ -234,10 +245,20 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--curve-trials", type=int, default=100, help="trials per other keep threshold (0: skip)")
     p.add_argument("--thresholds", type=float, nargs="+", default=[0.6, 0.8, 0.9])
     p.add_argument("--composite-trials", type=int, default=150, help="trials of composite goals (0: skip)")
+    p.add_argument("--candidate", nargs="*", default=[], metavar="NAME=CHECKPOINT",
+                   help="extra rows: a 64 px embedding checkpoint, --trials a split, with --candidate-planner and "
+                        "--candidate-threshold, paired against depth_64px")
+    p.add_argument("--candidate-planner", default="critic", choices=["depth", "heatmap", "critic"])
+    p.add_argument("--candidate-threshold", type=float, default=0.7)
+    p.add_argument("--seed-offset", type=int, default=0,
+                   help="added to every trial's bin seed (10000 + t seen, 20000 + t novel): a second range of bins")
     p.add_argument("--workers", type=int, default=2, help="processes (one core each)")
     p.add_argument("--out", default=None, help="the JSON (default: localise_grasp.json in --results; and .md)")
     args = p.parse_args(argv)
     args.out = str(args.out or results_path("localise_grasp", args.results))
+    for spec in args.candidate:
+        if "=" not in spec or not spec.split("=", 1)[0] or not Path(spec.split("=", 1)[1]).is_file():
+            p.error(f"--candidate {spec!r}: expected NAME=CHECKPOINT of an existing file")
     for name in ("trials", "ablation_trials", "planner_trials", "critic_trials", "curve_trials", "composite_trials"):
         if getattr(args, name) < 0:
             p.error(f"--{name.replace('_', '-')}={getattr(args, name)}: expected a count >= 0")

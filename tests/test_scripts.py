@@ -46,12 +46,15 @@ def test_localise_grasp_benchmark_writes_json_and_markdown(tmp_path: Path) -> No
     out = tmp_path / "localise_grasp.json"
     _run("benchmarks/localise_grasp.py", "--trials", "2", "--sizes", "64", "--planner-trials", "0",
          "--ablation-trials", "0", "--curve-trials", "1", "--thresholds", "0.9", "--composite-trials", "1",
-         "--critic-trials", "1", "--workers", "1", "--out", str(out))
+         "--critic-trials", "1", "--workers", "1", "--out", str(out),
+         "--candidate", "same=g2v_sb3/weights/grasp2vec_small_64.pt", "--candidate-planner", "depth")
     result = json.loads(out.read_text())
     rows = {(r["config"]["name"], r["config"]["split"]): r for r in result["results"]}
-    assert set(rows) == {(n, s) for n in ("depth_64px", "critic_planner_64px", "threshold_0.90_64px",
+    assert set(rows) == {(n, s) for n in ("depth_64px", "same", "critic_planner_64px", "threshold_0.90_64px",
                                           "composite_64px") for s in ("train", "test")}
     assert rows["critic_planner_64px", "train"]["config"]["planner"] == "critic"
+    for split in ("train", "test"):  # the shipped weights loaded from their file, as the main row: the same trials
+        assert rows["same", split]["trials"] == rows["depth_64px", split]["trials"]
     for r in rows.values():
         assert 0.0 <= r["wrong_kept"] <= 1.0 - r["success"] + 1e-9 and 1.0 <= r["attempts"] <= 5.0
         assert r["success_1_attempt"] <= r["success"]

@@ -62,8 +62,8 @@ def _check_similarities(name: str, values: np.ndarray) -> np.ndarray:
     if values.size == 0:
         raise ValueError(f"{name}: no pair to calibrate on (expected at least one cosine)")
     if not np.all(np.isfinite(values)) or values.min() < -1.0 - 1e-6 or values.max() > 1.0 + 1e-6:
-        raise ValueError(f"{name}: expected finite cosines in [-1, 1], got values in "
-                         f"[{np.nanmin(values):.3f}, {np.nanmax(values):.3f}]")
+        bad = values[~np.isfinite(values) | (np.abs(values) > 1.0 + 1e-6)]
+        raise ValueError(f"{name}: expected finite cosines in [-1, 1], got {bad.size} other values (first {bad[0]})")
     return values
 
 
