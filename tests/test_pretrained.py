@@ -12,7 +12,7 @@ import torch
 from g2v_envs.collect import collect
 from g2v_envs.protocol import CollectConfig
 from g2v_sb3 import Grasp2Vec
-from g2v_sb3.representation.embedding import PRETRAINED_PATH, PRETRAINED_PATHS, Grasp2VecConfig
+from g2v_sb3.representation.embedding import PRETRAINED_NAMES, PRETRAINED_PATH, PRETRAINED_PATHS, Grasp2VecConfig
 from g2v_sb3.representation.evaluate import evaluate_model, main, parse_args
 from g2v_sb3.representation.train import recalibrate_batch_norm
 from g2v_sb3.representation.triplets import load_triplets
@@ -47,6 +47,17 @@ def test_weights_ship_for_64_and_96_px_scenes_and_other_sizes_are_a_clear_error(
     assert Grasp2Vec.pretrained(image_size=96).config.image_size == 96
     with pytest.raises(ValueError, match="image_size 80: weights ship for scene images of 64 or 96 px"):
         Grasp2Vec.pretrained(image_size=80)
+
+
+def test_every_shipped_checkpoint_loads_by_name_and_the_defaults_are_among_them() -> None:
+    assert set(PRETRAINED_PATHS.values()) <= set(PRETRAINED_NAMES.values())
+    for name, path in PRETRAINED_NAMES.items():
+        model = Grasp2Vec.pretrained(name=name)
+        reference = Grasp2Vec.load(path).state_dict()
+        assert all(torch.equal(v, reference[k]) for k, v in model.state_dict().items()), name
+        assert model.config.image_size == int(name.rsplit("_", 1)[1])  # the name ends in its scene size
+    with pytest.raises(ValueError, match="name='nope': the shipped weights are"):
+        Grasp2Vec.pretrained(name="nope")
 
 
 def test_pretrained_model_retrieves_and_localises_novel_objects_far_above_an_untrained_one(

@@ -30,11 +30,15 @@ from g2v_sb3.representation.resnet import CONFIGS, SMALL, SMALL_STRIDE2, ResNetC
 #: Checkpoint format tag and version; :meth:`Grasp2Vec.load` refuses anything else.
 CHECKPOINT_FORMAT = "g2v-grasp2vec"
 CHECKPOINT_VERSION = 1
-#: The shipped weights by the side of the scene images they were trained on (made by the commands in the README).
-PRETRAINED_PATHS = {size: Path(__file__).resolve().parents[1] / "weights" / f"grasp2vec_small_{size}.pt"
-                    for size in (64, 96)}
+_WEIGHTS = Path(__file__).resolve().parents[1] / "weights"
+#: The default shipped weights by the side of the scene images they were trained on (made by the commands in the
+#: README): what ``Grasp2Vec.pretrained(image_size=...)`` loads.
+PRETRAINED_PATHS = {size: _WEIGHTS / f"grasp2vec_small_{size}.pt" for size in (64, 96)}
 #: The weights for the envs' default 64 px scenes (``Grasp2Vec.pretrained()``).
 PRETRAINED_PATH = PRETRAINED_PATHS[64]
+#: Every shipped checkpoint by name (``Grasp2Vec.pretrained(name=...)``), the defaults included, so that earlier
+#: weights stay loadable for comparison: ``paper44_*`` were trained on the paper object set's 44 training objects.
+PRETRAINED_NAMES = {"paper44_64": PRETRAINED_PATHS[64], "paper44_96": PRETRAINED_PATHS[96]}
 
 ImageBatch = np.ndarray | torch.Tensor
 
@@ -252,15 +256,25 @@ class Grasp2Vec(nn.Module):
         return model.eval(), CheckpointMeta(config, dict(blob.get("training", {})))
 
     @classmethod
-    def pretrained(cls, map_location: str | torch.device = "cpu", image_size: int = 64) -> Grasp2Vec:
+    def pretrained(cls, map_location: str | torch.device = "cpu", image_size: int = 64,
+                   name: str | None = None) -> Grasp2Vec:
         """The weights shipped with the package: the ``small`` towers trained on triplets of the ``paper`` object
         set's training split whose scene images are ``image_size`` px (64, the envs' default, or 96: the one that
         reaches the paper's Table 1; its outcome images are 64 px as well). See the README for the commands,
         training times and figures.
 
+        Args:
+            map_location: where the weights go.
+            image_size: the scene size whose default weights to load.
+            name: a shipped checkpoint by name instead (:data:`PRETRAINED_NAMES`); its scene size wins.
+
         Raises:
-            ValueError: no weights ship for that image size.
+            ValueError: no weights ship for that image size or name.
         """
+        if name is not None:
+            if name not in PRETRAINED_NAMES:
+                raise ValueError(f"name={name!r}: the shipped weights are {sorted(PRETRAINED_NAMES)}")
+            return cls.load(PRETRAINED_NAMES[name], map_location)
         if image_size not in PRETRAINED_PATHS:
             raise ValueError(f"image_size {image_size!r}: weights ship for scene images of "
                              f"{' or '.join(map(str, sorted(PRETRAINED_PATHS)))} px")
@@ -320,5 +334,5 @@ def cosine_similarity(a: torch.Tensor, b: torch.Tensor, eps: float = 1e-8) -> to
     return (a * b).sum(1) / (a.norm(dim=1) * b.norm(dim=1)).clamp_min(eps)
 
 
-__all__ = ["PRETRAINED_PATH", "PRETRAINED_PATHS", "CheckpointError", "Embeddings", "Grasp2Vec", "Grasp2VecConfig",
-           "cosine_similarity", "heatmap_argmax", "to_float_images", "upsample_heatmap"]
+__all__ = ["PRETRAINED_NAMES", "PRETRAINED_PATH", "PRETRAINED_PATHS", "CheckpointError", "Embeddings", "Grasp2Vec",
+           "Grasp2VecConfig", "cosine_similarity", "heatmap_argmax", "to_float_images", "upsample_heatmap"]
