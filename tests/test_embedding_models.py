@@ -1,0 +1,63 @@
+"""benchmarks/embedding_models.py: the plain reading is g2v-eval-embedding's, and the flip-averaged reading is
+invariant to mirroring every image (what averaging over the flip means), on a real collection."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks.embedding_models import flip_averaged, main, model_spec, parse
+from g2v_envs.collect import collect
+from g2v_envs.protocol import CollectConfig
+from g2v_sb3 import Grasp2Vec
+from g2v_sb3.representation.embedding import PRETRAINED_NAMES
+from g2v_sb3.representation.evaluate import evaluate_model
+from g2v_sb3.representation.triplets import Triplets, load_triplets
+
+
+@pytest.fixture(scope="module")
+def novel(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("novel")
+    collect(out, CollectConfig(n_grasps=24, object_split="test", seed=321), show_progress=False)
+    return out
+
+
+def mirrored(data: Triplets) -> Triplets:
+    """Every image (and the mask) of ``data`` mirrored left-right."""
+    def m(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(a[:, :, ::-1])
+
+    return Triplets(m(data.pregrasp), m(data.postgrasp), m(data.outcome), m(data.mask), data.object_id,
+                    data.bin_key, data.held)
+
+
+def test_flip_averaged_reading_is_the_same_on_mirrored_images(novel: Path) -> None:
+    model = Grasp2Vec.pretrained()
+    data = load_triplets([novel], split="test")
+    flipped = flip_averaged(model, data)
+    assert flipped == flip_averaged(model, mirrored(data))
+    # the towers are not mirror-symmetric, so the check above is not vacuous
+    a, b = (model.embed_outcome(x.outcome[:4]).detach().numpy() for x in (data, mirrored(data)))
+    assert np.abs(a - b).max() > 1e-3
+    assert all(0.0 <= v <= 1.0 for v in flipped.values())
+
+
+def test_rows_are_g2v_eval_embeddings_and_models_load_by_name_or_path(novel: Path, tmp_path: Path) -> None:
+    path = PRETRAINED_NAMES["paper44_64"]
+    out = tmp_path / "models.json"
+    results = main(parse(["--data", str(novel), "--model", "paper44_64", f"copy={path}", "--out", str(out),
+                          "--threads", "1"]))
+    reference = evaluate_model(Grasp2Vec.load(path), load_triplets([novel], split="test"))
+    for name in ("paper44_64", "copy"):
+        row = results["models"][name]["plain"]["novel"]
+        assert row["retrieval"] == reference["retrieval"] and row["localisation"] == reference["localisation"]
+        assert "flips" not in results["models"][name]
+    assert json.loads(out.read_text())["sets"] == {"novel": len(load_triplets([novel], split="test"))}
+    assert "| copy |" in out.with_suffix(".md").read_text()
+    with pytest.raises(ValueError, match="'nope': expected NAME=CHECKPOINT or a shipped name"):
+        model_spec("nope")
+    with pytest.raises(ValueError, match="'x=missing.pt': expected NAME=CHECKPOINT of an existing file"):
+        model_spec("x=missing.pt")
