@@ -21,6 +21,7 @@ Writes ``benchmarks/results/localise_grasp.json`` and ``localise_grasp.md``.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from collections import Counter
@@ -144,9 +145,9 @@ def configs(args: argparse.Namespace) -> list[Config]:
         for split in SPLITS:
             rows.append(Config(f"depth_{size}px", split, size, n_trials=args.trials, **off))
     for spec in args.candidate:
-        name, _, path = spec.partition("=")
+        name, path, threshold = candidate_spec(spec, args.candidate_threshold)
         for split in SPLITS:
-            rows.append(Config(name, split, planner=args.candidate_planner, threshold=args.candidate_threshold,
+            rows.append(Config(name, split, planner=args.candidate_planner, threshold=threshold,
                                n_trials=args.trials, model=path, **off))
     for split in SPLITS:
         if args.ablation_trials:
@@ -215,7 +216,7 @@ def main(args: argparse.Namespace) -> list[dict[str, Any]]:
     """Run every configuration (``--workers`` at a time), print and write the results."""
     rows = configs(args)
     print(f"{len(rows)} configurations, {sum(r.n_trials for r in rows)} trials, {args.workers} worker(s)")
-    results = []
+    results = reference_rows(args.reference, args.seed_offset) if args.reference else []
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         for config, result in zip(rows, pool.map(run_config, rows), strict=True):
             results.append(result)
@@ -231,11 +232,49 @@ def main(args: argparse.Namespace) -> list[dict[str, Any]]:
     return results
 
 
+def candidate_spec(spec: str, default_threshold: float) -> tuple[str, str, float]:
+    """``NAME=CHECKPOINT`` or ``NAME=CHECKPOINT@THRESHOLD`` -> (name, checkpoint, keep threshold).
+
+    Raises:
+        ValueError: no name, no such file, or a threshold that is not a cosine.
+    """
+    name, _, rest = spec.partition("=")
+    path, at, thr = rest.rpartition("@") if "@" in rest else (rest, "", "")
+    try:
+        threshold = float(thr) if at else default_threshold
+    except ValueError:
+        threshold = float("nan")
+    if not name or not Path(path).is_file() or not -1.0 <= threshold <= 1.0:
+        raise ValueError(f"--candidate {spec!r}: expected NAME=CHECKPOINT of an existing file, optionally followed "
+                         "by @THRESHOLD (a keep threshold in [-1, 1])")
+    return name, path, threshold
+
+
+def reference_rows(path: str, seed_offset: int, name: str = "depth_64px") -> list[dict[str, Any]]:
+    """The ``name`` rows (seen and novel) of an earlier run of this script, to pair against without running them
+    again: the simulation is deterministic, so the same seeds give the same trials (each row is marked with the file
+    it came from).
+
+    Raises:
+        ValueError: the file has no such row for both splits at this seed offset.
+    """
+    rows = [r for r in json.loads(Path(path).read_text())["results"]
+            if r["config"]["name"] == name and r["config"].get("seed_offset", 0) == seed_offset]
+    if sorted(r["config"]["split"] for r in rows) != sorted(SPLITS):
+        raise ValueError(f"--reference {path}: expected its {name} rows of both splits at seed offset {seed_offset}, "
+                         f"found {len(rows)}")
+    return [{**r, "copied_from": str(path)} for r in rows]
+
+
 def parse(argv: list[str] | None = None) -> argparse.Namespace:
     """Command-line arguments."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], parents=[parent_parser()])
     p.add_argument("--trials", type=int, default=300, help="trials of each main row (a split, a weight size)")
-    p.add_argument("--sizes", type=int, nargs="+", default=[64, 96], choices=[64, 96], help="shipped weights")
+    p.add_argument("--sizes", type=int, nargs="*", default=[64, 96], choices=[64, 96],
+                   help="shipped weights (none: no depth_* rows; pair with --reference)")
+    p.add_argument("--reference", default=None,
+                   help="an earlier run's JSON whose depth_64px rows (at the same --seed-offset) the other rows pair "
+                        "against, instead of running them (needs --sizes without 64)")
     p.add_argument("--ablation-trials", type=int, default=300,
                    help="trials of the 64 px row without avoid_rejected (0: skip)")
     p.add_argument("--planner-trials", type=int, default=300, help="trials of the heatmap-only planner (0: skip)")
@@ -245,9 +284,9 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--curve-trials", type=int, default=100, help="trials per other keep threshold (0: skip)")
     p.add_argument("--thresholds", type=float, nargs="+", default=[0.6, 0.8, 0.9])
     p.add_argument("--composite-trials", type=int, default=150, help="trials of composite goals (0: skip)")
-    p.add_argument("--candidate", nargs="*", default=[], metavar="NAME=CHECKPOINT",
-                   help="extra rows: a 64 px embedding checkpoint, --trials a split, with --candidate-planner and "
-                        "--candidate-threshold, paired against depth_64px")
+    p.add_argument("--candidate", nargs="*", default=[], metavar="NAME=CHECKPOINT[@THRESHOLD]",
+                   help="extra rows: a 64 px embedding checkpoint, --trials a split, with --candidate-planner and its "
+                        "keep threshold (default --candidate-threshold), paired against depth_64px")
     p.add_argument("--candidate-planner", default="critic", choices=["depth", "heatmap", "critic"])
     p.add_argument("--candidate-threshold", type=float, default=0.7)
     p.add_argument("--seed-offset", type=int, default=0,
@@ -257,13 +296,22 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     args = p.parse_args(argv)
     args.out = str(args.out or results_path("localise_grasp", args.results))
     for spec in args.candidate:
-        if "=" not in spec or not spec.split("=", 1)[0] or not Path(spec.split("=", 1)[1]).is_file():
-            p.error(f"--candidate {spec!r}: expected NAME=CHECKPOINT of an existing file")
+        try:
+            candidate_spec(spec, args.candidate_threshold)
+        except ValueError as e:
+            p.error(str(e))
     for name in ("trials", "ablation_trials", "planner_trials", "critic_trials", "curve_trials", "composite_trials"):
         if getattr(args, name) < 0:
             p.error(f"--{name.replace('_', '-')}={getattr(args, name)}: expected a count >= 0")
     if args.trials < 1 or args.workers < 1:
         p.error(f"--trials={args.trials} and --workers={args.workers}: expected integers >= 1")
+    if args.reference and 64 in args.sizes:
+        p.error("--reference replaces the depth_64px rows: pass --sizes without 64 (e.g. --sizes with no value)")
+    if args.reference:
+        try:
+            reference_rows(args.reference, args.seed_offset)
+        except (OSError, ValueError, KeyError) as e:
+            p.error(str(e))
     args.argv = list(argv) if argv is not None else __import__("sys").argv[1:]
     return args
 

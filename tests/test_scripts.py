@@ -60,6 +60,19 @@ def test_localise_grasp_benchmark_writes_json_and_markdown(tmp_path: Path) -> No
         assert r["success_1_attempt"] <= r["success"]
     table = out.with_suffix(".md").read_text()
     assert "| depth_64px | 2 / 2 |" in table and "80.8 / 62.9" in table and "51.9 / 42.9" in table
+    # a candidate paired against the reference rows of that run, read from its file instead of run again
+    again = tmp_path / "again.json"
+    _run("benchmarks/localise_grasp.py", "--trials", "2", "--sizes", "--reference", str(out), "--planner-trials", "0",
+         "--ablation-trials", "0", "--curve-trials", "0", "--composite-trials", "0", "--critic-trials", "0",
+         "--workers", "1", "--out", str(again), "--candidate-threshold", "0.5",
+         "--candidate", "same=g2v_sb3/weights/grasp2vec_small_64.pt@0.7", "--candidate-planner", "depth")
+    rerun = {(r["config"]["name"], r["config"]["split"]): r for r in json.loads(again.read_text())["results"]}
+    assert set(rerun) == {(n, s) for n in ("depth_64px", "same") for s in ("train", "test")}
+    for split in ("train", "test"):
+        assert rerun["depth_64px", split]["copied_from"] == str(out) and "copied_from" not in rerun["same", split]
+        assert rerun["same", split]["config"]["threshold"] == 0.7  # its own threshold wins over the default
+        assert rerun["same", split]["trials"] == rows["same", split]["trials"]
+    assert "| same | 2 / 2 |" in again.with_suffix(".md").read_text()
 
 
 def test_instance_demo_writes_its_picture_and_animation(tmp_path: Path) -> None:

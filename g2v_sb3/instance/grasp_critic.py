@@ -97,8 +97,8 @@ class GraspCritic(nn.Module):
         """
         self.eval()
         x, s = torch.as_tensor(crops, dtype=torch.float32), torch.as_tensor(scalars, dtype=torch.float32)
-        logits = sum(self(torch.flip(x, dims) if dims else x, s) for dims in ((), (1,), (2,), (1, 2)))
-        return torch.sigmoid(logits / 4).numpy()
+        a, b, c, d = (self(torch.flip(x, dims) if dims else x, s) for dims in ((), (1,), (2,), (1, 2)))
+        return torch.sigmoid((a + b + c + d) / 4).numpy()  # summed in this order: the shipped figures' arithmetic
 
 
 @dataclass(frozen=True)
