@@ -216,7 +216,7 @@ def main(args: argparse.Namespace) -> list[dict[str, Any]]:
     """Run every configuration (``--workers`` at a time), print and write the results."""
     rows = configs(args)
     print(f"{len(rows)} configurations, {sum(r.n_trials for r in rows)} trials, {args.workers} worker(s)")
-    results = reference_rows(args.reference, args.seed_offset) if args.reference else []
+    results = list(args.reference_rows)  # read (and checked) once, by parse
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         for config, result in zip(rows, pool.map(run_config, rows), strict=True):
             results.append(result)
@@ -307,9 +307,10 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
         p.error(f"--trials={args.trials} and --workers={args.workers}: expected integers >= 1")
     if args.reference and 64 in args.sizes:
         p.error("--reference replaces the depth_64px rows: pass --sizes without 64 (e.g. --sizes with no value)")
+    args.reference_rows = []
     if args.reference:
         try:
-            reference_rows(args.reference, args.seed_offset)
+            args.reference_rows = reference_rows(args.reference, args.seed_offset)
         except (OSError, ValueError, KeyError) as e:
             p.error(str(e))
     args.argv = list(argv) if argv is not None else __import__("sys").argv[1:]
