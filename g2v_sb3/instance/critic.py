@@ -40,6 +40,9 @@ from g2v_sb3.qtopt.networks import GoalImageEncoder, QNetwork
 from g2v_sb3.representation.embedding import Grasp2Vec, to_float_images
 
 CONDITIONINGS = ("none", "image", "embedding")
+#: The goal CNN of ``conditioning="image"``: ``"flat"`` (convolutions, a flatten layer to ``n_hidden``, a linear map
+#: to the scene map's width) or ``"pooled"`` (:class:`PooledGoalEncoder`, shaped like grasp2vec's ``phi_o``).
+GOAL_ENCODERS = ("flat", "pooled")
 #: How the policy picks its action: the CEM over the whole action box, or the best of the indiscriminate
 #: grasper's proposals (and small perturbations of them).
 SELECTIONS = ("cem", "proposals")
@@ -65,6 +68,26 @@ class OwnSceneTower(nn.Module):
         return self.net(images)
 
 
+class PooledGoalEncoder(nn.Module):
+    """A goal CNN shaped like ``phi_o``: strided convolutions, a 1x1 convolution to ``dim`` channels, the global
+    mean over the image (no flatten layer: its parameters do not grow with the image, and the vector it makes is
+    a mean of per-place features, as the scene map's cells are).
+    """
+
+    def __init__(self, dim: int = 128, n_channels: int = 32) -> None:
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Conv2d(3, n_channels, 5, stride=2, padding=2), nn.ReLU(),
+            nn.Conv2d(n_channels, 2 * n_channels, 3, stride=2, padding=1), nn.ReLU(),
+            nn.Conv2d(2 * n_channels, 2 * n_channels, 3, padding=1), nn.ReLU(),
+            nn.Conv2d(2 * n_channels, dim, 1),
+        )
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        """``[B, 3, H, W]`` float images to ``[B, dim]``."""
+        return self.net(images).mean(dim=(2, 3))
+
+
 class GoalGraspCritic(nn.Module):
     """``Q(s, a, g)`` logits for pose grasps; see the module docstring.
 
@@ -77,24 +100,30 @@ class GoalGraspCritic(nn.Module):
         goal_image_size: side of goal images (``"image"`` conditioning).
         n_channels: convolution width.
         n_hidden: FC width.
+        goal_encoder: the goal CNN of ``"image"`` conditioning (:data:`GOAL_ENCODERS`).
     """
 
     def __init__(self, conditioning: str = "image", scene: str = "grasp2vec", feature_dim: int = 128,
-                 grid: int = 16, goal_image_size: int = 64, n_channels: int = 32, n_hidden: int = 64) -> None:
+                 grid: int = 16, goal_image_size: int = 64, n_channels: int = 32, n_hidden: int = 64,
+                 goal_encoder: str = "flat") -> None:
         super().__init__()
         if conditioning not in CONDITIONINGS:
             raise ValueError(f"conditioning={conditioning!r}: expected one of {CONDITIONINGS}")
+        if goal_encoder not in GOAL_ENCODERS:
+            raise ValueError(f"goal_encoder={goal_encoder!r}: expected one of {GOAL_ENCODERS}")
         if scene not in SCENES:
             raise ValueError(f"scene={scene!r}: expected one of {SCENES}")
         self.conditioning, self.scene = conditioning, scene
         self.feature_dim, self.grid, self.goal_image_size = feature_dim, grid, goal_image_size
-        self.n_channels, self.n_hidden = n_channels, n_hidden
+        self.n_channels, self.n_hidden, self.goal_encoder_kind = n_channels, n_hidden, goal_encoder
         self.scene_tower = OwnSceneTower(feature_dim, n_channels) if scene == "own" else None
-        self.goal_encoder = (
-            nn.Sequential(GoalImageEncoder((3, goal_image_size, goal_image_size), n_channels, n_hidden),
-                          nn.Linear(n_hidden, feature_dim))
-            if conditioning == "image" else None
-        )
+        self.goal_encoder: nn.Module | None = None
+        if conditioning == "image" and goal_encoder == "pooled":
+            self.goal_encoder = PooledGoalEncoder(feature_dim, n_channels)
+        elif conditioning == "image":
+            self.goal_encoder = nn.Sequential(
+                GoalImageEncoder((3, goal_image_size, goal_image_size), n_channels, n_hidden),
+                nn.Linear(n_hidden, feature_dim))
         extra = 0 if conditioning == "none" else 1
         self.q = QNetwork((feature_dim + extra, grid, grid), ACTION_DIM, n_channels=n_channels, n_hidden=n_hidden,
                           action_readout="spatial", feature_input=True)
@@ -104,7 +133,7 @@ class GoalGraspCritic(nn.Module):
         """The constructor's arguments (saved with the weights)."""
         return {"conditioning": self.conditioning, "scene": self.scene, "feature_dim": self.feature_dim,
                 "grid": self.grid, "goal_image_size": self.goal_image_size, "n_channels": self.n_channels,
-                "n_hidden": self.n_hidden}
+                "n_hidden": self.n_hidden, "goal_encoder": self.goal_encoder_kind}
 
     def scene_map(self, scene: torch.Tensor) -> torch.Tensor:
         """``[B, D, g, g]``: the cached frozen map as given (``"grasp2vec"``) or the own tower's of float images."""
@@ -343,4 +372,5 @@ class InstanceGraspPolicy:
     meta: dict[str, Any] = {}  # noqa: RUF012 - replaced per instance by load
 
 
-__all__ = ["CONDITIONINGS", "SCENES", "SELECTIONS", "GoalGraspCritic", "InstanceGraspPolicy", "OwnSceneTower"]
+__all__ = ["CONDITIONINGS", "GOAL_ENCODERS", "SCENES", "SELECTIONS", "GoalGraspCritic", "InstanceGraspPolicy",
+           "OwnSceneTower", "PooledGoalEncoder"]

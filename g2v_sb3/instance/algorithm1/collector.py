@@ -49,15 +49,16 @@ class Collector:
     Args:
         config: the run.
         autoencoder_path: the ``es_model="autoencoder"`` checkpoint, when the run scores goals with it.
+        split: the objects of the bins (``"train"``: the loop's; ``"test"``: novel objects, for offline studies).
 
     Raises:
         ValueError: an autoencoder run without ``autoencoder_path``.
     """
 
-    def __init__(self, config: LoopConfig, autoencoder_path: str | None = None) -> None:
+    def __init__(self, config: LoopConfig, autoencoder_path: str | None = None, split: str = "train") -> None:
         torch.set_num_threads(1)
         self.config = config
-        self.env = make_env("train", config)
+        self.env = make_env(split, config)
         self.model = Grasp2Vec.pretrained(image_size=config.image_size)
         self.policy = config.make_policy(make_critic(config), self.model)
         self.autoencoder: Grasp2Vec | None = None
@@ -141,6 +142,7 @@ class Collector:
             "grasped": grasped, "held": tuple(lifted_objects(step_info)) if grasped else (),
             "goal": goal, "other": other, "source": source, "outcome": None,
             "next_scene": np.array(obs["observation"]),  # the scene after the grasp (for Minari export)
+            "mask": step_info.get("pregrasp_mask"),  # object ids of the scene's pixels (evaluation only)
         }
         if grasped:
             outcome = np.array(obs["achieved_goal"])
