@@ -2,26 +2,32 @@
 
 Collects Algorithm 1's grasps once (its goal phase and instance phase, every grasp the indiscriminate grasper's:
 the data of the loop's exploration), then trains goal-conditioned critics offline on the first N grasps, by the
-oracle's labels and by PL + ES, in variants of the critic and of its training, and measures how well each picks the
-goal among the bin's objects on held-out bins of seen and of novel objects:
+oracle's labels (row 2's) and by PL + ES (row 6's), in the variants of :data:`VARIANTS`, and measures how well each
+picks the goal on held-out bins of seen and of novel objects:
 
-- ``auc``: held grasps of one object against the bin's goals that show one object, the critic's Q for the goal it
-  held above the others (pooled ROC AUC);
-- ``top1``: the share of those grasps where the goal it held scores highest among the bin's goals;
+- ``grasp_top1``: for a scene and one of its bin's single-object goals, the share where the critic's Q is highest
+  at the goal's object among the scene's objects (each grasped at its pixels' centre): the policy's choice;
+- ``top1``: for a grasp that held one object, the share where the goal it held scores highest among the bin's
+  goals; ``auc``: the same pairs pooled across grasps (ROC AUC);
 - ``cell_top1``: the share of (scene, goal) pairs where the goal's object holds the heatmap's best cell among the
   scene's objects (the critic's goal vector dotted with the scene map: "the goal's cells score highest").
 
-Identities and masks are read for these measures and for the oracle's labels only.
+Identities and masks are read for these measures and for the oracle's labels only. Writes
+``benchmarks/results/goal_critic_study.{json,md,png}``; runs already in the JSON are skipped (it resumes).
 
-Usage:
-    python benchmarks/goal_critic_study.py --collect 10000 --workers 2
-    python benchmarks/goal_critic_study.py --sizes 3000 10000 --variants base pooled pooled_all
+Usage (the runs of docs/ablation.md; collection ~22 min for 10k grasps on 2 cores, a run 2-5 min)::
+
+    python benchmarks/goal_critic_study.py --collect 10000 --collect-val 1500 --workers 2
+    python benchmarks/goal_critic_study.py --sizes 3000 10000 --labels oracle --steps 1500 \
+        --variants located_all pooled_all factor_all base embedding
+    python benchmarks/goal_critic_study.py --sizes 10000 --variants pooled_all factor_all --labels pl_es
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import multiprocessing as mp
 import time
@@ -146,7 +152,56 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "factor_all": {"encoder": "pooled", "all_goals": True, "factor": True},
     "factor_all_aug": {"encoder": "pooled", "all_goals": True, "factor": True, "aug": True, "wd": 0.01},
     "embedding": {"conditioning": "embedding"},
+    "located_all": {"encoder": "pooled", "all_goals": True, "factor": True, "located": True},
+    "located_all_aug": {"encoder": "pooled", "all_goals": True, "factor": True, "located": True, "aug": True,
+                        "wd": 0.01},
 }
+#: Height (metres) above the floor at which a grasp's (x, y) is projected into the scene image.
+GRASP_HEIGHT = 0.02
+
+
+def grasp_pixels(actions: np.ndarray) -> np.ndarray:
+    """``[N, 2]`` (row, col) of the scene image where pose actions' grasp centres appear (the env's fixed scene
+    camera, its calibration read once from the env, as a robot knows its camera's).
+    """
+    lo, hi, height, calibration = _scene_geometry()
+    xy = lo + (np.asarray(actions, np.float64)[:, :2] + 1.0) / 2.0 * (hi - lo)
+    points = np.concatenate([xy, np.full((len(xy), 1), height)], axis=1)
+    return calibration.points_to_pixels(points).astype(np.float32)
+
+
+@functools.cache
+def _scene_geometry() -> tuple[np.ndarray, np.ndarray, float, Any]:
+    """The pose workspace's corners, the grasp height and the scene camera's calibration (read once)."""
+    from g2v_sb3.instance.algorithm1.config import make_env
+
+    env = make_env("train", study_config(0))
+    try:
+        _, info = env.reset(seed=0)
+        base: Any = env.unwrapped
+        lo, hi = base.pose_workspace
+        return lo, hi, float(base.world.floor_z + GRASP_HEIGHT), info["scene_calibration"]
+    finally:
+        env.close()
+
+
+def pixel_to_action_map() -> np.ndarray:
+    """``[3, 2]``: the affine map from (1, row, col) to the action's (x, y), fitted to :func:`grasp_pixels` on a
+    grid of actions (the top-down camera's projection is affine to a fraction of a pixel over the tray).
+    """
+    grid = np.stack(np.meshgrid(np.linspace(-1, 1, 11), np.linspace(-1, 1, 11)), -1).reshape(-1, 2)
+    pixels = grasp_pixels(np.concatenate([grid, np.zeros((len(grid), 1))], axis=1))
+    coef, *_ = np.linalg.lstsq(np.c_[np.ones(len(grid)), pixels], grid, rcond=None)
+    return coef
+
+
+def located_heat(heat: Any, pixels: Any, image_size: int = 64) -> Any:
+    """The ``[B, g, g]`` heatmaps bilinearly sampled at ``[B, 2]`` (row, col) image pixels: ``[B]``."""
+    import torch.nn.functional as F  # noqa: N812
+
+    # grid_sample's (x, y) in [-1, 1] over the map's extent (align_corners=False: pixel edges)
+    xy = (pixels.flip(-1) + 0.5) / image_size * 2.0 - 1.0
+    return F.grid_sample(heat[:, None], xy[:, None, None, :], align_corners=False)[:, 0, 0, 0]
 
 
 def label_schemes() -> dict[str, Any]:
@@ -162,6 +217,8 @@ class Prepared:
     def __init__(self, data: dict[str, np.ndarray], maps: np.ndarray) -> None:
         self.data, self.maps = data, maps
         self.n = len(data["bin"])
+        self.pixels = np.zeros((self.n, 2), np.float32)  # grasp pixels, set by :func:`prepare`
+        self.candidates: dict[int, list[int]] = {}  # record -> objects it shows (:func:`object_queries`)
         held = data["grasped"]
         self.slot = np.full(self.n, -1, np.int64)
         self.slot[held] = np.arange(int(held.sum()))
@@ -248,7 +305,10 @@ class StudyCritic:
         self.critic = GoalGraspCritic(conditioning=variant.get("conditioning", "image"),
                                       goal_encoder=variant.get("encoder", "flat"))
         self.hold = GoalGraspCritic(conditioning="none") if variant.get("factor") else None
+        # located: the match logit is a * (the standardised heatmap at the grasp's pixel) + b
+        self.located = torch.nn.Parameter(torch.tensor([1.0, 0.0])) if variant.get("located") else None
         params = list(self.critic.parameters()) + (list(self.hold.parameters()) if self.hold else [])
+        params += [self.located] if self.located is not None else []
         self.opt = torch.optim.AdamW(params, lr=1e-3, weight_decay=float(variant.get("wd", 0.0)))
         self.gen = torch.Generator().manual_seed(seed)
 
@@ -269,10 +329,11 @@ class StudyCritic:
         import torch.nn.functional as F  # noqa: N812
 
         self.critic.train()
+        if self.hold is not None:
+            self.hold.train()
         idx = rng.integers(0, len(tuples), batch)
         g, s, r = tuples[idx, 0].astype(np.int64), tuples[idx, 1].astype(np.int64), tuples[idx, 2]
-        scene = torch.from_numpy(prep.maps[g].astype(np.float32))
-        logits = self.critic(scene, torch.from_numpy(prep.data["action"][g]), self.goal_input(prep, s, True))
+        logits = self.logits(prep, g, s, train=True)
         loss = F.binary_cross_entropy_with_logits(logits, torch.from_numpy(r.astype(np.float32)))
         if self.hold is not None:
             h = rng.integers(0, prep.n, batch)
@@ -286,6 +347,41 @@ class StudyCritic:
         self.opt.step()
         return float(loss.item())
 
+    def logits(self, prep: Prepared, g: np.ndarray, s: np.ndarray, train: bool = False,
+               actions: np.ndarray | None = None, pixels: np.ndarray | None = None) -> Any:
+        """The critic's (or the located match's) logits of grasps ``g`` (scenes) for goal slots ``s``, at the
+        stored actions or at ``actions`` (and their ``pixels``).
+        """
+        import torch
+
+        scene = torch.from_numpy(prep.maps[g].astype(np.float32))
+        goal = self.goal_input(prep, s, train)
+        acts = prep.data["action"][g] if actions is None else actions
+        if self.located is None:
+            return self.critic(scene, torch.from_numpy(acts), goal)
+        _, heat = self.critic.encode(scene, goal)
+        pix = prep.pixels[g] if pixels is None else pixels
+        return self.located[0] * located_heat(heat, torch.from_numpy(pix)) + self.located[1]
+
+    def q_at(self, prep: Prepared, g: np.ndarray, s: np.ndarray, actions: np.ndarray,
+             pixels: np.ndarray) -> np.ndarray:
+        """Log Q of scenes ``g`` for goal slots ``s`` at ``actions`` (log P(hold) + log P(match) when factored)."""
+        import torch
+        import torch.nn.functional as F  # noqa: N812
+
+        self.critic.eval()
+        out = []
+        with torch.no_grad():
+            for i in range(0, len(g), 256):
+                sl = slice(i, i + 256)
+                q = F.logsigmoid(self.logits(prep, g[sl], s[sl], actions=actions[sl], pixels=pixels[sl]))
+                if self.hold is not None:
+                    self.hold.eval()
+                    q = q + F.logsigmoid(self.hold(torch.from_numpy(prep.maps[g[sl]].astype(np.float32)),
+                                                   torch.from_numpy(actions[sl])))
+                out.append(q.numpy())
+        return np.concatenate(out)
+
     def match_scores(self, prep: Prepared, grasps: np.ndarray, slots: np.ndarray) -> np.ndarray:
         """The critic's logit for each (grasp, goal slot) pair (within one grasp, P(hold) adds nothing to the
         ranking of goals, so the factored critic's match logit is what ranks them).
@@ -297,8 +393,7 @@ class StudyCritic:
         with torch.no_grad():
             for i in range(0, len(grasps), 256):
                 g, s = grasps[i:i + 256], slots[i:i + 256]
-                out.append(self.critic(torch.from_numpy(prep.maps[g].astype(np.float32)),
-                                       torch.from_numpy(prep.data["action"][g]), self.goal_input(prep, s)).numpy())
+                out.append(self.logits(prep, g, s).numpy())
         return np.concatenate(out) if out else np.zeros(0)
 
     def goal_vectors(self, prep: Prepared, slots: np.ndarray) -> np.ndarray:
@@ -395,15 +490,65 @@ def cell_top1(prep: Prepared, vectors: np.ndarray, slot_index: dict[int, int]) -
     return float(np.mean(hits)) if hits else float("nan")
 
 
-def evaluate(model: StudyCritic, prep: Prepared) -> dict[str, float]:
-    """``auc``, ``top1`` and ``cell_top1`` on a held-out set."""
+def object_queries(prep: Prepared, every: int = 3, min_pixels: int = 8) -> list[tuple[int, int, list[int]]]:
+    """(record, goal slot, the goal's index among the candidates) for every ``every``-th scene of ``prep`` and
+    each of its bin's single-object goals whose object it shows, with ``prep.candidates[record]`` the objects it
+    shows (at least ``min_pixels`` pixels; two or more).
+    """
+    goals = single_goals(prep)
+    d = prep.data
+    out = []
+    prep.candidates = {}
+    for i in range(0, prep.n, every):
+        by_object = goals.get(int(d["bin"][i]), {})
+        ids, counts = np.unique(d["mask"][i], return_counts=True)
+        present = [int(o) for o, c in zip(ids, counts, strict=True) if o >= 0 and c >= min_pixels]
+        if len(present) < 2:
+            continue
+        prep.candidates[i] = present
+        for o, s in by_object.items():
+            if o in present:
+                out.append((i, s, [present.index(o)]))
+    return out
+
+
+def grasp_top1(model: StudyCritic, prep: Prepared, to_action: np.ndarray) -> float:
+    """The share of (scene, goal) pairs where the critic's Q (P(hold) P(match) for the factored critic) is highest
+    at the goal's object among the scene's objects, each grasped at its pixels' centre (yaw 0): which object the
+    policy would fetch.
+    """
+    queries = object_queries(prep)
+    if not queries:
+        return float("nan")
+    d = prep.data
+    rows, slots, pix, qid = [], [], [], []
+    for n, (i, slot, _) in enumerate(queries):
+        for o in prep.candidates[i]:
+            rows.append(i)
+            slots.append(slot)
+            pix.append(np.argwhere(d["mask"][i] == o).mean(0))
+            qid.append(n)
+    pixels = np.array(pix, np.float32)
+    xy = np.c_[np.ones(len(pixels)), pixels] @ to_action
+    actions = np.c_[np.clip(xy, -1, 1), np.zeros(len(xy))].astype(np.float32)
+    scores = model.q_at(prep, np.array(rows), np.array(slots), actions, pixels)
+    qid_a = np.array(qid)
+    hits = [int(np.argmax(scores[qid_a == n])) == goal_index[0] for n, (_, _, goal_index) in enumerate(queries)]
+    return float(np.mean(hits))
+
+
+def evaluate(model: StudyCritic, prep: Prepared, to_action: np.ndarray | None = None) -> dict[str, float]:
+    """``auc``, ``top1``, ``cell_top1`` and (with ``to_action``) ``grasp_top1`` on a held-out set."""
     grasps, slots, match, group = held_pairs(prep)
     scores = model.match_scores(prep, grasps, slots)
     all_slots = np.array(sorted({s for b in single_goals(prep).values() for s in b.values()}), np.int64)
     vectors = model.goal_vectors(prep, all_slots)
-    return {"auc": auc(scores, match), "top1": top1(scores, match, group),
-            "cell_top1": cell_top1(prep, vectors, {int(s): k for k, s in enumerate(all_slots)}),
-            "pairs": int(len(grasps)), "grasps": int(len(np.unique(group)))}
+    out = {"auc": auc(scores, match), "top1": top1(scores, match, group),
+           "cell_top1": cell_top1(prep, vectors, {int(s): k for k, s in enumerate(all_slots)}),
+           "pairs": int(len(grasps)), "grasps": int(len(np.unique(group)))}
+    if to_action is not None:
+        out["grasp_top1"] = grasp_top1(model, prep, to_action)
+    return out
 
 
 def run_variant(name: str, variant: dict[str, Any], scheme_name: str, train: Prepared, vals: dict[str, Prepared],
@@ -415,6 +560,7 @@ def run_variant(name: str, variant: dict[str, Any], scheme_name: str, train: Pre
         tuples = tuples[train.data["grasped"][tuples[:, 0].astype(np.int64)]]
     model = StudyCritic(variant, seed)
     rng = np.random.default_rng(seed)
+    to_action = pixel_to_action_map()
     curve: list[dict[str, Any]] = []
     losses: list[float] = []
     start = time.perf_counter()
@@ -422,10 +568,11 @@ def run_variant(name: str, variant: dict[str, Any], scheme_name: str, train: Pre
         losses.append(model.step(train, tuples, rng))
         if step % eval_every == 0 or step == steps:
             row: dict[str, Any] = {"step": step, "loss": float(np.mean(losses[-eval_every:]))}
-            row.update({split: evaluate(model, p) for split, p in vals.items()})
+            row.update({split: evaluate(model, p, to_action) for split, p in vals.items()})
             curve.append(row)
             print(f"  {name}/{scheme_name} n={train.n} step {step}: loss {row['loss']:.3f} " + " ".join(
-                f"{split} auc {row[split]['auc']:.3f} top1 {row[split]['top1']:.3f} cell {row[split]['cell_top1']:.3f}"
+                f"{split} auc {row[split]['auc']:.3f} top1 {row[split]['top1']:.3f} "
+                f"cell {row[split]['cell_top1']:.3f} grasp {row[split]['grasp_top1']:.3f}"
                 for split in vals), flush=True)
     return {"variant": name, "settings": variant, "labels": scheme_name, "grasps": train.n,
             "tuples": int(len(tuples)), "positive_share": float((tuples[:, 2] == 1).mean()), "steps": steps,
@@ -436,7 +583,9 @@ def run_variant(name: str, variant: dict[str, Any], scheme_name: str, train: Pre
 def prepare(name: str, limit: int | None, model: Any) -> Prepared:
     """Dataset ``name`` (its first ``limit`` grasps) with ``model``'s scene maps."""
     data = load(name, limit)
-    return Prepared(data, scene_maps(data["scene"], model))
+    prep = Prepared(data, scene_maps(data["scene"], model))
+    prep.pixels = grasp_pixels(data["action"])
+    return prep
 
 
 def study(args: argparse.Namespace) -> dict[str, Any]:
@@ -451,12 +600,12 @@ def study(args: argparse.Namespace) -> dict[str, Any]:
     path = Path(args.out)
     results: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {"runs": []}
     results["command"] = "python benchmarks/goal_critic_study.py " + " ".join(args.argv)
-    done = {(r["variant"], r["labels"], r["grasps_limit"]) for r in results["runs"]}
+    done = {(r["variant"], r["labels"], r["grasps_limit"], r["steps"]) for r in results["runs"]}
     for size in args.sizes:
         train = prepare("train", size, model)
         for name in args.variants:
             for scheme in args.labels:
-                if (name, scheme, size) in done:
+                if (name, scheme, size, args.steps) in done:
                     continue
                 row = run_variant(name, VARIANTS[name], scheme, train, vals, args.steps, args.eval_every, args.seed)
                 row["grasps_limit"] = size
@@ -464,6 +613,58 @@ def study(args: argparse.Namespace) -> dict[str, Any]:
                 path.parent.mkdir(parents=True, exist_ok=True)
                 path.write_text(json.dumps(results, indent=1))
     return results
+
+
+def report(results: dict[str, Any], md: Path, png: Path) -> str:
+    """The final figures of every run as a markdown table (written to ``md``) and a plot of ``grasp_top1`` against
+    the number of grasps per variant and labels (``png``; cv2, as matplotlib is not a dependency).
+    """
+    import cv2
+
+    lines = ["| variant | labels | grasps | tuples | seen top1 | seen cell | seen grasp | novel top1 | novel cell | "
+             "novel grasp | loss | wall |", "|" + "---|" * 12]
+    for r in results["runs"]:
+        f = r["final"]
+        lines.append(f"| {r['variant']} | {r['labels']} | {r['grasps']} | {r['tuples']} | "
+                     + " | ".join(f"{100 * f[s][k]:.1f}" for s in ("val_seen", "val_novel")
+                                  for k in ("top1", "cell_top1", "grasp_top1"))
+                     + f" | {f['loss']:.3f} | {r['wall_s'] / 60:.1f} min |")
+    text = "\n".join(lines) + "\n"
+    md.write_text(text)
+    series: dict[tuple[str, str], list[tuple[int, float, float]]] = {}
+    for r in results["runs"]:
+        f = r["final"]
+        series.setdefault((r["variant"], r["labels"]), []).append(
+            (r["grasps"], f["val_seen"]["grasp_top1"], f["val_novel"]["grasp_top1"]))
+    w, h, left, bottom, top = 760, 420, 50, 40, 30
+    img = np.full((h, w, 3), 255, np.uint8)
+    xs = [g for pts in series.values() for g, _, _ in pts] or [1]
+    lo, hi = np.log(min(xs) * 0.8), np.log(max(xs) * 1.25)
+
+    def px(g: float, v: float) -> tuple[int, int]:
+        return (int(left + (np.log(g) - lo) / (hi - lo) * (w - left - 220)), int(top + (1 - v) * (h - top - bottom)))
+
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    for v in (0.0, 0.25, 0.5, 0.75, 1.0):
+        cv2.line(img, px(np.exp(lo), v), px(np.exp(hi), v), (225, 225, 225), 1)
+        cv2.putText(img, f"{v:.2f}", (5, px(np.exp(lo), v)[1] + 4), font, 0.35, (0, 0, 0), 1)
+    for g in sorted(set(xs)):
+        cv2.putText(img, str(g), (px(g, 0)[0] - 12, h - bottom + 15), font, 0.35, (0, 0, 0), 1)
+    palette = [(200, 60, 40), (40, 140, 40), (40, 40, 210), (160, 40, 160), (0, 140, 200), (100, 100, 100),
+               (0, 0, 0), (120, 80, 0)]
+    for k, ((variant, labels), pts) in enumerate(sorted(series.items())):
+        colour = palette[k % len(palette)]
+        pts = sorted(pts)
+        for split, thick in ((1, 2), (2, 1)):
+            line = np.array([px(p[0], p[split]) for p in pts], np.int32)
+            cv2.polylines(img, [line], False, colour, thick, cv2.LINE_AA)
+            for q in line:
+                cv2.circle(img, (int(q[0]), int(q[1])), 3, colour, -1)
+        cv2.putText(img, f"{variant} / {labels}", (w - 210, top + 15 * k), font, 0.38, colour, 1)
+    cv2.putText(img, "grasp_top1: Q highest at the goal's object (seen thick, novel thin) against grasps", (left, 18),
+                font, 0.42, (0, 0, 0), 1)
+    cv2.imwrite(str(png), img)
+    return text
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -491,7 +692,9 @@ def main(argv: list[str] | None = None) -> None:
         collect("val_seen", args.collect_val, args.workers)
         collect("val_novel", args.collect_val, args.workers)
     if args.sizes:
-        study(args)
+        results = study(args)
+        out = Path(args.out)
+        print(report(results, out.with_suffix(".md"), out.with_suffix(".png")))
 
 
 if __name__ == "__main__":

@@ -121,3 +121,53 @@ def test_smoke_run_collects_trains_and_writes(tmp_path: Path, monkeypatch: pytes
     for r in results["runs"]:
         assert [c["step"] for c in r["curve"]] == [2, 4]
         assert 0.0 <= r["final"]["val_seen"]["cell_top1"] <= 1.0 or np.isnan(r["final"]["val_seen"]["cell_top1"])
+
+
+def test_located_heat_samples_the_grasp_pixels_cell() -> None:
+    import torch
+
+    from benchmarks.goal_critic_study import located_heat
+
+    heat = torch.zeros(2, 16, 16)
+    heat[:, 5, 9] = 1.0
+    # 64 px images on a 16-cell grid: cell (5, 9) spans rows 20-23 and columns 36-39, its centre (21.5, 37.5)
+    at = located_heat(heat, torch.tensor([[21.5, 37.5], [23.5, 37.5]]))
+    assert at.tolist() == pytest.approx([1.0, 0.5])  # half a cell below the centre: halfway to the next cell
+
+
+def test_grasp_pixels_land_on_the_held_object() -> None:
+    """The calibration's projection of a grasp's centre lies where the object it lifted was seen (within the
+    objects' size), and the fitted inverse map takes those pixels back to the action."""
+    from benchmarks.goal_critic_study import grasp_pixels, pixel_to_action_map
+
+    actions = np.array([[-0.5, -0.5, 0.0], [0.0, 0.0, 0.0], [0.6, -0.2, 0.3]], np.float32)
+    pixels = grasp_pixels(actions)
+    assert pixels.shape == (3, 2) and np.all((pixels > 0) & (pixels < 64))
+    # the tray's centre appears near the image's centre; x and y move the pixel along different image axes
+    assert np.abs(pixels[1] - 32).max() < 6
+    back = np.c_[np.ones(3), pixels] @ pixel_to_action_map()
+    np.testing.assert_allclose(back, actions[:, :2], atol=0.03)
+
+
+def test_pooled_goal_encoder_centres_goals_over_the_batch() -> None:
+    """Its batch norm removes what every goal shares. Freshly initialised, the pooled vectors of 32 different images
+    differ by about 1 % of their common part (what made the critic blind to the goal); after the norm each channel
+    has zero mean over the batch, so only the differences remain."""
+    import torch
+
+    from g2v_sb3.instance.critic import GoalGraspCritic
+
+    torch.manual_seed(0)
+    critic = GoalGraspCritic(conditioning="image", goal_encoder="pooled").train()
+    goals = torch.rand(32, 3, 64, 64)
+    assert critic.goal_encoder is not None
+    with torch.no_grad():
+        raw = critic.goal_encoder.net(goals).mean(dim=(2, 3))
+    assert float(raw.std(0).mean()) < 0.05 * float(raw.mean(0).abs().mean())
+    v = critic.goal_vector(goals)
+    assert v.shape == (32, 128)
+    torch.testing.assert_close(v.mean(0), torch.zeros(128), atol=1e-5, rtol=0)
+    assert float(v.std(0).mean()) > 10 * float(v.mean(0).abs().mean())
+    assert GoalGraspCritic(goal_encoder="pooled").settings()["goal_encoder"] == "pooled"
+    with pytest.raises(ValueError, match="goal_encoder='wide'"):
+        GoalGraspCritic(goal_encoder="wide")

@@ -71,7 +71,13 @@ class OwnSceneTower(nn.Module):
 class PooledGoalEncoder(nn.Module):
     """A goal CNN shaped like ``phi_o``: strided convolutions, a 1x1 convolution to ``dim`` channels, the global
     mean over the image (no flatten layer: its parameters do not grow with the image, and the vector it makes is
-    a mean of per-place features, as the scene map's cells are).
+    a mean of per-place features, as the scene map's cells are), then a batch norm of each channel (no affine
+    part).
+
+    The batch norm is what lets it learn from scratch: freshly initialised, every goal image gives nearly the same
+    vector, so every goal lights the same cells and the labels' gradient moves that common vector, not what
+    tells goals apart; centred and scaled over the batch, only the differences between goals remain (the offline
+    study, ``benchmarks/goal_critic_study.py``, found the critic at chance among a bin's goals without it).
     """
 
     def __init__(self, dim: int = 128, n_channels: int = 32) -> None:
@@ -82,10 +88,13 @@ class PooledGoalEncoder(nn.Module):
             nn.Conv2d(2 * n_channels, 2 * n_channels, 3, padding=1), nn.ReLU(),
             nn.Conv2d(2 * n_channels, dim, 1),
         )
+        self.norm = nn.BatchNorm1d(dim, affine=False)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
-        """``[B, 3, H, W]`` float images to ``[B, dim]``."""
-        return self.net(images).mean(dim=(2, 3))
+        """``[B, 3, H, W]`` float images to ``[B, dim]``: batch statistics in training mode, running ones in eval
+        mode.
+        """
+        return self.norm(self.net(images).mean(dim=(2, 3)))
 
 
 class GoalGraspCritic(nn.Module):
