@@ -42,6 +42,8 @@ RESULTS = Path(__file__).resolve().parent / "results"
 SEEDS = {"train": 0, "val_seen": 2718, "val_novel": 3141}
 SPLITS = {"train": "train", "val_seen": "train", "val_novel": "test"}
 BINS_PER_FILE = 10
+#: ``grasp_top1``'s chance on the held-out sets (one over the scene's objects, averaged: 0.208 seen, 0.203 novel).
+CHANCE = 0.21
 
 
 def study_config(seed: int, bins_per_file: int = BINS_PER_FILE) -> Any:
@@ -621,20 +623,20 @@ def report(results: dict[str, Any], md: Path, png: Path) -> str:
     """
     import cv2
 
-    lines = ["| variant | labels | grasps | tuples | seen top1 | seen cell | seen grasp | novel top1 | novel cell | "
-             "novel grasp | loss | wall |", "|" + "---|" * 12]
+    lines = ["| variant | labels | grasps | steps | tuples | seen top1 | seen cell | seen grasp | novel top1 | "
+             "novel cell | novel grasp | loss | wall |", "|" + "---|" * 13]
     for r in results["runs"]:
         f = r["final"]
-        lines.append(f"| {r['variant']} | {r['labels']} | {r['grasps']} | {r['tuples']} | "
+        lines.append(f"| {r['variant']} | {r['labels']} | {r['grasps']} | {r['steps']} | {r['tuples']} | "
                      + " | ".join(f"{100 * f[s][k]:.1f}" for s in ("val_seen", "val_novel")
                                   for k in ("top1", "cell_top1", "grasp_top1"))
                      + f" | {f['loss']:.3f} | {r['wall_s'] / 60:.1f} min |")
     text = "\n".join(lines) + "\n"
     md.write_text(text)
-    series: dict[tuple[str, str], list[tuple[int, float, float]]] = {}
+    series: dict[tuple[str, str, int], list[tuple[int, float, float]]] = {}
     for r in results["runs"]:
         f = r["final"]
-        series.setdefault((r["variant"], r["labels"]), []).append(
+        series.setdefault((r["variant"], r["labels"], r["steps"]), []).append(
             (r["grasps"], f["val_seen"]["grasp_top1"], f["val_novel"]["grasp_top1"]))
     w, h, left, bottom, top = 760, 420, 50, 40, 30
     img = np.full((h, w, 3), 255, np.uint8)
@@ -652,7 +654,10 @@ def report(results: dict[str, Any], md: Path, png: Path) -> str:
         cv2.putText(img, str(g), (px(g, 0)[0] - 12, h - bottom + 15), font, 0.35, (0, 0, 0), 1)
     palette = [(200, 60, 40), (40, 140, 40), (40, 40, 210), (160, 40, 160), (0, 140, 200), (100, 100, 100),
                (0, 0, 0), (120, 80, 0)]
-    for k, ((variant, labels), pts) in enumerate(sorted(series.items())):
+    cv2.line(img, px(np.exp(lo), CHANCE), px(np.exp(hi), CHANCE), (150, 150, 150), 1)
+    end = px(np.exp(hi), CHANCE)
+    cv2.putText(img, "chance", (end[0] - 50, end[1] - 4), font, 0.35, (120, 120, 120), 1)
+    for k, ((variant, labels, steps), pts) in enumerate(sorted(series.items())):
         colour = palette[k % len(palette)]
         pts = sorted(pts)
         for split, thick in ((1, 2), (2, 1)):
@@ -660,7 +665,7 @@ def report(results: dict[str, Any], md: Path, png: Path) -> str:
             cv2.polylines(img, [line], False, colour, thick, cv2.LINE_AA)
             for q in line:
                 cv2.circle(img, (int(q[0]), int(q[1])), 3, colour, -1)
-        cv2.putText(img, f"{variant} / {labels}", (w - 210, top + 15 * k), font, 0.38, colour, 1)
+        cv2.putText(img, f"{variant} / {labels} / {steps}", (w - 210, top + 15 * k), font, 0.38, colour, 1)
     cv2.putText(img, "grasp_top1: Q highest at the goal's object (seen thick, novel thin) against grasps", (left, 18),
                 font, 0.42, (0, 0, 0), 1)
     cv2.imwrite(str(png), img)
