@@ -163,8 +163,8 @@ def test_pooled_goal_encoder_centres_goals_over_the_batch() -> None:
     assert critic.goal_encoder is not None
     with torch.no_grad():
         raw = critic.goal_encoder.net(goals).mean(dim=(2, 3))
+        v = critic.goal_vector(goals)
     assert float(raw.std(0).mean()) < 0.05 * float(raw.mean(0).abs().mean())
-    v = critic.goal_vector(goals)
     assert v.shape == (32, 128)
     torch.testing.assert_close(v.mean(0), torch.zeros(128), atol=1e-5, rtol=0)
     assert float(v.std(0).mean()) > 10 * float(v.mean(0).abs().mean())
