@@ -323,3 +323,22 @@ def paired_difference(a: Mapping[Hashable, float], b: Mapping[Hashable, float]) 
         raise ValueError(f"paired difference: {len(d)} key{'' if len(d) == 1 else 's'} of {len(a)} and {len(b)} "
                          "paired (held by both); expected at least 2")
     return float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d))), len(d)
+
+
+def roc_auc(scores: np.ndarray, positive: np.ndarray) -> float:
+    """The ROC AUC of ``scores`` for the boolean ``positive`` (Mann-Whitney, tied scores counted half; NaN
+    without positives or negatives).
+    """
+    positive = np.asarray(positive, bool)
+    pos, neg = scores[positive], scores[~positive]
+    if len(pos) == 0 or len(neg) == 0:
+        return float("nan")
+    order = np.argsort(np.concatenate([pos, neg]), kind="mergesort")
+    ranks = np.empty(len(order))
+    allv = np.concatenate([pos, neg])[order]
+    ranks[order] = np.arange(1, len(order) + 1)
+    # average ranks of ties
+    _, inverse, counts = np.unique(allv, return_inverse=True, return_counts=True)
+    sums = np.bincount(inverse, weights=ranks[order])
+    ranks[order] = (sums / counts)[inverse]
+    return float((ranks[:len(pos)].sum() - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg)))

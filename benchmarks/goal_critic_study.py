@@ -30,11 +30,16 @@ import dataclasses
 import functools
 import json
 import multiprocessing as mp
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+if __package__ in (None, ""):  # run as a script: the repository root on the path, for ``benchmarks.common``
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from benchmarks.common import roc_auc  # noqa: E402
 
 DATA = Path("out/study")
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -438,22 +443,6 @@ def held_pairs(prep: Prepared) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     return np.array(grasps, np.int64), np.array(slots, np.int64), np.array(match, bool), np.array(group)
 
 
-def auc(scores: np.ndarray, positive: np.ndarray) -> float:
-    """The ROC AUC (Mann-Whitney, ties counted half)."""
-    pos, neg = scores[positive], scores[~positive]
-    if len(pos) == 0 or len(neg) == 0:
-        return float("nan")
-    order = np.argsort(np.concatenate([pos, neg]), kind="mergesort")
-    ranks = np.empty(len(order))
-    allv = np.concatenate([pos, neg])[order]
-    ranks[order] = np.arange(1, len(order) + 1)
-    # average ranks of ties
-    _, inverse, counts = np.unique(allv, return_inverse=True, return_counts=True)
-    sums = np.bincount(inverse, weights=ranks[order])
-    ranks[order] = (sums / counts)[inverse]
-    return float((ranks[:len(pos)].sum() - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg)))
-
-
 def top1(scores: np.ndarray, match: np.ndarray, group: np.ndarray) -> float:
     """The share of groups whose matching pair scores highest."""
     hits = []
@@ -545,7 +534,7 @@ def evaluate(model: StudyCritic, prep: Prepared, to_action: np.ndarray | None = 
     scores = model.match_scores(prep, grasps, slots)
     all_slots = np.array(sorted({s for b in single_goals(prep).values() for s in b.values()}), np.int64)
     vectors = model.goal_vectors(prep, all_slots)
-    out = {"auc": auc(scores, match), "top1": top1(scores, match, group),
+    out = {"auc": roc_auc(scores, match), "top1": top1(scores, match, group),
            "cell_top1": cell_top1(prep, vectors, {int(s): k for k, s in enumerate(all_slots)}),
            "pairs": int(len(grasps)), "grasps": int(len(np.unique(group)))}
     if to_action is not None:
@@ -674,8 +663,6 @@ def report(results: dict[str, Any], md: Path, png: Path) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     """Collect and/or run the study from the command line."""
-    import sys
-
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--collect", type=int, default=0, help="collect the training set to this many grasps")
     parser.add_argument("--collect-val", type=int, default=0, help="collect each held-out set to this many grasps")

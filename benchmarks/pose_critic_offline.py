@@ -36,7 +36,7 @@ if __package__ in (None, ""):  # run as `python benchmarks/<name>.py`: `benchmar
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import g2v_envs  # noqa: F401  (registers the ids)
-from benchmarks.common import RESULTS_DIR, parent_parser, results_path, write_results
+from benchmarks.common import RESULTS_DIR, parent_parser, results_path, roc_auc, write_results
 from g2v_sb3 import Grasp2Vec
 from g2v_sb3.qtopt.cem import cem_maximize
 from g2v_sb3.qtopt.networks import QNetwork
@@ -78,14 +78,6 @@ def load_grasps(cache: Path, grasps: int, workers: int) -> tuple[np.ndarray, np.
     data = [np.load(j[2]) for j in jobs]
     return (np.concatenate([d["obs"] for d in data]), np.concatenate([d["actions"] for d in data]),
             np.concatenate([d["rewards"] for d in data]).astype(np.float32))
-
-
-def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:
-    """Area under the ROC curve (Mann-Whitney; ties broken by order, fine for continuous scores)."""
-    ranks = np.empty(len(scores))
-    ranks[np.argsort(scores)] = np.arange(len(scores))
-    pos = labels > 0.5
-    return float((ranks[pos].mean() - (pos.sum() - 1) / 2) / (~pos).sum())
 
 
 def greedy_success(net: QNetwork, encoder: Grasp2Vec | None, blind: bool, episodes: int) -> tuple[float, list[float]]:
@@ -171,7 +163,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                     logits = torch.cat([net(x[vb[i:i + 256]], acts[vb[i:i + 256]]) for i in range(0, len(vb), 256)])
                     bce = nn.functional.binary_cross_entropy_with_logits(logits, labels[vb]).item()
                 curve.append({"step": step, "val_bce": round(bce, 4),
-                              "val_auc": round(roc_auc(logits.numpy(), rewards[val]), 4)})
+                              "val_auc": round(roc_auc(logits.numpy(), rewards[val] > 0.5), 4)})
         train_s = time.perf_counter() - t
         greedy, spread = greedy_success(net, encoder if source == "g2v" else None, source == "blind",
                                         args.eval_episodes)

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 import benchmarks.goal_critic_study as study
-from benchmarks.goal_critic_study import Prepared, auc, augment, cell_top1, held_pairs, label_schemes, top1, tuples_of
+from benchmarks.common import roc_auc as auc
+from benchmarks.goal_critic_study import Prepared, augment, cell_top1, held_pairs, label_schemes, top1, tuples_of
 
 
 def hand_bin() -> Prepared:
@@ -155,12 +156,12 @@ def test_pooled_goal_encoder_centres_goals_over_the_batch() -> None:
     has zero mean over the batch, so only the differences remain."""
     import torch
 
-    from g2v_sb3.instance.critic import GoalGraspCritic
+    from g2v_sb3.instance.critic import GoalGraspCritic, PooledGoalEncoder
 
     torch.manual_seed(0)
     critic = GoalGraspCritic(conditioning="image", goal_encoder="pooled").train()
     goals = torch.rand(32, 3, 64, 64)
-    assert critic.goal_encoder is not None
+    assert isinstance(critic.goal_encoder, PooledGoalEncoder)
     with torch.no_grad():
         raw = critic.goal_encoder.net(goals).mean(dim=(2, 3))
         v = critic.goal_vector(goals)
