@@ -225,7 +225,6 @@ class Prepared:
         self.data, self.maps = data, maps
         self.n = len(data["bin"])
         self.pixels = np.zeros((self.n, 2), np.float32)  # grasp pixels, set by :func:`prepare`
-        self.candidates: dict[int, list[int]] = {}  # record -> objects it shows (:func:`object_queries`)
         held = data["grasped"]
         self.slot = np.full(self.n, -1, np.int64)
         self.slot[held] = np.arange(int(held.sum()))
@@ -238,6 +237,11 @@ class Prepared:
         self.goal_set: dict[int, list[int]] = {}
         for i in np.flatnonzero(held & data["goal_phase"]):
             self.goal_set.setdefault(int(data["bin"][i]), []).append(int(self.slot[i]))
+
+    @functools.cached_property
+    def queries(self) -> tuple[np.ndarray, ...]:
+        """:func:`object_queries` (made once: every evaluation reads the same)."""
+        return object_queries(self)
 
     def records(self) -> list[dict[str, Any]]:
         """The grasps as the collector's records (for :class:`TupleStore`'s labels)."""
@@ -481,26 +485,37 @@ def cell_top1(prep: Prepared, vectors: np.ndarray, slot_index: dict[int, int]) -
     return float(np.mean(hits)) if hits else float("nan")
 
 
-def object_queries(prep: Prepared, every: int = 3, min_pixels: int = 8) -> list[tuple[int, int, list[int]]]:
-    """(record, goal slot, the goal's index among the candidates) for every ``every``-th scene of ``prep`` and
-    each of its bin's single-object goals whose object it shows, with ``prep.candidates[record]`` the objects it
-    shows (at least ``min_pixels`` pixels; two or more).
+def object_queries(prep: Prepared, every: int = 3,
+                   min_pixels: int = 8) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``grasp_top1``'s candidate grasps: for every ``every``-th scene of ``prep`` showing two or more objects (at
+    least ``min_pixels`` pixels each) and each of its bin's single-object goals whose object it shows, one grasp at
+    each shown object's pixel centre. Returns the candidates' record, goal slot, pixel and query index, and each
+    query's goal candidate (its index among the query's candidates).
     """
     goals = single_goals(prep)
     d = prep.data
-    out = []
-    prep.candidates = {}
+    rows: list[int] = []
+    slots: list[int] = []
+    pixels: list[np.ndarray] = []
+    query: list[int] = []
+    goal_index: list[int] = []
     for i in range(0, prep.n, every):
-        by_object = goals.get(int(d["bin"][i]), {})
         ids, counts = np.unique(d["mask"][i], return_counts=True)
         present = [int(o) for o, c in zip(ids, counts, strict=True) if o >= 0 and c >= min_pixels]
         if len(present) < 2:
             continue
-        prep.candidates[i] = present
-        for o, s in by_object.items():
-            if o in present:
-                out.append((i, s, [present.index(o)]))
-    return out
+        centres = [np.argwhere(d["mask"][i] == o).mean(0) for o in present]
+        for o, s in goals.get(int(d["bin"][i]), {}).items():
+            if o not in present:
+                continue
+            for c in centres:
+                rows.append(i)
+                slots.append(s)
+                pixels.append(c)
+                query.append(len(goal_index))
+            goal_index.append(present.index(o))
+    return (np.array(rows, np.int64), np.array(slots, np.int64), np.array(pixels, np.float32).reshape(-1, 2),
+            np.array(query, np.int64), np.array(goal_index, np.int64))
 
 
 def grasp_top1(model: StudyCritic, prep: Prepared, to_action: np.ndarray) -> float:
@@ -508,23 +523,13 @@ def grasp_top1(model: StudyCritic, prep: Prepared, to_action: np.ndarray) -> flo
     at the goal's object among the scene's objects, each grasped at its pixels' centre (yaw 0): which object the
     policy would fetch.
     """
-    queries = object_queries(prep)
-    if not queries:
+    rows, slots, pixels, query, goal_index = prep.queries
+    if len(goal_index) == 0:
         return float("nan")
-    d = prep.data
-    rows, slots, pix, qid = [], [], [], []
-    for n, (i, slot, _) in enumerate(queries):
-        for o in prep.candidates[i]:
-            rows.append(i)
-            slots.append(slot)
-            pix.append(np.argwhere(d["mask"][i] == o).mean(0))
-            qid.append(n)
-    pixels = np.array(pix, np.float32)
     xy = np.c_[np.ones(len(pixels)), pixels] @ to_action
     actions = np.c_[np.clip(xy, -1, 1), np.zeros(len(xy))].astype(np.float32)
-    scores = model.q_at(prep, np.array(rows), np.array(slots), actions, pixels)
-    qid_a = np.array(qid)
-    hits = [int(np.argmax(scores[qid_a == n])) == goal_index[0] for n, (_, _, goal_index) in enumerate(queries)]
+    scores = model.q_at(prep, rows, slots, actions, pixels)
+    hits = [int(np.argmax(scores[query == n])) == g for n, g in enumerate(goal_index)]
     return float(np.mean(hits))
 
 
