@@ -4,7 +4,9 @@ A row is a name for :class:`~g2v_sb3.instance.algorithm1.LoopConfig` settings: t
 settings (:func:`Row.settings`). Rows ``1``-``8`` are the paper's (rows 2-7 condition on the goal image through the
 critic's own CNN, row 8 on the frozen ``phi_o(g)``); ``2e``, ``3e``, ``4e``, ``5e``, ``7e`` are rows 2-7's label
 schemes with ``phi_o(g)`` conditioning (row 6's is row 8, so there is no ``6e``); ``6s`` is row 6 with the critic's
-own scene tower instead of grasp2vec's frozen one. Rows 1 and 8 also run the composite goals.
+own scene tower instead of grasp2vec's frozen one; ``2p`` and ``6p`` are rows 2 and 6 with the learner the offline
+study picked (``benchmarks/goal_critic_study.py``: the batch-normalised goal CNN shaped like ``phi_o``, reading goals
+at 32 px, and every goal of the bin's set labelled after each hold). Rows 1 and 8 also run the composite goals.
 
 Example:
     >>> ROWS["7"].settings()["labels"]
@@ -37,6 +39,8 @@ class Row:
         scene: the critic's scene encoder (``"grasp2vec"`` or ``"own"``).
         composite: the row also evaluates composite goals.
         paper: the paper's (seen, unseen) success, %, where it reports the row.
+        learner: further :class:`~g2v_sb3.instance.algorithm1.LoopConfig` settings of the critic and its labels
+            (``goal_encoder``, ``goal_image_size``, ``label_goal_set``); empty: the defaults.
     """
 
     key: str
@@ -47,6 +51,7 @@ class Row:
     scene: str = "grasp2vec"
     composite: bool = False
     paper: tuple[float, float] | None = None
+    learner: tuple[tuple[str, Any], ...] = ()
 
     @property
     def title(self) -> str:
@@ -54,12 +59,13 @@ class Row:
         cond = {"none": "indiscriminate grasping", "image": "raw image CNN", "embedding": "phi_o(g)"}[
             self.conditioning]
         scene = "" if self.scene == "grasp2vec" else ", own scene tower"
-        return f"{cond}{scene}"
+        learner = ", pooled goal CNN, goal set labelled" if self.learner else ""
+        return f"{cond}{scene}{learner}"
 
     def settings(self) -> dict[str, Any]:
         """The row's :class:`~g2v_sb3.instance.algorithm1.LoopConfig` settings (its name included)."""
         return {"name": f"row {self.key}", "conditioning": self.conditioning, "scene": self.scene,
-                "labels": self.labels, "es_model": self.es_model, "composite": self.composite}
+                "labels": self.labels, "es_model": self.es_model, "composite": self.composite, **dict(self.learner)}
 
 
 #: The label schemes of rows 2-7: (labels, the paper's name, the ES model).
@@ -78,6 +84,9 @@ PAPER: dict[str, tuple[float, float]] = {
 #: The paper's composite-goal figures (the row-8 policy).
 PAPER_COMPOSITE = (51.9, 42.9)
 
+#: The learner the offline study picked (rows ``2p``, ``6p``).
+STUDY_LEARNER: tuple[tuple[str, Any], ...] = (("goal_encoder", "pooled"), ("goal_image_size", 32),
+                                              ("label_goal_set", True))
 #: Every row, in the table's order.
 ROWS: dict[str, Row] = {
     "1": Row("1", "none", LabelScheme(goal_free=True), "n/a", composite=True, paper=PAPER["1"]),
@@ -85,6 +94,8 @@ ROWS: dict[str, Row] = {
     "8": Row("8", "embedding", _SCHEMES["6"][0], _SCHEMES["6"][1], composite=True, paper=PAPER["8"]),
     **{f"{k}e": Row(f"{k}e", "embedding", s, name, es) for k, (s, name, es) in _SCHEMES.items() if k != "6"},
     "6s": Row("6s", "image", _SCHEMES["6"][0], _SCHEMES["6"][1], scene="own"),
+    **{f"{k}p": Row(f"{k}p", "image", _SCHEMES[k][0], _SCHEMES[k][1], paper=PAPER[k], learner=STUDY_LEARNER)
+       for k in ("2", "6")},
 }
 #: The paper's rows, and rows 2-7's schemes with phi_o(g) conditioning (row 6's is row 8).
 TABLE_ROWS = ["1", "2", "3", "4", "5", "6", "7", "8"]
@@ -109,4 +120,4 @@ def iter_rows(keys: str | Sequence[str]) -> Iterator[Row]:
         yield row(key.strip())
 
 
-__all__ = ["LABEL_ROWS", "PAPER", "PAPER_COMPOSITE", "ROWS", "TABLE_ROWS", "Row", "iter_rows", "row"]
+__all__ = ["LABEL_ROWS", "PAPER", "PAPER_COMPOSITE", "ROWS", "STUDY_LEARNER", "TABLE_ROWS", "Row", "iter_rows", "row"]

@@ -150,7 +150,9 @@ def load(name: str, limit: int | None = None) -> dict[str, np.ndarray]:
 #: map to the scene map's width; "pooled": shaped like phi_o, convolutions, a 1x1 to the width, global mean),
 #: ``aug`` random shifts, flips and brightness of goal images, ``wd`` AdamW's weight decay, ``all_goals`` every goal
 #: of the bin labelled after each hold, ``factor`` Q = P(hold) P(match | hold) with the match trained on held tuples
-#: only, ``conditioning="embedding"`` the frozen phi_o(g) (row 8: the reference, not a raw-image row).
+#: only, ``conditioning="embedding"`` the frozen phi_o(g) (row 8: the reference, not a raw-image row),
+#: ``goal_size`` the side the pooled goal CNN reads goals at (resized by area; a quarter of the cost at 32),
+#: ``cosine`` the learning rate decayed to 0 over the run by a cosine (steadier final readings).
 VARIANTS: dict[str, dict[str, Any]] = {
     "base": {},
     "pooled": {"encoder": "pooled"},
@@ -162,6 +164,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "located_all": {"encoder": "pooled", "all_goals": True, "factor": True, "located": True},
     "located_all_aug": {"encoder": "pooled", "all_goals": True, "factor": True, "located": True, "aug": True,
                         "wd": 0.01},
+    "pooled_all_32": {"encoder": "pooled", "all_goals": True, "goal_size": 32},
+    "pooled_all_32_cos": {"encoder": "pooled", "all_goals": True, "goal_size": 32, "cosine": True},
 }
 #: Height (metres) above the floor at which a grasp's (x, y) is projected into the scene image.
 GRASP_HEIGHT = 0.02
@@ -231,8 +235,6 @@ class Prepared:
         self.goal_images = data["outcome"][held]
         self.goal_emb = data["emb"][held]
         self.shows = [tuple(int(o) for o in h if o >= 0) for h in data["held"][held]]
-        index = {(int(b), int(k)): i for i, (b, k) in enumerate(zip(data["bin"], data["k"], strict=True))}
-        self.record_of = index
         # a bin's goal set: the slots of its goal phase's holds
         self.goal_set: dict[int, list[int]] = {}
         for i in np.flatnonzero(held & data["goal_phase"]):
@@ -249,7 +251,8 @@ class Prepared:
         return [{"bin": int(d["bin"][i]), "k": int(d["k"][i]), "scene": d["scene"][i], "action": d["action"][i],
                  "grasped": bool(d["grasped"][i]), "held": tuple(int(o) for o in d["held"][i] if o >= 0),
                  "goal": int(d["goal"][i]), "other": -1, "outcome": d["outcome"][i] if d["grasped"][i] else None,
-                 "emb": d["emb"][i]} for i in range(self.n)]
+                 "emb": d["emb"][i], "source": "goal_phase" if d["goal_phase"][i] else "instance"}
+                for i in range(self.n)]
 
 
 def scene_maps(images: np.ndarray, model: Any) -> np.ndarray:
@@ -262,31 +265,15 @@ def scene_maps(images: np.ndarray, model: Any) -> np.ndarray:
 
 
 def tuples_of(prep: Prepared, scheme: Any, all_goals: bool) -> np.ndarray:
-    """``[T, 3]`` (grasp, goal slot, reward) tuples: Algorithm 1's labels (:class:`TupleStore`), and with
-    ``all_goals`` every other goal of the bin's set labelled after each hold (its oracle score, or its cosine).
+    """``[T, 3]`` (grasp, goal slot, reward) tuples: Algorithm 1's labels (:class:`TupleStore`, the learner's own
+    rules), with ``all_goals`` its ``label_goal_set`` (every goal of the bin's set labelled after each hold).
     """
     from g2v_sb3.instance.algorithm1.learner import TupleStore
 
-    config = dataclasses.replace(study_config(0), labels=scheme)
+    config = dataclasses.replace(study_config(0), labels=scheme, label_goal_set=all_goals)
     store = TupleStore(config, lambda images: np.zeros((len(images), 1), np.float16))
     store.add_chunk(prep.records())
-    rows = [(g, s, r) for g, s, r in store.tuples]
-    if all_goals:
-        d = prep.data
-        for i in np.flatnonzero(d["grasped"]):
-            own, commanded = int(prep.slot[i]), None
-            if d["goal"][i] >= 0:
-                j = prep.record_of.get((int(d["bin"][i]), int(d["goal"][i])))
-                commanded = None if j is None else int(prep.slot[j])
-            for s in prep.goal_set.get(int(d["bin"][i]), []):
-                if s in (own, commanded):
-                    continue
-                if scheme.oracle:
-                    r = 1.0 if set(prep.shows[s]) & set(prep.shows[own]) else 0.0
-                else:
-                    r = float(np.clip(prep.goal_emb[s] @ prep.goal_emb[own], 0.0, 1.0))
-                rows.append((int(i), s, r))
-    return np.asarray(rows, np.float64).reshape(-1, 3)
+    return np.asarray(store.tuples, np.float64).reshape(-1, 3)
 
 
 def augment(images: Any, gen: Any) -> Any:
@@ -314,7 +301,8 @@ class StudyCritic:
         self.v = variant
         torch.manual_seed(seed)
         self.critic = GoalGraspCritic(conditioning=variant.get("conditioning", "image"),
-                                      goal_encoder=variant.get("encoder", "flat"))
+                                      goal_encoder=variant.get("encoder", "flat"),
+                                      goal_image_size=int(variant.get("goal_size", 64)))
         self.hold = GoalGraspCritic(conditioning="none") if variant.get("factor") else None
         # located: the match logit is a * (the standardised heatmap at the grasp's pixel) + b
         self.located = torch.nn.Parameter(torch.tensor([1.0, 0.0])) if variant.get("located") else None
@@ -550,11 +538,14 @@ def evaluate(model: StudyCritic, prep: Prepared, to_action: np.ndarray | None = 
 def run_variant(name: str, variant: dict[str, Any], scheme_name: str, train: Prepared, vals: dict[str, Prepared],
                 steps: int, eval_every: int, seed: int) -> dict[str, Any]:
     """Train one variant offline on ``train`` and measure it on ``vals`` every ``eval_every`` steps."""
+    import torch
+
     scheme = label_schemes()[scheme_name]
     tuples = tuples_of(train, scheme, bool(variant.get("all_goals")))
     if variant.get("factor"):
         tuples = tuples[train.data["grasped"][tuples[:, 0].astype(np.int64)]]
     model = StudyCritic(variant, seed)
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(model.opt, steps) if variant.get("cosine") else None
     rng = np.random.default_rng(seed)
     to_action = pixel_to_action_map()
     curve: list[dict[str, Any]] = []
@@ -562,6 +553,8 @@ def run_variant(name: str, variant: dict[str, Any], scheme_name: str, train: Pre
     start = time.perf_counter()
     for step in range(1, steps + 1):
         losses.append(model.step(train, tuples, rng))
+        if schedule is not None:
+            schedule.step()
         if step % eval_every == 0 or step == steps:
             row: dict[str, Any] = {"step": step, "loss": float(np.mean(losses[-eval_every:]))}
             row.update({split: evaluate(model, p, to_action) for split, p in vals.items()})

@@ -5,6 +5,7 @@ The Table 2 benchmark built on it (``benchmarks/ablation.py``) is tested in ``te
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -94,6 +95,13 @@ def test_settings_that_contradict_each_other_are_refused_and_survive_a_round_tri
     assert config.uses_autoencoder and not LoopConfig(labels=AUX0, es_model="autoencoder").uses_autoencoder
     with pytest.raises(ValueError, match=r"settings \['row'\] are not LoopConfig fields"):
         LoopConfig.from_dict({"row": "8", "cem": [64, 6, 3]})
+    with pytest.raises(ValueError, match="goal_encoder='resnet'"):
+        LoopConfig(goal_encoder="resnet")
+    with pytest.raises(ValueError, match="label_goal_set=True with labels=PL"):
+        LoopConfig(conditioning="image", labels=PL, label_goal_set=True)
+    pooled = LoopConfig(**ES_IMAGE, goal_encoder="pooled", label_goal_set=True)
+    assert LoopConfig.from_dict(json.loads(json.dumps(pooled.to_dict()))) == pooled
+    assert make_critic(pooled).settings()["goal_encoder"] == "pooled"
 
 
 # -- the goal set and the store on the real env ---------------------------------------------------------------
@@ -161,6 +169,29 @@ def test_every_stored_label_is_algorithm_1s_and_the_oracles_are_true(oracle_bins
     commanded_grasped = sum(r["grasped"] and r["goal"] >= 0 for r in records)
     failed_commanded = sum((not r["grasped"]) and r["goal"] >= 0 for r in records)
     assert len(store.tuples) == n_grasped + commanded_grasped + failed_commanded
+
+
+def test_labelling_the_goal_set_adds_every_other_goal_after_each_hold_with_the_oracles_truth(oracle_bins) -> None:
+    config, records = oracle_bins
+    plain = TupleStore(config, lambda images: np.zeros((len(images), 1), np.float16))
+    plain.add_chunk(records)
+    store = TupleStore(dataclasses.replace(config, label_goal_set=True),
+                       lambda images: np.zeros((len(images), 1), np.float16))
+    store.add_chunk(records)
+    assert set(plain.tuples) <= set(store.tuples)
+    extra = [t for t in store.tuples if t not in set(plain.tuples)]
+    # expected by hand from the records: per hold, the bin's goal-phase holds other than its own outcome and its
+    # commanded and auxiliary goals, labelled 1 exactly when they show an object it lifted
+    slot_of = {(r["bin"], r["k"]): s for s, r in enumerate(r for r in records if r["grasped"])}
+    expected = set()
+    for i, r in enumerate(records):
+        if not r["grasped"]:
+            continue
+        skip = {r["k"], r["goal"], r["other"]}
+        for g in records:
+            if g["bin"] == r["bin"] and g["source"] == "goal_phase" and g["grasped"] and g["k"] not in skip:
+                expected.add((i, slot_of[(g["bin"], g["k"])], 1.0 if set(g["held"]) & set(r["held"]) else 0.0))
+    assert set(extra) == expected and len(extra) == len(expected) > 0
 
 
 def test_evaluation_goals_are_the_one_goal_set_loop_with_the_indiscriminate_grasper() -> None:

@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 import torch
+import torch.nn.functional as F  # noqa: N812 - the usual torch alias
 from torch import nn
 
 from g2v_sb3.qtopt.cem import cem_maximize, check_cem_settings
@@ -55,8 +56,9 @@ WEIGHTS = Path(__file__).resolve().parent.parent / "weights"
 class OwnSceneTower(nn.Module):
     """A strided CNN from a ``[B, 3, S, S]`` image to a ``[B, dim, S/4, S/4]`` feature map (trained with the critic)."""
 
-    def __init__(self, dim: int = 128, n_channels: int = 32) -> None:
+    def __init__(self, dim: int = 128, n_channels: int = 32, image_size: int = 64) -> None:
         super().__init__()
+        self.image_size = image_size
         self.net = nn.Sequential(
             nn.Conv2d(3, n_channels, 5, stride=2, padding=2), nn.ReLU(),
             nn.Conv2d(n_channels, 2 * n_channels, 3, stride=2, padding=1), nn.ReLU(),
@@ -80,8 +82,9 @@ class PooledGoalEncoder(nn.Module):
     study, ``benchmarks/goal_critic_study.py``, found the critic at chance among a bin's goals without it).
     """
 
-    def __init__(self, dim: int = 128, n_channels: int = 32) -> None:
+    def __init__(self, dim: int = 128, n_channels: int = 32, image_size: int = 64) -> None:
         super().__init__()
+        self.image_size = image_size
         self.net = nn.Sequential(
             nn.Conv2d(3, n_channels, 5, stride=2, padding=2), nn.ReLU(),
             nn.Conv2d(n_channels, 2 * n_channels, 3, stride=2, padding=1), nn.ReLU(),
@@ -92,8 +95,10 @@ class PooledGoalEncoder(nn.Module):
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         """``[B, 3, H, W]`` float images to ``[B, dim]``: batch statistics in training mode, running ones in eval
-        mode.
+        mode. Images of another side are first resized (by area) to ``image_size``.
         """
+        if images.shape[-2:] != (self.image_size, self.image_size):
+            images = F.interpolate(images, size=(self.image_size, self.image_size), mode="area")
         return self.norm(self.net(images).mean(dim=(2, 3)))
 
 
@@ -128,7 +133,7 @@ class GoalGraspCritic(nn.Module):
         self.scene_tower = OwnSceneTower(feature_dim, n_channels) if scene == "own" else None
         self.goal_encoder: nn.Module | None = None
         if conditioning == "image" and goal_encoder == "pooled":
-            self.goal_encoder = PooledGoalEncoder(feature_dim, n_channels)
+            self.goal_encoder = PooledGoalEncoder(feature_dim, n_channels, goal_image_size)
         elif conditioning == "image":
             self.goal_encoder = nn.Sequential(
                 GoalImageEncoder((3, goal_image_size, goal_image_size), n_channels, n_hidden),
@@ -163,14 +168,30 @@ class GoalGraspCritic(nn.Module):
         """
         feats = self.scene_map(scene)
         if self.conditioning == "none":
-            return self.q.encode(feats), None
+            return self._trunk(feats, None), None
         if goal is None:
             raise ValueError(f"a conditioning={self.conditioning!r} critic called without a goal")
         heat = torch.einsum("bd,bdhw->bhw", self.goal_vector(goal), feats)
         mean = heat.mean(dim=(1, 2), keepdim=True)
         std = heat.std(dim=(1, 2), keepdim=True).clamp_min(1e-6)
         heat = (heat - mean) / std
-        return self.q.encode(torch.cat([feats, heat[:, None]], dim=1)), heat
+        return self._trunk(feats, heat), heat
+
+    def _trunk(self, feats: torch.Tensor, heat: torch.Tensor | None) -> torch.Tensor:
+        """``self.q.encode`` of the map with the heatmap as one more channel, without building that map: the
+        tower's first 1x1 convolution is linear, so the heatmap's column enters as a rank-one term, and the merge's
+        coordinate channels as a constant map (the same function and weights, two copies of the map fewer).
+        """
+        q = self.q
+        first, merge = q.tower[0], q.merge
+        assert isinstance(first, nn.Conv2d)  # noqa: S101 - the feature-input tower starts with a 1x1 convolution
+        d = feats.shape[1]
+        x = F.conv2d(feats, first.weight[:, :d], first.bias)
+        if heat is not None:
+            x = x + first.weight[:, d, 0, 0][None, :, None, None] * heat[:, None]
+        x = q.tower[1:](x)
+        c = x.shape[1]
+        return F.conv2d(x, merge.weight[:, :c]) + F.conv2d(q.coords, merge.weight[:, c:], merge.bias)
 
     def head(self, features: tuple[torch.Tensor, torch.Tensor | None], actions: torch.Tensor) -> torch.Tensor:
         """``[B, N]`` logits of ``[B, N, 3]`` actions on :meth:`encode`'s output."""

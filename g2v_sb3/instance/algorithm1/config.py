@@ -15,7 +15,7 @@ import gymnasium as gym
 import torch
 
 from g2v_sb3.checks import check_positive_int, check_probability
-from g2v_sb3.instance.critic import CONDITIONINGS, SCENES, GoalGraspCritic, InstanceGraspPolicy
+from g2v_sb3.instance.critic import CONDITIONINGS, GOAL_ENCODERS, SCENES, GoalGraspCritic, InstanceGraspPolicy
 from g2v_sb3.representation.embedding import Grasp2Vec
 from g2v_sb3.reward.labels import LabelScheme
 
@@ -28,8 +28,8 @@ VALIDATION_WORKER, EVALUATION_WORKER, AUTOENCODER_WORKER = 1, 2, 3
 #: Evaluation bins are the same for every run (paired comparisons across runs).
 EVALUATION_SEED = 20181029
 
-_POSITIVE_INTS = ("bins", "bins_per_chunk", "goal_tries", "n_goals", "instance_grasps", "batch_size",
-                  "validate_every", "val_trials", "eval_trials", "goals_per_eval_bin", "n_objects")
+_POSITIVE_INTS = ("goal_image_size", "bins", "bins_per_chunk", "goal_tries", "n_goals", "instance_grasps",
+                  "batch_size", "validate_every", "val_trials", "eval_trials", "goals_per_eval_bin", "n_objects")
 _PROBABILITIES = ("explore_initial", "explore_final", "explore_fraction", "random_eps")
 
 
@@ -44,10 +44,19 @@ class LoopConfig:
             ``"embedding"`` (the frozen ``phi_o(g)``).
         scene: the critic's scene encoder (:data:`~g2v_sb3.instance.critic.SCENES`): ``"grasp2vec"`` (the frozen
             ``phi_spatial``) or ``"own"``.
+        goal_encoder: the goal CNN of ``conditioning="image"`` (:data:`~g2v_sb3.instance.critic.GOAL_ENCODERS`):
+            ``"flat"`` (a flatten layer) or ``"pooled"`` (shaped like ``phi_o``, batch-normalised: the one the
+            offline study, ``benchmarks/goal_critic_study.py``, found learning from scratch).
+        goal_image_size: the side at which the ``"pooled"`` goal CNN reads goal images (resized by area from the
+            env's 64 px; 32 costs a quarter of the convolutions).
         labels: the labelling rules (:class:`~g2v_sb3.reward.labels.LabelScheme`); ``goal_free`` exactly when
             ``conditioning="none"``.
         es_model: the embedding whose cosine scores goals (:data:`ES_MODELS`), where ``labels`` scores by
             similarity.
+        label_goal_set: after each grasp that held something, every goal of its bin's goal set is labelled too
+            (by the score ``labels`` gives the commanded goal: the oracle's, or the cosine), not only the commanded
+            and auxiliary ones: each hold then says which goals it matches and which it does not. Needs a scheme
+            that scores goals (``labels.es``).
         composite: the final evaluation also commands composite goals (pairs of goals, their mean unit
             embedding; a success if either rises).
         seed: seeds the bins, the exploration, the CEM, the critic and the minibatches.
@@ -84,8 +93,11 @@ class LoopConfig:
     name: str = "run"
     conditioning: str = "embedding"
     scene: str = "grasp2vec"
+    goal_encoder: str = "flat"
+    goal_image_size: int = 64
     labels: LabelScheme = field(default_factory=lambda: LabelScheme(pl=True, es=True))
     es_model: str = "grasp2vec"
+    label_goal_set: bool = False
     composite: bool = False
     seed: int = 0
     n_objects: int = 5
@@ -124,6 +136,16 @@ class LoopConfig:
         if self.labels.goal_free != (self.conditioning == "none"):
             raise ValueError(f"labels={self.labels} with conditioning={self.conditioning!r}: goal-free labels go "
                              "with conditioning='none' and only with it")
+        if self.goal_encoder not in GOAL_ENCODERS:
+            raise ValueError(f"goal_encoder={self.goal_encoder!r}: expected one of {GOAL_ENCODERS}")
+        if self.goal_image_size != 64 and self.goal_encoder != "pooled":
+            raise ValueError(f"goal_image_size={self.goal_image_size} with goal_encoder={self.goal_encoder!r}: only "
+                             "the 'pooled' goal CNN reads goals at another size than the env's 64 px")
+        if not isinstance(self.label_goal_set, bool):
+            raise ValueError(f"label_goal_set={self.label_goal_set!r}: expected True or False")
+        if self.label_goal_set and not self.labels.es:
+            raise ValueError(f"label_goal_set=True with labels={self.labels.name}: labelling every goal of the set "
+                             "needs a scheme that scores goals (es=True: the cosine, or the oracle's)")
         if self.es_model not in ES_MODELS:
             raise ValueError(f"es_model={self.es_model!r}: expected one of {ES_MODELS}")
         if not isinstance(self.composite, bool):
@@ -190,7 +212,8 @@ def make_critic(config: LoopConfig) -> GoalGraspCritic:
     """The run's critic, initialised from the run's seed."""
     with torch.random.fork_rng():
         torch.manual_seed(config.seed)
-        return GoalGraspCritic(conditioning=config.conditioning, scene=config.scene, grid=config.image_size // 4)
+        return GoalGraspCritic(conditioning=config.conditioning, scene=config.scene, grid=config.image_size // 4,
+                               goal_encoder=config.goal_encoder, goal_image_size=config.goal_image_size)
 
 
 __all__ = ["AUTOENCODER_WORKER", "ENV_ID", "ES_MODELS", "EVALUATION_SEED", "EVALUATION_WORKER", "VALIDATION_WORKER",

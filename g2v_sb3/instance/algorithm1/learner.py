@@ -66,11 +66,37 @@ class TupleStore:
             other = goal_slot.get((r["bin"], r["other"])) if r["other"] >= 0 else None
             scores = [self._score(g, slot) if (g is not None and slot is not None) else None for g in (goal, other)]
             for g, reward in algorithm1_labels(scheme, r["grasped"], goal, other, slot, *scores):
-                self.tuples.append((base + i, -1 if g is None else g, reward))
-                key = "positive" if reward == 1.0 else "zero" if reward == 0.0 else "soft"
-                self.label_counts[key] += 1
+                self._add(base + i, -1 if g is None else g, reward)
+        if self.config.label_goal_set:
+            self._label_goal_sets(records, base, goal_slot)
         self.n_grasps += len(records)
         self._flat = None
+
+    def _add(self, grasp: int, goal: int, reward: float) -> None:
+        self.tuples.append((grasp, goal, reward))
+        key = "positive" if reward == 1.0 else "zero" if reward == 0.0 else "soft"
+        self.label_counts[key] += 1
+
+    def _label_goal_sets(self, records: Sequence[dict[str, Any]], base: int,
+                         goal_slot: dict[tuple[int, int], int]) -> None:
+        """``label_goal_set``: each hold labelled with every goal of its bin's set (the goal phase's holds) that
+        Algorithm 1's rules did not already label (its own outcome, the commanded and the auxiliary goal), by the
+        score the commanded goal would get, clipped to [0, 1].
+        """
+        goal_sets: dict[int, list[int]] = {}
+        for r in records:
+            if r["grasped"] and r["source"] == "goal_phase":
+                goal_sets.setdefault(r["bin"], []).append(goal_slot[(r["bin"], r["k"])])
+        for i, r in enumerate(records):
+            if not r["grasped"]:
+                continue
+            own = goal_slot[(r["bin"], r["k"])]
+            done = {own} | {goal_slot.get((r["bin"], r[key]), -1) for key in ("goal", "other") if r[key] >= 0}
+            for s in goal_sets.get(r["bin"], []):
+                if s not in done:
+                    score = self._score(s, own)
+                    assert score is not None  # noqa: S101 - LoopConfig requires a scheme that scores goals
+                    self._add(base + i, s, float(np.clip(score, 0.0, 1.0)))
 
     def _score(self, goal: int, outcome: int) -> float | None:
         """Goal slot ``goal`` scored against outcome slot ``outcome`` (:func:`grasp_score`)."""
@@ -89,11 +115,18 @@ class TupleStore:
 
 
 class Learner:
-    """The critic, its optimiser and the minibatch generator."""
+    """The critic, its optimiser and the minibatch generator.
+
+    The critic's weights and inputs are kept channels-last: torch's CPU convolutions (oneDNN) run their backward
+    pass 1.5-2x faster that way, and the function is the same.
+    """
+
+    #: The memory format of the critic's weights and image inputs while it trains.
+    memory_format = torch.channels_last
 
     def __init__(self, config: LoopConfig, g2v: Grasp2Vec) -> None:
         self.config = config
-        self.critic = make_critic(config)
+        self.critic = make_critic(config).to(memory_format=self.memory_format)  # type: ignore[call-overload]
         self.optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.lr)
         self.rng = np.random.default_rng(np.random.SeedSequence(config.seed, spawn_key=(11,)))
         self.g2v = g2v
@@ -107,10 +140,11 @@ class Learner:
         grasp, goal = t_grasp[idx], t_goal[idx]
         c = self.config
         scene = torch.from_numpy(scenes[grasp].astype(np.float32)) if c.scene == "grasp2vec" \
-            else to_float_images(scenes[grasp]).contiguous()
+            else to_float_images(scenes[grasp])
+        scene = scene.contiguous(memory_format=self.memory_format)
         goal_input = None
         if c.conditioning == "image":
-            goal_input = to_float_images(goal_images[goal]).contiguous()
+            goal_input = to_float_images(goal_images[goal]).contiguous(memory_format=self.memory_format)
         elif c.conditioning == "embedding":
             goal_input = torch.from_numpy(goal_embeddings[goal])
         logits = self.critic(scene, torch.from_numpy(actions[grasp]), goal_input)
@@ -124,7 +158,8 @@ class Learner:
 
     def weights(self) -> dict[str, torch.Tensor]:
         """A copy of the critic's weights."""
-        return {k: v.detach().clone() for k, v in self.critic.state_dict().items()}
+        return {k: v.detach().clone(memory_format=torch.contiguous_format)
+                for k, v in self.critic.state_dict().items()}
 
     def policy(self, weights: dict[str, torch.Tensor] | None = None) -> InstanceGraspPolicy:
         """The greedy policy of ``weights`` (default: the critic's now), on a copy of the critic."""

@@ -72,7 +72,8 @@ def check_run_folder(out: Path, config: LoopConfig) -> None:
     path = out / "config.json"
     if not path.exists():
         return
-    saved = json.loads(path.read_text())
+    # settings added since the run was made read as their defaults (as LoopConfig.from_dict reads them)
+    saved = {**LoopConfig().to_dict(), **json.loads(path.read_text())}
     mine = config.to_dict()
     for key in sorted(set(saved) | set(mine)):
         if saved.get(key) != mine.get(key):
@@ -151,6 +152,7 @@ def run_loop(config: LoopConfig, out: str | Path, workers: int = 1, stop_after_c
             now = time.perf_counter()
             state.wall_s += now - mark
             mark = now
+            line += f"; the loop {state.grasps / max(state.wall_s, 1e-9):.2f} grasps/s"
             _atomic_save({"critic": learner.critic.state_dict(), "optimizer": learner.optimizer.state_dict(),
                           "rng": learner.rng.bit_generator.state, "n_updates": learner.n_updates,
                           "state": dataclasses.asdict(state), "window": window, "inflight": list(inflight)},
