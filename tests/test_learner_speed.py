@@ -1,0 +1,59 @@
+"""The learner's faster forward pass computes the same function: the critic's trunk against the concatenating
+reference (``benchmarks/learner_speed.py``'s baseline), channels-last training against contiguous, and the pooled
+goal CNN's 32 px reading against a hand-made 2x2 average."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from benchmarks.learner_speed import ConcatCritic, SyntheticStore, make_learner
+from g2v_sb3.instance.critic import GoalGraspCritic, PooledGoalEncoder
+
+
+@pytest.mark.parametrize("conditioning", ["none", "image", "embedding"])
+@pytest.mark.parametrize("scene", ["grasp2vec", "own"])
+def test_the_trunk_equals_the_concatenated_heatmap_reference(conditioning: str, scene: str) -> None:
+    torch.manual_seed(0)
+    critic = GoalGraspCritic(conditioning=conditioning, scene=scene, goal_encoder="pooled").eval()
+    reference = ConcatCritic(conditioning=conditioning, scene=scene, goal_encoder="pooled").eval()
+    reference.load_state_dict(critic.state_dict())
+    s = torch.rand(4, 128, 16, 16) if scene == "grasp2vec" else torch.rand(4, 3, 64, 64)
+    goal = {"none": None, "embedding": torch.rand(4, 128), "image": torch.rand(4, 3, 64, 64)}[conditioning]
+    actions = torch.rand(4, 7, 3) * 2 - 1
+    with torch.no_grad():
+        mine = critic.head(critic.encode(s, goal), actions)
+        ref = reference.head(reference.encode(s, goal), actions)
+    assert mine.shape == (4, 7)
+    torch.testing.assert_close(mine, ref, rtol=1e-5, atol=1e-5)
+
+
+def test_channels_last_training_follows_the_contiguous_one() -> None:
+    store = SyntheticStore(n=200, tuples=500)
+    fast = make_learner("pooled")
+    slow = make_learner("pooled")
+    slow.memory_format = torch.contiguous_format
+    slow.critic = slow.critic.to(memory_format=torch.contiguous_format)  # type: ignore[call-overload]
+    slow.optimizer = torch.optim.Adam(slow.critic.parameters(), lr=slow.config.lr)
+    losses = [(fast.step(store), slow.step(store)) for _ in range(5)]  # type: ignore[arg-type]
+    a, b = np.array(losses).T
+    np.testing.assert_allclose(a, b, rtol=1e-4)
+    # the weights handed to collectors are plain contiguous copies, not views of the training parameters
+    w = fast.weights()
+    assert all(v.is_contiguous() for v in w.values())
+    name = next(k for k, v in w.items() if v.dim() == 4)
+    before = w[name].clone()
+    fast.step(store)  # type: ignore[arg-type]
+    assert torch.equal(w[name], before)
+
+
+def test_the_pooled_goal_cnn_reads_64_px_goals_as_their_2x2_means_at_32() -> None:
+    torch.manual_seed(0)
+    encoder = PooledGoalEncoder(image_size=32).eval()
+    images = torch.rand(3, 3, 64, 64)
+    by_hand = images.reshape(3, 3, 32, 2, 32, 2).mean(dim=(3, 5))
+    with torch.no_grad():
+        torch.testing.assert_close(encoder(images), encoder(by_hand))
+        assert not torch.allclose(encoder(images), encoder(torch.rand(3, 3, 32, 32)))
+
