@@ -5,8 +5,9 @@ settings (:func:`Row.settings`). Rows ``1``-``8`` are the paper's (rows 2-7 cond
 critic's own CNN, row 8 on the frozen ``phi_o(g)``); ``2e``, ``3e``, ``4e``, ``5e``, ``7e`` are rows 2-7's label
 schemes with ``phi_o(g)`` conditioning (row 6's is row 8, so there is no ``6e``); ``6s`` is row 6 with the critic's
 own scene tower instead of grasp2vec's frozen one; ``2p`` and ``6p`` are rows 2 and 6 with the learner the offline
-study picked (``benchmarks/goal_critic_study.py``: the batch-normalised goal CNN shaped like ``phi_o``, reading goals
-at 32 px, and every goal of the bin's set labelled after each hold). Rows 1 and 8 also run the composite goals.
+study picked (``benchmarks/goal_critic_study.py``: the batch-normalised goal CNN shaped like ``phi_o``, every goal of
+the bin's set labelled after each hold, and one gradient step a grasp instead of three: the study learned with
+0.15-0.5). Rows 1 and 8 also run the composite goals.
 
 Example:
     >>> ROWS["7"].settings()["labels"]
@@ -40,7 +41,7 @@ class Row:
         composite: the row also evaluates composite goals.
         paper: the paper's (seen, unseen) success, %, where it reports the row.
         learner: further :class:`~g2v_sb3.instance.algorithm1.LoopConfig` settings of the critic and its labels
-            (``goal_encoder``, ``goal_image_size``, ``label_goal_set``); empty: the defaults.
+            (e.g. ``goal_encoder``, ``label_goal_set``, ``steps_per_grasp``); empty: the defaults.
     """
 
     key: str
@@ -59,7 +60,7 @@ class Row:
         cond = {"none": "indiscriminate grasping", "image": "raw image CNN", "embedding": "phi_o(g)"}[
             self.conditioning]
         scene = "" if self.scene == "grasp2vec" else ", own scene tower"
-        learner = ", pooled goal CNN, goal set labelled" if self.learner else ""
+        learner = ", the study's learner" if self.learner else ""
         return f"{cond}{scene}{learner}"
 
     def settings(self) -> dict[str, Any]:
@@ -85,8 +86,8 @@ PAPER: dict[str, tuple[float, float]] = {
 PAPER_COMPOSITE = (51.9, 42.9)
 
 #: The learner the offline study picked (rows ``2p``, ``6p``).
-STUDY_LEARNER: tuple[tuple[str, Any], ...] = (("goal_encoder", "pooled"), ("goal_image_size", 32),
-                                              ("label_goal_set", True))
+STUDY_LEARNER: tuple[tuple[str, Any], ...] = (("goal_encoder", "pooled"), ("label_goal_set", True),
+                                              ("steps_per_grasp", 1.0))
 #: Every row, in the table's order.
 ROWS: dict[str, Row] = {
     "1": Row("1", "none", LabelScheme(goal_free=True), "n/a", composite=True, paper=PAPER["1"]),
