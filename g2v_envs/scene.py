@@ -256,14 +256,16 @@ class BinScene:
         return n
 
     def drop_out_of_bin(self) -> list[int]:
-        """Objects that left the tray (fell over a wall); they are parked and returned."""
+        """Objects that left the tray (fell over a wall), or whose pose the physics made non-finite (a blow-up: no
+        grasp could aim at it); they are parked and returned.
+        """
         t = self.tray
         gone = []
         for object_id in list(self.in_bin):
             lo, hi = self.sim.get_aabb(self._pool[object_id])
             pos = 0.5 * (lo + hi)  # the mesh origin is not its centre
             outside = abs(pos[0] - t.centre_x) > t.half_x or abs(pos[1] - t.centre_y) > t.half_y
-            if outside or hi[2] < t.floor_z:
+            if outside or hi[2] < t.floor_z or not (np.isfinite(lo).all() and np.isfinite(hi).all()):
                 self.park(object_id)
                 gone.append(object_id)
         return gone

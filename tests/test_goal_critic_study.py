@@ -177,13 +177,13 @@ def test_pooled_goal_encoder_centres_goals_over_the_batch() -> None:
 @pytest.mark.slow
 def test_oracle_labels_teach_the_raw_cnn_critic_to_rank_the_goal_first(tmp_path: Path,
                                                                        monkeypatch: pytest.MonkeyPatch) -> None:
-    """Offline, on ~1,500 fresh grasps: the study's critic (the batch-normalised goal CNN at 32 px, every goal of
+    """Offline, on ~1,500 fresh grasps: the study's critic (the batch-normalised goal CNN, every goal of
     the set labelled) trained by the oracle's labels ranks a held grasp's own goal first among its bin's goals far
     above chance (0.38 on these bins; today's flat goal CNN stays there)."""
     monkeypatch.setattr(study, "DATA", tmp_path / "data")
     out = tmp_path / "study.json"
     study.main(["--collect", "1500", "--collect-val", "400", "--workers", "2", "--sizes", "1500",
-                "--variants", "pooled_all_32", "--labels", "oracle", "--steps", "1200", "--eval-every", "400",
+                "--variants", "pooled_all", "--labels", "oracle", "--steps", "1200", "--eval-every", "400",
                 "--out", str(out)])
     run = json.loads(out.read_text())["runs"][0]
     seen = np.mean([c["val_seen"]["top1"] for c in run["curve"][1:]])

@@ -1,0 +1,31 @@
+"""An object whose pose the physics made non-finite leaves the bin: no grasp can aim at it (a procedural
+collection once stopped on ``action=[nan, nan, nan]`` from the scripted grasper)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+import g2v_envs  # noqa: F401 - registers the envs
+from g2v_envs.policies import ScriptedGrasper
+
+
+def test_an_object_with_a_non_finite_pose_is_parked_and_the_scripted_grasp_stays_finite() -> None:
+    env = gym.make("g2v/KukaBinGrasp-v0", control="pose", image_size=32, n_objects=3)
+    try:
+        env.reset(seed=0)
+        base = env.unwrapped
+        scene = base.world.scene  # type: ignore[attr-defined]
+        broken = scene.in_bin[0]
+        scene.sim.client.resetBasePositionAndOrientation(scene.body_of(broken), [np.nan] * 3, [0, 0, 0, 1])
+        assert not np.isfinite(base.world.grasp_pose_of(broken)[0])  # type: ignore[attr-defined]
+        assert scene.drop_out_of_bin() == [broken]
+        assert broken not in scene.in_bin and len(scene.in_bin) == 2
+        grasper = ScriptedGrasper(env)
+        grasper.start_bin(np.random.default_rng(0))
+        action = grasper(None)
+        assert np.isfinite(action).all()
+        _, _, _, _, info = env.step(action)  # the grasp runs on, at one of the two objects left
+        assert info["grasped_object"] != broken
+    finally:
+        env.close()
