@@ -130,6 +130,8 @@ COMPARISONS: list[tuple[str, str, str]] = [
     ("5e", "3e", "ES (autoencoder) against PL"), ("8", "3e", "ES (grasp2vec) against PL"),
     ("7e", "3e", "Aux + ES against PL"), ("7e", "8", "Aux + ES against ES"), ("6s", "6", "own scene tower against "
                                                                                        "grasp2vec's"),
+    ("2p", "2", "the study's learner against today's"), ("6p", "6", "the study's learner against today's"),
+    ("6p", "1", "the study's learner, ES, against indiscriminate"),
 ]
 
 
