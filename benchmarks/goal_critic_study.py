@@ -164,6 +164,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "located_all": {"encoder": "pooled", "all_goals": True, "factor": True, "located": True},
     "located_all_aug": {"encoder": "pooled", "all_goals": True, "factor": True, "located": True, "aug": True,
                         "wd": 0.01},
+    "pooled_all_cos": {"encoder": "pooled", "all_goals": True, "cosine": True},
     "pooled_all_32": {"encoder": "pooled", "all_goals": True, "goal_size": 32},
     "pooled_all_32_cos": {"encoder": "pooled", "all_goals": True, "goal_size": 32, "cosine": True},
 }
