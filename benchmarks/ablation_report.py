@@ -132,6 +132,9 @@ COMPARISONS: list[tuple[str, str, str]] = [
                                                                                        "grasp2vec's"),
     ("2p", "2", "the study's learner against today's"), ("6p", "6", "the study's learner against today's"),
     ("6p", "1", "the study's learner, ES, against indiscriminate"),
+    ("6c", "6p", "a cosine-decayed rate against a constant one"), ("6c", "1", "the study's learner, cosine rate, ES, "
+                                                                               "against indiscriminate"),
+    ("2c", "6c", "oracle against ES, the study's learner"),
 ]
 
 

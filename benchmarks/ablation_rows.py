@@ -7,7 +7,8 @@ schemes with ``phi_o(g)`` conditioning (row 6's is row 8, so there is no ``6e``)
 own scene tower instead of grasp2vec's frozen one; ``2p`` and ``6p`` are rows 2 and 6 with the learner the offline
 study picked (``benchmarks/goal_critic_study.py``: the batch-normalised goal CNN shaped like ``phi_o``, every goal of
 the bin's set labelled after each hold, and one gradient step a grasp instead of three: the study learned with
-0.15-0.5). Rows 1 and 8 also run the composite goals.
+0.15-0.5); ``2c`` and ``6c`` are ``2p`` and ``6p`` with the learning rate decayed by a cosine over the run's
+chunks (the study's best readings came at the end of such a decay). Rows 1 and 8 also run the composite goals.
 
 Example:
     >>> ROWS["7"].settings()["labels"]
@@ -60,7 +61,8 @@ class Row:
         cond = {"none": "indiscriminate grasping", "image": "raw image CNN", "embedding": "phi_o(g)"}[
             self.conditioning]
         scene = "" if self.scene == "grasp2vec" else ", own scene tower"
-        learner = ", the study's learner" if self.learner else ""
+        cosine = dict(self.learner).get("lr_schedule") == "cosine"
+        learner = (", the study's learner" + (", cosine rate" if cosine else "")) if self.learner else ""
         return f"{cond}{scene}{learner}"
 
     def settings(self) -> dict[str, Any]:
@@ -97,6 +99,8 @@ ROWS: dict[str, Row] = {
     "6s": Row("6s", "image", _SCHEMES["6"][0], _SCHEMES["6"][1], scene="own"),
     **{f"{k}p": Row(f"{k}p", "image", _SCHEMES[k][0], _SCHEMES[k][1], paper=PAPER[k], learner=STUDY_LEARNER)
        for k in ("2", "6")},
+    **{f"{k}c": Row(f"{k}c", "image", _SCHEMES[k][0], _SCHEMES[k][1], paper=PAPER[k],
+                    learner=(*STUDY_LEARNER, ("lr_schedule", "cosine"))) for k in ("2", "6")},
 }
 #: The paper's rows, and rows 2-7's schemes with phi_o(g) conditioning (row 6's is row 8).
 TABLE_ROWS = ["1", "2", "3", "4", "5", "6", "7", "8"]

@@ -95,6 +95,12 @@ def test_settings_that_contradict_each_other_are_refused_and_survive_a_round_tri
     assert config.uses_autoencoder and not LoopConfig(labels=AUX0, es_model="autoencoder").uses_autoencoder
     with pytest.raises(ValueError, match=r"settings \['row'\] are not LoopConfig fields"):
         LoopConfig.from_dict({"row": "8", "cem": [64, 6, 3]})
+    with pytest.raises(ValueError, match="lr_schedule='step'"):
+        LoopConfig(lr_schedule="step")
+    # the cosine by hand: 4 chunks at lr 1e-3 run at 1e-3, (1 + cos(pi / 4)) / 2 = 0.854e-3, 0.5e-3, 0.146e-3
+    cosine = LoopConfig(bins=40, bins_per_chunk=10, lr_schedule="cosine")
+    np.testing.assert_allclose([cosine.learning_rate(k) for k in range(4)], [1e-3, 0.8535534e-3, 0.5e-3, 0.1464466e-3])
+    assert LoopConfig(bins=40, bins_per_chunk=10).learning_rate(3) == 1e-3
     with pytest.raises(ValueError, match="goal_encoder='resnet'"):
         LoopConfig(goal_encoder="resnet")
     with pytest.raises(ValueError, match="label_goal_set=True with labels=PL"):
@@ -314,8 +320,11 @@ def test_a_proposals_policy_gives_the_same_grasp_twice_and_prefers_what_its_crit
 
 # -- runs -----------------------------------------------------------------------------------------------------
 def test_a_killed_run_resumes_to_the_same_result_and_other_settings_are_refused(tmp_path: Path) -> None:
-    config = LoopConfig(**ES_EMBEDDING, **{**TINY, "bins": 3})
+    config = LoopConfig(**ES_EMBEDDING, **{**TINY, "bins": 3}, lr_schedule="cosine")
     full = run_loop(config, tmp_path / "full", workers=1, log=None)
+    # the last chunk's steps ran at the cosine's rate for it: 1e-3 * (1 + cos(2 pi / 3)) / 2 = 0.25e-3
+    saved = torch.load(tmp_path / "full" / "state.pt", weights_only=False)
+    assert saved["optimizer"]["param_groups"][0]["lr"] == pytest.approx(0.25e-3)
     partial = run_loop(config, tmp_path / "resumed", workers=1, stop_after_chunks=1, log=None)
     assert partial["partial"] and partial["chunk"] == 1
     resumed = run_loop(config, tmp_path / "resumed", workers=0, log=None)  # the inline collector: same result
@@ -325,7 +334,7 @@ def test_a_killed_run_resumes_to_the_same_result_and_other_settings_are_refused(
     b = torch.load(tmp_path / "resumed" / "best.pt", weights_only=False)["state_dict"]
     assert all(torch.equal(a[k], b[k]) for k in a)
     with pytest.raises(ValueError, match="bins=3, not 4"):
-        run_loop(LoopConfig(**ES_EMBEDDING, **{**TINY, "bins": 4}), tmp_path / "full", log=None)
+        run_loop(LoopConfig(**ES_EMBEDDING, **{**TINY, "bins": 4}, lr_schedule="cosine"), tmp_path / "full", log=None)
     # The composite goals are evaluated because the settings ask for them, and only then.
     assert {"composite_seen", "composite_unseen"} <= set(full)
     other = run_loop(LoopConfig(**{**ES_EMBEDDING, "composite": False}, **{**TINY, "bins": 1}), tmp_path / "plain",

@@ -8,6 +8,7 @@ Table 2 rows onto them.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -23,6 +24,8 @@ ENV_ID = "g2v/KukaInstanceGrasp-v0"
 #: The embeddings whose cosine can score a goal against an outcome (``LoopConfig.es_model``): the shipped grasp2vec
 #: ``phi_o``, or an autoencoder's outcome tower (:func:`~g2v_sb3.instance.algorithm1.labels.train_es_autoencoder`).
 ES_MODELS = ("grasp2vec", "autoencoder")
+#: How the learning rate moves over a run (``LoopConfig.lr_schedule``).
+LR_SCHEDULES = ("constant", "cosine")
 #: ``bin_seed`` worker indices of the bins each use draws (training bins use worker 0).
 VALIDATION_WORKER, EVALUATION_WORKER, AUTOENCODER_WORKER = 1, 2, 3
 #: Evaluation bins are the same for every run (paired comparisons across runs).
@@ -70,6 +73,8 @@ class LoopConfig:
         steps_per_grasp: gradient steps a collected grasp.
         batch_size: tuples a gradient step.
         lr: Adam's learning rate.
+        lr_schedule: ``"constant"``, or ``"cosine"``: chunk ``k``'s steps run at ``lr * (1 + cos(pi k / n_chunks)) / 2``
+            (the offline study's steadiest, and best, readings came at the end of such a decay).
         explore_initial: probability of an indiscriminate grasp instead of the policy's at the first bin.
         explore_final: the same after ``explore_fraction`` of the bins (linear decay).
         explore_fraction: fraction of the bins the decay takes.
@@ -110,6 +115,7 @@ class LoopConfig:
     steps_per_grasp: float = 3.0
     batch_size: int = 64
     lr: float = 1e-3
+    lr_schedule: str = "constant"
     explore_initial: float = 1.0
     explore_final: float = 0.2
     explore_fraction: float = 0.5
@@ -146,6 +152,8 @@ class LoopConfig:
         if self.label_goal_set and not self.labels.es:
             raise ValueError(f"label_goal_set=True with labels={self.labels.name}: labelling every goal of the set "
                              "needs a scheme that scores goals (es=True: the cosine, or the oracle's)")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule={self.lr_schedule!r}: expected one of {LR_SCHEDULES}")
         if self.es_model not in ES_MODELS:
             raise ValueError(f"es_model={self.es_model!r}: expected one of {ES_MODELS}")
         if not isinstance(self.composite, bool):
@@ -195,6 +203,12 @@ class LoopConfig:
             d["labels"] = LabelScheme(**d["labels"])
         return cls(**d)
 
+    def learning_rate(self, chunk: int) -> float:
+        """The learning rate of chunk ``chunk``'s gradient steps."""
+        if self.lr_schedule == "constant":
+            return self.lr
+        return self.lr * 0.5 * (1.0 + math.cos(math.pi * chunk / self.n_chunks))
+
     def exploration(self, bin_index: int) -> float:
         """The probability of an indiscriminate grasp at ``bin_index``."""
         span = max(self.explore_fraction * self.bins, 1e-9)
@@ -216,5 +230,5 @@ def make_critic(config: LoopConfig) -> GoalGraspCritic:
                                goal_encoder=config.goal_encoder, goal_image_size=config.goal_image_size)
 
 
-__all__ = ["AUTOENCODER_WORKER", "ENV_ID", "ES_MODELS", "EVALUATION_SEED", "EVALUATION_WORKER", "VALIDATION_WORKER",
-           "LoopConfig", "make_critic", "make_env"]
+__all__ = ["AUTOENCODER_WORKER", "ENV_ID", "ES_MODELS", "EVALUATION_SEED", "EVALUATION_WORKER", "LR_SCHEDULES",
+           "VALIDATION_WORKER", "LoopConfig", "make_critic", "make_env"]

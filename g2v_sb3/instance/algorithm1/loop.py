@@ -228,6 +228,8 @@ def _learn_chunk(k: int, out: Path, config: LoopConfig, pool: CollectorPool, lea
     state.lag_sum += lag
     state.lag_n += 1
     t0 = time.perf_counter()
+    for group in learner.optimizer.param_groups:
+        group["lr"] = config.learning_rate(k)
     losses = [learner.step(store) for _ in range(int(round(config.steps_per_grasp * len(records))))] \
         if len(store.tuples) >= config.batch_size else []
     state.learn_s += time.perf_counter() - t0
