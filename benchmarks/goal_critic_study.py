@@ -641,7 +641,8 @@ def report(results: dict[str, Any], md: Path, png: Path) -> str:
     for g in sorted(set(xs)):
         cv2.putText(img, str(g), (px(g, 0)[0] - 12, h - bottom + 15), font, 0.35, (0, 0, 0), 1)
     palette = [(200, 60, 40), (40, 140, 40), (40, 40, 210), (160, 40, 160), (0, 140, 200), (100, 100, 100),
-               (0, 0, 0), (120, 80, 0)]
+               (0, 0, 0), (120, 80, 0), (0, 90, 255), (170, 170, 0), (200, 0, 200), (0, 190, 110), (90, 0, 120),
+               (120, 160, 255)]  # one colour a series (up to 14)
     cv2.line(img, px(np.exp(lo), CHANCE), px(np.exp(hi), CHANCE), (150, 150, 150), 1)
     end = px(np.exp(hi), CHANCE)
     cv2.putText(img, "chance", (end[0] - 50, end[1] - 4), font, 0.35, (120, 120, 120), 1)
