@@ -84,8 +84,8 @@ def same_settings(cached: dict[str, Any], config: LoopConfig) -> str | None:
     if "row" in cached and "name" not in cached:
         cached = {k: v for k, v in cached.items() if k != "row"}
         mine = {k: v for k, v in mine.items() if k in cached}
-    else:  # settings added since the row was made read as their defaults (as LoopConfig.from_dict reads them)
-        cached = {**LoopConfig().to_dict(), **cached}
+    else:
+        cached = LoopConfig.with_defaults(cached)
     for k in sorted(set(cached) | set(mine)):
         if cached.get(k) != mine.get(k):
             return f"{k}={cached.get(k)!r}, not {mine.get(k)!r}"

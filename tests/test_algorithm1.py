@@ -108,6 +108,9 @@ def test_settings_that_contradict_each_other_are_refused_and_survive_a_round_tri
     pooled = LoopConfig(**ES_IMAGE, goal_encoder="pooled", label_goal_set=True)
     assert LoopConfig.from_dict(json.loads(json.dumps(pooled.to_dict()))) == pooled
     assert make_critic(pooled).settings()["goal_encoder"] == "pooled"
+    # a run saved before a setting existed reads it as its default
+    older = {k: v for k, v in LoopConfig(**ES_IMAGE).to_dict().items() if k not in ("label_goal_set", "lr_schedule")}
+    assert LoopConfig.with_defaults(older) == LoopConfig(**ES_IMAGE).to_dict() != pooled.to_dict()
 
 
 # -- the goal set and the store on the real env ---------------------------------------------------------------

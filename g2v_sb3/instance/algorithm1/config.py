@@ -187,6 +187,13 @@ class LoopConfig:
         return d
 
     @classmethod
+    def with_defaults(cls, d: dict[str, Any]) -> dict[str, Any]:
+        """A saved :meth:`to_dict` with the settings added since it was saved filled in with their defaults (as
+        :meth:`from_dict` reads them), for comparing a saved run's settings with a new one's.
+        """
+        return {**cls().to_dict(), **d}
+
+    @classmethod
     def from_dict(cls, d: dict[str, Any]) -> LoopConfig:
         """The inverse of :meth:`to_dict`.
 

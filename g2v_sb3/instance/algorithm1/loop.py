@@ -72,8 +72,7 @@ def check_run_folder(out: Path, config: LoopConfig) -> None:
     path = out / "config.json"
     if not path.exists():
         return
-    # settings added since the run was made read as their defaults (as LoopConfig.from_dict reads them)
-    saved = {**LoopConfig().to_dict(), **json.loads(path.read_text())}
+    saved = LoopConfig.with_defaults(json.loads(path.read_text()))
     mine = config.to_dict()
     for key in sorted(set(saved) | set(mine)):
         if saved.get(key) != mine.get(key):
