@@ -135,6 +135,9 @@ COMPARISONS: list[tuple[str, str, str]] = [
     ("6c", "6p", "a cosine-decayed rate against a constant one"), ("6c", "1", "the study's learner, cosine rate, ES, "
                                                                                "against indiscriminate"),
     ("2c", "6c", "oracle against ES, the study's learner"),
+    ("6r", "6p", "a refitted critic against the chunks' one"), ("6r", "1", "the study's learner, refitted, ES, "
+                                                                            "against indiscriminate"),
+    ("6r", "6", "the study's learner, refitted, against today's"), ("2r", "6r", "oracle against ES, refitted"),
 ]
 
 

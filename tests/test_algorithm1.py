@@ -101,6 +101,13 @@ def test_settings_that_contradict_each_other_are_refused_and_survive_a_round_tri
     cosine = LoopConfig(bins=40, bins_per_chunk=10, lr_schedule="cosine")
     np.testing.assert_allclose([cosine.learning_rate(k) for k in range(4)], [1e-3, 0.8535534e-3, 0.5e-3, 0.1464466e-3])
     assert LoopConfig(bins=40, bins_per_chunk=10).learning_rate(3) == 1e-3
+    # the final steps' cosine by hand: 4 steps from 2e-3 run at 2e-3, 1.707e-3, 1e-3, 0.293e-3
+    final = LoopConfig(refit_steps=4, refit_lr=2e-3)
+    np.testing.assert_allclose([final.refit_rate(t) for t in range(4)], [2e-3, 1.7071068e-3, 1e-3, 0.2928932e-3])
+    for bad, match in (({"refit_steps": -1}, "refit_steps=-1"), ({"refit_steps": True}, "refit_steps=True"),
+                       ({"refit_lr": 0.0}, "refit_lr=0.0")):
+        with pytest.raises(ValueError, match=match):
+            LoopConfig(**bad)
     with pytest.raises(ValueError, match="goal_encoder='resnet'"):
         LoopConfig(goal_encoder="resnet")
     with pytest.raises(ValueError, match="label_goal_set=True with labels=PL"):
@@ -323,11 +330,16 @@ def test_a_proposals_policy_gives_the_same_grasp_twice_and_prefers_what_its_crit
 
 # -- runs -----------------------------------------------------------------------------------------------------
 def test_a_killed_run_resumes_to_the_same_result_and_other_settings_are_refused(tmp_path: Path) -> None:
-    config = LoopConfig(**ES_EMBEDDING, **{**TINY, "bins": 3}, lr_schedule="cosine")
+    config = LoopConfig(**ES_EMBEDDING, **{**TINY, "bins": 3}, lr_schedule="cosine", refit_steps=5)
     full = run_loop(config, tmp_path / "full", workers=1, log=None)
-    # the last chunk's steps ran at the cosine's rate for it: 1e-3 * (1 + cos(2 pi / 3)) / 2 = 0.25e-3
+    # after the last chunk, a fresh critic's 5 steps: the last at 1e-3 * (1 + cos(4 pi / 5)) / 2 = 0.0955e-3
     saved = torch.load(tmp_path / "full" / "state.pt", weights_only=False)
-    assert saved["optimizer"]["param_groups"][0]["lr"] == pytest.approx(0.25e-3)
+    assert saved["optimizer"]["param_groups"][0]["lr"] == pytest.approx(0.0954915e-3)
+    assert full["updates"] - full["curve"][1]["updates"] == 5  # the last chunk's steps are the refit's
+    # the refitted critic is the run's policy, whatever the validations read
+    assert full["best"]["chunk"] == 3
+    best = torch.load(tmp_path / "full" / "best.pt", weights_only=False)["state_dict"]
+    assert all(torch.equal(best[k], saved["critic"][k]) for k in best)
     partial = run_loop(config, tmp_path / "resumed", workers=1, stop_after_chunks=1, log=None)
     assert partial["partial"] and partial["chunk"] == 1
     resumed = run_loop(config, tmp_path / "resumed", workers=0, log=None)  # the inline collector: same result
@@ -337,7 +349,8 @@ def test_a_killed_run_resumes_to_the_same_result_and_other_settings_are_refused(
     b = torch.load(tmp_path / "resumed" / "best.pt", weights_only=False)["state_dict"]
     assert all(torch.equal(a[k], b[k]) for k in a)
     with pytest.raises(ValueError, match="bins=3, not 4"):
-        run_loop(LoopConfig(**ES_EMBEDDING, **{**TINY, "bins": 4}, lr_schedule="cosine"), tmp_path / "full", log=None)
+        run_loop(LoopConfig(**ES_EMBEDDING, **{**TINY, "bins": 4}, lr_schedule="cosine", refit_steps=5),
+                 tmp_path / "full", log=None)
     # The composite goals are evaluated because the settings ask for them, and only then.
     assert {"composite_seen", "composite_unseen"} <= set(full)
     other = run_loop(LoopConfig(**{**ES_EMBEDDING, "composite": False}, **{**TINY, "bins": 1}), tmp_path / "plain",

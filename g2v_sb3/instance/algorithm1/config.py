@@ -75,6 +75,13 @@ class LoopConfig:
         lr: Adam's learning rate.
         lr_schedule: ``"constant"``, or ``"cosine"``: chunk ``k``'s steps run at ``lr * (1 + cos(pi k / n_chunks)) / 2``
             (the offline study's steadiest, and best, readings came at the end of such a decay).
+        refit_steps: after the last chunk, a fresh critic (initialised as the run's first was) trained for this
+            many steps over the whole store, at :meth:`refit_rate` (a cosine from ``refit_lr`` to 0): the offline
+            study's recipe. Trained chunk by chunk on a growing store, the raw-image critic stays at chance among a
+            bin's goals, and steps over the whole store do not bring it back; from scratch, the same grasps teach
+            it (``benchmarks/replay_loop_chunks.py``; docs/ablation.md). The refitted critic is the run's policy,
+            whatever the earlier validations read; the chunks' critics only collect.
+        refit_lr: the rate the refit starts at.
         explore_initial: probability of an indiscriminate grasp instead of the policy's at the first bin.
         explore_final: the same after ``explore_fraction`` of the bins (linear decay).
         explore_fraction: fraction of the bins the decay takes.
@@ -116,6 +123,8 @@ class LoopConfig:
     batch_size: int = 64
     lr: float = 1e-3
     lr_schedule: str = "constant"
+    refit_steps: int = 0
+    refit_lr: float = 1e-3
     explore_initial: float = 1.0
     explore_final: float = 0.2
     explore_fraction: float = 0.5
@@ -162,6 +171,10 @@ class LoopConfig:
             check_positive_int(name, getattr(self, name))
         for name in _PROBABILITIES:
             check_probability(name, getattr(self, name))
+        if isinstance(self.refit_steps, bool) or not isinstance(self.refit_steps, int) or self.refit_steps < 0:
+            raise ValueError(f"refit_steps={self.refit_steps!r}: expected an integer >= 0")
+        if not self.refit_lr > 0:
+            raise ValueError(f"refit_lr={self.refit_lr!r}: expected > 0")
         if self.steps_per_grasp < 0 or self.lr <= 0:
             raise ValueError(f"steps_per_grasp={self.steps_per_grasp!r}, lr={self.lr!r}: expected >= 0 and > 0")
 
@@ -215,6 +228,10 @@ class LoopConfig:
         if self.lr_schedule == "constant":
             return self.lr
         return self.lr * 0.5 * (1.0 + math.cos(math.pi * chunk / self.n_chunks))
+
+    def refit_rate(self, step: int) -> float:
+        """The learning rate of refit step ``step`` (0 to ``refit_steps - 1``)."""
+        return self.refit_lr * 0.5 * (1.0 + math.cos(math.pi * step / self.refit_steps))
 
     def exploration(self, bin_index: int) -> float:
         """The probability of an indiscriminate grasp at ``bin_index``."""

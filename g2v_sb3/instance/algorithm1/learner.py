@@ -156,6 +156,19 @@ class Learner:
         self.n_updates += 1
         return float(loss.item())
 
+    def refit(self, store: TupleStore) -> list[float]:
+        """``config.refit_steps`` on a fresh critic (initialised as the first) and optimiser, over the whole store,
+        at :meth:`~g2v_sb3.instance.algorithm1.config.LoopConfig.refit_rate`; returns the losses.
+        """
+        self.critic = make_critic(self.config).to(memory_format=self.memory_format)  # type: ignore[call-overload]
+        self.optimizer = torch.optim.Adam(self.critic.parameters(), lr=self.config.refit_lr)
+        losses = []
+        for t in range(self.config.refit_steps):
+            for group in self.optimizer.param_groups:
+                group["lr"] = self.config.refit_rate(t)
+            losses.append(self.step(store))
+        return losses
+
     def weights(self) -> dict[str, torch.Tensor]:
         """A copy of the critic's weights."""
         return {k: v.detach().clone(memory_format=torch.contiguous_format)

@@ -227,17 +227,20 @@ def _learn_chunk(k: int, out: Path, config: LoopConfig, pool: CollectorPool, lea
     state.lag_sum += lag
     state.lag_n += 1
     t0 = time.perf_counter()
+    refit = k + 1 == config.n_chunks and config.refit_steps > 0
     for group in learner.optimizer.param_groups:
         group["lr"] = config.learning_rate(k)
-    losses = [learner.step(store) for _ in range(int(round(config.steps_per_grasp * len(records))))] \
-        if len(store.tuples) >= config.batch_size else []
+    losses = [] if len(store.tuples) < config.batch_size else learner.refit(store) if refit else \
+        [learner.step(store) for _ in range(int(round(config.steps_per_grasp * len(records))))]
+    # the refit (after the last chunk, with refit_steps): a fresh critic trained over the whole store
+    final = f" (the last {config.refit_steps}: a fresh critic's, over the whole store)" if refit and losses else ""
     state.learn_s += time.perf_counter() - t0
     if k + window < config.n_chunks:
         inflight.append((learner.weights(), learner.n_updates))
         pool.submit(k + window, *inflight[-1])
     rates = ", ".join(f"{r:.1f}" for r in pool.rates())
     line = (f"{config.name}: chunk {k + 1}/{config.n_chunks}, {state.grasps} grasps, "
-            f"{learner.n_updates} updates ({learner.n_updates / max(state.learn_s, 1e-9):.1f}/s), "
+            f"{learner.n_updates} updates{final} ({learner.n_updates / max(state.learn_s, 1e-9):.1f}/s), "
             f"loss {np.mean(losses) if losses else float('nan'):.3f}; collector {message['collector']}, "
             f"policy lag {lag} updates; grasps/s by collector {rates}"
             + (f", {pool.restarts} replaced" if pool.restarts else ""))
@@ -247,7 +250,8 @@ def _learn_chunk(k: int, out: Path, config: LoopConfig, pool: CollectorPool, lea
 def _validate(k: int, out: Path, config: LoopConfig, learner: Learner, state: LoopState, env: gym.Env,
               loss: float | None) -> str:
     """Score the critic after chunk ``k`` on fresh seen-object bins; keep it as ``best.pt`` if it is the best so
-    far (early stopping). Returns the progress line's tail.
+    far (early stopping), or, with ``config.refit_steps``, if it is the last chunk's (the refitted critic is the
+    run's policy). Returns the progress line's tail.
     """
     t0 = time.perf_counter()
     trials = evaluate(learner.policy(), env, config.val_trials, config.seed, VALIDATION_WORKER,
@@ -258,7 +262,8 @@ def _validate(k: int, out: Path, config: LoopConfig, learner: Learner, state: Lo
                              "grasps": state.grasps, "updates": learner.n_updates, "val_success": p, "val_se": se,
                              "loss": loss}
     state.curve.append(point)
-    if state.best is None or p > state.best["val_success"]:
+    last = k + 1 == config.n_chunks and config.refit_steps > 0
+    if state.best is None or p > state.best["val_success"] or last:
         state.best = point
         learner.policy().save(out / "best.pt", meta={"name": config.name, **point})
     return f", validation {100 * p:.1f} +- {100 * se:.1f} % (best {100 * state.best['val_success']:.1f})"
