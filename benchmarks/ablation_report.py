@@ -138,6 +138,10 @@ COMPARISONS: list[tuple[str, str, str]] = [
     ("6r", "6p", "a refitted critic against the chunks' one"), ("6r", "1", "the study's learner, refitted, ES, "
                                                                             "against indiscriminate"),
     ("6r", "6", "the study's learner, refitted, against today's"), ("2r", "6r", "oracle against ES, refitted"),
+    ("6g", "6r", "the grasp critic's proposals against the depth planner's"),
+    ("6g", "1g", "the study's learner, refitted, ES, against indiscriminate (both: grasp critic's proposals)"),
+    ("1g", "1", "indiscriminate, the grasp critic's proposals against the depth planner's"),
+    ("2g", "6g", "oracle against ES, grasp critic's proposals"),
 ]
 
 

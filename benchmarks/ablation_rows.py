@@ -10,7 +10,10 @@ the bin's set labelled after each hold, and one gradient step a grasp instead of
 0.15-0.5); ``2c`` and ``6c`` are ``2p`` and ``6p`` with the learning rate decayed by a cosine over the run's
 chunks (the study's best readings came at the end of such a decay); ``2r`` and ``6r`` are ``2p`` and ``6p`` whose
 policy is a fresh critic refitted over the whole store after the last chunk (``LoopConfig.refit_steps``: the chunks'
-critics, trained on a growing store, stay at chance among a bin's goals). Rows 1 and 8 also run the composite goals.
+critics, trained on a growing store, stay at chance among a bin's goals); ``2g`` and ``6g`` are ``2r`` and ``6r``
+whose proposals are the grasp-success critic's ranked candidates (``LoopConfig.proposer="critic"``) instead of the
+depth planner's object pixels, and ``1g`` is row 1 with them (their indiscriminate baseline). Rows 1 and 8 also
+run the composite goals.
 
 Example:
     >>> ROWS["7"].settings()["labels"]
@@ -65,8 +68,9 @@ class Row:
         scene = "" if self.scene == "grasp2vec" else ", own scene tower"
         cosine = dict(self.learner).get("lr_schedule") == "cosine"
         refit = dict(self.learner).get("refit_steps", 0) > 0
-        learner = (", the study's learner" + (", cosine rate" if cosine else "") + (", refitted" if refit else "")) \
-            if self.learner else ""
+        critic = dict(self.learner).get("proposer") == "critic"
+        learner = (", the study's learner" + (", cosine rate" if cosine else "") + (", refitted" if refit else "")
+                   + (", grasp critic's proposals" if critic else "")) if self.learner else ""
         return f"{cond}{scene}{learner}"
 
     def settings(self) -> dict[str, Any]:
@@ -96,6 +100,8 @@ STUDY_LEARNER: tuple[tuple[str, Any], ...] = (("goal_encoder", "pooled"), ("labe
                                               ("steps_per_grasp", 1.0))
 #: The refit of rows ``2r``, ``6r``: 1,500 steps from scratch over the whole store, the study's recipe at 3k grasps.
 REFIT: tuple[tuple[str, Any], ...] = (("refit_steps", 1500),)
+#: The proposals of rows ``2g``, ``6g``: the grasp-success critic's first candidates.
+GRASP_CRITIC: tuple[tuple[str, Any], ...] = (("proposer", "critic"),)
 #: Every row, in the table's order.
 ROWS: dict[str, Row] = {
     "1": Row("1", "none", LabelScheme(goal_free=True), "n/a", composite=True, paper=PAPER["1"]),
@@ -109,6 +115,9 @@ ROWS: dict[str, Row] = {
                     learner=(*STUDY_LEARNER, ("lr_schedule", "cosine"))) for k in ("2", "6")},
     **{f"{k}r": Row(f"{k}r", "image", _SCHEMES[k][0], _SCHEMES[k][1], paper=PAPER[k],
                     learner=(*STUDY_LEARNER, *REFIT)) for k in ("2", "6")},
+    "1g": Row("1g", "none", LabelScheme(goal_free=True), "n/a", learner=GRASP_CRITIC),
+    **{f"{k}g": Row(f"{k}g", "image", _SCHEMES[k][0], _SCHEMES[k][1], paper=PAPER[k],
+                    learner=(*STUDY_LEARNER, *REFIT, *GRASP_CRITIC)) for k in ("2", "6")},
 }
 #: The paper's rows, and rows 2-7's schemes with phi_o(g) conditioning (row 6's is row 8).
 TABLE_ROWS = ["1", "2", "3", "4", "5", "6", "7", "8"]
@@ -133,4 +142,4 @@ def iter_rows(keys: str | Sequence[str]) -> Iterator[Row]:
         yield row(key.strip())
 
 
-__all__ = ["LABEL_ROWS", "PAPER", "PAPER_COMPOSITE", "REFIT", "ROWS", "STUDY_LEARNER", "TABLE_ROWS", "Row", "iter_rows", "row"]
+__all__ = ["GRASP_CRITIC", "LABEL_ROWS", "PAPER", "PAPER_COMPOSITE", "REFIT", "ROWS", "STUDY_LEARNER", "TABLE_ROWS", "Row", "iter_rows", "row"]

@@ -30,6 +30,10 @@ def test_rows_are_named_as_in_the_paper_and_are_settings_not_ids() -> None:
     assert (six.conditioning, eight.conditioning) == ("image", "embedding") and eight.composite
     assert ablation.preset_config("cpu", "6s").scene == "own" and ablation.preset_config("cpu", "5").uses_autoencoder
     assert ablation.preset_config("cpu", "2").labels.oracle and ablation.preset_config("cpu", "6").name == "row 6"
+    # 6r is 6p whose policy is refitted after the last chunk, and nothing else
+    p, r = ablation.preset_config("cpu", "6p").to_dict(), ablation.preset_config("cpu", "6r").to_dict()
+    assert {k for k in p if p[k] != r[k]} == {"name", "refit_steps"} and r["refit_steps"] == 1500
+    assert rows["6r"].title.endswith("the study's learner, refitted")
     with pytest.raises(ValueError, match="row '9'"):
         ablation_rows.row("9")
 

@@ -410,3 +410,30 @@ def test_the_shipped_policy_scores_grasps_of_the_goal_object_above_the_others() 
         wins += int(q[on_goal].mean() > q[~on_goal].mean())
     env.close()
     assert n >= 12 and wins >= 0.75 * n, (wins, n)
+
+
+def test_a_critic_proposer_picks_among_the_grasp_critics_first_candidates_as_planned(tmp_path: Path) -> None:
+    from g2v_sb3 import Grasp2Vec
+    from g2v_sb3.instance.grasp_critic import load_critic, ranked_candidates
+
+    config = LoopConfig(**ES_EMBEDDING, **TINY, n_proposals=6, proposer="critic")
+    policy = config.make_policy(make_critic(config), Grasp2Vec.pretrained())
+    assert policy.jitter == 0
+    env = make_env("train", config)
+    obs, info = env.reset(seed=5)
+    base = env.unwrapped
+    ranked = ranked_candidates(info["scene_depth"], info["scene_calibration"], base.pose_workspace, load_critic())
+    proposals = policy.propose(env, info, np.random.default_rng(0))
+    action = policy.grasp(env, obs, info)
+    loaded = InstanceGraspPolicy.load(policy.save(tmp_path / "p.pt"))
+    again = loaded.grasp(env, obs, info)
+    env.close()
+    # the critic's first candidates, best first (cycled where the bin has fewer than 6)
+    expected = [ranked[i % len(ranked)][0].plan for i in range(6)]
+    assert np.allclose(proposals, [base.pose_action(p.x, p.y, p.yaw) for p in expected])
+    assert [p for _, p in ranked] == sorted((p for _, p in ranked), reverse=True)
+    # taken as planned (no jitter), and the same after a save and load
+    assert np.min(np.abs(proposals - action).max(axis=1)) == 0.0
+    assert loaded.proposer == "critic" and np.array_equal(action, again)
+    with pytest.raises(ValueError, match="proposer='sample'"):
+        LoopConfig(proposer="sample")

@@ -47,6 +47,11 @@ GOAL_ENCODERS = ("flat", "pooled")
 #: How the policy picks its action: the CEM over the whole action box, or the best of the indiscriminate
 #: grasper's proposals (and small perturbations of them).
 SELECTIONS = ("cem", "proposals")
+#: Where ``selection="proposals"``'s grasps come from: the depth planner's object pixels
+#: (:func:`~g2v_sb3.instance.depth_grasp.grasp_proposals`), or the depth segments' candidates ranked by the
+#: grasp-success critic (:func:`~g2v_sb3.instance.grasp_critic.ranked_candidates`: their first grasp holds 94-96 %
+#: of the time in bins of 6, the planner's 51-65 %).
+PROPOSERS = ("depth", "critic")
 SCENES = ("grasp2vec", "own")
 #: The pose action's size (x, y, yaw, each in [-1, 1]).
 ACTION_DIM = 3
@@ -237,14 +242,27 @@ class InstanceGraspPolicy:
         n_proposals: proposals a state.
         jitter: perturbed copies of each proposal.
         jitter_scale: their standard deviation.
+        proposer: where the proposals come from (:data:`PROPOSERS`): ``"critic"`` takes the ``n_proposals``
+            candidates the grasp-success critic ranks first (repeated in order where a bin has fewer; the depth
+            planner's where it has none).
+        grasp_critic: the grasp-success critic of ``proposer="critic"`` (default: the shipped one).
     """
 
     def __init__(self, critic: GoalGraspCritic, model: Grasp2Vec, cem_samples: int = 64, cem_elites: int = 6,
                  cem_iterations: int = 3, seed: int = 0, selection: str = "cem", n_proposals: int = 16,
-                 jitter: int = 3, jitter_scale: float = 0.04) -> None:
+                 jitter: int = 3, jitter_scale: float = 0.04, proposer: str = "depth",
+                 grasp_critic: Any = None) -> None:
         check_cem_settings(cem_samples, cem_elites, cem_iterations)
         if selection not in SELECTIONS:
             raise ValueError(f"selection={selection!r}: expected one of {SELECTIONS}")
+        if proposer not in PROPOSERS:
+            raise ValueError(f"proposer={proposer!r}: expected one of {PROPOSERS}")
+        self.proposer = proposer
+        if proposer == "critic" and grasp_critic is None:
+            from g2v_sb3.instance.grasp_critic import load_critic
+
+            grasp_critic = load_critic()
+        self.grasp_critic = grasp_critic
         if n_proposals < 1 or jitter < 0 or jitter_scale < 0:
             raise ValueError(f"n_proposals={n_proposals}, jitter={jitter}, jitter_scale={jitter_scale}: expected "
                              ">= 1, >= 0 and >= 0")
@@ -328,6 +346,14 @@ class InstanceGraspPolicy:
         from g2v_sb3.instance.depth_grasp import grasp_proposals
 
         base = env.unwrapped
+        if self.proposer == "critic":
+            from g2v_sb3.instance.grasp_critic import ranked_candidates
+
+            ranked = ranked_candidates(info["scene_depth"], info["scene_calibration"], base.pose_workspace,
+                                       self.grasp_critic)
+            if ranked:
+                plans = [ranked[i % len(ranked)][0].plan for i in range(self.n_proposals)]
+                return np.stack([base.pose_action(p.x, p.y, p.yaw) for p in plans])
         plans = grasp_proposals(info["scene_depth"], info["scene_calibration"], rng, base.pose_workspace,
                                 self.n_proposals)
         return np.stack([base.pose_action(p.x, p.y, p.yaw) for p in plans])
@@ -372,7 +398,8 @@ class InstanceGraspPolicy:
         torch.save({"critic": self.critic.settings(), "state_dict": self.critic.state_dict(),
                     "cem": [self.cem_samples, self.cem_elites, self.cem_iterations], "seed": self.seed,
                     "selection": {"selection": self.selection, "n_proposals": self.n_proposals,
-                                  "jitter": self.jitter, "jitter_scale": self.jitter_scale},
+                                  "jitter": self.jitter, "jitter_scale": self.jitter_scale,
+                                  "proposer": self.proposer},
                     "image_size": int(self.model.config.image_size), "meta": meta or {}}, path)
         return path
 
@@ -402,5 +429,5 @@ class InstanceGraspPolicy:
     meta: dict[str, Any] = {}  # noqa: RUF012 - replaced per instance by load
 
 
-__all__ = ["CONDITIONINGS", "GOAL_ENCODERS", "SCENES", "SELECTIONS", "GoalGraspCritic", "InstanceGraspPolicy",
+__all__ = ["CONDITIONINGS", "GOAL_ENCODERS", "PROPOSERS", "SCENES", "SELECTIONS", "GoalGraspCritic", "InstanceGraspPolicy",
            "OwnSceneTower", "PooledGoalEncoder"]

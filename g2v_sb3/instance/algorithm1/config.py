@@ -16,7 +16,14 @@ import gymnasium as gym
 import torch
 
 from g2v_sb3.checks import check_positive_int, check_probability
-from g2v_sb3.instance.critic import CONDITIONINGS, GOAL_ENCODERS, SCENES, GoalGraspCritic, InstanceGraspPolicy
+from g2v_sb3.instance.critic import (
+    CONDITIONINGS,
+    GOAL_ENCODERS,
+    PROPOSERS,
+    SCENES,
+    GoalGraspCritic,
+    InstanceGraspPolicy,
+)
 from g2v_sb3.representation.embedding import Grasp2Vec
 from g2v_sb3.reward.labels import LabelScheme
 
@@ -95,6 +102,11 @@ class LoopConfig:
             the critic's best of ``n_proposals`` indiscriminate depth grasps and perturbations of them, or
             ``"cem"`` over the whole action box.
         n_proposals: proposals a grasp.
+        proposer: where the proposals come from (:data:`~g2v_sb3.instance.critic.PROPOSERS`): ``"depth"`` (the
+            depth planner's object pixels, jittered) or ``"critic"`` (the candidates the grasp-success critic
+            ranks first, as planned: a perturbation undoes what it ranked). The goal phase's indiscriminate grasps
+            and the evaluation's goals stay the depth planner's either way (the evaluation bins' goals are the
+            same for every row).
         ae_bins: bins of indiscriminate grasps that train the autoencoder of ``es_model="autoencoder"``.
         ae_steps: its training steps.
 
@@ -136,6 +148,7 @@ class LoopConfig:
     cem: tuple[int, int, int] = (64, 6, 3)
     selection: str = "proposals"
     n_proposals: int = 16
+    proposer: str = "depth"
     ae_bins: int = 150
     ae_steps: int = 1500
 
@@ -163,6 +176,8 @@ class LoopConfig:
                              "needs a scheme that scores goals (es=True: the cosine, or the oracle's)")
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule={self.lr_schedule!r}: expected one of {LR_SCHEDULES}")
+        if self.proposer not in PROPOSERS:
+            raise ValueError(f"proposer={self.proposer!r}: expected one of {PROPOSERS}")
         if self.es_model not in ES_MODELS:
             raise ValueError(f"es_model={self.es_model!r}: expected one of {ES_MODELS}")
         if not isinstance(self.composite, bool):
@@ -186,7 +201,8 @@ class LoopConfig:
     def make_policy(self, critic: GoalGraspCritic, model: Grasp2Vec) -> InstanceGraspPolicy:
         """The policy acting with ``critic`` under these settings."""
         return InstanceGraspPolicy(critic, model, *self.cem, seed=self.seed, selection=self.selection,
-                                   n_proposals=self.n_proposals)
+                                   n_proposals=self.n_proposals, proposer=self.proposer,
+                                   **({"jitter": 0} if self.proposer == "critic" else {}))
 
     @property
     def n_chunks(self) -> int:
