@@ -66,11 +66,12 @@ class Row:
         cond = {"none": "indiscriminate grasping", "image": "raw image CNN", "embedding": "phi_o(g)"}[
             self.conditioning]
         scene = "" if self.scene == "grasp2vec" else ", own scene tower"
-        cosine = dict(self.learner).get("lr_schedule") == "cosine"
-        refit = dict(self.learner).get("refit_steps", 0) > 0
-        critic = dict(self.learner).get("proposer") == "critic"
-        learner = (", the study's learner" + (", cosine rate" if cosine else "") + (", refitted" if refit else "")
-                   + (", grasp critic's proposals" if critic else "")) if self.learner else ""
+        settings = dict(self.learner)
+        parts = [name for name, on in (("the study's learner", "goal_encoder" in settings),
+                                       ("cosine rate", settings.get("lr_schedule") == "cosine"),
+                                       ("refitted", settings.get("refit_steps", 0) > 0),
+                                       ("grasp critic's proposals", settings.get("proposer") == "critic")) if on]
+        learner = "".join(f", {p}" for p in parts)
         return f"{cond}{scene}{learner}"
 
     def settings(self) -> dict[str, Any]:
