@@ -1,0 +1,89 @@
+"""A saved instance-grasping policy evaluated with another proposer, paired with its own evaluation.
+
+Which share of a Table 2 row's failures is the grasp, not the goal? This takes a row's saved critic (e.g.
+``benchmarks/results/ablation_cpu/row_6r/best.pt``), swaps where its proposals come from
+(:data:`~g2v_sb3.instance.critic.PROPOSERS`: the grasp-success critic's ranked candidates, as planned, or the depth
+planner's), and runs Table 2's evaluation (the same bins and goals, 300 trials a split), paired trial by trial with
+the row's own trials beside the checkpoint. Writes ``benchmarks/results/proposer_swap.json``.
+
+Usage:
+    python benchmarks/proposer_swap.py benchmarks/results/ablation_cpu/row_6r [--proposer critic] [--trials 300]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results"
+SPLITS = {"seen": "train", "unseen": "test"}
+
+
+def paired(new: list[dict[str, Any]], old: list[dict[str, Any]]) -> dict[str, float]:
+    """Success of both, and the trial-by-trial difference with its standard error.
+
+    Raises:
+        ValueError: the trials are not the same bins and goals in the same order.
+    """
+    if len(new) != len(old) or any(a["bin_seed"] != b["bin_seed"] or a["goals"] != b["goals"]
+                                   for a, b in zip(new, old, strict=True)):
+        raise ValueError("the two evaluations are not the same trials (bins and goals, in order): expected the "
+                         "row's own trials, with as many trials")
+    d = np.array([float(a["success"]) - float(b["success"]) for a, b in zip(new, old, strict=True)])
+    return {"success": float(np.mean([a["success"] for a in new])), "row_success": float(np.mean([b["success"] for b in old])),
+            "difference": float(d.mean()), "difference_se": float(d.std(ddof=1) / np.sqrt(len(d))),
+            "held": float(np.mean([len(a["held"]) > 0 for a in new])),
+            "row_held": float(np.mean([len(b["held"]) > 0 for b in old])), "n": len(d)}
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Evaluate, pair, print and write."""
+    if __package__ in (None, ""):
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from g2v_sb3.instance.algorithm1.evaluation import evaluate_file
+    from g2v_sb3.instance.critic import PROPOSERS, InstanceGraspPolicy
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("row", type=Path, help="a cached row's folder (best.pt, result.json, trials_*.json)")
+    p.add_argument("--proposer", default="critic", choices=PROPOSERS)
+    p.add_argument("--trials", type=int, default=300, help="trials a split (at most the row's own count)")
+    p.add_argument("--out", type=Path, default=RESULTS / "proposer_swap.json")
+    args = p.parse_args(argv)
+    result = json.loads((args.row / "result.json").read_text())
+    policy = InstanceGraspPolicy.load(args.row / "best.pt")
+    swapped = InstanceGraspPolicy(policy.critic, policy.model, policy.cem_samples, policy.cem_elites,
+                                  policy.cem_iterations, policy.seed, policy.selection, policy.n_proposals,
+                                  jitter=0 if args.proposer == "critic" else 3, jitter_scale=policy.jitter_scale,
+                                  proposer=args.proposer)
+    entry: dict[str, Any] = {"row": str(args.row), "name": result["name"], "proposer": args.proposer,
+                             "was": policy.proposer, "date": time.strftime("%Y-%m-%d")}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = swapped.save(Path(tmp) / "policy.pt", meta=policy.meta)
+        for name, split in SPLITS.items():
+            t0 = time.perf_counter()
+            trials = evaluate_file((str(path), result["config"], split, args.trials, False))
+            own = json.loads((args.row / f"trials_{name}.json").read_text())
+            entry[name] = paired(trials, own[:len(trials)])  # fewer trials: the first ones are the same
+            entry[name]["wall_s"] = time.perf_counter() - t0
+            e = entry[name]
+            print(f"{result['name']} with proposer={args.proposer}, {name}: {100 * e['success']:.1f} % (the row: "
+                  f"{100 * e['row_success']:.1f}), {100 * e['difference']:+.1f} +- {100 * e['difference_se']:.1f} "
+                  f"points paired; held something {100 * e['held']:.1f} % (the row: {100 * e['row_held']:.1f})",
+                  flush=True)
+    results = json.loads(args.out.read_text()) if args.out.exists() else {"runs": []}
+    results["runs"] = [r for r in results["runs"] if (r["row"], r["proposer"]) != (entry["row"], args.proposer)]
+    results["runs"].append(entry)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(results, indent=1))
+    return entry
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,23 @@
+"""benchmarks/proposer_swap.py: the pairing by hand."""
+
+from __future__ import annotations
+
+import pytest
+
+from benchmarks.proposer_swap import paired
+
+
+def trial(seed: int, goal: int, held: list[int], success: bool) -> dict:
+    return {"bin_seed": seed, "goals": [goal], "held": held, "success": success}
+
+
+def test_paired_differences_by_hand_and_other_trials_refused() -> None:
+    old = [trial(1, 3, [], False), trial(1, 4, [4], True), trial(2, 5, [6], False), trial(2, 6, [], False)]
+    new = [trial(1, 3, [3], True), trial(1, 4, [4], True), trial(2, 5, [5], True), trial(2, 6, [7], False)]
+    out = paired(new, old)
+    # differences 1, 0, 1, 0: mean 0.5, sample std sqrt(1/3), s.e. sqrt(1/3) / 2
+    assert out["success"] == 0.75 and out["row_success"] == 0.25 and out["difference"] == 0.5
+    assert out["difference_se"] == pytest.approx((1 / 3) ** 0.5 / 2)
+    assert out["held"] == 1.0 and out["row_held"] == 0.5 and out["n"] == 4
+    with pytest.raises(ValueError, match="not the same trials"):
+        paired(new[::-1], old)
