@@ -216,13 +216,22 @@ def targets(preset: str, rows: dict[str, dict[str, Any]], results: Path = RESULT
         out.append(_target("Aux(0) and ES (autoencoder) no better than PL", f"{no} - {pl}", s, u,
                            None if s is None or u is None else s[0] <= 2 * s[1] and u[0] <= 2 * u[1],
                            "-" if s is None else f"{100 * s[0]:+.1f} / {100 * u[0]:+.1f} points"))
-    for oracle, es in (("2", "6"), ("2e", "8")):
+    # the refitted rows (r) and the grasp critic's proposals (g) where they were run
+    later = [k for k in ("r", "g") if cell(f"6{k}", "seen") is not None]
+    for oracle, es in (("2", "6"), ("2e", "8"), *[(f"2{k}", f"6{k}") for k in later if cell(f"2{k}", "seen")]):
         s, u = diff(oracle, es, "seen"), diff(oracle, es, "unseen")
         out.append(_target("oracle at least row 6 (seen)", f"{oracle} - {es}", s, u,
                            None if s is None else s[0] >= 0.0,
                            "-" if s is None else f"{100 * s[0]:+.1f} points",
                            s is not None and s[0] + 2 * s[1] >= 0.0))
-    for key in ("6", "8"):
+    for key in ["2", *[f"2{k}" for k in later if cell(f"2{k}", "seen")]]:
+        s, u = cell(key, "seen"), cell(key, "unseen")
+        out.append(_target("row 2 (oracle) at least 55 % seen, 35 % unseen", key, s, u,
+                           None if s is None or u is None else s[0] >= 0.55 and u[0] >= 0.35,
+                           "-" if s is None or u is None else
+                           f"{100 * (s[0] - 0.55):+.1f} / {100 * (u[0] - 0.35):+.1f} points",
+                           s is not None and u is not None and s[0] + 2 * s[1] >= 0.55 and u[0] + 2 * u[1] >= 0.35))
+    for key in ("6", "8", *[f"6{k}" for k in later]):
         s, u = cell(key, "seen"), cell(key, "unseen")
         out.append(_target("row 6 at least 60 % seen, 40 % unseen", key, s, u,
                            None if s is None or u is None else s[0] >= 0.60 and u[0] >= 0.40,
