@@ -143,4 +143,5 @@ def iter_rows(keys: str | Sequence[str]) -> Iterator[Row]:
         yield row(key.strip())
 
 
-__all__ = ["GRASP_CRITIC", "LABEL_ROWS", "PAPER", "PAPER_COMPOSITE", "REFIT", "ROWS", "STUDY_LEARNER", "TABLE_ROWS", "Row", "iter_rows", "row"]
+__all__ = ["GRASP_CRITIC", "LABEL_ROWS", "PAPER", "PAPER_COMPOSITE", "REFIT", "ROWS", "STUDY_LEARNER", "TABLE_ROWS",
+           "Row", "iter_rows", "row"]

@@ -37,7 +37,8 @@ def paired(new: list[dict[str, Any]], old: list[dict[str, Any]]) -> dict[str, fl
         raise ValueError("the two evaluations are not the same trials (bins and goals, in order): expected the "
                          "row's own trials, with as many trials")
     d = np.array([float(a["success"]) - float(b["success"]) for a, b in zip(new, old, strict=True)])
-    return {"success": float(np.mean([a["success"] for a in new])), "row_success": float(np.mean([b["success"] for b in old])),
+    return {"success": float(np.mean([a["success"] for a in new])),
+            "row_success": float(np.mean([b["success"] for b in old])),
             "difference": float(d.mean()), "difference_se": float(d.std(ddof=1) / np.sqrt(len(d))),
             "held": float(np.mean([len(a["held"]) > 0 for a in new])),
             "row_held": float(np.mean([len(b["held"]) > 0 for b in old])), "n": len(d)}

@@ -429,5 +429,5 @@ class InstanceGraspPolicy:
     meta: dict[str, Any] = {}  # noqa: RUF012 - replaced per instance by load
 
 
-__all__ = ["CONDITIONINGS", "GOAL_ENCODERS", "PROPOSERS", "SCENES", "SELECTIONS", "GoalGraspCritic", "InstanceGraspPolicy",
-           "OwnSceneTower", "PooledGoalEncoder"]
+__all__ = ["CONDITIONINGS", "GOAL_ENCODERS", "PROPOSERS", "SCENES", "SELECTIONS", "GoalGraspCritic",
+           "InstanceGraspPolicy", "OwnSceneTower", "PooledGoalEncoder"]
