@@ -224,20 +224,19 @@ def targets(preset: str, rows: dict[str, dict[str, Any]], results: Path = RESULT
                            None if s is None else s[0] >= 0.0,
                            "-" if s is None else f"{100 * s[0]:+.1f} points",
                            s is not None and s[0] + 2 * s[1] >= 0.0))
+    def floor(label: str, key: str, seen: float, unseen: float) -> None:
+        """A success target: at least ``seen`` / ``unseen``."""
+        s, u = cell(key, "seen"), cell(key, "unseen")
+        out.append(_target(label, key, s, u,
+                           None if s is None or u is None else s[0] >= seen and u[0] >= unseen,
+                           "-" if s is None or u is None else
+                           f"{100 * (s[0] - seen):+.1f} / {100 * (u[0] - unseen):+.1f} points",
+                           s is not None and u is not None and s[0] + 2 * s[1] >= seen and u[0] + 2 * u[1] >= unseen))
+
     for key in ["2", *[f"2{k}" for k in later if cell(f"2{k}", "seen")]]:
-        s, u = cell(key, "seen"), cell(key, "unseen")
-        out.append(_target("row 2 (oracle) at least 55 % seen, 35 % unseen", key, s, u,
-                           None if s is None or u is None else s[0] >= 0.55 and u[0] >= 0.35,
-                           "-" if s is None or u is None else
-                           f"{100 * (s[0] - 0.55):+.1f} / {100 * (u[0] - 0.35):+.1f} points",
-                           s is not None and u is not None and s[0] + 2 * s[1] >= 0.55 and u[0] + 2 * u[1] >= 0.35))
+        floor("row 2 (oracle) at least 55 % seen, 35 % unseen", key, 0.55, 0.35)
     for key in ("6", "8", *[f"6{k}" for k in later]):
-        s, u = cell(key, "seen"), cell(key, "unseen")
-        out.append(_target("row 6 at least 60 % seen, 40 % unseen", key, s, u,
-                           None if s is None or u is None else s[0] >= 0.60 and u[0] >= 0.40,
-                           "-" if s is None or u is None else
-                           f"{100 * (s[0] - 0.60):+.1f} / {100 * (u[0] - 0.40):+.1f} points",
-                           s is not None and u is not None and s[0] + 2 * s[1] >= 0.60 and u[0] + 2 * u[1] >= 0.40))
+        floor("row 6 at least 60 % seen, 40 % unseen", key, 0.60, 0.40)
     s, u = cell("8", "composite_seen"), cell("8", "composite_unseen")
     cs, cu = cell("1", "composite_seen"), cell("1", "composite_unseen")
     ok = None if s is None or u is None or cs is None or cu is None else (
