@@ -245,6 +245,10 @@ class LoopConfig:
             return self.lr
         return self.lr * 0.5 * (1.0 + math.cos(math.pi * chunk / self.n_chunks))
 
+    def refits_after(self, chunk: int) -> bool:
+        """Chunk ``chunk``'s learning is the refit (the last chunk, with ``refit_steps``)."""
+        return chunk + 1 == self.n_chunks and self.refit_steps > 0
+
     def refit_rate(self, step: int) -> float:
         """The learning rate of refit step ``step`` (0 to ``refit_steps - 1``)."""
         return self.refit_lr * 0.5 * (1.0 + math.cos(math.pi * step / self.refit_steps))

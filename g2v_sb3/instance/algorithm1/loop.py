@@ -227,13 +227,15 @@ def _learn_chunk(k: int, out: Path, config: LoopConfig, pool: CollectorPool, lea
     state.lag_sum += lag
     state.lag_n += 1
     t0 = time.perf_counter()
-    refit = k + 1 == config.n_chunks and config.refit_steps > 0
-    for group in learner.optimizer.param_groups:
-        group["lr"] = config.learning_rate(k)
-    losses = [] if len(store.tuples) < config.batch_size else learner.refit(store) if refit else \
-        [learner.step(store) for _ in range(int(round(config.steps_per_grasp * len(records))))]
-    # the refit (after the last chunk, with refit_steps): a fresh critic trained over the whole store
-    final = f" (the last {config.refit_steps}: a fresh critic's, over the whole store)" if refit and losses else ""
+    losses: list[float] = []
+    final = ""
+    if len(store.tuples) >= config.batch_size and config.refits_after(k):  # a fresh critic over the whole store
+        losses = learner.refit(store)
+        final = f" (the last {config.refit_steps}: a fresh critic's, over the whole store)"
+    elif len(store.tuples) >= config.batch_size:
+        for group in learner.optimizer.param_groups:
+            group["lr"] = config.learning_rate(k)
+        losses = [learner.step(store) for _ in range(int(round(config.steps_per_grasp * len(records))))]
     state.learn_s += time.perf_counter() - t0
     if k + window < config.n_chunks:
         inflight.append((learner.weights(), learner.n_updates))
@@ -262,8 +264,7 @@ def _validate(k: int, out: Path, config: LoopConfig, learner: Learner, state: Lo
                              "grasps": state.grasps, "updates": learner.n_updates, "val_success": p, "val_se": se,
                              "loss": loss}
     state.curve.append(point)
-    last = k + 1 == config.n_chunks and config.refit_steps > 0
-    if state.best is None or p > state.best["val_success"] or last:
+    if state.best is None or p > state.best["val_success"] or config.refits_after(k):
         state.best = point
         learner.policy().save(out / "best.pt", meta={"name": config.name, **point})
     return f", validation {100 * p:.1f} +- {100 * se:.1f} % (best {100 * state.best['val_success']:.1f})"
