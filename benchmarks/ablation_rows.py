@@ -70,7 +70,9 @@ class Row:
         parts = [name for name, on in (("the study's learner", "goal_encoder" in settings),
                                        ("cosine rate", settings.get("lr_schedule") == "cosine"),
                                        ("refitted", settings.get("refit_steps", 0) > 0),
-                                       ("grasp critic's proposals", settings.get("proposer") == "critic")) if on]
+                                       ("grasp critic's proposals", settings.get("proposer") == "critic"),
+                                       ("the grasp critic's proposals once trained",
+                                        settings.get("eval_proposer") == "critic")) if on]
         learner = "".join(f", {p}" for p in parts)
         return f"{cond}{scene}{learner}"
 
@@ -103,6 +105,9 @@ STUDY_LEARNER: tuple[tuple[str, Any], ...] = (("goal_encoder", "pooled"), ("labe
 REFIT: tuple[tuple[str, Any], ...] = (("refit_steps", 1500),)
 #: The proposals of rows ``2g``, ``6g``: the grasp-success critic's first candidates.
 GRASP_CRITIC: tuple[tuple[str, Any], ...] = (("proposer", "critic"),)
+#: Row ``6t``: collected as row ``6r`` (the depth planner's jittered proposals), validated and evaluated on the
+#: grasp-success critic's proposals.
+CRITIC_AT_TEST: tuple[tuple[str, Any], ...] = (("eval_proposer", "critic"),)
 #: Every row, in the table's order.
 ROWS: dict[str, Row] = {
     "1": Row("1", "none", LabelScheme(goal_free=True), "n/a", composite=True, paper=PAPER["1"]),
@@ -119,6 +124,8 @@ ROWS: dict[str, Row] = {
     "1g": Row("1g", "none", LabelScheme(goal_free=True), "n/a", learner=GRASP_CRITIC),
     **{f"{k}g": Row(f"{k}g", "image", _SCHEMES[k][0], _SCHEMES[k][1], paper=PAPER[k],
                     learner=(*STUDY_LEARNER, *REFIT, *GRASP_CRITIC)) for k in ("2", "6")},
+    **{f"{k}t": Row(f"{k}t", "image", _SCHEMES[k][0], _SCHEMES[k][1], paper=PAPER[k],
+                    learner=(*STUDY_LEARNER, *REFIT, *CRITIC_AT_TEST)) for k in ("2", "6")},
 }
 #: The paper's rows, and rows 2-7's schemes with phi_o(g) conditioning (row 6's is row 8).
 TABLE_ROWS = ["1", "2", "3", "4", "5", "6", "7", "8"]
@@ -143,5 +150,6 @@ def iter_rows(keys: str | Sequence[str]) -> Iterator[Row]:
         yield row(key.strip())
 
 
-__all__ = ["GRASP_CRITIC", "LABEL_ROWS", "PAPER", "PAPER_COMPOSITE", "REFIT", "ROWS", "STUDY_LEARNER", "TABLE_ROWS",
+__all__ = ["CRITIC_AT_TEST", "GRASP_CRITIC", "LABEL_ROWS", "PAPER", "PAPER_COMPOSITE", "REFIT", "ROWS", "STUDY_LEARNER",
+           "TABLE_ROWS",
            "Row", "iter_rows", "row"]

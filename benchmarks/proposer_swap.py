@@ -58,6 +58,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--out", type=Path, default=RESULTS / "proposer_swap.json")
     args = p.parse_args(argv)
     result = json.loads((args.row / "result.json").read_text())
+    result.setdefault("name", f"row {result['row']}")  # rows cached before the name was written (row 8) ...
+    result["config"].pop("row", None)  # ... kept their row in the config too; the evaluation needs neither
     policy = InstanceGraspPolicy.load(args.row / "best.pt")
     swapped = InstanceGraspPolicy(policy.critic, policy.model, policy.cem_samples, policy.cem_elites,
                                   policy.cem_iterations, policy.seed, policy.selection, policy.n_proposals,

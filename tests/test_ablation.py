@@ -34,6 +34,11 @@ def test_rows_are_named_as_in_the_paper_and_are_settings_not_ids() -> None:
     p, r = ablation.preset_config("cpu", "6p").to_dict(), ablation.preset_config("cpu", "6r").to_dict()
     assert {k for k in p if p[k] != r[k]} == {"name", "refit_steps"} and r["refit_steps"] == 1500
     assert rows["6r"].title.endswith("the study's learner, refitted")
+    # 6t is 6r evaluated on the grasp critic's proposals; cpu10k is the cpu preset with 650 bins (~10k grasps)
+    t = ablation.preset_config("cpu", "6t").to_dict()
+    assert {k for k in r if r[k] != t[k]} == {"name", "eval_proposer"} and t["eval_proposer"] == "critic"
+    big = ablation.preset_config("cpu10k", "6t").to_dict()
+    assert {k for k in t if t[k] != big[k]} == {"bins", "validate_every"} and big["bins"] == 650
     with pytest.raises(ValueError, match="row '9'"):
         ablation_rows.row("9")
 

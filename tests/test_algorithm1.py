@@ -437,3 +437,25 @@ def test_a_critic_proposer_picks_among_the_grasp_critics_first_candidates_as_pla
     assert loaded.proposer == "critic" and np.array_equal(action, again)
     with pytest.raises(ValueError, match="proposer='sample'"):
         LoopConfig(proposer="sample")
+
+
+def test_eval_proposer_changes_only_the_policy_that_is_validated_saved_and_evaluated() -> None:
+    from g2v_sb3 import Grasp2Vec
+    from g2v_sb3.instance.algorithm1.learner import Learner
+
+    config = LoopConfig(**ES_EMBEDDING, **TINY, eval_proposer="critic")
+    model = Grasp2Vec.pretrained()
+    acting = config.make_policy(make_critic(config), model)
+    tested = config.make_policy(make_critic(config), model, evaluate=True)
+    # the collectors keep the depth planner's jittered proposals; the evaluated policy takes the critic's as planned
+    assert (acting.proposer, tested.proposer) == ("depth", "critic")
+    assert acting.jitter > 0 and tested.jitter == 0
+    learned = Learner(config, model).policy()
+    assert (learned.proposer, learned.jitter) == ("critic", 0)
+    # unset: the evaluated policy is the collectors'
+    plain = LoopConfig(**ES_EMBEDDING, **TINY)
+    assert plain.make_policy(make_critic(plain), model, evaluate=True).proposer == "depth"
+    assert LoopConfig.from_dict(config.to_dict()).eval_proposer == "critic"
+    assert LoopConfig.from_dict({k: v for k, v in plain.to_dict().items() if k != "eval_proposer"}) == plain
+    with pytest.raises(ValueError, match="eval_proposer='planner'"):
+        LoopConfig(eval_proposer="planner")

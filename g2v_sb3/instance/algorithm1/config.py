@@ -107,6 +107,9 @@ class LoopConfig:
             ranks first, as planned: a perturbation undoes what it ranked). The goal phase's indiscriminate grasps
             and the evaluation's goals stay the depth planner's either way (the evaluation bins' goals are the
             same for every row).
+        eval_proposer: the proposer of the policy that is validated, saved (``best.pt``) and evaluated; ``None``
+            (the default) is ``proposer``. E.g. collect with the jittered depth planner's proposals and act, once
+            trained, on the grasp-success critic's (row ``6t``).
         ae_bins: bins of indiscriminate grasps that train the autoencoder of ``es_model="autoencoder"``.
         ae_steps: its training steps.
 
@@ -149,6 +152,7 @@ class LoopConfig:
     selection: str = "proposals"
     n_proposals: int = 16
     proposer: str = "depth"
+    eval_proposer: str | None = None
     ae_bins: int = 150
     ae_steps: int = 1500
 
@@ -178,6 +182,9 @@ class LoopConfig:
             raise ValueError(f"lr_schedule={self.lr_schedule!r}: expected one of {LR_SCHEDULES}")
         if self.proposer not in PROPOSERS:
             raise ValueError(f"proposer={self.proposer!r}: expected one of {PROPOSERS}")
+        if self.eval_proposer is not None and self.eval_proposer not in PROPOSERS:
+            raise ValueError(f"eval_proposer={self.eval_proposer!r}: expected None (the proposer's) or one of "
+                             f"{PROPOSERS}")
         if self.es_model not in ES_MODELS:
             raise ValueError(f"es_model={self.es_model!r}: expected one of {ES_MODELS}")
         if not isinstance(self.composite, bool):
@@ -198,11 +205,14 @@ class LoopConfig:
         """Goals are scored by the autoencoder's embedding (it must be trained first)."""
         return self.labels.needs_similarity and self.es_model == "autoencoder"
 
-    def make_policy(self, critic: GoalGraspCritic, model: Grasp2Vec) -> InstanceGraspPolicy:
-        """The policy acting with ``critic`` under these settings."""
+    def make_policy(self, critic: GoalGraspCritic, model: Grasp2Vec, evaluate: bool = False) -> InstanceGraspPolicy:
+        """The policy acting with ``critic`` under these settings: the collectors' (``evaluate=False``), or the one
+        that is validated, saved and evaluated (``evaluate=True``: ``eval_proposer``'s proposals where it is set).
+        """
+        proposer = self.eval_proposer if evaluate and self.eval_proposer is not None else self.proposer
         return InstanceGraspPolicy(critic, model, *self.cem, seed=self.seed, selection=self.selection,
-                                   n_proposals=self.n_proposals, proposer=self.proposer,
-                                   **({"jitter": 0} if self.proposer == "critic" else {}))
+                                   n_proposals=self.n_proposals, proposer=proposer,
+                                   **({"jitter": 0} if proposer == "critic" else {}))
 
     @property
     def n_chunks(self) -> int:

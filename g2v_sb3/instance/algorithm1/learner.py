@@ -175,10 +175,12 @@ class Learner:
                 for k, v in self.critic.state_dict().items()}
 
     def policy(self, weights: dict[str, torch.Tensor] | None = None) -> InstanceGraspPolicy:
-        """The greedy policy of ``weights`` (default: the critic's now), on a copy of the critic."""
+        """The greedy policy of ``weights`` (default: the critic's now), on a copy of the critic, as it is validated
+        and evaluated (:meth:`LoopConfig.make_policy` with ``evaluate=True``).
+        """
         critic = make_critic(self.config)
         critic.load_state_dict(weights if weights is not None else self.critic.state_dict())
-        return self.config.make_policy(critic, self.g2v)
+        return self.config.make_policy(critic, self.g2v, evaluate=True)
 
 
 __all__ = ["Learner", "TupleStore"]
