@@ -26,14 +26,19 @@ RESULTS = Path(__file__).resolve().parent / "results"
 SPLITS = {"seen": "train", "unseen": "test"}
 
 
+def same_trials(new: list[dict[str, Any]], old: list[dict[str, Any]]) -> bool:
+    """The two evaluations are the same bins and goals in the same order."""
+    return len(new) == len(old) and all(a["bin_seed"] == b["bin_seed"] and a["goals"] == b["goals"]
+                                        for a, b in zip(new, old, strict=True))
+
+
 def paired(new: list[dict[str, Any]], old: list[dict[str, Any]]) -> dict[str, float]:
     """Success of both, and the trial-by-trial difference with its standard error.
 
     Raises:
         ValueError: the trials are not the same bins and goals in the same order.
     """
-    if len(new) != len(old) or any(a["bin_seed"] != b["bin_seed"] or a["goals"] != b["goals"]
-                                   for a, b in zip(new, old, strict=True)):
+    if not same_trials(new, old):
         raise ValueError("the two evaluations are not the same trials (bins and goals, in order): expected the "
                          "row's own trials, with as many trials")
     d = np.array([float(a["success"]) - float(b["success"]) for a, b in zip(new, old, strict=True)])
@@ -55,8 +60,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("row", type=Path, help="a cached row's folder (best.pt, result.json, trials_*.json)")
     p.add_argument("--proposer", default="critic", choices=PROPOSERS)
     p.add_argument("--trials", type=int, default=300, help="trials a split (at most the row's own count)")
+    p.add_argument("--splits", default="seen,unseen", help="comma-separated, of seen and unseen")
     p.add_argument("--out", type=Path, default=RESULTS / "proposer_swap.json")
     args = p.parse_args(argv)
+    splits = [s.strip() for s in args.splits.split(",")]
+    if not splits or any(s not in SPLITS for s in splits):
+        p.error(f"--splits {args.splits!r}: expected a comma-separated list of {sorted(SPLITS)}")
     result = json.loads((args.row / "result.json").read_text())
     result.setdefault("name", f"row {result['row']}")  # rows cached before the name was written (row 8) ...
     result["config"].pop("row", None)  # ... kept their row in the config too; the evaluation needs neither
@@ -69,11 +78,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                              "was": policy.proposer, "date": time.strftime("%Y-%m-%d")}
     with tempfile.TemporaryDirectory() as tmp:
         path = swapped.save(Path(tmp) / "policy.pt", meta=policy.meta)
-        for name, split in SPLITS.items():
+        for name in splits:
+            split = SPLITS[name]
             t0 = time.perf_counter()
             trials = evaluate_file((str(path), result["config"], split, args.trials, False))
-            own = json.loads((args.row / f"trials_{name}.json").read_text())
-            entry[name] = paired(trials, own[:len(trials)])  # fewer trials: the first ones are the same
+            own = json.loads((args.row / f"trials_{name}.json").read_text())[:len(trials)]  # fewer: the first ones
+            row_trials = "cached"
+            if not same_trials(trials, own):  # a row evaluated by an earlier version, on other bins: evaluate it now
+                own = evaluate_file((str(args.row / "best.pt"), result["config"], split, args.trials, False))
+                row_trials = "re-evaluated (the cached trials are an earlier version's bins)"
+            entry[name] = {**paired(trials, own), "row_trials": row_trials}
             entry[name]["wall_s"] = time.perf_counter() - t0
             e = entry[name]
             print(f"{result['name']} with proposer={args.proposer}, {name}: {100 * e['success']:.1f} % (the row: "
@@ -81,6 +95,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                   f"points paired; held something {100 * e['held']:.1f} % (the row: {100 * e['row_held']:.1f})",
                   flush=True)
     results = json.loads(args.out.read_text()) if args.out.exists() else {"runs": []}
+    before = [r for r in results["runs"] if (r["row"], r["proposer"]) == (entry["row"], args.proposer)]
+    if before:  # the splits not run now stay as they were
+        entry = {**{k: v for k, v in before[0].items() if k in SPLITS}, **entry}
     results["runs"] = [r for r in results["runs"] if (r["row"], r["proposer"]) != (entry["row"], args.proposer)]
     results["runs"].append(entry)
     args.out.parent.mkdir(parents=True, exist_ok=True)

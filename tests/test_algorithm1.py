@@ -459,3 +459,18 @@ def test_eval_proposer_changes_only_the_policy_that_is_validated_saved_and_evalu
     assert LoopConfig.from_dict({k: v for k, v in plain.to_dict().items() if k != "eval_proposer"}) == plain
     with pytest.raises(ValueError, match="eval_proposer='planner'"):
         LoopConfig(eval_proposer="planner")
+
+
+def test_the_shipped_policies_load_by_name_and_differ_only_by_the_settings_named() -> None:
+    from g2v_sb3.instance.critic import DEFAULT_POLICY, PRETRAINED_POLICIES
+
+    assert DEFAULT_POLICY in PRETRAINED_POLICIES
+    policies = {name: InstanceGraspPolicy.pretrained(name) for name in PRETRAINED_POLICIES}
+    assert InstanceGraspPolicy.pretrained().meta["pretrained"] == DEFAULT_POLICY
+    row8, critic = policies["row8"], policies["row8_critic"]
+    assert (row8.proposer, row8.jitter) == ("depth", 3) and (critic.proposer, critic.jitter) == ("critic", 0)
+    assert critic.grasp_critic is not None and row8.selection == critic.selection == "proposals"
+    for key, value in row8.critic.state_dict().items():  # the same weights
+        assert torch.equal(value, critic.critic.state_dict()[key]), key
+    with pytest.raises(ValueError, match="name='row9'"):
+        InstanceGraspPolicy.pretrained("row9")

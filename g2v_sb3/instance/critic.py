@@ -416,18 +416,44 @@ class InstanceGraspPolicy:
         return policy
 
     @classmethod
-    def pretrained(cls) -> InstanceGraspPolicy:
-        """The shipped instance-grasping policy: Algorithm 1 without labels (the cpu preset's best unsupervised
-        row of ``benchmarks/ablation.py``) on the shipped 64 px grasp2vec model.
+    def pretrained(cls, name: str | None = None) -> InstanceGraspPolicy:
+        """A shipped instance-grasping policy, learned by Algorithm 1 without labels on the shipped 64 px grasp2vec
+        model: ``name`` is one of :data:`PRETRAINED_POLICIES` (default :data:`DEFAULT_POLICY`, the best measured;
+        its figures are in the README and ``docs/ablation.md``).
+
+        Raises:
+            ValueError: an unknown ``name``.
+            FileNotFoundError: the weights are missing from the installed package.
         """
-        path = WEIGHTS / "instance_policy_64.pt"
+        name = DEFAULT_POLICY if name is None else name
+        if name not in PRETRAINED_POLICIES:
+            raise ValueError(f"name={name!r}: expected one of {sorted(PRETRAINED_POLICIES)}")
+        file, overrides = PRETRAINED_POLICIES[name]
+        path = WEIGHTS / file
         if not path.exists():
             raise FileNotFoundError(f"{path} is missing: reinstall the package, or train one with "
                                     "`python benchmarks/ablation.py --preset cpu`")
-        return cls.load(path)
+        saved = cls.load(path)
+        settings = {"jitter": saved.jitter, "jitter_scale": saved.jitter_scale, "proposer": saved.proposer,
+                    **overrides}
+        policy = cls(saved.critic, saved.model, saved.cem_samples, saved.cem_elites, saved.cem_iterations,
+                     saved.seed, saved.selection, saved.n_proposals, **settings)
+        policy.meta = {**saved.meta, "pretrained": name}
+        return policy
 
     meta: dict[str, Any] = {}  # noqa: RUF012 - replaced per instance by load
 
 
-__all__ = ["CONDITIONINGS", "GOAL_ENCODERS", "PROPOSERS", "SCENES", "SELECTIONS", "GoalGraspCritic",
+#: The shipped policies by name: (file in ``g2v_sb3/weights``, settings that replace the saved ones).
+#: ``row8``: Table 2's row 8 of the cpu preset (PL + ES, ``phi_o(g)``) with the depth planner's jittered proposals, as
+#: it was trained and evaluated (46.3 / 34.7 %); ``row8_critic``: the same critic choosing among the grasp-success
+#: critic's first candidates.
+PRETRAINED_POLICIES: dict[str, tuple[str, dict[str, Any]]] = {
+    "row8": ("instance_policy_64.pt", {}),
+    "row8_critic": ("instance_policy_64.pt", {"proposer": "critic", "jitter": 0}),
+}
+#: What :meth:`InstanceGraspPolicy.pretrained` loads by default.
+DEFAULT_POLICY = "row8"
+
+__all__ = ["CONDITIONINGS", "DEFAULT_POLICY", "PRETRAINED_POLICIES", "GOAL_ENCODERS", "PROPOSERS", "SCENES", "SELECTIONS", "GoalGraspCritic",
            "InstanceGraspPolicy", "OwnSceneTower", "PooledGoalEncoder"]
