@@ -455,5 +455,5 @@ PRETRAINED_POLICIES: dict[str, tuple[str, dict[str, Any]]] = {
 #: What :meth:`InstanceGraspPolicy.pretrained` loads by default.
 DEFAULT_POLICY = "row8"
 
-__all__ = ["CONDITIONINGS", "DEFAULT_POLICY", "PRETRAINED_POLICIES", "GOAL_ENCODERS", "PROPOSERS", "SCENES", "SELECTIONS", "GoalGraspCritic",
-           "InstanceGraspPolicy", "OwnSceneTower", "PooledGoalEncoder"]
+__all__ = ["CONDITIONINGS", "DEFAULT_POLICY", "GOAL_ENCODERS", "PRETRAINED_POLICIES", "PROPOSERS", "SCENES",
+           "SELECTIONS", "GoalGraspCritic", "InstanceGraspPolicy", "OwnSceneTower", "PooledGoalEncoder"]
