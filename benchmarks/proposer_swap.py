@@ -26,27 +26,38 @@ RESULTS = Path(__file__).resolve().parent / "results"
 SPLITS = {"seen": "train", "unseen": "test"}
 
 
-def same_trials(new: list[dict[str, Any]], old: list[dict[str, Any]]) -> bool:
-    """The two evaluations are the same bins and goals in the same order."""
-    return len(new) == len(old) and all(a["bin_seed"] == b["bin_seed"] and a["goals"] == b["goals"]
-                                        for a, b in zip(new, old, strict=True))
+#: The share of a row's trials that must pair with the new ones (same bin, same goal) for its cached trials to do;
+#: below it the row is re-evaluated now.
+MIN_PAIRED = 0.8
 
 
 def paired(new: list[dict[str, Any]], old: list[dict[str, Any]]) -> dict[str, float]:
-    """Success of both, and the trial-by-trial difference with its standard error.
+    """Success and holds of both over their own trials, and the trial-by-trial difference with its standard error
+    over the trials both ran (the same bin and goal, its n-th trial there: a trial whose goal a grasp knocked out
+    of the tray is skipped, so two policies can differ in a few trials; :func:`ablation_report.paired_difference`).
 
     Raises:
-        ValueError: the trials are not the same bins and goals in the same order.
+        ValueError: fewer than two trials pair.
     """
-    if not same_trials(new, old):
-        raise ValueError("the two evaluations are not the same trials (bins and goals, in order): expected the "
-                         "row's own trials, with as many trials")
-    d = np.array([float(a["success"]) - float(b["success"]) for a, b in zip(new, old, strict=True)])
+    from benchmarks.ablation_report import paired_difference
+
+    mean, se, n = paired_difference(new, old)
     return {"success": float(np.mean([a["success"] for a in new])),
             "row_success": float(np.mean([b["success"] for b in old])),
-            "difference": float(d.mean()), "difference_se": float(d.std(ddof=1) / np.sqrt(len(d))),
+            "difference": mean, "difference_se": se,
             "held": float(np.mean([len(a["held"]) > 0 for a in new])),
-            "row_held": float(np.mean([len(b["held"]) > 0 for b in old])), "n": len(d)}
+            "row_held": float(np.mean([len(b["held"]) > 0 for b in old])), "n": len(new), "n_row": len(old),
+            "n_paired": n}
+
+
+def pairs_enough(new: list[dict[str, Any]], old: list[dict[str, Any]]) -> bool:
+    """At least :data:`MIN_PAIRED` of the trials pair."""
+    from benchmarks.ablation_report import paired_difference
+
+    try:
+        return paired_difference(new, old)[2] >= MIN_PAIRED * max(len(new), len(old))
+    except ValueError:
+        return False
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -76,24 +87,36 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                                   proposer=args.proposer)
     entry: dict[str, Any] = {"row": str(args.row), "name": result["name"], "proposer": args.proposer,
                              "was": policy.proposer, "date": time.strftime("%Y-%m-%d")}
+    # every evaluation's trials are kept beside the JSON (a run that stops loses nothing it evaluated; a rerun
+    # reads them back)
+    kept = args.out.parent / args.out.stem / f"{args.row.name}_{args.proposer}"
+    kept.mkdir(parents=True, exist_ok=True)
+
+    def trials_of(file: Path, policy_path: Path, split: str) -> list[dict[str, Any]]:
+        if file.exists() and len(done := json.loads(file.read_text())) == args.trials:
+            return list(done)
+        trials = evaluate_file((str(policy_path), result["config"], split, args.trials, False))
+        file.write_text(json.dumps(trials))
+        return trials
+
     with tempfile.TemporaryDirectory() as tmp:
         path = swapped.save(Path(tmp) / "policy.pt", meta=policy.meta)
         for name in splits:
             split = SPLITS[name]
             t0 = time.perf_counter()
-            trials = evaluate_file((str(path), result["config"], split, args.trials, False))
+            trials = trials_of(kept / f"trials_{name}.json", path, split)
             own = json.loads((args.row / f"trials_{name}.json").read_text())[:len(trials)]  # fewer: the first ones
             row_trials = "cached"
-            if not same_trials(trials, own):  # a row evaluated by an earlier version, on other bins: evaluate it now
-                own = evaluate_file((str(args.row / "best.pt"), result["config"], split, args.trials, False))
+            if not pairs_enough(trials, own):  # an earlier version's evaluation, on other bins: evaluate it now
+                own = trials_of(kept / f"row_trials_{name}.json", args.row / "best.pt", split)
                 row_trials = "re-evaluated (the cached trials are an earlier version's bins)"
             entry[name] = {**paired(trials, own), "row_trials": row_trials}
             entry[name]["wall_s"] = time.perf_counter() - t0
             e = entry[name]
             print(f"{result['name']} with proposer={args.proposer}, {name}: {100 * e['success']:.1f} % (the row: "
                   f"{100 * e['row_success']:.1f}), {100 * e['difference']:+.1f} +- {100 * e['difference_se']:.1f} "
-                  f"points paired; held something {100 * e['held']:.1f} % (the row: {100 * e['row_held']:.1f})",
-                  flush=True)
+                  f"points over {e['n_paired']} paired trials; held something {100 * e['held']:.1f} % (the row: "
+                  f"{100 * e['row_held']:.1f})", flush=True)
     results = json.loads(args.out.read_text()) if args.out.exists() else {"runs": []}
     before = [r for r in results["runs"] if (r["row"], r["proposer"]) == (entry["row"], args.proposer)]
     if before:  # the splits not run now stay as they were

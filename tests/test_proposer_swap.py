@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from benchmarks.proposer_swap import paired
+from benchmarks.proposer_swap import paired, pairs_enough
 
 
 def trial(seed: int, goal: int, held: list[int], success: bool) -> dict:
@@ -18,6 +18,16 @@ def test_paired_differences_by_hand_and_other_trials_refused() -> None:
     # differences 1, 0, 1, 0: mean 0.5, sample std sqrt(1/3), s.e. sqrt(1/3) / 2
     assert out["success"] == 0.75 and out["row_success"] == 0.25 and out["difference"] == 0.5
     assert out["difference_se"] == pytest.approx((1 / 3) ** 0.5 / 2)
-    assert out["held"] == 1.0 and out["row_held"] == 0.5 and out["n"] == 4
-    with pytest.raises(ValueError, match="not the same trials"):
-        paired(new[::-1], old)
+    assert out["held"] == 1.0 and out["row_held"] == 0.5 and out["n"] == out["n_paired"] == 4
+    # trials pair by bin and goal, not by position: the order does not matter
+    assert paired(new[::-1], old)["difference"] == 0.5
+    # a trial one policy skipped (its goal knocked out of the tray) goes unpaired: differences 1, 1, 0 over 3
+    skipped = paired([new[0], new[2], new[3]], old)
+    assert skipped["n_paired"] == 3 and skipped["difference"] == pytest.approx(2 / 3)
+    assert skipped["success"] == pytest.approx(2 / 3) and skipped["row_success"] == 0.25
+    # 3 of 4 pair: short of the 80 % that lets a row's cached trials stand; other bins pair not at all
+    assert pairs_enough(new, old) and not pairs_enough(new[:3], old)
+    other = [trial(7, 3, [], False), trial(8, 3, [], False)]
+    assert not pairs_enough(other, old)
+    with pytest.raises(ValueError, match="paired trials"):
+        paired(other, old)

@@ -1,0 +1,139 @@
+"""The SB3 front door at instance grasping, measured as Table 2 measures Algorithm 1.
+
+What the mission promises outside code: ``QTOpt`` (an SB3 off-policy algorithm) with
+``GoalRelabelingReplayBuffer`` (posthoc labels and grasp2vec's embedding-similarity rewards) on the pose instance env
+``g2v/KukaInstanceGrasp-v0``, as ``examples/qtopt_instance.py`` builds it: nothing of Algorithm 1's loop. This
+trains it for as many grasps as a cpu-preset row of Table 2 collects (3,076), the goal read by the frozen
+``phi_o(g)`` (row 8's conditioning) or by the critic's own CNN (``--goal image``: rows 2-7's), then evaluates its
+greedy policy (``model.predict(obs, deterministic=True)``) on Table 2's evaluation: the same bins and goals (made from
+the bin's own indiscriminate grasps), 300 trials a split, paired trial by trial with a cached row's trials
+(row 8's by default; the row is re-evaluated where its cached trials are an earlier version's bins). Writes
+``benchmarks/results/sb3_door.json``.
+
+Usage:
+    python benchmarks/sb3_door.py [--grasps 3076] [--goal embedding] [--schemes pl,es] [--trials 300]
+    python benchmarks/sb3_door.py --grasps 40 --trials 6 --learning-starts 20 --out /tmp/door.json   # a smoke run
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results"
+SPLITS = {"seen": "train", "unseen": "test"}
+
+
+class SB3Grasper:
+    """An SB3 model in the shape Algorithm 1's :func:`~g2v_sb3.instance.algorithm1.evaluation.evaluate` calls: its
+    greedy action for the env's observation, nothing else (no proposals, no depth).
+    """
+
+    def __init__(self, model: Any, conditioning: str) -> None:
+        self.model = model
+        self.critic = SimpleNamespace(conditioning=conditioning)
+
+    def grasp(self, env: Any, obs: dict[str, np.ndarray], info: dict[str, Any], goal_vector: Any = None,
+              deterministic: bool = True) -> np.ndarray:
+        """The model's action for ``obs`` (``env`` and ``info`` unread: the SB3 policy sees what SB3 hands it)."""
+        if goal_vector is not None:
+            raise ValueError("goal_vector: the SB3 door reads one goal image (no composite goals)")
+        action, _ = self.model.predict(obs, deterministic=deterministic)
+        return np.asarray(action)
+
+
+def train(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
+    """QTOpt + GoalRelabelingReplayBuffer for ``args.grasps`` grasps, as outside code builds them."""
+    import torch
+    from stable_baselines3.common.env_util import make_vec_env
+
+    import g2v_envs  # noqa: F401  (registers the ids)
+    from g2v_sb3.qtopt import QTOpt
+    from g2v_sb3.representation.embedding import Grasp2Vec
+    from g2v_sb3.reward.relabel import GoalRelabelingReplayBuffer
+
+    torch.set_num_threads(1)
+    embedder = Grasp2Vec.pretrained()
+    env = make_vec_env("g2v/KukaInstanceGrasp-v0", n_envs=1, seed=args.seed,
+                       env_kwargs={"control": "pose", "image_size": 64, "n_objects": 5, "object_split": "train"})
+    policy_kwargs = {"embedder": embedder} if args.goal == "embedding" else {"goal_conditioning": "image"}
+    schemes = tuple(s for s in args.schemes.split(",") if s)
+    model = QTOpt("MultiInputPolicy", env, buffer_size=args.grasps + 10, learning_starts=args.learning_starts,
+                  gradient_steps=args.gradient_steps, exploration_fraction=0.5, exploration_final_eps=0.2,
+                  replay_buffer_class=GoalRelabelingReplayBuffer,
+                  replay_buffer_kwargs={"schemes": schemes, "model": embedder, "seed": args.seed},
+                  policy_kwargs=policy_kwargs, seed=args.seed, device="cpu")
+    t0 = time.perf_counter()
+    model.learn(args.grasps)
+    wall = time.perf_counter() - t0
+    env.close()
+    return model, {"grasps": args.grasps, "updates": int(model._n_updates), "train_s": wall,
+                   "grasps_per_s": args.grasps / wall, "schemes": list(schemes), "goal": args.goal}
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Train, evaluate, pair, print and write."""
+    if __package__ in (None, ""):
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from benchmarks.proposer_swap import paired, same_trials
+    from g2v_sb3.instance.algorithm1 import LoopConfig
+    from g2v_sb3.instance.algorithm1.config import EVALUATION_SEED, EVALUATION_WORKER, make_env
+    from g2v_sb3.instance.algorithm1.evaluation import evaluate, evaluate_file
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--grasps", type=int, default=3076, help="env steps (one grasp each) of training")
+    p.add_argument("--goal", default="embedding", choices=("embedding", "image"))
+    p.add_argument("--schemes", default="pl,es")
+    p.add_argument("--learning-starts", type=int, default=300)
+    p.add_argument("--gradient-steps", type=int, default=1, help="gradient steps a grasp")
+    p.add_argument("--trials", type=int, default=300, help="evaluation trials a split")
+    p.add_argument("--row", type=Path, default=RESULTS / "ablation_cpu" / "row_8", help="the cached row to pair with")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=RESULTS / "sb3_door.json")
+    args = p.parse_args(argv)
+    if args.grasps < 1 or args.trials < 1 or not 0 <= args.learning_starts < args.grasps:
+        p.error(f"--grasps {args.grasps}, --trials {args.trials}, --learning-starts {args.learning_starts}: "
+                "expected >= 1, >= 1 and in [0, grasps)")
+    model, entry = train(args)
+    print(f"trained {entry['grasps']} grasps, {entry['updates']} updates in {entry['train_s']:.0f} s "
+          f"({entry['grasps_per_s']:.2f} grasps/s)", flush=True)
+    row = json.loads((args.row / "result.json").read_text())
+    row["config"].pop("row", None)  # rows cached before runs named their settings
+    config = LoopConfig.from_dict(row["config"])
+    grasper = SB3Grasper(model, "embedding" if args.goal == "embedding" else "image")
+    entry.update(row=str(args.row), date=time.strftime("%Y-%m-%d"))
+    for name, split in SPLITS.items():
+        t0 = time.perf_counter()
+        env = make_env(split, config)
+        try:
+            trials = evaluate(grasper, env, args.trials, EVALUATION_SEED, EVALUATION_WORKER,  # type: ignore[arg-type]
+                              config.goals_per_eval_bin)
+        finally:
+            env.close()
+        own = json.loads((args.row / f"trials_{name}.json").read_text())[:len(trials)]
+        row_trials = "cached"
+        if not same_trials(trials, own):
+            own = evaluate_file((str(args.row / "best.pt"), row["config"], split, args.trials, False))
+            row_trials = "re-evaluated (the cached trials are an earlier version's bins)"
+        entry[name] = {**paired(trials, own), "row_trials": row_trials, "wall_s": time.perf_counter() - t0}
+        e = entry[name]
+        print(f"SB3 door ({args.goal}, {args.schemes}), {name}: {100 * e['success']:.1f} % (row: "
+              f"{100 * e['row_success']:.1f}), {100 * e['difference']:+.1f} +- {100 * e['difference_se']:.1f} points "
+              f"paired; held something {100 * e['held']:.1f} % (row: {100 * e['row_held']:.1f})", flush=True)
+    results = json.loads(args.out.read_text()) if args.out.exists() else {"runs": []}
+    key = (entry["goal"], entry["schemes"], entry["grasps"])
+    results["runs"] = [r for r in results["runs"] if (r["goal"], r["schemes"], r["grasps"]) != key] + [entry]
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(results, indent=1))
+    return entry
+
+
+if __name__ == "__main__":
+    main()
