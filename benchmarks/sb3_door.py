@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Train, evaluate, pair, print and write."""
     if __package__ in (None, ""):
         sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from benchmarks.proposer_swap import paired, same_trials
+    from benchmarks.proposer_swap import paired, pairs_enough
     from g2v_sb3.instance.algorithm1 import LoopConfig
     from g2v_sb3.instance.algorithm1.config import EVALUATION_SEED, EVALUATION_WORKER, make_env
     from g2v_sb3.instance.algorithm1.evaluation import evaluate, evaluate_file
@@ -108,7 +108,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     row["config"].pop("row", None)  # rows cached before runs named their settings
     config = LoopConfig.from_dict(row["config"])
     grasper = SB3Grasper(model, "embedding" if args.goal == "embedding" else "image")
-    entry.update(row=str(args.row), date=time.strftime("%Y-%m-%d"))
+    root = Path(__file__).resolve().parents[1]
+    where = args.row.resolve()
+    entry.update(row=str(where.relative_to(root)) if where.is_relative_to(root) else str(where),
+                 gradient_steps=args.gradient_steps, seed=args.seed, date=time.strftime("%Y-%m-%d"))
     for name, split in SPLITS.items():
         t0 = time.perf_counter()
         env = make_env(split, config)
@@ -117,16 +120,21 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                               config.goals_per_eval_bin)
         finally:
             env.close()
+        kept = args.out.parent / args.out.stem
+        kept.mkdir(parents=True, exist_ok=True)
+        (kept / f"trials_{args.goal}_{'+'.join(entry['schemes'])}_{args.grasps}_{name}.json").write_text(
+            json.dumps(trials))
         own = json.loads((args.row / f"trials_{name}.json").read_text())[:len(trials)]
         row_trials = "cached"
-        if not same_trials(trials, own):
+        if not pairs_enough(trials, own):
             own = evaluate_file((str(args.row / "best.pt"), row["config"], split, args.trials, False))
             row_trials = "re-evaluated (the cached trials are an earlier version's bins)"
         entry[name] = {**paired(trials, own), "row_trials": row_trials, "wall_s": time.perf_counter() - t0}
         e = entry[name]
         print(f"SB3 door ({args.goal}, {args.schemes}), {name}: {100 * e['success']:.1f} % (row: "
               f"{100 * e['row_success']:.1f}), {100 * e['difference']:+.1f} +- {100 * e['difference_se']:.1f} points "
-              f"paired; held something {100 * e['held']:.1f} % (row: {100 * e['row_held']:.1f})", flush=True)
+              f"over {e['n_paired']} paired trials; held something {100 * e['held']:.1f} % (row: "
+              f"{100 * e['row_held']:.1f})", flush=True)
     results = json.loads(args.out.read_text()) if args.out.exists() else {"runs": []}
     key = (entry["goal"], entry["schemes"], entry["grasps"])
     results["runs"] = [r for r in results["runs"] if (r["goal"], r["schemes"], r["grasps"]) != key] + [entry]
