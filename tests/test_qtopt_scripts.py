@@ -38,3 +38,21 @@ def test_qtopt_instance_example_trains_with_the_relabeling_buffer() -> None:
     assert re.search(r"trained 12 steps in [\d.]+ s \([\d.]+ steps/s, 6 gradient steps\)", stdout), stdout
     evaluation = re.search(r"instance_success ([\d.]+) grasp_success ([\d.]+)", stdout)
     assert evaluation and 0.0 <= float(evaluation.group(1)) <= float(evaluation.group(2)) <= 1.0
+
+
+def test_the_sb3_door_benchmark_trains_qtopt_and_scores_it_on_table_2s_trials(tmp_path: Path) -> None:
+    out = tmp_path / "door.json"
+    stdout = _run("benchmarks/sb3_door.py", "--grasps", "16", "--learning-starts", "8", "--gradient-steps", "2",
+                  "--trials", "3", "--out", str(out))
+    run = json.loads(out.read_text())["runs"][0]
+    # SB3 trains after each step once learning has started: 16 - 8 steps, 2 gradient steps each
+    assert run["grasps"] == 16 and run["updates"] == 2 * (16 - 8)
+    assert run["row"] == "benchmarks/results/ablation_cpu/row_8"
+    for name in ("seen", "unseen"):
+        cell = run[name]
+        assert cell["n"] == 3 and 0.0 <= cell["success"] <= cell["held"] <= 1.0
+        trials = json.loads((tmp_path / "door" / f"trials_embedding_pl+es_16_{name}.json").read_text())
+        assert len(trials) == 3 and cell["success"] == sum(t["success"] for t in trials) / 3
+        # a success is a held goal, by the simulation's truth
+        assert all(t["success"] == bool(set(t["held"]) & set(t["goals"])) for t in trials)
+    assert "SB3 door (embedding, pl,es), seen:" in stdout
