@@ -77,7 +77,11 @@ def markdown(preset: str, rows: dict[str, dict[str, Any]]) -> str:
 
 # -- paired differences and the issue's targets -----------------------------------------------------------------
 def load_trials(preset: str, key: str, name: str, results: Path = RESULTS) -> list[dict[str, Any]] | None:
-    """Row ``key``'s evaluation trials of cell ``name`` (``seen``, ``unseen``, ``composite_seen``...), or None."""
+    """Row ``key``'s evaluation trials of cell ``name`` (``seen``, ``unseen``, ``composite_seen``...), or None.
+    ``key`` may name another preset's row (``"cpu:6r"``): every preset evaluates on the same bins and goals.
+    """
+    if ":" in key:
+        preset, key = key.split(":", 1)
     path = cached_dir(preset, key, results) / f"trials_{name}.json"
     return json.loads(path.read_text()) if path.exists() else None
 
@@ -142,6 +146,9 @@ COMPARISONS: list[tuple[str, str, str]] = [
     ("6g", "1g", "the study's learner, refitted, ES, against indiscriminate (both: grasp critic's proposals)"),
     ("1g", "1", "indiscriminate, the grasp critic's proposals against the depth planner's"),
     ("2g", "6g", "oracle against ES, grasp critic's proposals"),
+    ("6t", "6r", "the grasp critic's proposals once trained against the depth planner's"),
+    ("6t", "cpu:6r", "~10k grasps and the grasp critic's proposals once trained, against row 6r of the cpu preset"),
+    ("6t", "cpu:8", "raw image CNN (~10k grasps, the grasp critic's proposals) against row 8 of the cpu preset"),
 ]
 
 
@@ -149,6 +156,8 @@ def comparisons(preset: str, results: Path = RESULTS) -> list[dict[str, Any]]:
     """Every paired comparison of ``COMPARISONS`` whose two rows are cached, seen and unseen."""
     out = []
     for a, b, what in COMPARISONS:
+        if b.startswith(f"{preset}:"):
+            continue  # the preset's own row: compared without the prefix
         cells = {}
         for name in ("seen", "unseen"):
             found = paired_rows(preset, a, b, name, results)
@@ -217,7 +226,7 @@ def targets(preset: str, rows: dict[str, dict[str, Any]], results: Path = RESULT
                            None if s is None or u is None else s[0] <= 2 * s[1] and u[0] <= 2 * u[1],
                            "-" if s is None else f"{100 * s[0]:+.1f} / {100 * u[0]:+.1f} points"))
     # the refitted rows (r) and the grasp critic's proposals (g) where they were run
-    later = [k for k in ("r", "g") if cell(f"6{k}", "seen") is not None]
+    later = [k for k in ("r", "g", "t") if cell(f"6{k}", "seen") is not None]
     for oracle, es in (("2", "6"), ("2e", "8"), *[(f"2{k}", f"6{k}") for k in later if cell(f"2{k}", "seen")]):
         s, u = diff(oracle, es, "seen"), diff(oracle, es, "unseen")
         out.append(_target("oracle at least row 6 (seen)", f"{oracle} - {es}", s, u,

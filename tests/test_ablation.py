@@ -155,3 +155,15 @@ def test_paired_differences_pair_trials_by_bin_and_goal_and_the_targets_read_the
     assert b["row"] == "7e" and b["seen"]["held"] == 0.75 and b["seen"]["goal_given_held"] == pytest.approx(2 / 3)
 
 
+    # Another preset's row by "preset:key" (every preset evaluates on the same bins): 6t of cpu10k against row 8
+    # of cpu, 45 against 30 successes of the same 100 trials
+    folder = results / "ablation_cpu10k" / "row_6t"
+    folder.mkdir(parents=True)
+    for name in ("seen", "unseen"):
+        (folder / f"trials_{name}.json").write_text(json.dumps([trial(i, i, i < 45) for i in range(n_trials)]))
+    (folder / "result.json").write_text(json.dumps({"seen": {"success": 0.45, "se": 0.05, "n": 100},
+                                                     "unseen": {"success": 0.45, "se": 0.05, "n": 100}}))
+    (c,) = [c for c in ablation_report.comparisons("cpu10k", results) if c["against"] == "cpu:8"]
+    assert c["row"] == "6t" and c["seen"]["n"] == n_trials and c["unseen"]["mean"] == pytest.approx(0.15)
+    shutil.rmtree(results / "ablation_cpu" / "row_7e")  # the breakdown's 4 trials pair with no row
+    assert not [c for c in ablation_report.comparisons("cpu", results) if ":" in c["against"]]
