@@ -11,7 +11,7 @@ the bin's own indiscriminate grasps), 300 trials a split, paired trial by trial 
 ``benchmarks/results/sb3_door.json``.
 
 Usage:
-    python benchmarks/sb3_door.py [--grasps 3076] [--goal embedding] [--schemes pl,es] [--trials 300]
+    python benchmarks/sb3_door.py [--grasps 3076] [--goal embedding] [--schemes pl,es] [--proposals critic]
     python benchmarks/sb3_door.py --grasps 40 --trials 6 --learning-starts 20 --out /tmp/door.json   # a smoke run
 """
 
@@ -36,15 +36,22 @@ class SB3Grasper:
     greedy action for the env's observation, nothing else (no proposals, no depth).
     """
 
-    def __init__(self, model: Any, conditioning: str) -> None:
+    def __init__(self, model: Any, conditioning: str, proposals: str = "none", n_proposals: int = 16) -> None:
         self.model = model
         self.critic = SimpleNamespace(conditioning=conditioning)
+        self.proposals, self.n_proposals = proposals, n_proposals
 
     def grasp(self, env: Any, obs: dict[str, np.ndarray], info: dict[str, Any], goal_vector: Any = None,
               deterministic: bool = True) -> np.ndarray:
-        """The model's action for ``obs`` (``env`` and ``info`` unread: the SB3 policy sees what SB3 hands it)."""
+        """The model's action for ``obs``, with the proposals of :class:`GraspProposals` added where it was trained
+        with them (the same function of the scene's ``info``).
+        """
         if goal_vector is not None:
             raise ValueError("goal_vector: the SB3 door reads one goal image (no composite goals)")
+        if self.proposals != "none":
+            from g2v_sb3.instance.proposals import PROPOSALS_KEY, pose_proposals
+
+            obs = {**obs, PROPOSALS_KEY: pose_proposals(env, info, self.n_proposals, self.proposals)}
         action, _ = self.model.predict(obs, deterministic=deterministic)
         return np.asarray(action)
 
@@ -55,15 +62,24 @@ def train(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
     from stable_baselines3.common.env_util import make_vec_env
 
     import g2v_envs  # noqa: F401  (registers the ids)
+    from g2v_sb3.instance.proposals import PROPOSALS_KEY, GraspProposals
     from g2v_sb3.qtopt import QTOpt
     from g2v_sb3.representation.embedding import Grasp2Vec
     from g2v_sb3.reward.relabel import GoalRelabelingReplayBuffer
 
     torch.set_num_threads(1)
     embedder = Grasp2Vec.pretrained()
+    with_proposals = args.proposals != "none"
     env = make_vec_env("g2v/KukaInstanceGrasp-v0", n_envs=1, seed=args.seed,
-                       env_kwargs={"control": "pose", "image_size": 64, "n_objects": 5, "object_split": "train"})
-    policy_kwargs = {"embedder": embedder} if args.goal == "embedding" else {"goal_conditioning": "image"}
+                       env_kwargs={"control": "pose", "image_size": 64, "n_objects": 5, "object_split": "train",
+                                   "depth": with_proposals},
+                       wrapper_class=GraspProposals if with_proposals else None,
+                       wrapper_kwargs={"n": 16, "source": args.proposals, "seed": args.seed}
+                       if with_proposals else None)
+    policy_kwargs: dict[str, Any] = {"embedder": embedder} if args.goal == "embedding" else {
+        "goal_conditioning": "image"}
+    if with_proposals:
+        policy_kwargs["proposals_key"] = PROPOSALS_KEY
     schemes = tuple(s for s in args.schemes.split(",") if s)
     model = QTOpt("MultiInputPolicy", env, buffer_size=args.grasps + 10, learning_starts=args.learning_starts,
                   gradient_steps=args.gradient_steps, exploration_fraction=0.5, exploration_final_eps=0.2,
@@ -75,7 +91,8 @@ def train(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
     wall = time.perf_counter() - t0
     env.close()
     return model, {"grasps": args.grasps, "updates": int(model._n_updates), "train_s": wall,
-                   "grasps_per_s": args.grasps / wall, "schemes": list(schemes), "goal": args.goal}
+                   "grasps_per_s": args.grasps / wall, "schemes": list(schemes), "goal": args.goal,
+                   "proposals": args.proposals}
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -91,6 +108,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--grasps", type=int, default=3076, help="env steps (one grasp each) of training")
     p.add_argument("--goal", default="embedding", choices=("embedding", "image"))
     p.add_argument("--schemes", default="pl,es")
+    p.add_argument("--proposals", default="critic", choices=("critic", "depth", "none"),
+                   help="the grasp proposals in the observation (GraspProposals: the grasp critic's ranked candidates, "
+                        "or the depth planner's), which QTOpt chooses among and explores with; none: the CEM over "
+                        "the whole action box and uniform exploration")
     p.add_argument("--learning-starts", type=int, default=300)
     p.add_argument("--gradient-steps", type=int, default=1, help="gradient steps a grasp")
     p.add_argument("--trials", type=int, default=300, help="evaluation trials a split")
@@ -107,7 +128,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     row = json.loads((args.row / "result.json").read_text())
     row["config"].pop("row", None)  # rows cached before runs named their settings
     config = LoopConfig.from_dict(row["config"])
-    grasper = SB3Grasper(model, "embedding" if args.goal == "embedding" else "image")
+    grasper = SB3Grasper(model, "embedding" if args.goal == "embedding" else "image", args.proposals)
     root = Path(__file__).resolve().parents[1]
     where = args.row.resolve()
     entry.update(row=str(where.relative_to(root)) if where.is_relative_to(root) else str(where),
@@ -122,7 +143,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             env.close()
         kept = args.out.parent / args.out.stem
         kept.mkdir(parents=True, exist_ok=True)
-        (kept / f"trials_{args.goal}_{'+'.join(entry['schemes'])}_{args.grasps}_{name}.json").write_text(
+        tag = f"{args.goal}_{'+'.join(entry['schemes'])}_{args.grasps}" + (
+            "" if args.proposals == "none" else f"_{args.proposals}")
+        (kept / f"trials_{tag}_{name}.json").write_text(
             json.dumps(trials))
         own = json.loads((args.row / f"trials_{name}.json").read_text())[:len(trials)]
         row_trials = "cached"
@@ -131,13 +154,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             row_trials = "re-evaluated (the cached trials are an earlier version's bins)"
         entry[name] = {**paired(trials, own), "row_trials": row_trials, "wall_s": time.perf_counter() - t0}
         e = entry[name]
-        print(f"SB3 door ({args.goal}, {args.schemes}), {name}: {100 * e['success']:.1f} % (row: "
+        print(f"SB3 door ({args.goal}, {args.schemes}, proposals {args.proposals}), {name}: "
+              f"{100 * e['success']:.1f} % (row: "
               f"{100 * e['row_success']:.1f}), {100 * e['difference']:+.1f} +- {100 * e['difference_se']:.1f} points "
               f"over {e['n_paired']} paired trials; held something {100 * e['held']:.1f} % (row: "
               f"{100 * e['row_held']:.1f})", flush=True)
     results = json.loads(args.out.read_text()) if args.out.exists() else {"runs": []}
-    key = (entry["goal"], entry["schemes"], entry["grasps"])
-    results["runs"] = [r for r in results["runs"] if (r["goal"], r["schemes"], r["grasps"]) != key] + [entry]
+    def key(r: dict[str, Any]) -> tuple[Any, ...]:
+        return r["goal"], r["schemes"], r["grasps"], r.get("proposals", "none")
+
+    results["runs"] = [r for r in results["runs"] if key(r) != key(entry)] + [entry]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=1))
     return entry

@@ -343,20 +343,9 @@ class InstanceGraspPolicy:
         """``[n_proposals, 3]`` indiscriminate pose actions for the scene of ``info`` (an env with
         ``depth=True``).
         """
-        from g2v_sb3.instance.depth_grasp import grasp_proposals
+        from g2v_sb3.instance.proposals import pose_proposals
 
-        base = env.unwrapped
-        if self.proposer == "critic":
-            from g2v_sb3.instance.grasp_critic import ranked_candidates
-
-            ranked = ranked_candidates(info["scene_depth"], info["scene_calibration"], base.pose_workspace,
-                                       self.grasp_critic)
-            if ranked:
-                plans = [ranked[i % len(ranked)][0].plan for i in range(self.n_proposals)]
-                return np.stack([base.pose_action(p.x, p.y, p.yaw) for p in plans])
-        plans = grasp_proposals(info["scene_depth"], info["scene_calibration"], rng, base.pose_workspace,
-                                self.n_proposals)
-        return np.stack([base.pose_action(p.x, p.y, p.yaw) for p in plans])
+        return pose_proposals(env, info, self.n_proposals, self.proposer, self.grasp_critic, rng)
 
     def grasp(self, env: Any, observation: dict[str, np.ndarray], info: dict[str, Any],
               goal_vector: np.ndarray | None = None, deterministic: bool = True,

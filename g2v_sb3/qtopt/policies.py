@@ -28,10 +28,13 @@ class SplitObs(NamedTuple):
             feature maps of them.
         goal: ``[B, C, H, W]`` goal images (``"image"``), ``[B, D]`` frozen embeddings (``"embedding"``), or
             None (no goal).
+        proposals: ``[B, K, d]`` candidate actions, scaled to [-1, 1], that the greedy action is chosen among
+            (``proposals_key``), or None (the CEM over the whole box).
     """
 
     scene: torch.Tensor
     goal: torch.Tensor | None
+    proposals: torch.Tensor | None = None
 
 
 class QTOptPolicy(BasePolicy):
@@ -58,6 +61,10 @@ class QTOptPolicy(BasePolicy):
             their own image tower. Eval mode, no gradients, saved with the model.
         scene_key: key of the scene image in a Dict observation.
         goal_key: key of the goal image in a Dict observation.
+        proposals_key: key of a ``[K, d]`` Box of candidate actions in a Dict observation (e.g. the grasps of
+            :class:`g2v_sb3.instance.proposals.GraspProposals`, which Algorithm 1 chooses among): the greedy
+            action, and the target policy's, is the critic's best of them instead of the CEM's, and the
+            algorithm explores with a random one of them. None: the CEM over the whole action box.
         n_channels: convolution width of the critics.
         n_hidden: FC width of the critics.
         action_readout: ``"dense"`` (flatten the post-merge grid into FCs, as QT-Opt) or ``"spatial"`` (a value
@@ -87,6 +94,7 @@ class QTOptPolicy(BasePolicy):
         scene_encoder: nn.Module | None = None,
         scene_key: str = "observation",
         goal_key: str = "desired_goal",
+        proposals_key: str | None = None,
         n_channels: int = 32,
         n_hidden: int = 64,
         action_readout: str = "dense",
@@ -123,6 +131,7 @@ class QTOptPolicy(BasePolicy):
             scene_encoder.eval()
         self.scene_encoder = scene_encoder
         self.scene_key, self.goal_key = scene_key, goal_key
+        self.proposals_key = self._check_proposals(observation_space, action_space, proposals_key)
         self.n_channels, self.n_hidden = n_channels, n_hidden
         self.q_activation = q_activation
         self.cem_samples, self.cem_elites, self.cem_iterations = cem_samples, cem_elites, cem_iterations
@@ -159,6 +168,19 @@ class QTOptPolicy(BasePolicy):
             raise ValueError(f"goal_conditioning={goal_conditioning!r} for a Box observation: a Box observation has "
                              "no goal; expected None and no embedder")
         return None
+
+    @staticmethod
+    def _check_proposals(observation_space: spaces.Space, action_space: spaces.Box,
+                         proposals_key: str | None) -> str | None:
+        if proposals_key is None:
+            return None
+        space = observation_space.spaces.get(proposals_key) if isinstance(observation_space, spaces.Dict) else None
+        shape = (None, *action_space.shape)
+        if not isinstance(space, spaces.Box) or len(space.shape) != 2 or space.shape[1:] != shape[1:]:
+            raise ValueError(f"proposals_key={proposals_key!r} with observation space {observation_space}: expected "
+                             f"a Dict observation whose {proposals_key!r} is a [K, {shape[1]}] Box of actions (e.g. "
+                             "g2v_sb3.instance.proposals.GraspProposals)")
+        return proposals_key
 
     def _make_q_net(self) -> QNetwork:
         obs_space = self.observation_space
@@ -203,7 +225,8 @@ class QTOptPolicy(BasePolicy):
         data.update(
             lr_schedule=self._dummy_schedule, goal_conditioning=self.goal_conditioning, embedder=self.embedder,
             scene_encoder=self.scene_encoder,
-            scene_key=self.scene_key, goal_key=self.goal_key, n_channels=self.n_channels, n_hidden=self.n_hidden,
+            scene_key=self.scene_key, goal_key=self.goal_key, proposals_key=self.proposals_key,
+            n_channels=self.n_channels, n_hidden=self.n_hidden,
             action_readout=self.action_readout, q_activation=self.q_activation, cem_samples=self.cem_samples,
             cem_elites=self.cem_elites, cem_iterations=self.cem_iterations, cem_seed=self.cem_seed,
             optimizer_class=self.optimizer_class,
@@ -245,7 +268,13 @@ class QTOptPolicy(BasePolicy):
             assert self.embedder is not None  # noqa: S101 - checked in __init__
             with torch.no_grad():
                 goal = self.embedder.embed_outcome(goal).float()  # type: ignore[operator]
-        return SplitObs(scene, goal)
+        proposals = None
+        if self.proposals_key is not None:
+            assert isinstance(self.action_space, spaces.Box)  # noqa: S101 - checked in __init__
+            low, high = (torch.as_tensor(b, dtype=torch.float32, device=scene.device)
+                         for b in (self.action_space.low, self.action_space.high))
+            proposals = 2.0 * (x[self.proposals_key].float() - low) / (high - low) - 1.0  # scaled, as SB3 stores
+        return SplitObs(scene, goal, proposals)
 
     def _scene_input(self, scene: torch.Tensor) -> torch.Tensor:
         if self.scene_encoder is None:
@@ -286,6 +315,20 @@ class QTOptPolicy(BasePolicy):
             self.cem_iterations, shared_noise=deterministic,
         )
 
+    def best_action(self, q_net: nn.Module, obs: SplitObs, features: torch.Tensor | None = None,
+                    deterministic: bool = False) -> CEMResult:
+        """The greedy scaled action under ``q_net`` for each state: the best of ``obs.proposals`` where there are
+        proposals (ties to the first), else :meth:`cem_argmax`'s.
+        """
+        if obs.proposals is None:
+            return self.cem_argmax(q_net, obs, features, deterministic)
+        if features is None:
+            features = q_net.encode(obs.scene, obs.goal)  # type: ignore[operator]
+        values = q_net.head(features, obs.proposals)  # type: ignore[operator]
+        best = values.argmax(dim=1)
+        rows = torch.arange(values.shape[0], device=values.device)
+        return CEMResult(obs.proposals[rows, best], values[rows, best])
+
     def target_q(self, next_obs: PyTorchObs, rewards: torch.Tensor, dones: torch.Tensor,
                  discounts: torch.Tensor | float) -> torch.Tensor:
         """Clipped double-Q Bellman targets ``r + gamma * (1 - done) * min(Q1', Q2')(s', a')``.
@@ -309,8 +352,9 @@ class QTOptPolicy(BasePolicy):
         if bool(live.any()):
             split = self.split_obs(next_obs)
             idx = live.nonzero()[:, 0]
-            sub = SplitObs(split.scene[idx], None if split.goal is None else split.goal[idx])
-            best = self.cem_argmax(self.q_net1_target, sub)  # action [b, d], value [b] = Q1' output there
+            sub = SplitObs(split.scene[idx], None if split.goal is None else split.goal[idx],
+                           None if split.proposals is None else split.proposals[idx])
+            best = self.best_action(self.q_net1_target, sub)  # action [b, d], value [b] = Q1' output there
             q1 = self.activation(best.value)
             features2 = self.q_net2_target.encode(sub.scene, sub.goal)  # type: ignore[operator]
             q2 = self.activation(self.q_net2_target.head(features2, best.action[:, None]))[:, 0]  # type: ignore[operator]
@@ -330,13 +374,13 @@ class QTOptPolicy(BasePolicy):
 
     # -- acting --------------------------------------------------------------------------------------------------
     def forward(self, obs: PyTorchObs, deterministic: bool = True) -> torch.Tensor:
-        """Greedy scaled actions ``[B, d]`` (CEM over the first online critic)."""
+        """Greedy scaled actions ``[B, d]`` (CEM over the first online critic, or its best proposal)."""
         return self._predict(obs, deterministic)
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> torch.Tensor:
         # The CEM is the greedy policy either way (exploration is the algorithm's epsilon); `deterministic` fixes
         # its samples, so that SB3's contract holds: the same observation gives the same action.
-        return self.cem_argmax(self.q_net1, self.split_obs(observation), deterministic=deterministic).action
+        return self.best_action(self.q_net1, self.split_obs(observation), deterministic=deterministic).action
 
 
 #: SB3-style aliases: the same class handles Box and Dict observations.

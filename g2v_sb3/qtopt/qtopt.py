@@ -181,8 +181,7 @@ class QTOpt(OffPolicyAlgorithm):
         n = (next(iter(observation.values())) if isinstance(observation, dict) else observation).shape[0] \
             if vectorized else 1
         explore = self._explore_rng.random(n) < self.exploration_rate
-        low, high = self.action_space.low, self.action_space.high
-        random_actions = self._explore_rng.uniform(low, high, size=(n, *low.shape)).astype(self.action_space.dtype)
+        random_actions = self._random_actions(observation, n, vectorized)
         if explore.all():
             actions = random_actions
         else:
@@ -190,6 +189,30 @@ class QTOpt(OffPolicyAlgorithm):
             greedy, state = self.policy.predict(observation, state, episode_start, deterministic=False)
             actions = np.where(explore[:, None], random_actions, greedy.reshape(n, -1))
         return (actions if vectorized else actions[0]), state
+
+    def _random_actions(self, observation: np.ndarray | dict[str, np.ndarray], n: int,
+                        vectorized: bool) -> np.ndarray:
+        """``n`` exploratory actions: uniform over the action box, or, with the policy's ``proposals_key``, a
+        uniformly drawn proposal of each observation's.
+        """
+        assert self._explore_rng is not None and isinstance(self.action_space, spaces.Box)  # noqa: S101
+        key = self.policy.proposals_key
+        if key is not None and isinstance(observation, dict):
+            proposals = np.asarray(observation[key]).reshape(n, -1, *self.action_space.shape)
+            pick = self._explore_rng.integers(proposals.shape[1], size=n)
+            return proposals[np.arange(n), pick].astype(self.action_space.dtype)
+        low, high = self.action_space.low, self.action_space.high
+        return self._explore_rng.uniform(low, high, size=(n, *low.shape)).astype(self.action_space.dtype)
+
+    def _sample_action(self, learning_starts: int, action_noise: Any = None,
+                       n_envs: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """SB3's warm-up and exploration; with ``proposals_key`` the warm-up's random actions are proposals too."""
+        if self.num_timesteps >= learning_starts or self.policy.proposals_key is None:
+            return super()._sample_action(learning_starts, action_noise, n_envs)
+        assert self._last_obs is not None  # noqa: S101 - set by SB3 before collecting
+        unscaled = self._random_actions(self._last_obs, n_envs, True)
+        scaled = self.policy.scale_action(unscaled)
+        return self.policy.unscale_action(scaled), scaled
 
     def train(self, gradient_steps: int, batch_size: int = 32) -> None:
         """Do ``gradient_steps`` critic updates on replay minibatches, updating the targets as configured."""
