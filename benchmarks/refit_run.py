@@ -1,0 +1,100 @@
+"""Refit a finished Algorithm 1 run's critic with other refit settings, on its own grasps, and evaluate it.
+
+Is a row's refit (``LoopConfig.refit_steps``, ``refit_lr``) the limit at its store's size? This rebuilds the run's
+store from its chunks (``RUN/chunks/chunk_*.pt``, exactly as a resumed run does), trains a fresh critic over it
+with ``--steps`` (and ``--lr``), and runs Table 2's evaluation (the same bins and goals, 300 trials a split),
+paired trial by trial with the row's cached trials. Writes ``benchmarks/results/refit_run.json``.
+
+Usage:
+    python benchmarks/refit_run.py out/ablation/cpu10k/row_6t --row benchmarks/results/ablation_cpu10k/row_6t \
+        --steps 4500
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from benchmarks.proposer_swap import SPLITS, paired  # noqa: E402
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Rebuild, refit, evaluate, pair, print and write."""
+    from g2v_sb3.instance.algorithm1 import LoopConfig
+    from g2v_sb3.instance.algorithm1.evaluation import evaluate_file
+    from g2v_sb3.instance.algorithm1.learner import Learner, TupleStore
+    from g2v_sb3.representation.embedding import Grasp2Vec
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("run", type=Path, help="a finished run folder (config.json, chunks/)")
+    p.add_argument("--row", type=Path, required=True, help="the cached row of that run (result.json, trials)")
+    p.add_argument("--steps", type=int, required=True, help="the refit's steps")
+    p.add_argument("--lr", type=float, default=None, help="the refit's first rate (default: the run's)")
+    p.add_argument("--trials", type=int, default=300)
+    p.add_argument("--threads", type=int, default=2, help="torch threads of the refit")
+    p.add_argument("--out", type=Path, default=RESULTS / "refit_run.json")
+    args = p.parse_args(argv)
+    chunks = sorted((args.run / "chunks").glob("chunk_*.pt"))
+    if not (args.run / "config.json").exists() or not chunks:
+        p.error(f"{args.run}: expected a run folder with config.json and chunks/chunk_*.pt")
+    if args.steps < 1:
+        p.error(f"--steps {args.steps}: expected >= 1")
+    config = LoopConfig.from_dict(json.loads((args.run / "config.json").read_text()))
+    config = dataclasses.replace(config, refit_steps=args.steps, refit_lr=args.lr or config.refit_lr)
+    if len(chunks) != config.n_chunks:
+        p.error(f"{args.run}: {len(chunks)} chunks of {config.n_chunks}: expected a finished run")
+    torch.set_num_threads(args.threads)
+    g2v = Grasp2Vec.pretrained(image_size=config.image_size)
+
+    @torch.no_grad()
+    def encode(images: np.ndarray) -> np.ndarray:
+        return np.concatenate([g2v.scene_spatial(images[i:i + 64]).numpy().astype(np.float16)
+                               for i in range(0, len(images), 64)])
+
+    store = TupleStore(config, encode)
+    for path in chunks:
+        store.add_chunk(torch.load(path, map_location="cpu", weights_only=False)["records"])
+    learner = Learner(config, g2v)
+    t0 = time.perf_counter()
+    losses = learner.refit(store)
+    refit_s = time.perf_counter() - t0
+    print(f"refit {args.steps} steps over {len(store.tuples)} tuples in {refit_s:.0f} s, mean loss "
+          f"{np.mean(losses):.3f}, last 100 {np.mean(losses[-100:]):.3f}", flush=True)
+    torch.set_num_threads(1)
+    entry: dict[str, Any] = {"run": str(args.run), "row": str(args.row), "steps": args.steps,
+                             "lr": config.refit_lr, "tuples": len(store.tuples), "refit_s": refit_s,
+                             "mean_loss": float(np.mean(losses)), "last_loss": float(np.mean(losses[-100:])),
+                             "date": time.strftime("%Y-%m-%d")}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = learner.policy().save(Path(tmp) / "policy.pt", meta={"refit_steps": args.steps})
+        for name, split in SPLITS.items():
+            trials = evaluate_file((str(path), config.to_dict(), split, args.trials, False))
+            own = json.loads((args.row / f"trials_{name}.json").read_text())
+            entry[name] = paired(trials, own)
+            e = entry[name]
+            print(f"refit {args.steps} steps, {name}: {100 * e['success']:.1f} % (the row: "
+                  f"{100 * e['row_success']:.1f}), {100 * e['difference']:+.1f} +- {100 * e['difference_se']:.1f} "
+                  f"points over {e['n_paired']} paired trials; held something {100 * e['held']:.1f} %", flush=True)
+    results = json.loads(args.out.read_text()) if args.out.exists() else {"runs": []}
+    results["runs"] = [r for r in results["runs"] if (r["run"], r["steps"], r["lr"]) !=
+                       (entry["run"], entry["steps"], entry["lr"])] + [entry]
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(results, indent=1))
+    return entry
+
+
+if __name__ == "__main__":
+    main()
