@@ -80,6 +80,8 @@ def train(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
         "goal_conditioning": "image"}
     if with_proposals:
         policy_kwargs["proposals_key"] = PROPOSALS_KEY
+    if args.scene == "grasp2vec":  # the critics read grasp2vec's frozen spatial scene map (row 8's scene input)
+        policy_kwargs["scene_encoder"] = embedder
     schemes = tuple(s for s in args.schemes.split(",") if s)
     model = QTOpt("MultiInputPolicy", env, buffer_size=args.grasps + 10, learning_starts=args.learning_starts,
                   gradient_steps=args.gradient_steps, exploration_fraction=0.5, exploration_final_eps=0.2,
@@ -92,7 +94,7 @@ def train(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
     env.close()
     return model, {"grasps": args.grasps, "updates": int(model._n_updates), "train_s": wall,
                    "grasps_per_s": args.grasps / wall, "schemes": list(schemes), "goal": args.goal,
-                   "proposals": args.proposals}
+                   "proposals": args.proposals, "scene": args.scene}
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -112,6 +114,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                    help="the grasp proposals in the observation (GraspProposals: the grasp critic's ranked candidates, "
                         "or the depth planner's), which QTOpt chooses among and explores with; none: the CEM over "
                         "the whole action box and uniform exploration")
+    p.add_argument("--scene", default="own", choices=("own", "grasp2vec"),
+                   help="the critics' scene input: their own CNN, or grasp2vec's frozen spatial map (as row 8's)")
     p.add_argument("--learning-starts", type=int, default=300)
     p.add_argument("--gradient-steps", type=int, default=1, help="gradient steps a grasp")
     p.add_argument("--trials", type=int, default=300, help="evaluation trials a split")
@@ -144,7 +148,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         kept = args.out.parent / args.out.stem
         kept.mkdir(parents=True, exist_ok=True)
         tag = f"{args.goal}_{'+'.join(entry['schemes'])}_{args.grasps}" + (
-            "" if args.proposals == "none" else f"_{args.proposals}")
+            "" if args.proposals == "none" else f"_{args.proposals}") + ("" if args.scene == "own" else "_g2vscene")
         (kept / f"trials_{tag}_{name}.json").write_text(
             json.dumps(trials))
         own = json.loads((args.row / f"trials_{name}.json").read_text())[:len(trials)]
@@ -161,7 +165,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
               f"{100 * e['row_held']:.1f})", flush=True)
     results = json.loads(args.out.read_text()) if args.out.exists() else {"runs": []}
     def key(r: dict[str, Any]) -> tuple[Any, ...]:
-        return r["goal"], r["schemes"], r["grasps"], r.get("proposals", "none")
+        return r["goal"], r["schemes"], r["grasps"], r.get("proposals", "none"), r.get("scene", "own")
 
     results["runs"] = [r for r in results["runs"] if key(r) != key(entry)] + [entry]
     args.out.parent.mkdir(parents=True, exist_ok=True)
