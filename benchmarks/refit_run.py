@@ -43,6 +43,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--row", type=Path, required=True, help="the cached row of that run (result.json, trials)")
     p.add_argument("--steps", type=int, required=True, help="the refit's steps")
     p.add_argument("--lr", type=float, default=None, help="the refit's first rate (default: the run's)")
+    p.add_argument("--sample-seed", type=int, default=0,
+                   help="which minibatch sequence (0: the learner's own generator, as a fresh run draws it)")
     p.add_argument("--trials", type=int, default=300)
     p.add_argument("--threads", type=int, default=2, help="torch threads of the refit")
     p.add_argument("--out", type=Path, default=RESULTS / "refit_run.json")
@@ -68,6 +70,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for path in chunks:
         store.add_chunk(torch.load(path, map_location="cpu", weights_only=False)["records"])
     learner = Learner(config, g2v)
+    if args.sample_seed:
+        learner.rng = np.random.default_rng(np.random.SeedSequence(config.seed, spawn_key=(11, args.sample_seed)))
     t0 = time.perf_counter()
     losses = learner.refit(store)
     refit_s = time.perf_counter() - t0
@@ -75,6 +79,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
           f"{np.mean(losses):.3f}, last 100 {np.mean(losses[-100:]):.3f}", flush=True)
     torch.set_num_threads(1)
     entry: dict[str, Any] = {"run": str(args.run), "row": str(args.row), "steps": args.steps,
+                             "sample_seed": args.sample_seed,
                              "lr": config.refit_lr, "tuples": len(store.tuples), "refit_s": refit_s,
                              "mean_loss": float(np.mean(losses)), "last_loss": float(np.mean(losses[-100:])),
                              "date": time.strftime("%Y-%m-%d")}
@@ -89,8 +94,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                   f"{100 * e['row_success']:.1f}), {100 * e['difference']:+.1f} +- {100 * e['difference_se']:.1f} "
                   f"points over {e['n_paired']} paired trials; held something {100 * e['held']:.1f} %", flush=True)
     results = json.loads(args.out.read_text()) if args.out.exists() else {"runs": []}
-    results["runs"] = [r for r in results["runs"] if (r["run"], r["steps"], r["lr"]) !=
-                       (entry["run"], entry["steps"], entry["lr"])] + [entry]
+    def key(r: dict[str, Any]) -> tuple[Any, ...]:
+        return r["run"], r["steps"], r["lr"], r.get("sample_seed", 0)
+
+    results["runs"] = [r for r in results["runs"] if key(r) != key(entry)] + [entry]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=1))
     return entry
