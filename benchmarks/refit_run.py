@@ -47,6 +47,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                    help="which minibatch sequence (0: the learner's own generator, as a fresh run draws it)")
     p.add_argument("--trials", type=int, default=300)
     p.add_argument("--threads", type=int, default=2, help="torch threads of the refit")
+    p.add_argument("--save", type=Path, default=None, help="also save the refitted policy here (InstanceGraspPolicy)")
     p.add_argument("--out", type=Path, default=RESULTS / "refit_run.json")
     args = p.parse_args(argv)
     chunks = sorted((args.run / "chunks").glob("chunk_*.pt"))
@@ -83,10 +84,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                              "lr": config.refit_lr, "tuples": len(store.tuples), "refit_s": refit_s,
                              "mean_loss": float(np.mean(losses)), "last_loss": float(np.mean(losses[-100:])),
                              "date": time.strftime("%Y-%m-%d")}
+    kept = args.out.parent / args.out.stem / f"{args.run.name}_{args.steps}_{args.sample_seed}"
+    kept.mkdir(parents=True, exist_ok=True)
+    meta = {"name": f"{config.name}, refitted {args.steps} steps", "refit_steps": args.steps,
+            "sample_seed": args.sample_seed, "grasps": store.n_grasps, "tuples": len(store.tuples)}
     with tempfile.TemporaryDirectory() as tmp:
-        path = learner.policy().save(Path(tmp) / "policy.pt", meta={"refit_steps": args.steps})
+        path = learner.policy().save(args.save or Path(tmp) / "policy.pt", meta=meta)
         for name, split in SPLITS.items():
             trials = evaluate_file((str(path), config.to_dict(), split, args.trials, False))
+            (kept / f"trials_{name}.json").write_text(json.dumps(trials))
             own = json.loads((args.row / f"trials_{name}.json").read_text())
             entry[name] = paired(trials, own)
             e = entry[name]

@@ -373,15 +373,16 @@ def test_oracle_labels_teach_instance_grasping_beyond_the_indiscriminate_chance(
     assert oracle["seen"]["success"] > blind["seen"]["success"] + 0.15, (oracle["seen"], blind["seen"])
 
 
-def test_the_shipped_policy_scores_grasps_of_the_goal_object_above_the_others() -> None:
+@pytest.mark.parametrize(("name", "conditioning"), [("row8", "embedding"), ("raw_10k", "image")])
+def test_the_shipped_policy_scores_grasps_of_the_goal_object_above_the_others(name: str, conditioning: str) -> None:
     """On 20 bins of seen objects, with goals made as Algorithm 1 makes them (an indiscriminate grasp's outcome),
     the shipped critic's mean Q of the proposals that land on the goal object beats that of the other proposals in
-    at least 3 bins of 4 (chance: 1 of 2; it was 18 of 20 when shipped). Which proposal lands on which object is
-    the simulation's truth, for this check only."""
+    at least 3 bins of 4 (chance: 1 of 2; row 8's was 18 of 20 when shipped). Which proposal lands on which object
+    is the simulation's truth, for this check only."""
     from g2v_sb3.instance.algorithm1 import outcome_goals
 
-    policy = InstanceGraspPolicy.pretrained()
-    assert policy.selection == "proposals" and policy.critic.conditioning == "embedding"
+    policy = InstanceGraspPolicy.pretrained(name)
+    assert policy.selection == "proposals" and policy.critic.conditioning == conditioning
     env = make_env("train", LoopConfig(**ES_EMBEDDING))
     base = env.unwrapped
     lo, hi = base.pose_workspace
@@ -468,6 +469,8 @@ def test_the_shipped_policies_load_by_name_and_differ_only_by_the_settings_named
     policies = {name: InstanceGraspPolicy.pretrained(name) for name in PRETRAINED_POLICIES}
     assert InstanceGraspPolicy.pretrained().meta["pretrained"] == DEFAULT_POLICY
     row8, critic = policies["row8"], policies["row8_critic"]
+    raw = policies["raw_10k"]  # the raw-image critic, as it was evaluated: the grasp critic's proposals, as planned
+    assert (raw.critic.conditioning, raw.proposer, raw.jitter) == ("image", "critic", 0)
     assert (row8.proposer, row8.jitter) == ("depth", 3) and (critic.proposer, critic.jitter) == ("critic", 0)
     assert critic.grasp_critic is not None and row8.selection == critic.selection == "proposals"
     for key, value in row8.critic.state_dict().items():  # the same weights
