@@ -45,6 +45,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--lr", type=float, default=None, help="the refit's first rate (default: the run's)")
     p.add_argument("--sample-seed", type=int, default=0,
                    help="which minibatch sequence (0: the learner's own generator, as a fresh run draws it)")
+    p.add_argument("--rng-state", type=Path, default=None,
+                   help="start the minibatch generator from this state.pt's (a run's saved state before its refit)")
     p.add_argument("--trials", type=int, default=300)
     p.add_argument("--threads", type=int, default=2, help="torch threads of the refit")
     p.add_argument("--save", type=Path, default=None, help="also save the refitted policy here (InstanceGraspPolicy)")
@@ -71,7 +73,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for path in chunks:
         store.add_chunk(torch.load(path, map_location="cpu", weights_only=False)["records"])
     learner = Learner(config, g2v)
-    if args.sample_seed:
+    if args.rng_state is not None:
+        learner.rng.bit_generator.state = torch.load(args.rng_state, map_location="cpu", weights_only=False)["rng"]
+    elif args.sample_seed:
         learner.rng = np.random.default_rng(np.random.SeedSequence(config.seed, spawn_key=(11, args.sample_seed)))
     t0 = time.perf_counter()
     losses = learner.refit(store)
