@@ -434,11 +434,12 @@ class InstanceGraspPolicy:
 
 
 #: The shipped policies by name: (file in ``g2v_sb3/weights``, settings that replace the saved ones).
-#: ``row8``: Table 2's row 8 of the cpu preset (PL + ES, ``phi_o(g)``) with the depth planner's jittered proposals, as
-#: it was trained and evaluated (46.3 / 34.7 %); ``row8_critic``: the same critic choosing among the grasp-success
-#: critic's first candidates (56.0 / 37.3 %); ``raw_10k``: row 6's conditioning (the goal read by the critic's own CNN, trained from
-#: scratch by PL + ES labels), on the ~10k grasps of row ``6t`` (preset ``cpu10k``), refitted with 4,500 steps
-#: (``benchmarks/refit_run.py``), acting on the grasp critic's proposals: the best measured (60.7 / 50.3 %).
+#: ``row8``: Table 2's row 8 of the cpu preset (PL + ES, ``phi_o(g)``) with the depth planner's jittered proposals,
+#: as it was trained and evaluated (46.3 / 34.7 %); ``row8_critic``: the same critic choosing among the
+#: grasp-success critic's first candidates (56.0 / 37.3 %); ``raw_10k``: row 6's conditioning (the goal read by the
+#: critic's own CNN, trained from scratch by PL + ES labels), on the ~10k grasps of row ``6t`` (preset ``cpu10k``),
+#: refitted with 4,500 steps (``benchmarks/refit_run.py``), acting on the grasp critic's proposals: the best
+#: measured (60.7 / 50.3 %).
 PRETRAINED_POLICIES: dict[str, tuple[str, dict[str, Any]]] = {
     "raw_10k": ("instance_policy_raw_64.pt", {}),
     "row8": ("instance_policy_64.pt", {}),
