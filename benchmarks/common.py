@@ -22,7 +22,7 @@ import textwrap
 import time
 import types
 import typing
-from collections.abc import Collection, Hashable, Mapping, Sequence
+from collections.abc import Callable, Collection, Hashable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -92,6 +92,22 @@ def write_results(name: str, data: dict[str, Any], results_dir: str | Path | Non
     path.write_text(json.dumps(data, indent=indent) + "\n")
     print(f"wrote {path}")
     return path
+
+
+def replace_run(path: Path, entry: dict[str, Any], key: Callable[[dict[str, Any]], Hashable],
+                keep: Collection[str] = ()) -> dict[str, Any]:
+    """Write ``entry`` into the ``{"runs": [...]}`` JSON at ``path`` in place of the run with the same ``key``
+    (appended if there is none); ``keep``: fields of that earlier run that stay where ``entry`` lacks them (e.g.
+    the splits not rerun). Returns the entry as written.
+    """
+    results = json.loads(path.read_text()) if path.exists() else {"runs": []}
+    before = [r for r in results["runs"] if key(r) == key(entry)]
+    if before:
+        entry = {**{k: v for k, v in before[0].items() if k in keep}, **entry}
+    results["runs"] = [r for r in results["runs"] if key(r) != key(entry)] + [entry]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(results, indent=1))
+    return entry
 
 
 def parent_parser(seed: int | None = None) -> argparse.ArgumentParser:

@@ -50,6 +50,13 @@ def paired(new: list[dict[str, Any]], old: list[dict[str, Any]]) -> dict[str, fl
             "n_paired": n}
 
 
+def paired_line(e: dict[str, Any]) -> str:
+    """A :func:`paired` cell as the scripts print it."""
+    return (f"{100 * e['success']:.1f} % (the row: {100 * e['row_success']:.1f}), {100 * e['difference']:+.1f} +- "
+            f"{100 * e['difference_se']:.1f} points over {e['n_paired']} paired trials; held something "
+            f"{100 * e['held']:.1f} % (the row: {100 * e['row_held']:.1f})")
+
+
 def pairs_enough(new: list[dict[str, Any]], old: list[dict[str, Any]]) -> bool:
     """At least :data:`MIN_PAIRED` of the trials pair."""
     from benchmarks.ablation_report import paired_difference
@@ -64,6 +71,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Evaluate, pair, print and write."""
     if __package__ in (None, ""):
         sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from benchmarks import common
     from g2v_sb3.instance.algorithm1.evaluation import evaluate_file
     from g2v_sb3.instance.critic import PROPOSERS, InstanceGraspPolicy
 
@@ -112,20 +120,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 row_trials = "re-evaluated (the cached trials are an earlier version's bins)"
             entry[name] = {**paired(trials, own), "row_trials": row_trials}
             entry[name]["wall_s"] = time.perf_counter() - t0
-            e = entry[name]
-            print(f"{result['name']} with proposer={args.proposer}, {name}: {100 * e['success']:.1f} % (the row: "
-                  f"{100 * e['row_success']:.1f}), {100 * e['difference']:+.1f} +- {100 * e['difference_se']:.1f} "
-                  f"points over {e['n_paired']} paired trials; held something {100 * e['held']:.1f} % (the row: "
-                  f"{100 * e['row_held']:.1f})", flush=True)
-    results = json.loads(args.out.read_text()) if args.out.exists() else {"runs": []}
-    before = [r for r in results["runs"] if (r["row"], r["proposer"]) == (entry["row"], args.proposer)]
-    if before:  # the splits not run now stay as they were
-        entry = {**{k: v for k, v in before[0].items() if k in SPLITS}, **entry}
-    results["runs"] = [r for r in results["runs"] if (r["row"], r["proposer"]) != (entry["row"], args.proposer)]
-    results["runs"].append(entry)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=1))
-    return entry
+            print(f"{result['name']} with proposer={args.proposer}, {name}: {paired_line(entry[name])}", flush=True)
+    return common.replace_run(args.out, entry, lambda r: (r["row"], r["proposer"]), keep=SPLITS)
 
 
 if __name__ == "__main__":

@@ -26,7 +26,8 @@ import torch
 
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from benchmarks.proposer_swap import SPLITS, paired  # noqa: E402
+from benchmarks import common  # noqa: E402
+from benchmarks.proposer_swap import SPLITS, paired, paired_line  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -99,18 +100,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             (kept / f"trials_{name}.json").write_text(json.dumps(trials))
             own = json.loads((args.row / f"trials_{name}.json").read_text())
             entry[name] = paired(trials, own)
-            e = entry[name]
-            print(f"refit {args.steps} steps, {name}: {100 * e['success']:.1f} % (the row: "
-                  f"{100 * e['row_success']:.1f}), {100 * e['difference']:+.1f} +- {100 * e['difference_se']:.1f} "
-                  f"points over {e['n_paired']} paired trials; held something {100 * e['held']:.1f} %", flush=True)
-    results = json.loads(args.out.read_text()) if args.out.exists() else {"runs": []}
-    def key(r: dict[str, Any]) -> tuple[Any, ...]:
-        return r["run"], r["steps"], r["lr"], r.get("sample_seed", 0)
-
-    results["runs"] = [r for r in results["runs"] if key(r) != key(entry)] + [entry]
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=1))
-    return entry
+            print(f"refit {args.steps} steps, {name}: {paired_line(entry[name])}", flush=True)
+    return common.replace_run(args.out, entry, lambda r: (r["run"], r["steps"], r["lr"], r.get("sample_seed", 0)))
 
 
 if __name__ == "__main__":

@@ -23,7 +23,6 @@ Usage:
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -35,6 +34,7 @@ import numpy as np
 if __package__ in (None, ""):  # run as a script: the repository root on the path, for ``benchmarks``
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import benchmarks.goal_critic_study as study  # noqa: E402
+from benchmarks import common  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -170,12 +170,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         row = study.run_variant(args.variant, study.VARIANTS[args.variant], args.labels, train, vals, args.steps,
                                 args.eval_every, 0)
     row["run"], row["tag"] = str(args.run), args.tag
-    key = (row["run"], args.variant, args.labels, args.tag)
-    results = json.loads(args.out.read_text()) if args.out.exists() else {"runs": []}
-    results["runs"] = [r for r in results["runs"]
-                       if (r["run"], r["variant"], r["labels"], r.get("tag", "")) != key] + [row]
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=1))
+    common.replace_run(args.out, row, lambda r: (r["run"], r["variant"], r["labels"], r.get("tag", "")))
     f = row["final"]
     print(f"{args.run} ({row['grasps']} grasps), {args.variant} / {args.labels}: grasp_top1 "
           f"{100 * f['val_seen']['grasp_top1']:.1f} / {100 * f['val_novel']['grasp_top1']:.1f} %")

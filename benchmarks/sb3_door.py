@@ -101,7 +101,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Train, evaluate, pair, print and write."""
     if __package__ in (None, ""):
         sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from benchmarks.proposer_swap import paired, pairs_enough
+    from benchmarks import common
+    from benchmarks.proposer_swap import paired, paired_line, pairs_enough
     from g2v_sb3.instance.algorithm1 import LoopConfig
     from g2v_sb3.instance.algorithm1.config import EVALUATION_SEED, EVALUATION_WORKER, make_env
     from g2v_sb3.instance.algorithm1.evaluation import evaluate, evaluate_file
@@ -157,20 +158,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             own = evaluate_file((str(args.row / "best.pt"), row["config"], split, args.trials, False))
             row_trials = "re-evaluated (the cached trials are an earlier version's bins)"
         entry[name] = {**paired(trials, own), "row_trials": row_trials, "wall_s": time.perf_counter() - t0}
-        e = entry[name]
         print(f"SB3 door ({args.goal}, {args.schemes}, proposals {args.proposals}), {name}: "
-              f"{100 * e['success']:.1f} % (row: "
-              f"{100 * e['row_success']:.1f}), {100 * e['difference']:+.1f} +- {100 * e['difference_se']:.1f} points "
-              f"over {e['n_paired']} paired trials; held something {100 * e['held']:.1f} % (row: "
-              f"{100 * e['row_held']:.1f})", flush=True)
-    results = json.loads(args.out.read_text()) if args.out.exists() else {"runs": []}
-    def key(r: dict[str, Any]) -> tuple[Any, ...]:
-        return r["goal"], r["schemes"], r["grasps"], r.get("proposals", "none"), r.get("scene", "own")
-
-    results["runs"] = [r for r in results["runs"] if key(r) != key(entry)] + [entry]
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=1))
-    return entry
+              f"{paired_line(entry[name])}", flush=True)
+    return common.replace_run(args.out, entry, lambda r: (r["goal"], r["schemes"], r["grasps"],
+                                                           r.get("proposals", "none"), r.get("scene", "own")))
 
 
 if __name__ == "__main__":

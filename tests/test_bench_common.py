@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks.common import args_from, dataclass_parser, field_docs, paired_difference, parent_parser
+from benchmarks.common import args_from, dataclass_parser, field_docs, paired_difference, parent_parser, replace_run
 
 
 @dataclass(frozen=True)
@@ -126,3 +126,18 @@ def test_paired_difference_needs_two_shared_keys() -> None:
         paired_difference({1: 1.0, 2: 0.0, 3: 1.0}, {3: 0.0, 4: 1.0})
     with pytest.raises(ValueError, match="0 keys of 0 and 0 paired"):
         paired_difference({}, {})
+
+
+def test_replace_run_replaces_the_run_of_the_same_key_and_keeps_what_is_asked(tmp_path: Path) -> None:
+    import json
+
+    path = tmp_path / "sub" / "runs.json"
+    key = lambda r: r["name"]  # noqa: E731
+    replace_run(path, {"name": "a", "seen": 1, "unseen": 2}, key)
+    replace_run(path, {"name": "b", "seen": 5}, key)
+    written = replace_run(path, {"name": "a", "seen": 3}, key, keep=("unseen",))
+    # a's earlier unseen stays (kept), its seen is the new one; b is untouched; a moves to the end
+    assert written == {"name": "a", "seen": 3, "unseen": 2}
+    assert json.loads(path.read_text())["runs"] == [{"name": "b", "seen": 5}, written]
+    replace_run(path, {"name": "a", "seen": 4}, key)  # nothing kept: unseen goes
+    assert json.loads(path.read_text())["runs"][-1] == {"name": "a", "seen": 4}
