@@ -28,6 +28,13 @@ PROPOSALS_KEY = "proposals"
 PROPOSAL_SOURCES = ("critic", "depth")
 
 
+def _check(n: int, source: str) -> None:
+    if source not in PROPOSAL_SOURCES:
+        raise ValueError(f"source={source!r}: expected one of {PROPOSAL_SOURCES}")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"n={n!r}: expected an integer >= 1")
+
+
 def pose_proposals(env: gym.Env, info: dict[str, Any], n: int, source: str = "critic", grasp_critic: Any = None,
                    rng: np.random.Generator | None = None) -> np.ndarray:
     """``[n, 3]`` float32 pose actions of ``env`` (``control="pose"``, ``depth=True``) for the scene of ``info``.
@@ -41,10 +48,7 @@ def pose_proposals(env: gym.Env, info: dict[str, Any], n: int, source: str = "cr
     """
     from g2v_sb3.instance.depth_grasp import grasp_proposals
 
-    if source not in PROPOSAL_SOURCES:
-        raise ValueError(f"source={source!r}: expected one of {PROPOSAL_SOURCES}")
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ValueError(f"n={n!r}: expected an integer >= 1")
+    _check(n, source)
     if "scene_depth" not in info:
         raise ValueError("info without 'scene_depth': make the env with depth=True (the proposals read the depth "
                          "image)")
@@ -82,10 +86,7 @@ class GraspProposals(gym.Wrapper):
     def __init__(self, env: gym.Env, n: int = 16, source: str = "critic", grasp_critic: Any = None,
                  seed: int = 0) -> None:
         super().__init__(env)
-        if source not in PROPOSAL_SOURCES:
-            raise ValueError(f"source={source!r}: expected one of {PROPOSAL_SOURCES}")
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise ValueError(f"n={n!r}: expected an integer >= 1")
+        _check(n, source)
         if getattr(env.unwrapped, "control", None) != "pose":
             raise ValueError(f"control={getattr(env.unwrapped, 'control', None)!r}: the proposals are pose actions; "
                              "expected an env made with control='pose' (and depth=True)")

@@ -175,11 +175,11 @@ class QTOptPolicy(BasePolicy):
         if proposals_key is None:
             return None
         space = observation_space.spaces.get(proposals_key) if isinstance(observation_space, spaces.Dict) else None
-        shape = (None, *action_space.shape)
-        if not isinstance(space, spaces.Box) or len(space.shape) != 2 or space.shape[1:] != shape[1:]:
+        action_shape = tuple(action_space.shape)
+        if not isinstance(space, spaces.Box) or len(space.shape) != 2 or space.shape[1:] != action_shape:
             raise ValueError(f"proposals_key={proposals_key!r} with observation space {observation_space}: expected "
-                             f"a Dict observation whose {proposals_key!r} is a [K, {shape[1]}] Box of actions (e.g. "
-                             "g2v_sb3.instance.proposals.GraspProposals)")
+                             f"a Dict observation whose {proposals_key!r} is a [K, {action_shape[0]}] Box of actions "
+                             "(e.g. g2v_sb3.instance.proposals.GraspProposals)")
         return proposals_key
 
     def _make_q_net(self) -> QNetwork:

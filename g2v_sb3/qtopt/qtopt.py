@@ -181,7 +181,7 @@ class QTOpt(OffPolicyAlgorithm):
         n = (next(iter(observation.values())) if isinstance(observation, dict) else observation).shape[0] \
             if vectorized else 1
         explore = self._explore_rng.random(n) < self.exploration_rate
-        random_actions = self._random_actions(observation, n, vectorized)
+        random_actions = self._random_actions(observation, n)
         if explore.all():
             actions = random_actions
         else:
@@ -190,8 +190,7 @@ class QTOpt(OffPolicyAlgorithm):
             actions = np.where(explore[:, None], random_actions, greedy.reshape(n, -1))
         return (actions if vectorized else actions[0]), state
 
-    def _random_actions(self, observation: np.ndarray | dict[str, np.ndarray], n: int,
-                        vectorized: bool) -> np.ndarray:
+    def _random_actions(self, observation: np.ndarray | dict[str, np.ndarray], n: int) -> np.ndarray:
         """``n`` exploratory actions: uniform over the action box, or, with the policy's ``proposals_key``, a
         uniformly drawn proposal of each observation's.
         """
@@ -210,7 +209,7 @@ class QTOpt(OffPolicyAlgorithm):
         if self.num_timesteps >= learning_starts or self.policy.proposals_key is None:
             return super()._sample_action(learning_starts, action_noise, n_envs)
         assert self._last_obs is not None  # noqa: S101 - set by SB3 before collecting
-        unscaled = self._random_actions(self._last_obs, n_envs, True)
+        unscaled = self._random_actions(self._last_obs, n_envs)
         scaled = self.policy.scale_action(unscaled)
         return self.policy.unscale_action(scaled), scaled
 
