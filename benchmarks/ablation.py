@@ -59,7 +59,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "cpu": {"rows": [*TABLE_ROWS, *LABEL_ROWS, "6s"], "config": {
         "bins": 200, "bins_per_chunk": 10, "validate_every": 4, "val_trials": 90, "eval_trials": 300}},
     # The cpu preset with ~10k grasps a row (the offline study's second point), for the refitted rows.
-    "cpu10k": {"rows": ["6t"], "config": {
+    "cpu10k": {"rows": ["6t", "6u", "2u"], "config": {
         "bins": 650, "bins_per_chunk": 10, "validate_every": 13, "val_trials": 90, "eval_trials": 300}},
     "paper": {"rows": [*TABLE_ROWS, *LABEL_ROWS, "6s"], "config": {
         "bins": 20_000, "bins_per_chunk": 50, "validate_every": 20, "val_trials": 300, "eval_trials": 700,

@@ -149,6 +149,10 @@ COMPARISONS: list[tuple[str, str, str]] = [
     ("6t", "6r", "the grasp critic's proposals once trained against the depth planner's"),
     ("6t", "cpu:6r", "~10k grasps and the grasp critic's proposals once trained, against row 6r of the cpu preset"),
     ("6t", "cpu:8", "raw image CNN (~10k grasps, the grasp critic's proposals) against row 8 of the cpu preset"),
+    ("6u", "6t", "a 4,500-step refit against 1,500 (the same settings otherwise)"),
+    ("6u", "cpu:8", "raw image CNN (~10k grasps, a 4,500-step refit) against row 8 of the cpu preset"),
+    ("6u", "cpu:1", "raw image CNN (~10k grasps, a 4,500-step refit) against indiscriminate grasping (cpu preset)"),
+    ("2u", "6u", "oracle labels against PL + ES (~10k grasps, a 4,500-step refit)"),
 ]
 
 
@@ -226,7 +230,7 @@ def targets(preset: str, rows: dict[str, dict[str, Any]], results: Path = RESULT
                            None if s is None or u is None else s[0] <= 2 * s[1] and u[0] <= 2 * u[1],
                            "-" if s is None else f"{100 * s[0]:+.1f} / {100 * u[0]:+.1f} points"))
     # the refitted rows (r) and the grasp critic's proposals (g) where they were run
-    later = [k for k in ("r", "g", "t") if cell(f"6{k}", "seen") is not None]
+    later = [k for k in ("r", "g", "t", "u") if cell(f"6{k}", "seen") is not None]
     for oracle, es in (("2", "6"), ("2e", "8"), *[(f"2{k}", f"6{k}") for k in later if cell(f"2{k}", "seen")]):
         s, u = diff(oracle, es, "seen"), diff(oracle, es, "unseen")
         out.append(_target("oracle at least row 6 (seen)", f"{oracle} - {es}", s, u,

@@ -33,6 +33,11 @@ from typing import Any
 from g2v_sb3.reward.labels import LabelScheme
 
 
+def _refitted(steps: int) -> str:
+    """The title's word for a refit of ``steps`` (1,500, the first rows' refit, goes unsaid)."""
+    return "refitted" if steps == 1500 else f"refitted {steps:,} steps"
+
+
 @dataclass(frozen=True)
 class Row:
     """One row of Table 2.
@@ -69,7 +74,8 @@ class Row:
         settings = dict(self.learner)
         parts = [name for name, on in (("the study's learner", "goal_encoder" in settings),
                                        ("cosine rate", settings.get("lr_schedule") == "cosine"),
-                                       ("refitted", settings.get("refit_steps", 0) > 0),
+                                       (_refitted(settings.get("refit_steps", 0)),
+                                        settings.get("refit_steps", 0) > 0),
                                        ("grasp critic's proposals", settings.get("proposer") == "critic"),
                                        ("the grasp critic's proposals once trained",
                                         settings.get("eval_proposer") == "critic")) if on]
@@ -108,6 +114,9 @@ GRASP_CRITIC: tuple[tuple[str, Any], ...] = (("proposer", "critic"),)
 #: Row ``6t``: collected as row ``6r`` (the depth planner's jittered proposals), validated and evaluated on the
 #: grasp-success critic's proposals.
 CRITIC_AT_TEST: tuple[tuple[str, Any], ...] = (("eval_proposer", "critic"),)
+#: Rows ``2u``, ``6u``: ``2t`` and ``6t`` with a refit three times as long, the steps the 10k store needed offline
+#: (``benchmarks/refit_run.py``: 1,500 steps read 56.7 / 44.3 there, 4,500 read 60.7 / 50.3 and 63.0 / 50.7).
+REFIT_LONG: tuple[tuple[str, Any], ...] = (("refit_steps", 4500),)
 #: Every row, in the table's order.
 ROWS: dict[str, Row] = {
     "1": Row("1", "none", LabelScheme(goal_free=True), "n/a", composite=True, paper=PAPER["1"]),
@@ -126,6 +135,8 @@ ROWS: dict[str, Row] = {
                     learner=(*STUDY_LEARNER, *REFIT, *GRASP_CRITIC)) for k in ("2", "6")},
     **{f"{k}t": Row(f"{k}t", "image", _SCHEMES[k][0], _SCHEMES[k][1], paper=PAPER[k],
                     learner=(*STUDY_LEARNER, *REFIT, *CRITIC_AT_TEST)) for k in ("2", "6")},
+    **{f"{k}u": Row(f"{k}u", "image", _SCHEMES[k][0], _SCHEMES[k][1], paper=PAPER[k],
+                    learner=(*STUDY_LEARNER, *REFIT_LONG, *CRITIC_AT_TEST)) for k in ("2", "6")},
 }
 #: The paper's rows, and rows 2-7's schemes with phi_o(g) conditioning (row 6's is row 8).
 TABLE_ROWS = ["1", "2", "3", "4", "5", "6", "7", "8"]
@@ -150,6 +161,7 @@ def iter_rows(keys: str | Sequence[str]) -> Iterator[Row]:
         yield row(key.strip())
 
 
-__all__ = ["CRITIC_AT_TEST", "GRASP_CRITIC", "LABEL_ROWS", "PAPER", "PAPER_COMPOSITE", "REFIT", "ROWS", "STUDY_LEARNER",
+__all__ = ["CRITIC_AT_TEST", "GRASP_CRITIC", "LABEL_ROWS", "PAPER", "PAPER_COMPOSITE", "REFIT", "REFIT_LONG", "ROWS",
+           "STUDY_LEARNER",
            "TABLE_ROWS",
            "Row", "iter_rows", "row"]

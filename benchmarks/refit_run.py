@@ -47,7 +47,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--sample-seed", type=int, default=0,
                    help="which minibatch sequence (0: the learner's own generator, as a fresh run draws it)")
     p.add_argument("--rng-state", type=Path, default=None,
-                   help="start the minibatch generator from this state.pt's (a run's saved state before its refit)")
+                   help="start the minibatch generator from this file's 'rng' (a run's refit_rng.pt, kept as its "
+                        "refit starts, or a state.pt saved before it)")
     p.add_argument("--trials", type=int, default=300)
     p.add_argument("--threads", type=int, default=2, help="torch threads of the refit")
     p.add_argument("--save", type=Path, default=None, help="also save the refitted policy here (InstanceGraspPolicy)")

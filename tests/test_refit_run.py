@@ -44,8 +44,9 @@ def test_refit_run_rebuilds_the_runs_store_and_refits_as_the_loop_does(tmp_path:
 
 
 def test_from_the_loops_generator_state_the_refit_is_the_loops_exactly(tmp_path: Path) -> None:
-    """The run stopped after its first chunk keeps its learner's generator (state.pt); from it, refit_run's refit of
-    the finished run's store is the loop's own refit (best.pt), weight for weight: the same code path."""
+    """The run stopped after its first chunk keeps its learner's generator (state.pt); the finished run keeps the
+    same state as its refit starts (refit_rng.pt), and from it refit_run's refit of the run's store is the loop's own
+    refit (best.pt), weight for weight: the same code path."""
     import shutil
 
     config = LoopConfig(conditioning="image", labels=LabelScheme(pl=True, es=True), goal_encoder="pooled",
@@ -59,8 +60,12 @@ def test_from_the_loops_generator_state_the_refit_is_the_loops_exactly(tmp_path:
     (row / "result.json").write_text(json.dumps(result))
     for name in ("seen", "unseen"):
         (row / f"trials_{name}.json").write_text((run / f"trials_{name}.json").read_text())
+    # The loop keeps its generator as the refit starts (refit_rng.pt): the state the stopped run saved
+    kept = torch.load(run / "refit_rng.pt", weights_only=False)
+    assert kept["rng"] == torch.load(tmp_path / "before_refit.pt", weights_only=False)["rng"]
+    assert kept["tuples"] == result["tuples"]
     refit_run.main([str(run), "--row", str(row), "--steps", "3", "--trials", "4", "--threads", "1",
-                    "--rng-state", str(tmp_path / "before_refit.pt"), "--save", str(tmp_path / "policy.pt"),
+                    "--rng-state", str(run / "refit_rng.pt"), "--save", str(tmp_path / "policy.pt"),
                     "--out", str(tmp_path / "refit.json")])
     saved = InstanceGraspPolicy.load(tmp_path / "policy.pt").critic.state_dict()
     loop = InstanceGraspPolicy.load(run / "best.pt").critic.state_dict()

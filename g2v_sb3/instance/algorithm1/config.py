@@ -87,7 +87,8 @@ class LoopConfig:
             study's recipe. Trained chunk by chunk on a growing store, the raw-image critic stays at chance among a
             bin's goals, and steps over the whole store do not bring it back; from scratch, the same grasps teach
             it (``benchmarks/replay_loop_chunks.py``; docs/ablation.md). The refitted critic is the run's policy,
-            whatever the earlier validations read; the chunks' critics only collect.
+            whatever the earlier validations read; the chunks' critics only collect. The minibatch generator's
+            state as the refit starts is kept in ``out/refit_rng.pt`` (``benchmarks/refit_run.py --rng-state``).
         refit_lr: the rate the refit starts at.
         explore_initial: probability of an indiscriminate grasp instead of the policy's at the first bin.
         explore_final: the same after ``explore_fraction`` of the bins (linear decay).

@@ -230,6 +230,9 @@ def _learn_chunk(k: int, out: Path, config: LoopConfig, pool: CollectorPool, lea
     losses: list[float] = []
     final = ""
     if len(store.tuples) >= config.batch_size and config.refits_after(k):  # a fresh critic over the whole store
+        # The minibatch generator as the refit starts (``benchmarks/refit_run.py --rng-state`` replays the refit)
+        _atomic_save({"rng": learner.rng.bit_generator.state, "n_updates": learner.n_updates,
+                      "tuples": len(store.tuples)}, out / "refit_rng.pt")
         losses = learner.refit(store)
         final = f" (the last {config.refit_steps}: a fresh critic's, over the whole store)"
     elif len(store.tuples) >= config.batch_size:
