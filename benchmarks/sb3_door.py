@@ -12,6 +12,7 @@ the bin's own indiscriminate grasps), 300 trials a split, paired trial by trial 
 
 Usage:
     python benchmarks/sb3_door.py [--grasps 3076] [--goal embedding] [--schemes pl,es] [--proposals critic]
+        [--scene grasp2vec --critic goal_match]   # Algorithm 1's critic through QTOptPolicy(q_net_class=...)
     python benchmarks/sb3_door.py --grasps 40 --trials 6 --learning-starts 20 --out /tmp/door.json   # a smoke run
 """
 
@@ -82,6 +83,14 @@ def train(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
         policy_kwargs["proposals_key"] = PROPOSALS_KEY
     if args.scene == "grasp2vec":  # the critics read grasp2vec's frozen spatial scene map (row 8's scene input)
         policy_kwargs["scene_encoder"] = embedder
+    if args.critic == "goal_match":  # Algorithm 1's critic: the goal vector dotted with each cell of the scene map
+        from g2v_sb3.instance.critic import GoalGraspCritic
+
+        with torch.no_grad():
+            d, grid = embedder.scene_spatial(np.zeros((1, 64, 64, 3), np.uint8)).shape[1:3]
+        policy_kwargs["q_net_class"] = GoalGraspCritic
+        policy_kwargs["q_net_kwargs"] = {"conditioning": args.goal, "scene": "grasp2vec", "feature_dim": int(d),
+                                         "grid": int(grid), "goal_encoder": "pooled"}
     schemes = tuple(s for s in args.schemes.split(",") if s)
     model = QTOpt("MultiInputPolicy", env, buffer_size=args.grasps + 10, learning_starts=args.learning_starts,
                   gradient_steps=args.gradient_steps, exploration_fraction=0.5, exploration_final_eps=0.2,
@@ -94,7 +103,7 @@ def train(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
     env.close()
     return model, {"grasps": args.grasps, "updates": int(model._n_updates), "train_s": wall,
                    "grasps_per_s": args.grasps / wall, "schemes": list(schemes), "goal": args.goal,
-                   "proposals": args.proposals, "scene": args.scene}
+                   "proposals": args.proposals, "scene": args.scene, "critic": args.critic}
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -117,6 +126,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                         "the whole action box and uniform exploration")
     p.add_argument("--scene", default="own", choices=("own", "grasp2vec"),
                    help="the critics' scene input: their own CNN, or grasp2vec's frozen spatial map (as row 8's)")
+    p.add_argument("--critic", default="qnetwork", choices=("qnetwork", "goal_match"),
+                   help="the critics: QT-Opt's QNetwork (the goal added to the scene's features), or Algorithm 1's "
+                        "GoalGraspCritic (the goal matched against each cell of grasp2vec's scene map; --scene "
+                        "grasp2vec) through QTOptPolicy's q_net_class")
     p.add_argument("--learning-starts", type=int, default=300)
     p.add_argument("--gradient-steps", type=int, default=1, help="gradient steps a grasp")
     p.add_argument("--trials", type=int, default=300, help="evaluation trials a split")
@@ -124,6 +137,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=RESULTS / "sb3_door.json")
     args = p.parse_args(argv)
+    if args.critic == "goal_match" and args.scene != "grasp2vec":
+        p.error(f"--critic goal_match with --scene {args.scene}: expected --scene grasp2vec (the critic matches the "
+                "goal against grasp2vec's scene map)")
     if args.grasps < 1 or args.trials < 1 or not 0 <= args.learning_starts < args.grasps:
         p.error(f"--grasps {args.grasps}, --trials {args.trials}, --learning-starts {args.learning_starts}: "
                 "expected >= 1, >= 1 and in [0, grasps)")
@@ -149,7 +165,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         kept = args.out.parent / args.out.stem
         kept.mkdir(parents=True, exist_ok=True)
         tag = f"{args.goal}_{'+'.join(entry['schemes'])}_{args.grasps}" + (
-            "" if args.proposals == "none" else f"_{args.proposals}") + ("" if args.scene == "own" else "_g2vscene")
+            "" if args.proposals == "none" else f"_{args.proposals}") + ("" if args.scene == "own" else "_g2vscene") + (
+            "" if args.critic == "qnetwork" else f"_{args.critic}")
         (kept / f"trials_{tag}_{name}.json").write_text(
             json.dumps(trials))
         own = json.loads((args.row / f"trials_{name}.json").read_text())[:len(trials)]
@@ -158,10 +175,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             own = evaluate_file((str(args.row / "best.pt"), row["config"], split, args.trials, False))
             row_trials = "re-evaluated (the cached trials are an earlier version's bins)"
         entry[name] = {**paired(trials, own), "row_trials": row_trials, "wall_s": time.perf_counter() - t0}
-        print(f"SB3 door ({args.goal}, {args.schemes}, proposals {args.proposals}), {name}: "
+        print(f"SB3 door ({args.goal}, {args.schemes}, proposals {args.proposals}, scene {args.scene}, critic "
+              f"{args.critic}), {name}: "
               f"{paired_line(entry[name])}", flush=True)
     return common.replace_run(args.out, entry, lambda r: (r["goal"], r["schemes"], r["grasps"],
-                                                           r.get("proposals", "none"), r.get("scene", "own")))
+                                                           r.get("proposals", "none"), r.get("scene", "own"),
+                                                           r.get("critic", "qnetwork")))
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ from stable_baselines3 import HerReplayBuffer
 from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
 from torch import nn
 
+from g2v_sb3.instance.critic import GoalGraspCritic
 from g2v_sb3.qtopt import QNetwork, QTOpt, QTOptPolicy, cem_maximize
 
 torch.set_num_threads(1)
@@ -452,3 +453,52 @@ def test_qtopt_beats_random_on_indiscriminate_pose_grasping():
     rate = success_rate(model, eval_env, 150, seed=10_000)
     random_rate = random_wins / 150
     assert rate > random_rate + 0.15, (rate, random_rate)
+
+
+# -- another critic class ------------------------------------------------------------------------------------------
+def _goal_match_kwargs(**over):
+    critic = {"conditioning": "embedding", "scene": "grasp2vec", "feature_dim": 3, "grid": 8, "action_dim": 2, **over}
+    return {"policy_kwargs": {"embedder": TinyEmbedder(), "scene_encoder": PooledPixels(),
+                              "q_net_class": GoalGraspCritic, "q_net_kwargs": critic}}
+
+
+def test_algorithm_1s_critic_as_q_net_class_learns_which_square_to_pick(tmp_path):
+    # Algorithm 1's GoalGraspCritic through QTOptPolicy(q_net_class=...): the goal (mean colour) is dotted with each
+    # cell of the frozen scene map (4 x 4 pooled pixels), so the heatmap peaks at the goal's square. Measured here:
+    # 0.90 after 1,600 steps (0.67 after 800); QNetwork with the same embedder, scene encoder and spatial readout,
+    # its goal added to the features, 0.20 (0.12).
+    env = ColorGoalBandit(size=32, radius=0.3)
+    model = QTOpt("MultiInputPolicy", env, seed=0, buffer_size=2000, learning_starts=200, learning_rate=1e-3,
+                  exploration_fraction=0.5, replay_buffer_class=DictReplayBuffer, **_goal_match_kwargs())
+    policy = model.policy
+    assert all(isinstance(getattr(policy, n), GoalGraspCritic)
+               for n in ("q_net1", "q_net2", "q_net1_target", "q_net2_target"))
+    optimised = {id(p) for group in policy.optimizer.param_groups for p in group["params"]}
+    assert optimised == {id(p) for net in (policy.q_net1, policy.q_net2) for p in net.parameters()}
+    model.learn(1600)
+    rate = success_rate(model, ColorGoalBandit(size=32, radius=0.3), 200, seed=7)
+    assert rate > 0.8, rate  # reaching *a* square without the goal: ~0.5; random actions ~0.07
+    # Saved and loaded, the class and its settings come back: the same greedy actions
+    model.save(tmp_path / "goal_match.zip")
+    loaded = QTOpt.load(tmp_path / "goal_match.zip", env=env)
+    assert isinstance(loaded.policy.q_net1, GoalGraspCritic) and loaded.policy.q_net1.action_dim == 2
+    probe = ColorGoalBandit(size=32, radius=0.3)
+    for s in range(5):
+        obs, _ = probe.reset(seed=s)
+        np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0],
+                                      loaded.predict(obs, deterministic=True)[0])
+
+
+def test_q_net_class_gets_clear_errors():
+    env = ColorGoalBandit(size=32)
+    with pytest.raises(ValueError, match="q_net_class=<class 'int'>: expected a torch.nn.Module subclass"):
+        QTOpt("MultiInputPolicy", env, policy_kwargs={"q_net_class": int})
+    with pytest.raises(ValueError, match="q_net_kwargs without q_net_class"):
+        QTOpt("MultiInputPolicy", env, policy_kwargs={"q_net_kwargs": {"grid": 8}})
+    with pytest.raises(ValueError, match="q_net_class=GoalGraspCritic with q_net_kwargs=.*unexpected keyword"):
+        QTOpt("MultiInputPolicy", env, **_goal_match_kwargs(width=3))
+    # A pose critic (3-d actions) on the bandit's 2-d box: named with what the policy feeds it
+    with pytest.raises(ValueError, match="does not take this policy's inputs.*scene encoder PooledPixels"):
+        QTOpt("MultiInputPolicy", env, **_goal_match_kwargs(action_dim=3))
+    with pytest.raises(ValueError, match="action_dim=0: expected an integer >= 1"):
+        GoalGraspCritic(action_dim=0)

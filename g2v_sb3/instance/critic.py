@@ -120,12 +120,16 @@ class GoalGraspCritic(nn.Module):
         n_channels: convolution width.
         n_hidden: FC width.
         goal_encoder: the goal CNN of ``"image"`` conditioning (:data:`GOAL_ENCODERS`).
+        action_dim: size of the (scaled) action: 3 for the pose grasp ``(x, y, yaw)``; another size where the
+            critic serves another action box (e.g. as ``QTOptPolicy(q_net_class=GoalGraspCritic)``).
     """
 
     def __init__(self, conditioning: str = "image", scene: str = "grasp2vec", feature_dim: int = 128,
                  grid: int = 16, goal_image_size: int = 64, n_channels: int = 32, n_hidden: int = 64,
-                 goal_encoder: str = "flat") -> None:
+                 goal_encoder: str = "flat", action_dim: int = ACTION_DIM) -> None:
         super().__init__()
+        if isinstance(action_dim, bool) or not isinstance(action_dim, int) or action_dim < 1:
+            raise ValueError(f"action_dim={action_dim!r}: expected an integer >= 1")
         if conditioning not in CONDITIONINGS:
             raise ValueError(f"conditioning={conditioning!r}: expected one of {CONDITIONINGS}")
         if goal_encoder not in GOAL_ENCODERS:
@@ -135,6 +139,7 @@ class GoalGraspCritic(nn.Module):
         self.conditioning, self.scene = conditioning, scene
         self.feature_dim, self.grid, self.goal_image_size = feature_dim, grid, goal_image_size
         self.n_channels, self.n_hidden, self.goal_encoder_kind = n_channels, n_hidden, goal_encoder
+        self.action_dim = action_dim
         self.scene_tower = OwnSceneTower(feature_dim, n_channels) if scene == "own" else None
         self.goal_encoder: nn.Module | None = None
         if conditioning == "image" and goal_encoder == "pooled":
@@ -144,7 +149,7 @@ class GoalGraspCritic(nn.Module):
                 GoalImageEncoder((3, goal_image_size, goal_image_size), n_channels, n_hidden),
                 nn.Linear(n_hidden, feature_dim))
         extra = 0 if conditioning == "none" else 1
-        self.q = QNetwork((feature_dim + extra, grid, grid), ACTION_DIM, n_channels=n_channels, n_hidden=n_hidden,
+        self.q = QNetwork((feature_dim + extra, grid, grid), action_dim, n_channels=n_channels, n_hidden=n_hidden,
                           action_readout="spatial", feature_input=True)
         self.heat_gain = nn.Parameter(torch.tensor(1.0)) if extra else None
 
@@ -152,7 +157,7 @@ class GoalGraspCritic(nn.Module):
         """The constructor's arguments (saved with the weights)."""
         return {"conditioning": self.conditioning, "scene": self.scene, "feature_dim": self.feature_dim,
                 "grid": self.grid, "goal_image_size": self.goal_image_size, "n_channels": self.n_channels,
-                "n_hidden": self.n_hidden, "goal_encoder": self.goal_encoder_kind}
+                "n_hidden": self.n_hidden, "goal_encoder": self.goal_encoder_kind, "action_dim": self.action_dim}
 
     def scene_map(self, scene: torch.Tensor) -> torch.Tensor:
         """``[B, D, g, g]``: the cached frozen map as given (``"grasp2vec"``) or the own tower's of float images."""
@@ -266,6 +271,9 @@ class InstanceGraspPolicy:
         if n_proposals < 1 or jitter < 0 or jitter_scale < 0:
             raise ValueError(f"n_proposals={n_proposals}, jitter={jitter}, jitter_scale={jitter_scale}: expected "
                              ">= 1, >= 0 and >= 0")
+        if critic.action_dim != ACTION_DIM:
+            raise ValueError(f"a critic of action_dim={critic.action_dim}: the pose grasp policy expected "
+                             f"{ACTION_DIM} (x, y, yaw)")
         self.selection, self.n_proposals, self.jitter, self.jitter_scale = selection, n_proposals, jitter, jitter_scale
         self.critic = critic.eval()
         self.model = model.eval()

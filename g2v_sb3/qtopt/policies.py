@@ -65,6 +65,15 @@ class QTOptPolicy(BasePolicy):
             :class:`g2v_sb3.instance.proposals.GraspProposals`, which Algorithm 1 chooses among): the greedy
             action, and the target policy's, is the critic's best of them instead of the CEM's, and the
             algorithm explores with a random one of them. None: the CEM over the whole action box.
+        q_net_class: the critics' class, instead of :class:`~g2v_sb3.qtopt.networks.QNetwork`: built as
+            ``q_net_class(**q_net_kwargs)``, it must have ``encode(scene, goal)`` (anything, computed once per
+            state) and ``head(features, actions)`` (``[B, N]`` outputs of ``[B, N, d]`` scaled actions), as
+            ``QNetwork`` has; it gets the scene as :class:`SplitObs` holds it (the ``scene_encoder``'s map where
+            there is one) and the goal as ``goal_conditioning`` makes it. E.g.
+            :class:`g2v_sb3.instance.critic.GoalGraspCritic`, Algorithm 1's critic, which matches the goal
+            against each cell of grasp2vec's scene map. ``n_channels``, ``n_hidden`` and ``action_readout`` are
+            then unused.
+        q_net_kwargs: its keyword arguments.
         n_channels: convolution width of the critics.
         n_hidden: FC width of the critics.
         action_readout: ``"dense"`` (flatten the post-merge grid into FCs, as QT-Opt) or ``"spatial"`` (a value
@@ -95,6 +104,8 @@ class QTOptPolicy(BasePolicy):
         scene_key: str = "observation",
         goal_key: str = "desired_goal",
         proposals_key: str | None = None,
+        q_net_class: type[nn.Module] | None = None,
+        q_net_kwargs: dict[str, Any] | None = None,
         n_channels: int = 32,
         n_hidden: int = 64,
         action_readout: str = "dense",
@@ -132,6 +143,11 @@ class QTOptPolicy(BasePolicy):
         self.scene_encoder = scene_encoder
         self.scene_key, self.goal_key = scene_key, goal_key
         self.proposals_key = self._check_proposals(observation_space, action_space, proposals_key)
+        if q_net_class is not None and not (isinstance(q_net_class, type) and issubclass(q_net_class, nn.Module)):
+            raise ValueError(f"q_net_class={q_net_class!r}: expected a torch.nn.Module subclass")
+        if q_net_kwargs is not None and q_net_class is None:
+            raise ValueError("q_net_kwargs without q_net_class: expected both, or neither")
+        self.q_net_class, self.q_net_kwargs = q_net_class, dict(q_net_kwargs or {})
         self.n_channels, self.n_hidden = n_channels, n_hidden
         self.q_activation = q_activation
         self.cem_samples, self.cem_elites, self.cem_iterations = cem_samples, cem_elites, cem_iterations
@@ -182,7 +198,9 @@ class QTOptPolicy(BasePolicy):
                              "(e.g. g2v_sb3.instance.proposals.GraspProposals)")
         return proposals_key
 
-    def _make_q_net(self) -> QNetwork:
+    def _make_q_net(self) -> nn.Module:
+        if self.q_net_class is not None:
+            return self._custom_q_net()
         obs_space = self.observation_space
         if isinstance(obs_space, spaces.Dict):
             scene_shape = obs_space.spaces[self.scene_key].shape
@@ -210,6 +228,40 @@ class QTOptPolicy(BasePolicy):
                         n_channels=self.n_channels, n_hidden=self.n_hidden, action_readout=self.action_readout,
                         feature_input=feature_input)
 
+    def _custom_q_net(self) -> nn.Module:
+        """``q_net_class(**q_net_kwargs)``, checked on one dummy state: ``head(encode(scene, goal), actions)``
+        must give ``[1, 2]`` outputs for two actions.
+        """
+        assert self.q_net_class is not None and isinstance(self.action_space, spaces.Box)  # noqa: S101 - by caller
+        name = self.q_net_class.__name__
+        try:
+            net = self.q_net_class(**self.q_net_kwargs)
+        except TypeError as err:
+            raise ValueError(f"q_net_class={name} with q_net_kwargs={self.q_net_kwargs}: {err}") from err
+        if not (callable(getattr(net, "encode", None)) and callable(getattr(net, "head", None))):
+            raise ValueError(f"q_net_class={name}: expected encode(scene, goal) and head(features, actions) methods")
+        obs_space = self.observation_space
+        sample = obs_space.sample()
+        dummy = {k: torch.as_tensor(v)[None] for k, v in sample.items()} if isinstance(sample, dict) \
+            else torch.as_tensor(sample)[None]
+        was = net.training
+        net.eval()
+        try:
+            with torch.no_grad():
+                split = self.split_obs(dummy)
+                out = net.head(net.encode(split.scene, split.goal),  # type: ignore[operator]
+                               torch.zeros(1, 2, int(self.action_space.shape[0])))
+        except (RuntimeError, ValueError, TypeError) as err:
+            raise ValueError(f"q_net_class={name} with q_net_kwargs={self.q_net_kwargs} does not take this "
+                             f"policy's inputs (goal_conditioning={self.goal_conditioning!r}, scene encoder "
+                             f"{type(self.scene_encoder).__name__ if self.scene_encoder is not None else None}): "
+                             f"{err}") from err
+        net.train(was)
+        if tuple(out.shape) != (1, 2):
+            raise ValueError(f"q_net_class={name}: head gave outputs of shape {tuple(out.shape)} for one state and "
+                             "two actions; expected (1, 2)")
+        return net
+
     def _build(self, lr_schedule: Schedule) -> None:
         self.q_net1: nn.Module = self._make_q_net()
         self.q_net2: nn.Module = self._make_q_net()
@@ -226,6 +278,7 @@ class QTOptPolicy(BasePolicy):
             lr_schedule=self._dummy_schedule, goal_conditioning=self.goal_conditioning, embedder=self.embedder,
             scene_encoder=self.scene_encoder,
             scene_key=self.scene_key, goal_key=self.goal_key, proposals_key=self.proposals_key,
+            q_net_class=self.q_net_class, q_net_kwargs=self.q_net_kwargs or None,
             n_channels=self.n_channels, n_hidden=self.n_hidden,
             action_readout=self.action_readout, q_activation=self.q_activation, cem_samples=self.cem_samples,
             cem_elites=self.cem_elites, cem_iterations=self.cem_iterations, cem_seed=self.cem_seed,
