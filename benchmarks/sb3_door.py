@@ -93,7 +93,8 @@ def train(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
                                          "grid": int(grid), "goal_encoder": "pooled"}
     schemes = tuple(s for s in args.schemes.split(",") if s)
     model = QTOpt("MultiInputPolicy", env, buffer_size=args.grasps + 10, learning_starts=args.learning_starts,
-                  gradient_steps=args.gradient_steps, exploration_fraction=0.5, exploration_final_eps=0.2,
+                  gradient_steps=args.gradient_steps, batch_size=args.batch_size, learning_rate=args.lr,
+                  exploration_fraction=0.5, exploration_final_eps=0.2,
                   replay_buffer_class=GoalRelabelingReplayBuffer,
                   replay_buffer_kwargs={"schemes": schemes, "model": embedder, "seed": args.seed},
                   policy_kwargs=policy_kwargs, seed=args.seed, device="cpu")
@@ -103,7 +104,8 @@ def train(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
     env.close()
     return model, {"grasps": args.grasps, "updates": int(model._n_updates), "train_s": wall,
                    "grasps_per_s": args.grasps / wall, "schemes": list(schemes), "goal": args.goal,
-                   "proposals": args.proposals, "scene": args.scene, "critic": args.critic}
+                   "proposals": args.proposals, "scene": args.scene, "critic": args.critic,
+                   "batch_size": args.batch_size, "lr": args.lr}
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -131,12 +133,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                         "GoalGraspCritic (the goal matched against each cell of grasp2vec's scene map; --scene "
                         "grasp2vec) through QTOptPolicy's q_net_class")
     p.add_argument("--learning-starts", type=int, default=300)
-    p.add_argument("--gradient-steps", type=int, default=1, help="gradient steps a grasp")
+    p.add_argument("--gradient-steps", type=int, default=1, help="gradient steps a grasp (row 8: 3)")
+    p.add_argument("--batch-size", type=int, default=32, help="tuples a gradient step (QTOpt's default; row 8: 64)")
+    p.add_argument("--lr", type=float, default=3e-4, help="Adam's learning rate (QTOpt's default; row 8: 1e-3)")
     p.add_argument("--trials", type=int, default=300, help="evaluation trials a split")
     p.add_argument("--row", type=Path, default=RESULTS / "ablation_cpu" / "row_8", help="the cached row to pair with")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=RESULTS / "sb3_door.json")
     args = p.parse_args(argv)
+    if args.batch_size < 1 or not args.lr > 0:
+        p.error(f"--batch-size {args.batch_size}, --lr {args.lr}: expected >= 1 and > 0")
     if args.critic == "goal_match" and args.scene != "grasp2vec":
         p.error(f"--critic goal_match with --scene {args.scene}: expected --scene grasp2vec (the critic matches the "
                 "goal against grasp2vec's scene map)")
@@ -166,7 +172,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         kept.mkdir(parents=True, exist_ok=True)
         tag = f"{args.goal}_{'+'.join(entry['schemes'])}_{args.grasps}" + (
             "" if args.proposals == "none" else f"_{args.proposals}") + ("" if args.scene == "own" else "_g2vscene") + (
-            "" if args.critic == "qnetwork" else f"_{args.critic}")
+            "" if args.critic == "qnetwork" else f"_{args.critic}") + (
+            "" if args.gradient_steps == 1 else f"_x{args.gradient_steps}") + (
+            "" if args.batch_size == 32 else f"_b{args.batch_size}") + ("" if args.lr == 3e-4 else f"_lr{args.lr:g}")
         (kept / f"trials_{tag}_{name}.json").write_text(
             json.dumps(trials))
         own = json.loads((args.row / f"trials_{name}.json").read_text())[:len(trials)]
@@ -180,7 +188,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
               f"{paired_line(entry[name])}", flush=True)
     return common.replace_run(args.out, entry, lambda r: (r["goal"], r["schemes"], r["grasps"],
                                                            r.get("proposals", "none"), r.get("scene", "own"),
-                                                           r.get("critic", "qnetwork")))
+                                                           r.get("critic", "qnetwork"), r.get("gradient_steps", 1),
+                                                           r.get("batch_size", 32), r.get("lr", 3e-4)))
 
 
 if __name__ == "__main__":

@@ -52,7 +52,8 @@ def test_the_sb3_door_benchmark_trains_qtopt_and_scores_it_on_table_2s_trials(tm
     for name in ("seen", "unseen"):
         cell = run[name]
         assert cell["n"] == 3 and 0.0 <= cell["success"] <= cell["held"] <= 1.0
-        trials = json.loads((tmp_path / "door" / f"trials_embedding_pl+es_16_critic_g2vscene_goal_match_{name}.json").read_text())
+        tag = "embedding_pl+es_16_critic_g2vscene_goal_match_x2"
+        trials = json.loads((tmp_path / "door" / f"trials_{tag}_{name}.json").read_text())
         assert len(trials) == 3 and cell["success"] == sum(t["success"] for t in trials) / 3
         # a success is a held goal, by the simulation's truth
         assert all(t["success"] == bool(set(t["held"]) & set(t["goals"])) for t in trials)
