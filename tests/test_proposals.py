@@ -101,8 +101,11 @@ def test_grasp_proposals_are_algorithm_1s_candidates_for_the_same_scene():
     assert obs[PROPOSALS_KEY].shape == (8, 3) and env.observation_space[PROPOSALS_KEY].shape == (8, 3)
     assert np.array_equal(obs[PROPOSALS_KEY], policy.propose(env, info, np.random.default_rng(0)))
     assert env.observation_space.contains(obs)
-    obs, _, _, _, info = env.step(obs[PROPOSALS_KEY][0])
-    assert np.array_equal(obs[PROPOSALS_KEY], pose_proposals(env, info, 8, "critic"))  # the scene after the grasp
+    taken = obs[PROPOSALS_KEY][2]
+    obs, _, terminated, _, info = env.step(taken)
+    # A pose grasp ends the episode: nothing is ranked for the terminal scene, its proposals are the grasp taken
+    assert terminated and np.array_equal(obs[PROPOSALS_KEY], np.tile(taken, (8, 1)))
+    assert env.observation_space.contains(obs)
     env.close()
     with pytest.raises(ValueError, match="control='continuous'"):
         GraspProposals(gym.make("g2v/KukaInstanceGrasp-v0", control="continuous"))

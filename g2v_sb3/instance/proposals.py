@@ -70,7 +70,10 @@ class GraspProposals(gym.Wrapper):
     """Adds ``n`` grasp proposals for the current scene to a Dict observation (key :data:`PROPOSALS_KEY`).
 
     The wrapped env is ``g2v/KukaInstanceGrasp-v0`` (or ``KukaBinGrasp-v0`` with Dict observations) with
-    ``control="pose"`` and ``depth=True``; the proposals are computed from each reset's and step's ``info``.
+    ``control="pose"`` and ``depth=True``; the proposals are computed from each reset's and step's ``info``,
+    except after a step that ends the episode (``terminated``: every pose grasp does): no action follows a terminal
+    state (QTOpt's Bellman target skips it), so its proposals are the grasp just taken, repeated, and nothing is
+    ranked (half the proposal work of a one-step episode).
 
     Args:
         env: the env.
@@ -112,8 +115,12 @@ class GraspProposals(gym.Wrapper):
         return self._with_proposals(obs, info), info
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        """Step, and propose for the scene after it."""
+        """Step, and propose for the scene after it (after a terminal step: the grasp taken, repeated)."""
         obs, reward, terminated, truncated, info = self.env.step(action)
+        if terminated:
+            box = self.observation_space[PROPOSALS_KEY]
+            taken = np.clip(np.asarray(action, dtype=np.float32).reshape(-1), box.low[0], box.high[0])
+            return {**obs, PROPOSALS_KEY: np.tile(taken, (self.n, 1))}, float(reward), terminated, truncated, info
         return self._with_proposals(obs, info), float(reward), terminated, truncated, info
 
 
