@@ -59,6 +59,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         p.error(f"{args.run}: expected a run folder with config.json and chunks/chunk_*.pt")
     if args.steps < 1:
         p.error(f"--steps {args.steps}: expected >= 1")
+    if args.trials < 2:  # the paired difference needs two trials, and would fail only after the refit
+        p.error(f"--trials {args.trials}: expected >= 2 (trials are paired with the row's)")
     config = LoopConfig.from_dict(json.loads((args.run / "config.json").read_text()))
     config = dataclasses.replace(config, refit_steps=args.steps, refit_lr=args.lr or config.refit_lr)
     if len(chunks) != config.n_chunks:
@@ -87,6 +89,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     torch.set_num_threads(1)
     entry: dict[str, Any] = {"run": str(args.run), "row": str(args.row), "steps": args.steps,
                              "sample_seed": args.sample_seed,
+                             "rng_state": None if args.rng_state is None else str(args.rng_state),
                              "lr": config.refit_lr, "tuples": len(store.tuples), "refit_s": refit_s,
                              "mean_loss": float(np.mean(losses)), "last_loss": float(np.mean(losses[-100:])),
                              "date": time.strftime("%Y-%m-%d")}

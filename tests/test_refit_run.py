@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 import torch
 
 from benchmarks import refit_run
@@ -71,3 +72,8 @@ def test_from_the_loops_generator_state_the_refit_is_the_loops_exactly(tmp_path:
     loop = InstanceGraspPolicy.load(run / "best.pt").critic.state_dict()
     for key, value in loop.items():
         assert torch.equal(value, saved[key]), key
+    # One trial cannot be paired: refused before the refit, not after it
+    with pytest.raises(SystemExit):
+        refit_run.main([str(run), "--row", str(row), "--steps", "3", "--trials", "1",
+                        "--out", str(tmp_path / "x.json")])
+    assert not (tmp_path / "x.json").exists()
