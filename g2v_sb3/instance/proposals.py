@@ -102,8 +102,8 @@ class GraspProposals(gym.Wrapper):
             grasp_critic = load_critic()
         self.n, self.source, self.grasp_critic = n, source, grasp_critic
         self._rng = np.random.default_rng(seed)
-        self.observation_space = spaces.Dict({**space.spaces, PROPOSALS_KEY: spaces.Box(
-            -1.0, 1.0, (n, int(np.prod(env.action_space.shape or (3,)))), np.float32)})
+        self._box = spaces.Box(-1.0, 1.0, (n, int(np.prod(env.action_space.shape or (3,)))), np.float32)
+        self.observation_space = spaces.Dict({**space.spaces, PROPOSALS_KEY: self._box})
 
     def _with_proposals(self, obs: dict[str, Any], info: dict[str, Any]) -> dict[str, Any]:
         return {**obs, PROPOSALS_KEY: pose_proposals(self.env, info, self.n, self.source, self.grasp_critic,
@@ -118,8 +118,7 @@ class GraspProposals(gym.Wrapper):
         """Step, and propose for the scene after it (after a terminal step: the grasp taken, repeated)."""
         obs, reward, terminated, truncated, info = self.env.step(action)
         if terminated:
-            box = self.observation_space[PROPOSALS_KEY]
-            taken = np.clip(np.asarray(action, dtype=np.float32).reshape(-1), box.low[0], box.high[0])
+            taken = np.clip(np.asarray(action, dtype=np.float32).reshape(-1), self._box.low[0], self._box.high[0])
             return {**obs, PROPOSALS_KEY: np.tile(taken, (self.n, 1))}, float(reward), terminated, truncated, info
         return self._with_proposals(obs, info), float(reward), terminated, truncated, info
 
