@@ -67,6 +67,26 @@ def pairs_enough(new: list[dict[str, Any]], old: list[dict[str, Any]]) -> bool:
         return False
 
 
+def row_trials(row: Path, config: dict[str, Any], name: str, trials: list[dict[str, Any]],
+               cache: Path | None = None) -> tuple[list[dict[str, Any]], str]:
+    """The trials of the cached ``row`` (split ``name``) to pair ``trials`` with, and where they came from: the
+    row's own (its first ``len(trials)``), or, where too few of those pair (an earlier version's bins), its
+    ``best.pt`` evaluated now with ``config`` (kept in ``cache``, and read back from it, where given).
+    """
+    from g2v_sb3.instance.algorithm1.evaluation import evaluate_file
+
+    own = json.loads((row / f"trials_{name}.json").read_text())[:len(trials)]
+    if pairs_enough(trials, own):
+        return own, "cached"
+    if cache is not None and cache.exists() and len(done := json.loads(cache.read_text())) == len(trials):
+        own = list(done)
+    else:
+        own = evaluate_file((str(row / "best.pt"), config, SPLITS[name], len(trials), False))
+        if cache is not None:
+            cache.write_text(json.dumps(own))
+    return own, "re-evaluated (the cached trials are an earlier version's bins)"
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Evaluate, pair, print and write."""
     if __package__ in (None, ""):
@@ -113,12 +133,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             split = SPLITS[name]
             t0 = time.perf_counter()
             trials = trials_of(kept / f"trials_{name}.json", path, split)
-            own = json.loads((args.row / f"trials_{name}.json").read_text())[:len(trials)]  # fewer: the first ones
-            row_trials = "cached"
-            if not pairs_enough(trials, own):  # an earlier version's evaluation, on other bins: evaluate it now
-                own = trials_of(kept / f"row_trials_{name}.json", args.row / "best.pt", split)
-                row_trials = "re-evaluated (the cached trials are an earlier version's bins)"
-            entry[name] = {**paired(trials, own), "row_trials": row_trials}
+            own, source = row_trials(args.row, result["config"], name, trials, kept / f"row_trials_{name}.json")
+            entry[name] = {**paired(trials, own), "row_trials": source}
             entry[name]["wall_s"] = time.perf_counter() - t0
             print(f"{result['name']} with proposer={args.proposer}, {name}: {paired_line(entry[name])}", flush=True)
     return common.replace_run(args.out, entry, lambda r: (r["row"], r["proposer"]), keep=SPLITS)

@@ -113,10 +113,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if __package__ in (None, ""):
         sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from benchmarks import common
-    from benchmarks.proposer_swap import paired, paired_line, pairs_enough
+    from benchmarks.proposer_swap import paired, paired_line, row_trials
     from g2v_sb3.instance.algorithm1 import LoopConfig
     from g2v_sb3.instance.algorithm1.config import EVALUATION_SEED, EVALUATION_WORKER, make_env
-    from g2v_sb3.instance.algorithm1.evaluation import evaluate, evaluate_file
+    from g2v_sb3.instance.algorithm1.evaluation import evaluate
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--grasps", type=int, default=3076, help="env steps (one grasp each) of training")
@@ -177,12 +177,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             "" if args.batch_size == 32 else f"_b{args.batch_size}") + ("" if args.lr == 3e-4 else f"_lr{args.lr:g}")
         (kept / f"trials_{tag}_{name}.json").write_text(
             json.dumps(trials))
-        own = json.loads((args.row / f"trials_{name}.json").read_text())[:len(trials)]
-        row_trials = "cached"
-        if not pairs_enough(trials, own):
-            own = evaluate_file((str(args.row / "best.pt"), row["config"], split, args.trials, False))
-            row_trials = "re-evaluated (the cached trials are an earlier version's bins)"
-        entry[name] = {**paired(trials, own), "row_trials": row_trials, "wall_s": time.perf_counter() - t0}
+        own, source = row_trials(args.row, row["config"], name, trials)
+        entry[name] = {**paired(trials, own), "row_trials": source, "wall_s": time.perf_counter() - t0}
         print(f"SB3 door ({args.goal}, {args.schemes}, proposals {args.proposals}, scene {args.scene}, critic "
               f"{args.critic}), {name}: "
               f"{paired_line(entry[name])}", flush=True)

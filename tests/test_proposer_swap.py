@@ -1,10 +1,15 @@
-"""benchmarks/proposer_swap.py: the pairing by hand."""
+"""benchmarks/proposer_swap.py: the pairing by hand, and the row's trials it pairs with."""
 
 from __future__ import annotations
+
+import json
+from pathlib import Path
 
 import pytest
 
 from benchmarks.proposer_swap import paired, pairs_enough
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def trial(seed: int, goal: int, held: list[int], success: bool) -> dict:
@@ -31,3 +36,27 @@ def test_paired_differences_by_hand_and_other_trials_refused() -> None:
     assert not pairs_enough(other, old)
     with pytest.raises(ValueError, match="paired trials"):
         paired(other, old)
+
+
+def test_row_trials_are_the_rows_own_where_they_pair_else_its_checkpoint_evaluated_now(tmp_path: Path) -> None:
+    import shutil
+
+    from benchmarks.proposer_swap import row_trials
+
+    cached = ROOT / "benchmarks" / "results" / "ablation_cpu" / "row_8"
+    config = json.loads((cached / "result.json").read_text())["config"]
+    config.pop("row", None)
+    new = json.loads((cached / "trials_seen.json").read_text())[:2]  # the bins and goals of today's evaluation
+    own, source = row_trials(cached, config, "seen", new)
+    assert source == "cached" and own == new
+    # A row whose cached trials are an earlier version's bins: its checkpoint evaluated on today's (deterministic)
+    row = tmp_path / "row_8"
+    row.mkdir()
+    shutil.copy(cached / "best.pt", row / "best.pt")
+    stale = [{**t, "bin_seed": t["bin_seed"] + 1} for t in new]
+    (row / "trials_seen.json").write_text(json.dumps(stale))
+    cache = tmp_path / "row_trials_seen.json"
+    own, source = row_trials(row, config, "seen", new, cache)
+    assert source.startswith("re-evaluated") and own == new and json.loads(cache.read_text()) == new
+    (row / "best.pt").unlink()  # kept: read back, not evaluated again
+    assert row_trials(row, config, "seen", new, cache) == (new, source)
