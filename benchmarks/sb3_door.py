@@ -87,7 +87,8 @@ def train(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
         from g2v_sb3.instance.critic import GoalGraspCritic
 
         with torch.no_grad():
-            d, grid = embedder.scene_spatial(np.zeros((1, 64, 64, 3), np.uint8)).shape[1:3]
+            scene = env.observation_space["observation"]  # type: ignore[index]
+            d, grid = embedder.scene_spatial(np.zeros((1, *scene.shape), np.uint8)).shape[1:3]
         policy_kwargs["q_net_class"] = GoalGraspCritic
         policy_kwargs["q_net_kwargs"] = {"conditioning": args.goal, "scene": "grasp2vec", "feature_dim": int(d),
                                          "grid": int(grid), "goal_encoder": "pooled"}
