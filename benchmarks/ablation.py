@@ -47,7 +47,7 @@ if __package__ in (None, ""):  # run as `python benchmarks/ablation.py`: `benchm
 
 from benchmarks import common  # noqa: E402
 from benchmarks.ablation_report import RESULTS, cached_dir, gather, report  # noqa: E402
-from benchmarks.ablation_rows import LABEL_ROWS, TABLE_ROWS, iter_rows, row  # noqa: E402
+from benchmarks.ablation_rows import LABEL_ROWS, TABLE_ROWS, U_ROWS, iter_rows, row  # noqa: E402
 from g2v_sb3.instance.algorithm1 import LoopConfig, run_loop, train_es_autoencoder  # noqa: E402
 
 #: Each preset: the rows it runs by default and the LoopConfig settings of every row.
@@ -59,7 +59,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "cpu": {"rows": [*TABLE_ROWS, *LABEL_ROWS, "6s"], "config": {
         "bins": 200, "bins_per_chunk": 10, "validate_every": 4, "val_trials": 90, "eval_trials": 300}},
     # The cpu preset with ~10k grasps a row (the offline study's second point), for the refitted rows.
-    "cpu10k": {"rows": ["6t", "6u", "2u"], "config": {
+    "cpu10k": {"rows": ["6t", *U_ROWS], "config": {
         "bins": 650, "bins_per_chunk": 10, "validate_every": 13, "val_trials": 90, "eval_trials": 300}},
     "paper": {"rows": [*TABLE_ROWS, *LABEL_ROWS, "6s"], "config": {
         "bins": 20_000, "bins_per_chunk": 50, "validate_every": 20, "val_trials": 300, "eval_trials": 700,

@@ -153,6 +153,15 @@ COMPARISONS: list[tuple[str, str, str]] = [
     ("6u", "cpu:8", "raw image CNN (~10k grasps, a 4,500-step refit) against row 8 of the cpu preset"),
     ("6u", "cpu:1", "raw image CNN (~10k grasps, a 4,500-step refit) against indiscriminate grasping (cpu preset)"),
     ("2u", "6u", "oracle labels against PL + ES (~10k grasps, a 4,500-step refit)"),
+    # the ~10k-grasp table (rows 1u-8u: row 6u's recipe), paired as the first table's rows are
+    ("3u", "1u", "PL against indiscriminate"), ("2u", "1u", "oracle against indiscriminate"),
+    ("6u", "1u", "ES (grasp2vec) against indiscriminate"), ("5u", "1u", "ES (autoencoder) against indiscriminate"),
+    ("2u", "3u", "oracle against PL"), ("4u", "3u", "Aux(0) against PL"),
+    ("5u", "3u", "ES (autoencoder) against PL"), ("6u", "3u", "ES (grasp2vec) against PL"),
+    ("7u", "3u", "Aux + ES against PL"), ("8u", "3u", "phi_o(g) and ES against PL (raw image CNN)"),
+    ("8u", "6u", "phi_o(g) against the raw image CNN, both PL + ES"),
+    ("8u", "cpu:8", "phi_o(g) at ~10k grasps (a 4,500-step refit) against row 8 of the cpu preset"),
+    ("1u", "cpu:1", "indiscriminate at ~10k grasps (the grasp critic's proposals) against row 1 of the cpu preset"),
 ]
 
 
@@ -201,7 +210,8 @@ def targets(preset: str, rows: dict[str, dict[str, Any]], results: Path = RESULT
     """The issue's targets, checked on what is cached (None: a row it needs is missing). ``seen``/``unseen`` are
     the figures the check reads (a success or a paired difference, and its standard error); "no better than" is
     met unless the difference is above zero by more than two standard errors. A missed target whose figure is
-    within two standard errors of it is marked ``within_2se``.
+    within two standard errors of it is marked ``within_2se``. The ~10k-grasp table's rows (``1u``-``8u``) are
+    checked by the same targets as rows ``1``-``8``.
     """
     def cell(key: str, name: str) -> tuple[float, float] | None:
         r = rows.get(key)
@@ -212,31 +222,10 @@ def targets(preset: str, rows: dict[str, dict[str, Any]], results: Path = RESULT
         return None if found is None else found[:2]
 
     out = []
-    for pl in ("3", "3e"):
-        s, u, b_s = cell(pl, "seen"), cell(pl, "unseen"), cell("1", "seen")
-        ratio = s[0] / b_s[0] if s and b_s and b_s[0] > 0 else None
-        out.append(_target("PL at least 1.5x indiscriminate (seen)", f"{pl} / 1", s, u,
-                           None if ratio is None else ratio >= 1.5,
-                           "-" if ratio is None else f"{ratio:.2f}x"))
-    for es, pl in (("6", "3"), ("7", "3"), ("8", "3"), ("8", "3e"), ("7e", "3e")):
-        s, u = diff(es, pl, "seen"), diff(es, pl, "unseen")
-        out.append(_target("ES rows at least 15 points above PL (seen)", f"{es} - {pl}", s, u,
-                           None if s is None else s[0] >= 0.15,
-                           "-" if s is None else f"{100 * (s[0] - 0.15):+.1f} points",
-                           s is not None and s[0] + 2 * s[1] >= 0.15))
-    for no, pl in (("4", "3"), ("5", "3"), ("4e", "3e"), ("5e", "3e")):
-        s, u = diff(no, pl, "seen"), diff(no, pl, "unseen")
-        out.append(_target("Aux(0) and ES (autoencoder) no better than PL", f"{no} - {pl}", s, u,
-                           None if s is None or u is None else s[0] <= 2 * s[1] and u[0] <= 2 * u[1],
-                           "-" if s is None else f"{100 * s[0]:+.1f} / {100 * u[0]:+.1f} points"))
-    # the refitted rows (r) and the grasp critic's proposals (g) where they were run
-    later = [k for k in ("r", "g", "t", "u") if cell(f"6{k}", "seen") is not None]
-    for oracle, es in (("2", "6"), ("2e", "8"), *[(f"2{k}", f"6{k}") for k in later if cell(f"2{k}", "seen")]):
-        s, u = diff(oracle, es, "seen"), diff(oracle, es, "unseen")
-        out.append(_target("oracle at least row 6 (seen)", f"{oracle} - {es}", s, u,
-                           None if s is None else s[0] >= 0.0,
-                           "-" if s is None else f"{100 * s[0]:+.1f} points",
-                           s is not None and s[0] + 2 * s[1] >= 0.0))
+    # The table's rows ("1"-"8") and the ~10k-grasp table's ("1u"-"8u"), each checked where any of its rows ran.
+    suffixes = [x for x in ("", "u") if any(f"{n}{x}" in rows for n in "12345678")] or [""]
+    later = [k for k in ("r", "g", "t") if cell(f"6{k}", "seen") is not None]  # the rows between the two tables
+
     def floor(label: str, key: str, seen: float, unseen: float) -> None:
         """A success target: at least ``seen`` / ``unseen``."""
         s, u = cell(key, "seen"), cell(key, "unseen")
@@ -246,17 +235,47 @@ def targets(preset: str, rows: dict[str, dict[str, Any]], results: Path = RESULT
                            f"{100 * (s[0] - seen):+.1f} / {100 * (u[0] - unseen):+.1f} points",
                            s is not None and u is not None and s[0] + 2 * s[1] >= seen and u[0] + 2 * u[1] >= unseen))
 
-    for key in ["2", *[f"2{k}" for k in later if cell(f"2{k}", "seen")]]:
-        floor("row 2 (oracle) at least 55 % seen, 35 % unseen", key, 0.55, 0.35)
-    for key in ("6", "8", *[f"6{k}" for k in later]):
-        floor("row 6 at least 60 % seen, 40 % unseen", key, 0.60, 0.40)
-    s, u = cell("8", "composite_seen"), cell("8", "composite_unseen")
-    cs, cu = cell("1", "composite_seen"), cell("1", "composite_unseen")
-    ok = None if s is None or u is None or cs is None or cu is None else (
-        s[0] >= 0.50 and u[0] >= 0.40 and s[0] > cs[0] and u[0] > cu[0])
-    out.append(_target("composite goals at least 50 % / 40 %, above row 1's chance", "8 (composite)", s, u, ok,
-                       "-" if s is None or u is None else f"{100 * (s[0] - 0.50):+.1f} / {100 * (u[0] - 0.40):+.1f} "
-                       "points"))
+    for x in suffixes:
+        e = ("3e",) if x == "" else ()  # the phi_o(g) label rows ran with the first table only
+        for pl in (f"3{x}", *e):
+            s, u, b_s = cell(pl, "seen"), cell(pl, "unseen"), cell(f"1{x}", "seen")
+            ratio = s[0] / b_s[0] if s and b_s and b_s[0] > 0 else None
+            out.append(_target("PL at least 1.5x indiscriminate (seen)", f"{pl} / 1{x}", s, u,
+                               None if ratio is None else ratio >= 1.5,
+                               "-" if ratio is None else f"{ratio:.2f}x"))
+        pairs = [(f"{n}{x}", f"3{x}") for n in "678"] + ([("8", "3e"), ("7e", "3e")] if x == "" else [])
+        for es, pl in pairs:
+            s, u = diff(es, pl, "seen"), diff(es, pl, "unseen")
+            out.append(_target("ES rows at least 15 points above PL (seen)", f"{es} - {pl}", s, u,
+                               None if s is None else s[0] >= 0.15,
+                               "-" if s is None else f"{100 * (s[0] - 0.15):+.1f} points",
+                               s is not None and s[0] + 2 * s[1] >= 0.15))
+        pairs = [(f"{n}{x}", f"3{x}") for n in "45"] + ([("4e", "3e"), ("5e", "3e")] if x == "" else [])
+        for no, pl in pairs:
+            s, u = diff(no, pl, "seen"), diff(no, pl, "unseen")
+            out.append(_target("Aux(0) and ES (autoencoder) no better than PL", f"{no} - {pl}", s, u,
+                               None if s is None or u is None else s[0] <= 2 * s[1] and u[0] <= 2 * u[1],
+                               "-" if s is None else f"{100 * s[0]:+.1f} / {100 * u[0]:+.1f} points"))
+        extra = [f"2{k}" for k in later if cell(f"2{k}", "seen")] if x == "" else []
+        pairs = [(f"2{x}", f"6{x}")] + ([("2e", "8"), *[(o, f"6{o[1:]}") for o in extra]] if x == "" else [])
+        for oracle, es in pairs:
+            s, u = diff(oracle, es, "seen"), diff(oracle, es, "unseen")
+            out.append(_target("oracle at least row 6 (seen)", f"{oracle} - {es}", s, u,
+                               None if s is None else s[0] >= 0.0,
+                               "-" if s is None else f"{100 * s[0]:+.1f} points",
+                               s is not None and s[0] + 2 * s[1] >= 0.0))
+        for key in (f"2{x}", *extra):
+            floor("row 2 (oracle) at least 55 % seen, 35 % unseen", key, 0.55, 0.35)
+        for key in (f"6{x}", *([f"6{k}" for k in later] if x == "" else [])):
+            floor("row 6 at least 60 % seen, 40 % unseen", key, 0.60, 0.40)
+        floor("row 8 at least 70 % seen, 50 % unseen", f"8{x}", 0.70, 0.50)
+        s, u = cell(f"8{x}", "composite_seen"), cell(f"8{x}", "composite_unseen")
+        cs, cu = cell(f"1{x}", "composite_seen"), cell(f"1{x}", "composite_unseen")
+        ok = None if s is None or u is None or cs is None or cu is None else (
+            s[0] >= 0.55 and u[0] >= 0.45 and s[0] > cs[0] and u[0] > cu[0])
+        out.append(_target("composite goals at least 55 % / 45 %, above row 1's chance", f"8{x} (composite)", s, u,
+                           ok, "-" if s is None or u is None else
+                           f"{100 * (s[0] - 0.55):+.1f} / {100 * (u[0] - 0.45):+.1f} points"))
     return out
 
 

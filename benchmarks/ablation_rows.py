@@ -117,6 +117,20 @@ CRITIC_AT_TEST: tuple[tuple[str, Any], ...] = (("eval_proposer", "critic"),)
 #: Rows ``2u``, ``6u``: ``2t`` and ``6t`` with a refit three times as long, the steps the 10k store needed offline
 #: (``benchmarks/refit_run.py``: 1,500 steps read 56.7 / 44.3 there, 4,500 read 60.7 / 50.3 and 63.0 / 50.7).
 REFIT_LONG: tuple[tuple[str, Any], ...] = (("refit_steps", 4500),)
+#: The rows of the ~10k-grasp table (preset ``cpu10k``): every paper row with the recipe of ``6u``.
+U_ROWS = ["1u", "2u", "3u", "4u", "5u", "6u", "7u", "8u"]
+
+
+def _u_learner(labels: LabelScheme, conditioning: str) -> tuple[tuple[str, Any], ...]:
+    """Row ``6u``'s learner for another row's labels and conditioning: the study's goal CNN where the goal is an
+    image, every goal of the set labelled where the labels score goals (ES; PL alone scores none), one step a grasp,
+    the 4,500-step refit, the grasp critic's proposals once trained.
+    """
+    encoder = (("goal_encoder", "pooled"),) if conditioning == "image" else ()
+    goal_set = (("label_goal_set", True),) if labels.es else ()
+    return (*encoder, *goal_set, ("steps_per_grasp", 1.0), *REFIT_LONG, *CRITIC_AT_TEST)
+
+
 #: Every row, in the table's order.
 ROWS: dict[str, Row] = {
     "1": Row("1", "none", LabelScheme(goal_free=True), "n/a", composite=True, paper=PAPER["1"]),
@@ -135,8 +149,12 @@ ROWS: dict[str, Row] = {
                     learner=(*STUDY_LEARNER, *REFIT, *GRASP_CRITIC)) for k in ("2", "6")},
     **{f"{k}t": Row(f"{k}t", "image", _SCHEMES[k][0], _SCHEMES[k][1], paper=PAPER[k],
                     learner=(*STUDY_LEARNER, *REFIT, *CRITIC_AT_TEST)) for k in ("2", "6")},
-    **{f"{k}u": Row(f"{k}u", "image", _SCHEMES[k][0], _SCHEMES[k][1], paper=PAPER[k],
-                    learner=(*STUDY_LEARNER, *REFIT_LONG, *CRITIC_AT_TEST)) for k in ("2", "6")},
+    **{f"{k}u": Row(f"{k}u", "image", s, name, es, paper=PAPER[k], learner=_u_learner(s, "image"))
+       for k, (s, name, es) in _SCHEMES.items()},
+    "1u": Row("1u", "none", LabelScheme(goal_free=True), "n/a", composite=True, paper=PAPER["1"],
+              learner=_u_learner(LabelScheme(goal_free=True), "none")),
+    "8u": Row("8u", "embedding", _SCHEMES["6"][0], _SCHEMES["6"][1], composite=True, paper=PAPER["8"],
+              learner=_u_learner(_SCHEMES["6"][0], "embedding")),
 }
 #: The paper's rows, and rows 2-7's schemes with phi_o(g) conditioning (row 6's is row 8).
 TABLE_ROWS = ["1", "2", "3", "4", "5", "6", "7", "8"]
@@ -162,6 +180,7 @@ def iter_rows(keys: str | Sequence[str]) -> Iterator[Row]:
 
 
 __all__ = ["CRITIC_AT_TEST", "GRASP_CRITIC", "LABEL_ROWS", "PAPER", "PAPER_COMPOSITE", "REFIT", "REFIT_LONG", "ROWS",
+           "U_ROWS",
            "STUDY_LEARNER",
            "TABLE_ROWS",
            "Row", "iter_rows", "row"]

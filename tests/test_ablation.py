@@ -23,7 +23,7 @@ def test_rows_are_named_as_in_the_paper_and_are_settings_not_ids() -> None:
         "n/a", "oracle labels", "PL", "PL + Aux(0)", "PL + ES (autoencoder)", "PL + ES (grasp2vec)",
         "PL + Aux + ES (grasp2vec)", "PL + ES (grasp2vec)"]
     assert [rows[k].conditioning for k in "12345678"] == ["none", *["image"] * 6, "embedding"]
-    assert [k for k, r in rows.items() if r.composite] == ["1", "8"]
+    assert [k for k, r in rows.items() if r.composite] == ["1", "8", "1u", "8u"]
     # Rows 6 and 8 differ by their conditioning only; 6 and 6s by the scene tower; 3 and 3e by the conditioning.
     six, eight = ablation.preset_config("cpu", "6"), ablation.preset_config("cpu", "8")
     assert six.labels == eight.labels == LabelScheme(pl=True, es=True) and six.es_model == eight.es_model
@@ -39,6 +39,20 @@ def test_rows_are_named_as_in_the_paper_and_are_settings_not_ids() -> None:
     assert {k for k in r if r[k] != t[k]} == {"name", "eval_proposer"} and t["eval_proposer"] == "critic"
     big = ablation.preset_config("cpu10k", "6t").to_dict()
     assert {k for k in t if t[k] != big[k]} == {"bins", "validate_every"} and big["bins"] == 650
+    # The ~10k table's rows are the paper's rows with 6u's learner; goals of the set are labelled only where the
+    # labels score goals (ES), and the goal CNN exists only where the goal is an image.
+    u = {k: ablation.preset_config("cpu10k", f"{k}u").to_dict() for k in "12345678"}
+    plain = {k: ablation.preset_config("cpu10k", k).to_dict() for k in "12345678"}
+    for k in "12345678":
+        differ = {f for f in u[k] if u[k][f] != plain[k][f]} - {"name"}
+        expected = {"steps_per_grasp", "refit_steps", "eval_proposer"}
+        expected |= {"goal_encoder"} if k not in "18" else set()
+        expected |= {"label_goal_set"} if k in "25678" else set()
+        assert differ == expected, k
+        assert u[k]["refit_steps"] == 4500 and u[k]["eval_proposer"] == "critic"
+    assert ablation_rows.ROWS["6u"].learner == (*ablation_rows.STUDY_LEARNER, *ablation_rows.REFIT_LONG,
+                                                 *ablation_rows.CRITIC_AT_TEST)
+    assert ablation.PRESETS["cpu10k"]["rows"] == ["6t", *[f"{k}u" for k in "12345678"]]
     with pytest.raises(ValueError, match="row '9'"):
         ablation_rows.row("9")
 
