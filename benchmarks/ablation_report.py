@@ -76,10 +76,26 @@ def markdown(preset: str, rows: dict[str, dict[str, Any]]) -> str:
 
 
 # -- paired differences and the issue's targets -----------------------------------------------------------------
+#: Trials of policies that are not a row of a preset, by the name the comparisons use: the folder under the
+#: results and the file's pattern (``{name}``: the cell). They were evaluated on the same bins and goals.
+EXTERNAL_TRIALS: dict[str, str] = {
+    # the shipped raw_10k: row 6t's store refitted 4,500 steps outside the loop (benchmarks/refit_run.py)
+    "raw_10k": "refit_run/row_6t_4500_0/trials_{name}.json",
+    # row 8's critic evaluated on the grasp critic's proposals (benchmarks/proposer_swap.py)
+    "row8_critic": "proposer_swap/row_8_critic/trials_{name}.json",
+    # the SB3 door: QTOpt + GoalRelabelingReplayBuffer with row 8's critic (benchmarks/sb3_door.py)
+    "sb3_door": "sb3_door/trials_embedding_pl+es_3076_critic_g2vscene_goal_match_x3_b64_lr0.001_{name}.json",
+}
+
+
 def load_trials(preset: str, key: str, name: str, results: Path = RESULTS) -> list[dict[str, Any]] | None:
     """Row ``key``'s evaluation trials of cell ``name`` (``seen``, ``unseen``, ``composite_seen``...), or None.
-    ``key`` may name another preset's row (``"cpu:6r"``): every preset evaluates on the same bins and goals.
+    ``key`` may name another preset's row (``"cpu:6r"``), or a policy of :data:`EXTERNAL_TRIALS`: every preset
+    evaluates on the same bins and goals.
     """
+    if key in EXTERNAL_TRIALS:
+        path = results / EXTERNAL_TRIALS[key].format(name=name)
+        return json.loads(path.read_text()) if path.exists() else None
     if ":" in key:
         preset, key = key.split(":", 1)
     path = cached_dir(preset, key, results) / f"trials_{name}.json"
@@ -162,6 +178,10 @@ COMPARISONS: list[tuple[str, str, str]] = [
     ("8u", "6u", "phi_o(g) against the raw image CNN, both PL + ES"),
     ("8u", "cpu:8", "phi_o(g) at ~10k grasps (a 4,500-step refit) against row 8 of the cpu preset"),
     ("1u", "cpu:1", "indiscriminate at ~10k grasps (the grasp critic's proposals) against row 1 of the cpu preset"),
+    # policies outside the presets' rows, paired on the same trials
+    ("6u", "raw_10k", "the loop's 4,500-step refit against the shipped raw_10k (6t's store refitted offline)"),
+    ("sb3_door", "8", "the SB3 door (QTOpt + GoalRelabelingReplayBuffer, row 8's critic) against row 8"),
+    ("sb3_door", "row8_critic", "the SB3 door against row 8's critic, both on the grasp critic's proposals"),
 ]
 
 
@@ -171,6 +191,8 @@ def comparisons(preset: str, results: Path = RESULTS) -> list[dict[str, Any]]:
     for a, b, what in COMPARISONS:
         if b.startswith(f"{preset}:"):
             continue  # the preset's own row: compared without the prefix
+        if a in EXTERNAL_TRIALS and preset != "cpu":
+            continue  # an outside policy against a row: reported once, with the cpu preset
         cells = {}
         for name in ("seen", "unseen"):
             found = paired_rows(preset, a, b, name, results)
@@ -406,5 +428,6 @@ def report(preset: str, results: Path = RESULTS) -> dict[str, Any]:
     return summary
 
 
-__all__ = ["COMPARISONS", "bar_plot", "cached_dir", "comparison_markdown", "comparisons", "curve_plot", "gather",
-           "grasp_breakdown", "load_trials", "markdown", "paired_difference", "paired_rows", "report", "targets"]
+__all__ = ["COMPARISONS", "EXTERNAL_TRIALS", "bar_plot", "cached_dir", "comparison_markdown", "comparisons",
+           "curve_plot", "gather", "grasp_breakdown", "load_trials", "markdown", "paired_difference", "paired_rows",
+           "report", "targets"]
