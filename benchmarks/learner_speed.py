@@ -10,7 +10,13 @@ Configurations:
 - ``flat``: today's learner with the flat goal CNN (the rank-one heatmap term, channels-last memory).
 - ``pooled``, ``pooled_32``: the batch-normalised goal CNN shaped like ``phi_o`` at 64 px goal images, or at 32 px
   (goal images resized by area first).
+- ``pooled_bf16``, ``pooled_32_bf16``: those with ``LoopConfig(precision="bfloat16")`` (CPU autocast: convolutions
+  and matrix products in bfloat16, weights and Adam in float32).
+- ``pooled_2t``, ``pooled_bf16_2t``: on two torch threads (the refit's ``refit_threads=2``: the collectors are idle
+  by then).
 - ``embedding``: row 8's critic (the frozen ``phi_o(g)``: no goal CNN), for scale.
+
+The rows since the offline study (``2u``, ``6u``...) train ``pooled`` at float32 on one thread.
 
 The store is synthetic (random maps, images and labels of the real shapes): a step's cost does not depend on the
 values. Writes ``benchmarks/results/learner_speed.json``.
@@ -37,12 +43,18 @@ from g2v_sb3.instance.critic import GoalGraspCritic
 from g2v_sb3.reward.labels import LabelScheme
 
 RESULTS = Path(__file__).resolve().parent / "results"
+_POOLED: dict[str, Any] = {"conditioning": "image", "goal_encoder": "pooled"}
+_BF16: dict[str, Any] = {"precision": "bfloat16"}
 #: name -> (LoopConfig settings, the baseline's concatenating critic and contiguous memory)
 CONFIGS: dict[str, tuple[dict[str, Any], bool]] = {
     "baseline": ({"conditioning": "image"}, True),
     "flat": ({"conditioning": "image"}, False),
-    "pooled": ({"conditioning": "image", "goal_encoder": "pooled"}, False),
-    "pooled_32": ({"conditioning": "image", "goal_encoder": "pooled", "goal_image_size": 32}, False),
+    "pooled": (_POOLED, False),
+    "pooled_32": ({**_POOLED, "goal_image_size": 32}, False),
+    "pooled_bf16": ({**_POOLED, **_BF16}, False),
+    "pooled_32_bf16": ({**_POOLED, "goal_image_size": 32, **_BF16}, False),
+    "pooled_2t": ({**_POOLED, "refit_threads": 2}, False),
+    "pooled_bf16_2t": ({**_POOLED, **_BF16, "refit_threads": 2}, False),
     "embedding": ({"conditioning": "embedding"}, False),
 }
 
@@ -90,15 +102,19 @@ def measure(steps: int, repeats: int, names: list[str]) -> dict[str, Any]:
     store = SyntheticStore()
     learners = {n: make_learner(n) for n in names}
     for learner in learners.values():
+        torch.set_num_threads(learner.config.refit_threads)
         for _ in range(3):  # warm-up
             learner.step(store)  # type: ignore[arg-type]
+        torch.set_num_threads(1)
     rates: dict[str, list[float]] = {n: [] for n in names}
     for _ in range(repeats):
         for n, learner in learners.items():
+            torch.set_num_threads(learner.config.refit_threads)  # the threads the refit would train on
             t0 = time.perf_counter()
             for _ in range(steps):
                 learner.step(store)  # type: ignore[arg-type]
             rates[n].append(steps / (time.perf_counter() - t0))
+            torch.set_num_threads(1)
     base = float(np.median(rates["baseline"])) if "baseline" in rates else None
     out: dict[str, Any] = {}
     for n in names:
@@ -106,6 +122,7 @@ def measure(steps: int, repeats: int, names: list[str]) -> dict[str, Any]:
         out[n] = {"updates_per_s": med, "runs": rates[n], "vs_baseline": None if base is None else med / base,
                   "parameters": sum(p.numel() for p in learners[n].critic.parameters()),
                   "goal_encoder": learners[n].config.goal_encoder,
+                  "precision": learners[n].config.precision, "threads": learners[n].config.refit_threads,
                   "goal_image_size": learners[n].config.goal_image_size}
     return out
 
@@ -119,12 +136,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--out", default=str(RESULTS / "learner_speed.json"))
     args = p.parse_args(argv)
     rates = measure(args.steps, args.repeats, args.configs)
-    result = {"batch_size": 64, "threads": 1, "steps": args.steps, "repeats": args.repeats,
+    result = {"batch_size": 64, "steps": args.steps, "repeats": args.repeats,
               "machine": platform.processor() or platform.machine(), "torch": torch.__version__,
               "date": time.strftime("%Y-%m-%d"), "configs": rates}
     for n, r in rates.items():
         ratio = "" if r["vs_baseline"] is None else f" ({r['vs_baseline']:.2f}x the baseline)"
-        print(f"{n:>10}: {r['updates_per_s']:.1f} updates/s{ratio}")
+        print(f"{n:>14}: {r['updates_per_s']:.1f} updates/s{ratio}")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=1))
     return result

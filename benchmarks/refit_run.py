@@ -51,6 +51,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                         "refit starts, or a state.pt saved before it)")
     p.add_argument("--trials", type=int, default=300)
     p.add_argument("--threads", type=int, default=2, help="torch threads of the refit")
+    p.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="other LoopConfig settings of the refit, VALUE as JSON (e.g. precision='\"bfloat16\"' "
+                        "goal_image_size=32)")
     p.add_argument("--save", type=Path, default=None, help="also save the refitted policy here (InstanceGraspPolicy)")
     p.add_argument("--out", type=Path, default=RESULTS / "refit_run.json")
     args = p.parse_args(argv)
@@ -62,7 +65,17 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.trials < 2:  # the paired difference needs two trials, and would fail only after the refit
         p.error(f"--trials {args.trials}: expected >= 2 (trials are paired with the row's)")
     config = LoopConfig.from_dict(json.loads((args.run / "config.json").read_text()))
-    config = dataclasses.replace(config, refit_steps=args.steps, refit_lr=args.lr or config.refit_lr)
+    overrides: dict[str, Any] = {}
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep or key not in {f.name for f in dataclasses.fields(LoopConfig)}:
+            p.error(f"--set {item!r}: expected KEY=VALUE with KEY a LoopConfig setting")
+        try:
+            overrides[key] = json.loads(value)
+        except json.JSONDecodeError:
+            overrides[key] = value  # a bare string (precision=bfloat16)
+    config = dataclasses.replace(config, refit_steps=args.steps, refit_lr=args.lr or config.refit_lr,
+                                 refit_threads=args.threads, **overrides)
     if len(chunks) != config.n_chunks:
         p.error(f"{args.run}: {len(chunks)} chunks of {config.n_chunks}: expected a finished run")
     torch.set_num_threads(args.threads)
@@ -90,10 +103,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     entry: dict[str, Any] = {"run": str(args.run), "row": str(args.row), "steps": args.steps,
                              "sample_seed": args.sample_seed,
                              "rng_state": None if args.rng_state is None else str(args.rng_state),
-                             "lr": config.refit_lr, "tuples": len(store.tuples), "refit_s": refit_s,
+                             "lr": config.refit_lr, "settings": overrides, "threads": args.threads,
+                             "tuples": len(store.tuples), "refit_s": refit_s,
                              "mean_loss": float(np.mean(losses)), "last_loss": float(np.mean(losses[-100:])),
                              "date": time.strftime("%Y-%m-%d")}
-    kept = args.out.parent / args.out.stem / f"{args.run.name}_{args.steps}_{args.sample_seed}"
+    tag = "".join(f"_{k}{v}" for k, v in sorted(overrides.items()))
+    kept = args.out.parent / args.out.stem / f"{args.run.name}_{args.steps}_{args.sample_seed}{tag}"
     kept.mkdir(parents=True, exist_ok=True)
     meta = {"name": f"{config.name}, refitted {args.steps} steps", "refit_steps": args.steps,
             "sample_seed": args.sample_seed, "grasps": store.n_grasps, "tuples": len(store.tuples)}
@@ -105,7 +120,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             own = json.loads((args.row / f"trials_{name}.json").read_text())
             entry[name] = paired(trials, own)
             print(f"refit {args.steps} steps, {name}: {paired_line(entry[name])}", flush=True)
-    return common.replace_run(args.out, entry, lambda r: (r["run"], r["steps"], r["lr"], r.get("sample_seed", 0)))
+    return common.replace_run(args.out, entry, lambda r: (r["run"], r["steps"], r["lr"], r.get("sample_seed", 0),
+                                                           json.dumps(r.get("settings", {}), sort_keys=True)))
 
 
 if __name__ == "__main__":

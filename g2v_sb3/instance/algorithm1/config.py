@@ -33,13 +33,16 @@ ENV_ID = "g2v/KukaInstanceGrasp-v0"
 ES_MODELS = ("grasp2vec", "autoencoder")
 #: How the learning rate moves over a run (``LoopConfig.lr_schedule``).
 LR_SCHEDULES = ("constant", "cosine")
+#: The learner's arithmetic (``LoopConfig.precision``).
+PRECISIONS = ("float32", "bfloat16")
 #: ``bin_seed`` worker indices of the bins each use draws (training bins use worker 0).
 VALIDATION_WORKER, EVALUATION_WORKER, AUTOENCODER_WORKER = 1, 2, 3
 #: Evaluation bins are the same for every run (paired comparisons across runs).
 EVALUATION_SEED = 20181029
 
 _POSITIVE_INTS = ("goal_image_size", "bins", "bins_per_chunk", "goal_tries", "n_goals", "instance_grasps",
-                  "batch_size", "validate_every", "val_trials", "eval_trials", "goals_per_eval_bin", "n_objects")
+                  "batch_size", "validate_every", "val_trials", "eval_trials", "goals_per_eval_bin", "n_objects",
+                  "refit_threads")
 _PROBABILITIES = ("explore_initial", "explore_final", "explore_fraction", "random_eps")
 
 
@@ -90,6 +93,13 @@ class LoopConfig:
             whatever the earlier validations read; the chunks' critics only collect. The minibatch generator's
             state as the refit starts is kept in ``out/refit_rng.pt`` (``benchmarks/refit_run.py --rng-state``).
         refit_lr: the rate the refit starts at.
+        refit_threads: torch threads of the refit (the collectors are idle by then: 2 on a 2-core machine is free
+            speed; 1, the default, is what the rows so far ran, and the float sums' order, hence the weights,
+            depend on it).
+        precision: the learner's arithmetic (:data:`PRECISIONS`): ``"float32"``, or ``"bfloat16"``: the critic's
+            forward pass under CPU autocast (convolutions and matrix products in bfloat16, the weights, Adam's
+            state and the loss in float32), 1.5x the updates a second on CPUs with AVX-512 bfloat16
+            (``benchmarks/learner_speed.py``). Validation and evaluation run in float32 either way.
         explore_initial: probability of an indiscriminate grasp instead of the policy's at the first bin.
         explore_final: the same after ``explore_fraction`` of the bins (linear decay).
         explore_fraction: fraction of the bins the decay takes.
@@ -141,6 +151,8 @@ class LoopConfig:
     lr_schedule: str = "constant"
     refit_steps: int = 0
     refit_lr: float = 1e-3
+    refit_threads: int = 1
+    precision: str = "float32"
     explore_initial: float = 1.0
     explore_final: float = 0.2
     explore_fraction: float = 0.5
@@ -179,6 +191,8 @@ class LoopConfig:
         if self.label_goal_set and not self.labels.es:
             raise ValueError(f"label_goal_set=True with labels={self.labels.name}: labelling every goal of the set "
                              "needs a scheme that scores goals (es=True: the cosine, or the oracle's)")
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"precision={self.precision!r}: expected one of {PRECISIONS}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule={self.lr_schedule!r}: expected one of {LR_SCHEDULES}")
         if self.proposer not in PROPOSERS:
@@ -286,4 +300,4 @@ def make_critic(config: LoopConfig) -> GoalGraspCritic:
 
 
 __all__ = ["AUTOENCODER_WORKER", "ENV_ID", "ES_MODELS", "EVALUATION_SEED", "EVALUATION_WORKER", "LR_SCHEDULES",
-           "VALIDATION_WORKER", "LoopConfig", "make_critic", "make_env"]
+           "PRECISIONS", "VALIDATION_WORKER", "LoopConfig", "make_critic", "make_env"]

@@ -147,8 +147,9 @@ class Learner:
             goal_input = to_float_images(goal_images[goal]).contiguous(memory_format=self.memory_format)
         elif c.conditioning == "embedding":
             goal_input = torch.from_numpy(goal_embeddings[goal])
-        logits = self.critic(scene, torch.from_numpy(actions[grasp]), goal_input)
-        loss = F.binary_cross_entropy_with_logits(logits, torch.from_numpy(t_reward[idx]))
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=c.precision == "bfloat16"):
+            logits = self.critic(scene, torch.from_numpy(actions[grasp]), goal_input)
+        loss = F.binary_cross_entropy_with_logits(logits.float(), torch.from_numpy(t_reward[idx]))
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(self.critic.parameters(), 10.0)
@@ -158,15 +159,21 @@ class Learner:
 
     def refit(self, store: TupleStore) -> list[float]:
         """``config.refit_steps`` on a fresh critic (initialised as the first) and optimiser, over the whole store,
-        at :meth:`~g2v_sb3.instance.algorithm1.config.LoopConfig.refit_rate`; returns the losses.
+        at :meth:`~g2v_sb3.instance.algorithm1.config.LoopConfig.refit_rate`, on ``config.refit_threads`` torch
+        threads (the caller's count is restored after); returns the losses.
         """
         self.critic = make_critic(self.config).to(memory_format=self.memory_format)  # type: ignore[call-overload]
         self.optimizer = torch.optim.Adam(self.critic.parameters(), lr=self.config.refit_lr)
         losses = []
-        for t in range(self.config.refit_steps):
-            for group in self.optimizer.param_groups:
-                group["lr"] = self.config.refit_rate(t)
-            losses.append(self.step(store))
+        threads = torch.get_num_threads()
+        torch.set_num_threads(self.config.refit_threads)
+        try:
+            for t in range(self.config.refit_steps):
+                for group in self.optimizer.param_groups:
+                    group["lr"] = self.config.refit_rate(t)
+                losses.append(self.step(store))
+        finally:
+            torch.set_num_threads(threads)
         return losses
 
     def weights(self) -> dict[str, torch.Tensor]:
