@@ -161,12 +161,14 @@ def dry_run(preset: str, keys: list[str], workers: int) -> str:
         val_h = c.val_trials * (c.n_chunks // c.validate_every) * rates["eval_s_per_trial"] / 3600
         evals = c.eval_trials * 2 * (2 if c.composite else 1)
         eval_h = evals * rates["eval_s_per_trial"] / 3600
-        loop_h = max(collect_h, learn_h + val_h)  # collectors and learner work side by side
+        refit_h = c.refit_steps / rates["learner_updates_per_s"] / 3600  # after the last chunk: nothing beside it
+        loop_h = max(collect_h, learn_h + val_h) + refit_h  # collectors and learner work side by side
         total += loop_h + eval_h
         bound = "collectors" if collect_h >= learn_h + val_h else "learner"
+        refit = f", then a refit of {c.refit_steps:,} steps {refit_h:.1f} h" if c.refit_steps else ""
         lines.append(f"row {key}: ~{grasps:,} grasps: collection {collect_h:.1f} h with {n} collector(s), learning "
-                     f"{learn_h:.1f} h + validation {val_h:.1f} h ({bound}-bound), {evals:,} evaluation trials "
-                     f"({eval_h:.1f} h)")
+                     f"{learn_h:.1f} h + validation {val_h:.1f} h ({bound}-bound){refit}, {evals:,} evaluation "
+                     f"trials ({eval_h:.1f} h)")
     lines.append(f"total ~{total:.1f} h with {n} collector(s) at {rates['collector_grasps_per_s']:.1f} grasps/s each, "
                  f"{rates['learner_updates_per_s']:.0f} learner updates/s and {rates['eval_s_per_trial']:.2f} s an "
                  f"evaluation trial (measured here{'' if measured else ': defaults, no cpu rows cached yet'}); "
