@@ -123,6 +123,9 @@ def test_the_benchmark_refuses_unknown_presets_and_rows() -> None:
 
     (c1, l1), (c10, l10) = hours(1), hours(10)
     assert c10 == pytest.approx(c1 / 10, abs=0.1) and l10 == l1
+    # a refitted row's refit comes after its collection, and only there
+    assert "a refit of 4,500 steps" in ablation.dry_run("cpu10k", ["6u"], 1)
+    assert "refit" not in ablation.dry_run("paper", ["6"], 1)
     with pytest.raises(SystemExit):
         ablation.parse_args(["--ray-address", "auto"])  # without --backend ray
 
