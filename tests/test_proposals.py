@@ -113,3 +113,37 @@ def test_grasp_proposals_are_algorithm_1s_candidates_for_the_same_scene():
         pose_proposals(env, info, 8, "sample")
     with pytest.raises(ValueError, match="depth=True"):
         pose_proposals(env, {}, 8, "critic")
+
+
+def test_proposals_through_gymnasiums_and_sb3s_vector_envs() -> None:
+    """As outside code vectorises it: gym.make_vec with the wrapper (next-step autoreset), and SB3's DummyVecEnv
+    (reset at once, the terminal observation in info). Each env's proposals are its own scene's: after each
+    autoreset the proposals are a fresh scene's plans, not the repeated grasp of the terminal step."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    kwargs = {"control": "pose", "depth": True, "n_objects": 3}
+    vec = gym.make_vec("g2v/KukaInstanceGrasp-v0", num_envs=2, vectorization_mode="sync",
+                       wrappers=[lambda e: GraspProposals(e, n=4, source="depth")], **kwargs)
+    assert vec.single_observation_space[PROPOSALS_KEY].shape == (4, 3)
+    obs, _ = vec.reset(seed=[3, 4])
+    assert obs[PROPOSALS_KEY].shape == (2, 4, 3) and not np.array_equal(*obs[PROPOSALS_KEY])
+    for _ in range(2):  # a grasp (terminal: the grasp taken, repeated), then the autoreset's fresh proposals
+        taken = obs[PROPOSALS_KEY][:, 0]
+        obs, _, terminated, _, _ = vec.step(taken)
+        assert terminated.all() and np.array_equal(obs[PROPOSALS_KEY], np.repeat(taken[:, None], 4, axis=1))
+        obs, _, terminated, _, _ = vec.step(taken)  # ignored by the autoreset
+        assert not terminated.any() and len(np.unique(obs[PROPOSALS_KEY][0], axis=0)) > 1
+        assert vec.observation_space.contains(obs)
+    vec.close()
+    sb3 = DummyVecEnv([lambda s=s: GraspProposals(gym.make("g2v/KukaInstanceGrasp-v0", **kwargs), n=4,
+                                                  source="depth", seed=s) for s in (0, 1)])
+    sb3.seed(5)
+    obs = sb3.reset()
+    taken = obs[PROPOSALS_KEY][:, 1]
+    obs, _, dones, infos = sb3.step(taken)
+    # done: the returned observation is the next scene's (fresh proposals), the terminal one is in info
+    assert dones.all()
+    for i in range(2):
+        assert np.array_equal(infos[i]["terminal_observation"][PROPOSALS_KEY], np.tile(taken[i], (4, 1)))
+        assert len(np.unique(obs[PROPOSALS_KEY][i], axis=0)) > 1
+    sb3.close()
