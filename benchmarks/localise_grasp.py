@@ -66,6 +66,7 @@ class Config:
     n_objects: int = 6
     avoid_rejected: float = 0.5
     model: str = ""  # a checkpoint; "" is the shipped weights of image_size
+    check_model: str = ""  # a checkpoint whose outcome tower makes the keep check; "" is the model's own
     seed_offset: int = 0  # added to SEEDS (a second, untouched range of bins)
 
 
@@ -89,8 +90,9 @@ def run_config(config: Config) -> dict[str, Any]:
     env = gym.make("g2v/KukaInstanceGrasp-v0", object_split=config.split, image_size=config.image_size,
                    outcome_size=64, n_objects=config.n_objects, control="pose", depth=True, after_grasp="return")
     model = Grasp2Vec.load(config.model) if config.model else Grasp2Vec.pretrained(image_size=config.image_size)
-    grasper = LocalisingGrasper(model, threshold=config.threshold,
-                                planner=config.planner, avoid_rejected=config.avoid_rejected)
+    grasper = LocalisingGrasper(model, threshold=config.threshold, planner=config.planner,
+                                avoid_rejected=config.avoid_rejected,
+                                check_model=Grasp2Vec.load(config.check_model) if config.check_model else None)
     trials, seconds, seeds, skipped = [], [], [], 0
     for t in range(config.n_trials):
         seed = SEEDS[config.split] + config.seed_offset + t
@@ -100,7 +102,7 @@ def run_config(config: Config) -> dict[str, Any]:
             continue
         obs, info, images, ids = start_trial
         start = time.perf_counter()
-        trial = grasper.run(env, obs, info, goal=grasper.goal_embedding(np.stack(images)), goal_objects=ids)
+        trial = grasper.run(env, obs, info, goal_images=np.stack(images), goal_objects=ids)
         seconds.append(time.perf_counter() - start)
         trials.append(trial)
         seeds.append(seed)
@@ -145,10 +147,10 @@ def configs(args: argparse.Namespace) -> list[Config]:
         for split in SPLITS:
             rows.append(Config(f"depth_{size}px", split, size, n_trials=args.trials, **off))
     for spec in args.candidate:
-        name, path, threshold = candidate_spec(spec, args.candidate_threshold)
+        name, path, threshold, check = candidate_spec(spec, args.candidate_threshold)
         for split in SPLITS:
             rows.append(Config(name, split, planner=args.candidate_planner, threshold=threshold,
-                               n_trials=args.trials, model=path, **off))
+                               n_trials=args.trials, model=path, check_model=check, **off))
     for split in SPLITS:
         if args.ablation_trials:
             rows.append(Config("no_avoid_rejected_64px", split, avoid_rejected=0.0, n_trials=args.ablation_trials,
@@ -232,22 +234,25 @@ def main(args: argparse.Namespace) -> list[dict[str, Any]]:
     return results
 
 
-def candidate_spec(spec: str, default_threshold: float) -> tuple[str, str, float]:
-    """``NAME=CHECKPOINT`` or ``NAME=CHECKPOINT@THRESHOLD`` -> (name, checkpoint, keep threshold).
+def candidate_spec(spec: str, default_threshold: float) -> tuple[str, str, float, str]:
+    """``NAME=CHECKPOINT[,CHECK_CHECKPOINT][@THRESHOLD]`` -> (name, checkpoint, keep threshold, the checkpoint of
+    the keep check, "" for the first's own).
 
     Raises:
         ValueError: no name, no such file, or a threshold that is not a cosine.
     """
     name, _, rest = spec.partition("=")
-    path, at, thr = rest.rpartition("@") if "@" in rest else (rest, "", "")
+    paths, at, thr = rest.rpartition("@") if "@" in rest else (rest, "", "")
+    path, _, check = paths.partition(",")
     try:
         threshold = float(thr) if at else default_threshold
     except ValueError:
         threshold = float("nan")
-    if not name or not Path(path).is_file() or not -1.0 <= threshold <= 1.0:
+    if not name or not Path(path).is_file() or (check and not Path(check).is_file()) or not -1.0 <= threshold <= 1.0:
         raise ValueError(f"--candidate {spec!r}: expected NAME=CHECKPOINT of an existing file, optionally followed "
-                         "by @THRESHOLD (a keep threshold in [-1, 1])")
-    return name, path, threshold
+                         "by ,CHECKPOINT (an existing file: the keep check's model) and @THRESHOLD (a keep threshold "
+                         "in [-1, 1])")
+    return name, path, threshold, check
 
 
 def reference_rows(path: str, seed_offset: int, name: str = "depth_64px") -> list[dict[str, Any]]:
@@ -284,9 +289,10 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--curve-trials", type=int, default=100, help="trials per other keep threshold (0: skip)")
     p.add_argument("--thresholds", type=float, nargs="+", default=[0.6, 0.8, 0.9])
     p.add_argument("--composite-trials", type=int, default=150, help="trials of composite goals (0: skip)")
-    p.add_argument("--candidate", nargs="*", default=[], metavar="NAME=CHECKPOINT[@THRESHOLD]",
-                   help="extra rows: a 64 px embedding checkpoint, --trials a split, with --candidate-planner and its "
-                        "keep threshold (default --candidate-threshold), paired against depth_64px")
+    p.add_argument("--candidate", nargs="*", default=[], metavar="NAME=CHECKPOINT[,CHECK_CHECKPOINT][@THRESHOLD]",
+                   help="extra rows: a 64 px embedding checkpoint (and another whose outcome tower makes the keep "
+                        "check), --trials a split, with --candidate-planner and its keep threshold (default "
+                        "--candidate-threshold), paired against depth_64px")
     p.add_argument("--candidate-planner", default="critic", choices=["depth", "heatmap", "critic"])
     p.add_argument("--candidate-threshold", type=float, default=0.7)
     p.add_argument("--seed-offset", type=int, default=0,

@@ -65,9 +65,14 @@ def test_localise_grasp_benchmark_writes_json_and_markdown(tmp_path: Path) -> No
     _run("benchmarks/localise_grasp.py", "--trials", "2", "--sizes", "--reference", str(out), "--planner-trials", "0",
          "--ablation-trials", "0", "--curve-trials", "0", "--composite-trials", "0", "--critic-trials", "0",
          "--workers", "1", "--out", str(again), "--candidate-threshold", "0.5",
-         "--candidate", "same=g2v_sb3/weights/grasp2vec_small_64.pt@0.7", "--candidate-planner", "depth")
+         "--candidate", "same=g2v_sb3/weights/grasp2vec_small_64.pt@0.7",
+         "self_check=g2v_sb3/weights/grasp2vec_small_64.pt,g2v_sb3/weights/grasp2vec_small_64.pt@0.7",
+         "--candidate-planner", "depth")
     rerun = {(r["config"]["name"], r["config"]["split"]): r for r in json.loads(again.read_text())["results"]}
-    assert set(rerun) == {(n, s) for n in ("depth_64px", "same") for s in ("train", "test")}
+    assert set(rerun) == {(n, s) for n in ("depth_64px", "same", "self_check") for s in ("train", "test")}
+    for split in ("train", "test"):  # a keep check by a second copy of the same weights: the same trials
+        assert rerun["self_check", split]["config"]["check_model"].endswith("grasp2vec_small_64.pt")
+        assert rerun["self_check", split]["trials"] == rerun["same", split]["trials"]
     for split in ("train", "test"):
         assert rerun["depth_64px", split]["copied_from"] == str(out) and "copied_from" not in rerun["same", split]
         assert rerun["same", split]["config"]["threshold"] == 0.7  # its own threshold wins over the default

@@ -167,11 +167,15 @@ class LocalisingGrasper:
         avoid_rejected: after the check drops an object, later heatmaps of the trial use the goal vector minus
             this weight times the mean of the dropped outcomes' unit embeddings (scaled to the goal's norm), so
             that the peak leaves an object already judged wrong (it went back into the bin); 0 turns it off.
+        check_model: another grasp2vec model whose outcome tower makes the keep check (the cosine of its
+            embeddings of the outcome and the goal image); None: ``model``'s. One model may localise better and
+            another check better (a check whose threshold, calibrated on seen objects, holds on novel ones).
     """
 
     def __init__(self, model: Grasp2Vec, threshold: float | None = DEFAULT_THRESHOLD,
                  max_attempts: int = DEFAULT_MAX_ATTEMPTS, planner: str = "depth",
-                 avoid_rejected: float = DEFAULT_AVOID_REJECTED, critic: GraspCritic | None = None) -> None:
+                 avoid_rejected: float = DEFAULT_AVOID_REJECTED, critic: GraspCritic | None = None,
+                 check_model: Grasp2Vec | None = None) -> None:
         if threshold is not None and not (np.isfinite(threshold) and -1.0 <= threshold <= 1.0):
             raise ValueError(f"threshold={threshold!r}: expected None or a cosine in [-1, 1]")
         if isinstance(max_attempts, bool) or not isinstance(max_attempts, int) or max_attempts < 1:
@@ -186,6 +190,7 @@ class LocalisingGrasper:
             raise ValueError(f"avoid_rejected={avoid_rejected!r}: expected a weight >= 0")
         self.avoid_rejected = float(avoid_rejected)
         self.critic = critic if critic is not None or planner != "critic" else load_critic()
+        self.check_model = check_model.eval() if check_model is not None else None
 
     # -- embedding ------------------------------------------------------------------------------------------
     @torch.no_grad()
@@ -193,19 +198,21 @@ class LocalisingGrasper:
         """The goal vector of one goal image ``(H, W, 3)``, or the mean of several unit embeddings (a composite
         goal: the paper averages two goals' embeddings).
         """
-        images = np.asarray(goal_images)
-        images = images[None] if images.ndim == 3 else images
-        z = self.model.embed_outcome(images).cpu().numpy().astype(np.float64)
-        z /= np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-8)
-        return z.mean(axis=0)
+        return _mean_unit(self.model, goal_images)
+
+    def check_embedding(self, goal_images: np.ndarray | Sequence[np.ndarray]) -> np.ndarray:
+        """:meth:`goal_embedding` by the check's model (``check_model``, else ``model``): what outcomes are
+        compared with.
+        """
+        return _mean_unit(self.check_model or self.model, goal_images)
 
     def unit_outcome(self, outcome: np.ndarray) -> np.ndarray:
         """``phi_o(outcome)``, normalised."""
         return self.goal_embedding(outcome)
 
     def similarity(self, outcome: np.ndarray, goal: np.ndarray) -> float:
-        """Cosine of ``phi_o(outcome)`` and the goal vector."""
-        return _cosine(self.unit_outcome(outcome), goal)
+        """Cosine of the check model's ``phi_o(outcome)`` and the goal vector (:meth:`check_embedding`)."""
+        return _cosine(self.check_embedding(outcome), goal)
 
     @torch.no_grad()
     def heatmap(self, scene: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -274,15 +281,20 @@ class LocalisingGrasper:
 
     # -- a trial --------------------------------------------------------------------------------------------
     def run(self, env: gym.Env, obs: dict[str, np.ndarray], info: dict[str, Any],
-            goal: np.ndarray | None = None, goal_objects: Sequence[int] | None = None) -> Trial:
+            goal: np.ndarray | None = None, goal_objects: Sequence[int] | None = None,
+            goal_images: np.ndarray | None = None) -> Trial:
         """Run one trial on an instance env just reset: up to ``max_attempts`` grasps of the same bin and goal.
 
         Args:
             env: ``g2v/KukaInstanceGrasp-v0`` (or a wrapper of it) made with ``control="pose"`` and ``depth=True``.
             obs: the observation of its last ``reset``.
             info: the info of that ``reset``.
-            goal: the goal vector (:meth:`goal_embedding`); None: the embedding of ``obs["desired_goal"]``.
+            goal: the goal vector (:meth:`goal_embedding`); None: the embedding of ``goal_images``, else of
+                ``obs["desired_goal"]``.
             goal_objects: the objects that count as the goal, for scoring (default ``info["goal_object"]``).
+            goal_images: the goal's image(s) ``(H, W, 3)`` or ``(K, H, W, 3)`` (a composite goal); default
+                ``obs["desired_goal"]``. With a ``check_model`` the check embeds them; without one, a given
+                ``goal`` vector serves both.
 
         Returns:
             The trial's attempts and result.
@@ -292,7 +304,12 @@ class LocalisingGrasper:
             raise ValueError(f"env={env!r}: expected g2v/KukaInstanceGrasp-v0 with control='pose' and depth=True")
         if "scene_depth" not in info:
             raise ValueError("info without scene_depth: pass the info of the env's last reset")
-        goal_vec = self.goal_embedding(obs["desired_goal"]) if goal is None else np.asarray(goal, np.float64)
+        images = obs["desired_goal"] if goal_images is None else goal_images
+        if goal is not None and goal_images is None and self.check_model is not None:
+            raise ValueError("a goal vector without goal_images: a check_model embeds the goal images itself; "
+                             "pass goal_images (or no goal, to use obs['desired_goal'])")
+        goal_vec = self.goal_embedding(images) if goal is None else np.asarray(goal, np.float64)
+        check_vec = goal_vec if self.check_model is None else self.check_embedding(images)
         targets = tuple(int(o) for o in (goal_objects if goal_objects is not None else [info["goal_object"]]))
         attempts: list[Attempt] = []
         failed: list[GraspPlan] = []
@@ -306,7 +323,8 @@ class LocalisingGrasper:
             obs, _, _, _, info = env.step(action)
             held = bool(info["grasp_success"])
             outcome_unit = self.unit_outcome(obs["achieved_goal"]) if held else None
-            sim = _cosine(outcome_unit, goal_vec) if outcome_unit is not None else float("nan")
+            sim = float("nan") if outcome_unit is None else _cosine(outcome_unit, check_vec) \
+                if self.check_model is None else self.similarity(obs["achieved_goal"], check_vec)
             kept = held and (self.threshold is None or sim >= self.threshold)
             mask = info.get("pregrasp_mask")
             seed_object = int(mask[plan.seed_pixel]) if mask is not None else -1
@@ -320,6 +338,16 @@ class LocalisingGrasper:
                 rejected.append(outcome_unit)
             obs, info = env.reset(options={"same_goal": True})  # drops what it held back into the bin
         return Trial(tuple(attempts), targets)
+
+
+@torch.no_grad()
+def _mean_unit(model: Grasp2Vec, goal_images: np.ndarray | Sequence[np.ndarray]) -> np.ndarray:
+    """The mean of the unit ``phi_o`` embeddings of one image ``(H, W, 3)`` or several."""
+    images = np.asarray(goal_images)
+    images = images[None] if images.ndim == 3 else images
+    z = model.embed_outcome(images).cpu().numpy().astype(np.float64)
+    z /= np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-8)
+    return z.mean(axis=0)
 
 
 def _cosine(unit: np.ndarray, goal: np.ndarray) -> float:
