@@ -55,6 +55,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                    help="other LoopConfig settings of the refit, VALUE as JSON (e.g. precision='\"bfloat16\"' "
                         "goal_image_size=32)")
     p.add_argument("--save", type=Path, default=None, help="also save the refitted policy here (InstanceGraspPolicy)")
+    p.add_argument("--wait-row", type=float, default=0.0, metavar="SECONDS",
+                   help="wait up to this long for the row's trials (a row still evaluating beside this refit)")
     p.add_argument("--out", type=Path, default=RESULTS / "refit_run.json")
     args = p.parse_args(argv)
     chunks = sorted((args.run / "chunks").glob("chunk_*.pt"))
@@ -117,11 +119,21 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         for name, split in SPLITS.items():
             trials = evaluate_file((str(path), config.to_dict(), split, args.trials, False))
             (kept / f"trials_{name}.json").write_text(json.dumps(trials))
-            own = json.loads((args.row / f"trials_{name}.json").read_text())
+            own = json.loads(_wait_for(args.row / f"trials_{name}.json", args.wait_row).read_text())
             entry[name] = paired(trials, own)
             print(f"refit {args.steps} steps, {name}: {paired_line(entry[name])}", flush=True)
     return common.replace_run(args.out, entry, lambda r: (r["run"], r["steps"], r["lr"], r.get("sample_seed", 0),
                                                            json.dumps(r.get("settings", {}), sort_keys=True)))
+
+
+def _wait_for(path: Path, seconds: float) -> Path:
+    """``path``, once it exists (polled for up to ``seconds``; FileNotFoundError after that)."""
+    deadline = time.monotonic() + seconds
+    while not path.exists() and time.monotonic() < deadline:
+        time.sleep(10)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: the row's trials are not there (waited {seconds:.0f} s; --wait-row)")
+    return path
 
 
 if __name__ == "__main__":
