@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from benchmarks import common
-from benchmarks.ablation_rows import PAPER_COMPOSITE, ROWS, TABLE_ROWS
+from benchmarks.ablation_rows import PAPER_COMPOSITE, ROWS, TABLE_ROWS, U_ROWS
 
 RESULTS = common.RESULTS_DIR
 
@@ -50,9 +50,11 @@ def markdown(preset: str, rows: dict[str, dict[str, Any]]) -> str:
     lines = [f"# Table 2 (`--preset {preset}`): instance grasping success, %, ± one standard error", "",
              "| # | goal conditioning | labels | seen | unseen | paper seen | paper unseen | grasps | best at | wall |",
              "|---|---|---|---|---|---|---|---|---|---|"]
+    # the placeholders of rows not run yet: the ~10k table's once any of its rows ran, else the paper's rows
+    table = U_ROWS if any(k in rows for k in U_ROWS) else TABLE_ROWS
     for key, spec in ROWS.items():
         r = rows.get(key)
-        if r is None and key not in TABLE_ROWS:
+        if r is None and key not in table:
             continue
         paper = spec.paper or ("", "")
         wall = f"{r.get('wall_s', float('nan')) / 60:.0f} min" if r else "-"
@@ -61,15 +63,17 @@ def markdown(preset: str, rows: dict[str, dict[str, Any]]) -> str:
                      f"{paper[0]} | {paper[1]} | {r['grasps'] if r else '-'} | {best} | {wall} |")
     lines += ["", "Composite goals (mean of two goals' unit embeddings; success if either rises):", "",
               "| policy | seen | unseen | paper seen | paper unseen |", "|---|---|---|---|---|"]
-    for key, name in (("8", "row 8 (phi_o(g))"), ("1", "row 1 (indiscriminate: the chance of lifting either)")):
+    x = "u" if table is U_ROWS else ""
+    for key, name in ((f"8{x}", f"row 8{x} (phi_o(g))"),
+                      (f"1{x}", f"row 1{x} (indiscriminate: the chance of lifting either)")):
         r = rows.get(key)
-        paper = PAPER_COMPOSITE if key == "8" else ("", "")
+        paper = PAPER_COMPOSITE if key.startswith("8") else ("", "")
         lines.append(f"| {name} | {_cell(r, 'composite_seen')} | {_cell(r, 'composite_unseen')} | {paper[0]} | "
                      f"{paper[1]} |")
     n = {r["seen"]["n"] for r in rows.values()} | {r["unseen"]["n"] for r in rows.values()}
     lines += ["", f"Trials a cell: {sorted(n)}; the evaluation bins are the same for every row (paired)."
               " 'grasps': collected in training; 'best at': grasps at the checkpoint chosen on seen-object validation."]
-    if any(key not in rows for key in TABLE_ROWS):
+    if any(key not in rows for key in table):
         lines.append(f"Missing rows (`-`) are not run yet: `python benchmarks/ablation.py --preset {preset} --rows "
                      "KEYS`.")
     return "\n".join(lines) + "\n"

@@ -149,10 +149,10 @@ ROWS: dict[str, Row] = {
                     learner=(*STUDY_LEARNER, *REFIT, *GRASP_CRITIC)) for k in ("2", "6")},
     **{f"{k}t": Row(f"{k}t", "image", _SCHEMES[k][0], _SCHEMES[k][1], paper=PAPER[k],
                     learner=(*STUDY_LEARNER, *REFIT, *CRITIC_AT_TEST)) for k in ("2", "6")},
-    **{f"{k}u": Row(f"{k}u", "image", s, name, es, paper=PAPER[k], learner=_u_learner(s, "image"))
-       for k, (s, name, es) in _SCHEMES.items()},
     "1u": Row("1u", "none", LabelScheme(goal_free=True), "n/a", composite=True, paper=PAPER["1"],
               learner=_u_learner(LabelScheme(goal_free=True), "none")),
+    **{f"{k}u": Row(f"{k}u", "image", s, name, es, paper=PAPER[k], learner=_u_learner(s, "image"))
+       for k, (s, name, es) in _SCHEMES.items()},
     "8u": Row("8u", "embedding", _SCHEMES["6"][0], _SCHEMES["6"][1], composite=True, paper=PAPER["8"],
               learner=_u_learner(_SCHEMES["6"][0], "embedding")),
 }
