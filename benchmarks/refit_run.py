@@ -109,7 +109,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                              "tuples": len(store.tuples), "refit_s": refit_s,
                              "mean_loss": float(np.mean(losses)), "last_loss": float(np.mean(losses[-100:])),
                              "date": time.strftime("%Y-%m-%d")}
-    tag = "".join(f"_{k}{v}" for k, v in sorted(overrides.items()))
+    tag = "".join(f"_{k}{v}" for k, v in sorted(overrides.items())) + ("" if args.threads == 2 else f"_t{args.threads}")
     kept = args.out.parent / args.out.stem / f"{args.run.name}_{args.steps}_{args.sample_seed}{tag}"
     kept.mkdir(parents=True, exist_ok=True)
     meta = {"name": f"{config.name}, refitted {args.steps} steps", "refit_steps": args.steps,
@@ -123,7 +123,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             entry[name] = paired(trials, own)
             print(f"refit {args.steps} steps, {name}: {paired_line(entry[name])}", flush=True)
     return common.replace_run(args.out, entry, lambda r: (r["run"], r["steps"], r["lr"], r.get("sample_seed", 0),
-                                                           json.dumps(r.get("settings", {}), sort_keys=True)))
+                                                           json.dumps(r.get("settings", {}), sort_keys=True),
+                                                           r.get("threads", 2)))
 
 
 def _wait_for(path: Path, seconds: float) -> Path:
