@@ -323,8 +323,12 @@ class LocalisingGrasper:
             obs, _, _, _, info = env.step(action)
             held = bool(info["grasp_success"])
             outcome_unit = self.unit_outcome(obs["achieved_goal"]) if held else None
-            sim = float("nan") if outcome_unit is None else _cosine(outcome_unit, check_vec) \
-                if self.check_model is None else self.similarity(obs["achieved_goal"], check_vec)
+            if outcome_unit is None:
+                sim = float("nan")
+            elif self.check_model is None:  # the localising model's embedding, already made, checks
+                sim = _cosine(outcome_unit, check_vec)
+            else:
+                sim = self.similarity(obs["achieved_goal"], check_vec)
             kept = held and (self.threshold is None or sim >= self.threshold)
             mask = info.get("pregrasp_mask")
             seed_object = int(mask[plan.seed_pixel]) if mask is not None else -1
