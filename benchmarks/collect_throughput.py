@@ -245,10 +245,12 @@ def measure_baseline(split: str, after_grasp: str, args: Args) -> Measurement:
     triplets: list[list[np.ndarray]] = []
     n_attempts = 0
     start = time.perf_counter()
-    while time.perf_counter() - start < args.baseline_seconds:
+    # At least one grasp whatever the clock says, as g2v-collect's worker (a loaded machine may spend a short
+    # window on the first bin's set-up).
+    while n_attempts == 0 or time.perf_counter() - start < args.baseline_seconds:
         naive.new_bin()
         for _ in range(args.grasps_per_bin):
-            if time.perf_counter() - start >= args.baseline_seconds or not naive.bodies:
+            if not naive.bodies or (n_attempts and time.perf_counter() - start >= args.baseline_seconds):
                 break
             success, _, images = naive.grasp()
             n_attempts += 1

@@ -19,7 +19,7 @@ __version__ = "0.1.0"
 
 _ENVS = {
     "g2v/KukaBinGrasp-v0": "g2v_envs.envs:KukaBinGraspEnv",
-    "g2v/KukaInstanceGrasp-v0": "g2v_envs.envs:KukaInstanceGraspEnv",
+    "g2v/KukaInstanceGrasp-v0": "g2v_envs.instance_env:KukaInstanceGraspEnv",
 }
 
 for _env_id, _entry_point in _ENVS.items():

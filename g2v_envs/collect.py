@@ -105,7 +105,8 @@ def run_worker(
         config: the collection.
         worker: this worker's index.
         progress: receives ``("start", worker, n_triplets)`` once and ``("grasp", worker, success)`` per attempt.
-        time_limit_s: stop after this long (the shard stays resumable); None: run to the share.
+        time_limit_s: stop after this long, once at least one grasp was tried (the shard stays resumable); None:
+            run to the share.
 
     Raises:
         ShardError: the shard is unreadable, foreign, written with other arguments, or holds more than the share.
@@ -129,7 +130,9 @@ def run_worker(
                 policy = factory(env)
                 bin_index = next_bin
                 while shard.n_triplets < share:
-                    if time_limit_s is not None and time.perf_counter() - start > time_limit_s:
+                    # The clock stops a worker once it has tried a grasp: on a loaded machine a short limit could
+                    # run out while the env starts, and a measurement of no grasps says nothing.
+                    if n_attempts and time_limit_s is not None and time.perf_counter() - start > time_limit_s:
                         break
                     n_attempts += _run_one_bin(env, policy, config, worker, bin_index, shard, share, start,
                                                time_limit_s, progress)

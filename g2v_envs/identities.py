@@ -9,7 +9,7 @@ One registry serves every env of a process (:data:`IMAGE_IDENTITIES`): SB3 asks 
 score every env's transitions, so an env must know the images its siblings made. Object ids are unique across
 splits and object sets, so envs of different configurations share it safely. Envs in other processes
 (``SubprocVecEnv`` workers) are not seen; their images fall back to the image comparison of
-:meth:`g2v_envs.envs.KukaInstanceGraspEnv.compute_reward`.
+:meth:`g2v_envs.instance_env.KukaInstanceGraspEnv.compute_reward`.
 
 Example:
     >>> import numpy as np

@@ -433,6 +433,15 @@ def test_the_old_import_paths_name_the_moved_objects() -> None:
         assert getattr(data_module, name) is getattr(shards_module, name), name
     for name in ("lifted_objects", "holds_goal"):
         assert getattr(envs_module, name) is getattr(info_module, name), name
+    # The instance env moved to g2v_envs.instance_env and the shard records to g2v_envs.shard_records.
+    import g2v_envs.instance_env as instance_module
+    import g2v_envs.shard_records as records_module
+
+    assert envs_module.KukaInstanceGraspEnv is instance_module.KukaInstanceGraspEnv
+    for name in ("BinRecord", "ShardError", "ShardInfo", "Triplet", "TripletBatch", "TripletShapes"):
+        assert getattr(shards_module, name) is getattr(records_module, name), name
+    with pytest.raises(AttributeError, match="no attribute 'NoSuchEnv'"):
+        _ = envs_module.NoSuchEnv
     assert callable(collect_module.run_worker) and callable(collect_module.collect)
 
 
