@@ -373,7 +373,9 @@ def test_oracle_labels_teach_instance_grasping_beyond_the_indiscriminate_chance(
     assert oracle["seen"]["success"] > blind["seen"]["success"] + 0.15, (oracle["seen"], blind["seen"])
 
 
-@pytest.mark.parametrize(("name", "conditioning"), [("row8", "embedding"), ("raw_10k", "image")])
+@pytest.mark.parametrize(("name", "conditioning"),
+                         [("row8", "embedding"), ("raw_10k", "image"), ("row7_10k", "image"),
+                          ("row8_10k", "embedding")])
 def test_the_shipped_policy_scores_grasps_of_the_goal_object_above_the_others(name: str, conditioning: str) -> None:
     """On 20 bins of seen objects, with goals made as Algorithm 1 makes them (an indiscriminate grasp's outcome),
     the shipped critic's mean Q of the proposals that land on the goal object beats that of the other proposals in
@@ -471,6 +473,11 @@ def test_the_shipped_policies_load_by_name_and_differ_only_by_the_settings_named
     row8, critic = policies["row8"], policies["row8_critic"]
     raw = policies["raw_10k"]  # the raw-image critic, as it was evaluated: the grasp critic's proposals, as planned
     assert (raw.critic.conditioning, raw.proposer, raw.jitter) == ("image", "critic", 0)
+    # The ~10k table's rows 7u and 8u, as their rows evaluated them (their row folders hold the same checkpoints).
+    row7, row8_10k = policies["row7_10k"], policies["row8_10k"]
+    assert (row7.critic.conditioning, row8_10k.critic.conditioning) == ("image", "embedding")
+    assert row7.proposer == row8_10k.proposer == "critic" and row7.jitter == row8_10k.jitter == 0
+    assert (row7.meta["name"], row8_10k.meta["name"], row8_10k.meta["grasps"]) == ("row 7u", "row 8u", 10033)
     assert (row8.proposer, row8.jitter) == ("depth", 3) and (critic.proposer, critic.jitter) == ("critic", 0)
     assert critic.grasp_critic is not None and row8.selection == critic.selection == "proposals"
     for key, value in row8.critic.state_dict().items():  # the same weights
