@@ -180,10 +180,16 @@ COMPARISONS: list[tuple[str, str, str]] = [
     ("5u", "3u", "ES (autoencoder) against PL"), ("6u", "3u", "ES (grasp2vec) against PL"),
     ("7u", "3u", "Aux + ES against PL"), ("8u", "3u", "phi_o(g) and ES against PL (raw image CNN)"),
     ("8u", "6u", "phi_o(g) against the raw image CNN, both PL + ES"),
+    ("7u", "6u", "the auxiliary goal's ES label against none (raw image CNN, PL + ES)"),
+    ("2u", "7u", "oracle against PL + Aux + ES"),
+    ("7u", "8u", "the raw image CNN (PL + Aux + ES) against phi_o(g) (PL + ES)"),
+    ("6u", "4u", "ES (grasp2vec) against Aux(0)"), ("7u", "4u", "Aux + ES against Aux(0)"),
     ("8u", "cpu:8", "phi_o(g) at ~10k grasps (a 4,500-step refit) against row 8 of the cpu preset"),
     ("1u", "cpu:1", "indiscriminate at ~10k grasps (the grasp critic's proposals) against row 1 of the cpu preset"),
     # policies outside the presets' rows, paired on the same trials
     ("6u", "raw_10k", "the loop's 4,500-step refit against the shipped raw_10k (6t's store refitted offline)"),
+    ("7u", "raw_10k", "row 7u (shipped as row7_10k) against the shipped default raw_10k"),
+    ("8u", "raw_10k", "row 8u (shipped as row8_10k) against the shipped default raw_10k"),
     ("sb3_door", "8", "the SB3 door (QTOpt + GoalRelabelingReplayBuffer, row 8's critic) against row 8"),
     ("sb3_door", "row8_critic", "the SB3 door against row 8's critic, both on the grasp critic's proposals"),
 ]
