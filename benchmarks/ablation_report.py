@@ -349,6 +349,48 @@ def comparison_markdown(found: list[dict[str, Any]], goals: list[dict[str, Any]]
     return "\n".join(lines) + "\n"
 
 
+# -- the labels against the simulation's truth ------------------------------------------------------------------
+#: The kinds of tuple in a row's ``label_quality``, in the table's order (the learner's ``LABEL_KINDS``, and all).
+LABEL_KINDS = ("commanded", "posthoc", "auxiliary", "goal_set", "all")
+
+
+def label_quality(preset: str, rows: dict[str, dict[str, Any]], results: Path = RESULTS) -> dict[str, dict[str, Any]]:
+    """Each row's labels read against the simulation's truth: its ``result.json``'s ``label_quality`` (rows run
+    since the loop records it), else ``ablation_<preset>_labels.json`` (``benchmarks/label_quality.py``, from the
+    row's run folder). Rows with neither are left out.
+    """
+    path = results / f"ablation_{preset}_labels.json"
+    saved = json.loads(path.read_text())["rows"] if path.exists() else {}
+    out = {}
+    for key in ROWS:
+        r = rows.get(key)
+        if r is not None and "label_quality" in r:
+            out[key] = {"labels": r["labels"], "quality": r["label_quality"]}
+        elif key in saved:
+            out[key] = saved[key]
+    return out
+
+
+def label_markdown(rows: dict[str, dict[str, Any]]) -> str:
+    """:func:`label_quality`'s figures as a markdown table, one line per row and kind of tuple."""
+    lines = ["Labels against the simulation's truth (every stored tuple; 'true': the grasp lifted the object the "
+             "goal shows, or for a goal-free tuple anything; 'wrong': the reward on the other side of 0.5 from the "
+             "truth):", "",
+             "| row | labels | tuple | n | true, % | mean reward if true | mean reward if false | wrong, % |",
+             "|---|---|---|---|---|---|---|---|"]
+
+    def f(v: float | None) -> str:
+        return "-" if v is None else f"{v:.2f}"
+
+    for key, r in rows.items():
+        for kind in LABEL_KINDS:
+            q = r["quality"].get(kind)
+            if q is not None:
+                lines.append(f"| {key} | {r['labels']} | {kind} | {q['n']} | {100 * q['true']:.1f} | "
+                             f"{f(q['mean_if_true'])} | {f(q['mean_if_false'])} | {100 * q['wrong']:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
 _BLUE, _ORANGE, _BLACK, _GREY = (200, 110, 30), (30, 140, 240), (0, 0, 0), (150, 150, 150)
 
 
@@ -428,6 +470,10 @@ def report(preset: str, results: Path = RESULTS) -> dict[str, Any]:
     summary["grasp_breakdown"] = grasp_breakdown(preset, list(rows), results)
     text = markdown(preset, rows) + "\n" + comparison_markdown(summary["comparisons"], summary["targets"],
                                                                 summary["grasp_breakdown"])
+    quality = label_quality(preset, rows, results)
+    if quality:
+        summary["label_quality"] = quality
+        text += "\n" + label_markdown(quality)
     results.mkdir(parents=True, exist_ok=True)
     (results / f"ablation_{preset}.json").write_text(json.dumps(summary, indent=1))
     (results / f"ablation_{preset}.md").write_text(text)
@@ -439,5 +485,5 @@ def report(preset: str, results: Path = RESULTS) -> dict[str, Any]:
 
 
 __all__ = ["COMPARISONS", "EXTERNAL_TRIALS", "bar_plot", "cached_dir", "comparison_markdown", "comparisons",
-           "curve_plot", "gather", "grasp_breakdown", "load_trials", "markdown", "paired_difference", "paired_rows",
-           "report", "targets"]
+           "curve_plot", "gather", "grasp_breakdown", "label_markdown", "label_quality", "load_trials", "markdown",
+           "paired_difference", "paired_rows", "report", "targets"]

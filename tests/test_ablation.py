@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks import ablation, ablation_report, ablation_rows
+from benchmarks import ablation, ablation_report, ablation_rows, label_quality
 from g2v_sb3.reward.labels import LabelScheme
 
 COMMITTED = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
@@ -92,6 +92,15 @@ def test_the_smoke_preset_runs_every_row_and_writes_the_report(tmp_path: Path) -
     assert "| 6 | raw image CNN | PL + ES (grasp2vec) |" in md and "80.1" in md
     for name in ("ablation_smoke.png", "ablation_smoke_curves.png", "ablation_smoke.json"):
         assert (tmp_path / "results" / name).stat().st_size > 0
+    # Each row's labels against the simulation's truth: in its result and the report, and rebuilt from its run
+    # folder's chunks by benchmarks/label_quality.py to the same figures; the oracle's commanded labels are true.
+    assert set(summary["label_quality"]) == set(ablation_rows.TABLE_ROWS)
+    assert "Labels against the simulation's truth" in md
+    rebuilt = label_quality.main(["--preset", "smoke", "--work", str(tmp_path / "work"), "--results",
+                                  str(tmp_path / "labels")])
+    for key in ablation_rows.TABLE_ROWS:
+        assert rebuilt["rows"][key]["quality"] == summary["label_quality"][key]["quality"], key
+    assert summary["label_quality"]["2"]["quality"]["commanded"]["wrong"] == 0.0
     # Cached rows are read back, not rerun; a cached row made with other settings is refused.
     again = ablation.run_row("smoke", "3", tmp_path / "work", 0, 0, tmp_path / "results")
     assert again["seen"] == summary["rows"]["3"]["seen"]

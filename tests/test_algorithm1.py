@@ -185,6 +185,36 @@ def test_every_stored_label_is_algorithm_1s_and_the_oracles_are_true(oracle_bins
     commanded_grasped = sum(r["grasped"] and r["goal"] >= 0 for r in records)
     failed_commanded = sum((not r["grasped"]) and r["goal"] >= 0 for r in records)
     assert len(store.tuples) == n_grasped + commanded_grasped + failed_commanded
+    quality = store.label_quality()  # the oracle's scores are the truth: none of its commanded labels is wrong
+    assert quality["commanded"]["wrong"] == 0.0 and quality["commanded"]["n"] == commanded_grasped + failed_commanded
+
+
+def test_label_quality_counts_each_kind_of_label_against_the_simulations_truth_by_hand() -> None:
+    """A hand-made bin under PL + Aux(0): two goal-phase holds (objects 1 and 2), a failed goal-phase grasp, an
+    instance grasp that lifts object 2 while g' shows object 2 (Aux(0)'s zero is wrong), one whose gripper check is
+    fooled (it holds nothing: its posthoc 1 is wrong, its Aux(0) zero right), and a failed one."""
+    config = LoopConfig(**TINY, labels=LabelScheme(pl=True, aux="zero"))
+    image = np.zeros((64, 64, 3), np.uint8)
+
+    def record(k: int, held: tuple[int, ...] | None, goal: int = -1, other: int = -1) -> dict:
+        grasped = held is not None
+        return {"bin": 0, "k": k, "scene": image, "action": np.zeros(3, np.float32), "grasped": grasped,
+                "held": held or (), "goal": goal, "other": other, "source": "goal_phase" if k < 3 else "policy",
+                "outcome": image + k if grasped else None, "emb": np.eye(128, dtype=np.float32)[k]}
+
+    records = [record(0, (1,)), record(1, (2,), goal=0), record(2, None, goal=0),
+               record(3, (2,), goal=0, other=1), record(4, (), goal=1, other=0), record(5, None, goal=0, other=1)]
+    store = TupleStore(config, lambda images: np.zeros((len(images), 1), np.float16))
+    store.add_chunk(records)
+    q = store.label_quality()
+    assert set(q) == {"commanded", "posthoc", "auxiliary", "all"}
+    # commanded: the two failed grasps' zeros, both true
+    assert q["commanded"] == {"n": 2, "true": 0.0, "mean_if_true": None, "mean_if_false": 0.0, "wrong": 0.0}
+    # posthoc: four holds labelled 1 with their own outcome; the fooled one lifted nothing
+    assert q["posthoc"] == {"n": 4, "true": 0.75, "mean_if_true": 1.0, "mean_if_false": 1.0, "wrong": 0.25}
+    # auxiliary: k3's g' (k1's outcome) shows object 2, which k3 lifted; k4's g' shows object 1, not lifted
+    assert q["auxiliary"] == {"n": 2, "true": 0.5, "mean_if_true": 0.0, "mean_if_false": 0.0, "wrong": 0.5}
+    assert q["all"]["n"] == 8 and q["all"]["true"] == 0.5 and q["all"]["wrong"] == 0.25
 
 
 def test_labelling_the_goal_set_adds_every_other_goal_after_each_hold_with_the_oracles_truth(oracle_bins) -> None:

@@ -19,6 +19,11 @@ from g2v_sb3.instance.algorithm1.config import LoopConfig, make_critic
 from g2v_sb3.instance.algorithm1.labels import algorithm1_labels, grasp_score
 from g2v_sb3.instance.critic import InstanceGraspPolicy
 from g2v_sb3.representation.embedding import Grasp2Vec, to_float_images
+from g2v_sb3.reward.labels import Label
+
+#: The kinds of labelled tuple :meth:`TupleStore.label_quality` reports: Algorithm 1's three and ``label_goal_set``'s.
+LABEL_KINDS = {int(Label.COMMANDED): "commanded", int(Label.POSTHOC): "posthoc", int(Label.AUXILIARY): "auxiliary",
+               3: "goal_set"}
 
 
 class TupleStore:
@@ -40,6 +45,10 @@ class TupleStore:
         self.similarity_embeddings: list[np.ndarray] = []  # unit embeddings of the run's ES model
         self.goal_shows: list[tuple[int, ...]] = []
         self.tuples: list[tuple[int, int, float]] = []
+        # per tuple, for label_quality only: its kind (LABEL_KINDS) and the simulation's truth (the grasp held
+        # the object the goal shows; for a goal-free tuple, it held something). Never read by the learner.
+        self.tuple_kinds: list[int] = []
+        self.tuple_truth: list[bool] = []
         self.n_grasps = 0
         self.label_counts: dict[str, int] = {"positive": 0, "zero": 0, "soft": 0}
         self._flat: tuple[np.ndarray, ...] | None = None
@@ -65,15 +74,19 @@ class TupleStore:
             goal = goal_slot.get((r["bin"], r["goal"])) if r["goal"] >= 0 else None
             other = goal_slot.get((r["bin"], r["other"])) if r["other"] >= 0 else None
             scores = [self._score(g, slot) if (g is not None and slot is not None) else None for g in (goal, other)]
-            for g, reward in algorithm1_labels(scheme, r["grasped"], goal, other, slot, *scores):
-                self._add(base + i, -1 if g is None else g, reward)
+            kinds = scheme.labels_of(r["grasped"], goal is not None, other is not None)
+            labelled = algorithm1_labels(scheme, r["grasped"], goal, other, slot, *scores)
+            for kind, (g, reward) in zip(kinds, labelled, strict=True):
+                self._add(base + i, -1 if g is None else g, reward, int(kind), r["held"])
         if self.config.label_goal_set:
             self._label_goal_sets(records, base, goal_slot)
         self.n_grasps += len(records)
         self._flat = None
 
-    def _add(self, grasp: int, goal: int, reward: float) -> None:
+    def _add(self, grasp: int, goal: int, reward: float, kind: int, held: Sequence[int]) -> None:
         self.tuples.append((grasp, goal, reward))
+        self.tuple_kinds.append(kind)
+        self.tuple_truth.append(bool(held) if goal < 0 else bool(set(self.goal_shows[goal]) & set(held)))
         key = "positive" if reward == 1.0 else "zero" if reward == 0.0 else "soft"
         self.label_counts[key] += 1
 
@@ -96,7 +109,27 @@ class TupleStore:
                 if s not in done:
                     score = self._score(s, own)
                     assert score is not None  # noqa: S101 - LoopConfig requires a scheme that scores goals
-                    self._add(base + i, s, float(np.clip(score, 0.0, 1.0)))
+                    self._add(base + i, s, float(np.clip(score, 0.0, 1.0)), 3, r["held"])
+
+    def label_quality(self) -> dict[str, dict[str, float | int | None]]:
+        """How the stored labels read against the simulation's truth, by kind of tuple (:data:`LABEL_KINDS`) and
+        over all tuples: ``n``; ``true`` (the share whose truth is 1: the grasp held the object the goal shows);
+        ``mean_if_true`` / ``mean_if_false`` (the mean reward where the truth is 1 / 0; None where there is none);
+        ``wrong`` (the share whose reward is on the other side of 0.5 from the truth). A label rule is only as good
+        as these: Aux(0)'s zeros are wrong where the auxiliary goal shows an object the grasp lifted.
+        """
+        kinds, truth = np.asarray(self.tuple_kinds, np.int64), np.asarray(self.tuple_truth, bool)
+        reward = np.asarray([t[2] for t in self.tuples], np.float64)
+        out: dict[str, dict[str, float | int | None]] = {}
+        for name, keep in [(n, kinds == k) for k, n in LABEL_KINDS.items()] + [("all", np.ones(len(kinds), bool))]:
+            if not keep.any():
+                continue
+            t, r = truth[keep], reward[keep]
+            out[name] = {"n": int(keep.sum()), "true": float(t.mean()),
+                         "mean_if_true": float(r[t].mean()) if t.any() else None,
+                         "mean_if_false": float(r[~t].mean()) if (~t).any() else None,
+                         "wrong": float(((r >= 0.5) != t).mean())}
+        return out
 
     def _score(self, goal: int, outcome: int) -> float | None:
         """Goal slot ``goal`` scored against outcome slot ``outcome`` (:func:`grasp_score`)."""
@@ -190,4 +223,4 @@ class Learner:
         return self.config.make_policy(critic, self.g2v, evaluate=True)
 
 
-__all__ = ["Learner", "TupleStore"]
+__all__ = ["LABEL_KINDS", "Learner", "TupleStore"]
