@@ -14,6 +14,8 @@ Configurations:
   and matrix products in bfloat16, weights and Adam in float32).
 - ``pooled_2t``, ``pooled_bf16_2t``: on two torch threads (the refit's ``refit_threads=2``: the collectors are idle
   by then).
+- ``pooled_s2``, ``pooled_s2_bf16``, ``pooled_s2_bf16_2t``: the goal CNN with its third convolution at stride 2
+  (``goal_encoder="pooled_s2"``: 10.1 M multiply-adds a goal image against 18.7 M), alone and with those settings.
 - ``embedding``: row 8's critic (the frozen ``phi_o(g)``: no goal CNN), for scale.
 
 The rows since the offline study (``2u``, ``6u``...) train ``pooled`` at float32 on one thread.
@@ -55,6 +57,9 @@ CONFIGS: dict[str, tuple[dict[str, Any], bool]] = {
     "pooled_32_bf16": ({**_POOLED, "goal_image_size": 32, **_BF16}, False),
     "pooled_2t": ({**_POOLED, "refit_threads": 2}, False),
     "pooled_bf16_2t": ({**_POOLED, **_BF16, "refit_threads": 2}, False),
+    "pooled_s2": ({**_POOLED, "goal_encoder": "pooled_s2"}, False),
+    "pooled_s2_bf16": ({**_POOLED, "goal_encoder": "pooled_s2", **_BF16}, False),
+    "pooled_s2_bf16_2t": ({**_POOLED, "goal_encoder": "pooled_s2", **_BF16, "refit_threads": 2}, False),
     "embedding": ({"conditioning": "embedding"}, False),
 }
 

@@ -57,3 +57,37 @@ def test_the_pooled_goal_cnn_reads_64_px_goals_as_their_2x2_means_at_32() -> Non
         torch.testing.assert_close(encoder(images), encoder(by_hand))
         assert not torch.allclose(encoder(images), encoder(torch.rand(3, 3, 32, 32)))
 
+
+
+def test_the_stride_2_goal_cnn_is_the_pooled_one_read_at_every_other_place_for_half_the_multiply_adds() -> None:
+    """With the same weights, ``pooled_s2``'s feature map is ``pooled``'s at even rows and columns (a stride-2
+    convolution is the stride-1 one subsampled); its convolutions cost 10,059,776 multiply-adds a 64 px goal image
+    against 18,710,528 (counted by hand: 32^2*32*3*25 + 16^2*64*32*9 + {16^2, 8^2}*64*64*9 + {16^2, 8^2}*128*64)."""
+    torch.manual_seed(0)
+    dense, strided = PooledGoalEncoder().eval(), PooledGoalEncoder(third_stride=2).eval()
+    strided.load_state_dict(dense.state_dict())  # the same parameters, shape for shape
+    images = torch.rand(2, 3, 64, 64)
+    with torch.no_grad():
+        torch.testing.assert_close(strided.net(images), dense.net(images)[:, :, ::2, ::2])
+
+    def multiply_adds(encoder: PooledGoalEncoder) -> int:
+        total = 0
+
+        def count(module: torch.nn.Module, inputs: tuple[torch.Tensor, ...], output: torch.Tensor) -> None:
+            nonlocal total
+            assert isinstance(module, torch.nn.Conv2d)
+            k = module.kernel_size[0] * module.kernel_size[1]
+            total += output.shape[2] * output.shape[3] * module.out_channels * module.in_channels * k
+
+        hooks = [m.register_forward_hook(count) for m in encoder.net if isinstance(m, torch.nn.Conv2d)]
+        with torch.no_grad():
+            encoder(torch.rand(1, 3, 64, 64))
+        for h in hooks:
+            h.remove()
+        return total
+
+    assert multiply_adds(dense) == 18_710_528 and multiply_adds(strided) == 10_059_776
+    critic = GoalGraspCritic(conditioning="image", goal_encoder="pooled_s2")
+    assert isinstance(critic.goal_encoder, PooledGoalEncoder) and critic.settings()["goal_encoder"] == "pooled_s2"
+    with pytest.raises(ValueError, match="third_stride=3"):
+        PooledGoalEncoder(third_stride=3)

@@ -42,8 +42,9 @@ from g2v_sb3.representation.embedding import Grasp2Vec, to_float_images
 
 CONDITIONINGS = ("none", "image", "embedding")
 #: The goal CNN of ``conditioning="image"``: ``"flat"`` (convolutions, a flatten layer to ``n_hidden``, a linear map
-#: to the scene map's width) or ``"pooled"`` (:class:`PooledGoalEncoder`, shaped like grasp2vec's ``phi_o``).
-GOAL_ENCODERS = ("flat", "pooled")
+#: to the scene map's width), ``"pooled"`` (:class:`PooledGoalEncoder`, shaped like grasp2vec's ``phi_o``) or
+#: ``"pooled_s2"`` (the same with its third convolution at stride 2: about half the multiply-adds).
+GOAL_ENCODERS = ("flat", "pooled", "pooled_s2")
 #: How the policy picks its action: the CEM over the whole action box, or the best of the indiscriminate
 #: grasper's proposals (and small perturbations of them).
 SELECTIONS = ("cem", "proposals")
@@ -85,15 +86,20 @@ class PooledGoalEncoder(nn.Module):
     vector, so every goal lights the same cells and the labels' gradient moves that common vector, not what
     tells goals apart; centred and scaled over the batch, only the differences between goals remain (the offline
     study, ``benchmarks/goal_critic_study.py``, found the critic at chance among a bin's goals without it).
+
+    ``third_stride=2`` runs the third convolution at stride 2 (64 px goals: 16 x 16 -> 8 x 8, and the 1x1 at 8 x 8):
+    18.7 M multiply-adds a goal image fall to 10.1 M, the same parameters.
     """
 
-    def __init__(self, dim: int = 128, n_channels: int = 32, image_size: int = 64) -> None:
+    def __init__(self, dim: int = 128, n_channels: int = 32, image_size: int = 64, third_stride: int = 1) -> None:
         super().__init__()
+        if third_stride not in (1, 2):
+            raise ValueError(f"third_stride={third_stride!r}: expected 1 or 2")
         self.image_size = image_size
         self.net = nn.Sequential(
             nn.Conv2d(3, n_channels, 5, stride=2, padding=2), nn.ReLU(),
             nn.Conv2d(n_channels, 2 * n_channels, 3, stride=2, padding=1), nn.ReLU(),
-            nn.Conv2d(2 * n_channels, 2 * n_channels, 3, padding=1), nn.ReLU(),
+            nn.Conv2d(2 * n_channels, 2 * n_channels, 3, stride=third_stride, padding=1), nn.ReLU(),
             nn.Conv2d(2 * n_channels, dim, 1),
         )
         self.norm = nn.BatchNorm1d(dim, affine=False)
@@ -142,8 +148,9 @@ class GoalGraspCritic(nn.Module):
         self.action_dim = action_dim
         self.scene_tower = OwnSceneTower(feature_dim, n_channels) if scene == "own" else None
         self.goal_encoder: nn.Module | None = None
-        if conditioning == "image" and goal_encoder == "pooled":
-            self.goal_encoder = PooledGoalEncoder(feature_dim, n_channels, goal_image_size)
+        if conditioning == "image" and goal_encoder in ("pooled", "pooled_s2"):
+            self.goal_encoder = PooledGoalEncoder(feature_dim, n_channels, goal_image_size,
+                                                  third_stride=2 if goal_encoder == "pooled_s2" else 1)
         elif conditioning == "image":
             self.goal_encoder = nn.Sequential(
                 GoalImageEncoder((3, goal_image_size, goal_image_size), n_channels, n_hidden),

@@ -58,9 +58,10 @@ class LoopConfig:
         scene: the critic's scene encoder (:data:`~g2v_sb3.instance.critic.SCENES`): ``"grasp2vec"`` (the frozen
             ``phi_spatial``) or ``"own"``.
         goal_encoder: the goal CNN of ``conditioning="image"`` (:data:`~g2v_sb3.instance.critic.GOAL_ENCODERS`):
-            ``"flat"`` (a flatten layer) or ``"pooled"`` (shaped like ``phi_o``, batch-normalised: the one the
-            offline study, ``benchmarks/goal_critic_study.py``, found learning from scratch).
-        goal_image_size: the side at which the ``"pooled"`` goal CNN reads goal images (resized by area from the
+            ``"flat"`` (a flatten layer), ``"pooled"`` (shaped like ``phi_o``, batch-normalised: the one the
+            offline study, ``benchmarks/goal_critic_study.py``, found learning from scratch) or ``"pooled_s2"``
+            (``"pooled"`` with its third convolution at stride 2: about half its multiply-adds).
+        goal_image_size: the side at which the pooled goal CNNs read goal images (resized by area from the
             env's 64 px; 32 costs a quarter of the convolutions).
         labels: the labelling rules (:class:`~g2v_sb3.reward.labels.LabelScheme`); ``goal_free`` exactly when
             ``conditioning="none"``.
@@ -183,9 +184,9 @@ class LoopConfig:
                              "with conditioning='none' and only with it")
         if self.goal_encoder not in GOAL_ENCODERS:
             raise ValueError(f"goal_encoder={self.goal_encoder!r}: expected one of {GOAL_ENCODERS}")
-        if self.goal_image_size != 64 and self.goal_encoder != "pooled":
+        if self.goal_image_size != 64 and self.goal_encoder == "flat":
             raise ValueError(f"goal_image_size={self.goal_image_size} with goal_encoder={self.goal_encoder!r}: only "
-                             "the 'pooled' goal CNN reads goals at another size than the env's 64 px")
+                             "the pooled goal CNNs read goals at another size than the env's 64 px")
         if not isinstance(self.label_goal_set, bool):
             raise ValueError(f"label_goal_set={self.label_goal_set!r}: expected True or False")
         if self.label_goal_set and not self.labels.es:
