@@ -53,7 +53,8 @@ def row_label_quality(run: Path) -> dict[str, Any]:
     store = TupleStore(config, lambda images: np.zeros((len(images), 1), np.float16))
     for path in chunks:
         store.add_chunk(torch.load(path, map_location="cpu", weights_only=False)["records"])
-    return {"labels": config.labels.name, "chunks": len(chunks), "grasps": store.n_grasps,
+    labels = config.labels.name + (" (autoencoder)" if config.uses_autoencoder else "")
+    return {"labels": labels, "chunks": len(chunks), "grasps": store.n_grasps,
             "label_counts": store.label_counts, "quality": store.label_quality()}
 
 
