@@ -184,6 +184,7 @@ COMPARISONS: list[tuple[str, str, str]] = [
     ("2u", "7u", "oracle against PL + Aux + ES"),
     ("7u", "8u", "the raw image CNN (PL + Aux + ES) against phi_o(g) (PL + ES)"),
     ("6u", "4u", "ES (grasp2vec) against Aux(0)"), ("7u", "4u", "Aux + ES against Aux(0)"),
+    ("7f", "7u", "the cheaper learner (stride-2 goal CNN, bfloat16, the refit on 2 threads) against 7u's"),
     ("8u", "cpu:8", "phi_o(g) at ~10k grasps (a 4,500-step refit) against row 8 of the cpu preset"),
     ("1u", "cpu:1", "indiscriminate at ~10k grasps (the grasp critic's proposals) against row 1 of the cpu preset"),
     # policies outside the presets' rows, paired on the same trials

@@ -74,6 +74,8 @@ class Row:
         settings = dict(self.learner)
         parts = [name for name, on in (("the study's learner", "goal_encoder" in settings),
                                        ("cosine rate", settings.get("lr_schedule") == "cosine"),
+                                       ("the stride-2 goal CNN", settings.get("goal_encoder") == "pooled_s2"),
+                                       ("bfloat16", settings.get("precision") == "bfloat16"),
                                        (_refitted(settings.get("refit_steps", 0)),
                                         settings.get("refit_steps", 0) > 0),
                                        ("grasp critic's proposals", settings.get("proposer") == "critic"),
@@ -117,6 +119,10 @@ CRITIC_AT_TEST: tuple[tuple[str, Any], ...] = (("eval_proposer", "critic"),)
 #: Rows ``2u``, ``6u``: ``2t`` and ``6t`` with a refit three times as long, the steps the 10k store needed offline
 #: (``benchmarks/refit_run.py``: 1,500 steps read 56.7 / 44.3 there, 4,500 read 60.7 / 50.3 and 63.0 / 50.7).
 REFIT_LONG: tuple[tuple[str, Any], ...] = (("refit_steps", 4500),)
+#: Row ``7f``: row ``7u``'s learner made cheaper (issue 27's 3x): the stride-2 goal CNN, bfloat16 autocast, the
+#: refit on two threads (``benchmarks/learner_speed.py``: 2.5x ``7u``'s updates/s on one thread, 3.35x on two).
+FAST_LEARNER: tuple[tuple[str, Any], ...] = (("goal_encoder", "pooled_s2"), ("precision", "bfloat16"),
+                                             ("refit_threads", 2))
 #: The rows of the ~10k-grasp table (preset ``cpu10k``): every paper row with the recipe of ``6u``.
 U_ROWS = ["1u", "2u", "3u", "4u", "5u", "6u", "7u", "8u"]
 
@@ -155,6 +161,8 @@ ROWS: dict[str, Row] = {
        for k, (s, name, es) in _SCHEMES.items()},
     "8u": Row("8u", "embedding", _SCHEMES["6"][0], _SCHEMES["6"][1], composite=True, paper=PAPER["8"],
               learner=_u_learner(_SCHEMES["6"][0], "embedding")),
+    "7f": Row("7f", "image", *_SCHEMES["7"], paper=PAPER["7"],
+              learner=(*_u_learner(_SCHEMES["7"][0], "image"), *FAST_LEARNER)),
 }
 #: The paper's rows, and rows 2-7's schemes with phi_o(g) conditioning (row 6's is row 8).
 TABLE_ROWS = ["1", "2", "3", "4", "5", "6", "7", "8"]
@@ -179,8 +187,5 @@ def iter_rows(keys: str | Sequence[str]) -> Iterator[Row]:
         yield row(key.strip())
 
 
-__all__ = ["CRITIC_AT_TEST", "GRASP_CRITIC", "LABEL_ROWS", "PAPER", "PAPER_COMPOSITE", "REFIT", "REFIT_LONG", "ROWS",
-           "U_ROWS",
-           "STUDY_LEARNER",
-           "TABLE_ROWS",
-           "Row", "iter_rows", "row"]
+__all__ = ["CRITIC_AT_TEST", "FAST_LEARNER", "GRASP_CRITIC", "LABEL_ROWS", "PAPER", "PAPER_COMPOSITE", "REFIT",
+           "REFIT_LONG", "ROWS", "STUDY_LEARNER", "TABLE_ROWS", "U_ROWS", "Row", "iter_rows", "row"]
