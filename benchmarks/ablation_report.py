@@ -351,10 +351,6 @@ def comparison_markdown(found: list[dict[str, Any]], goals: list[dict[str, Any]]
 
 
 # -- the labels against the simulation's truth ------------------------------------------------------------------
-#: The kinds of tuple in a row's ``label_quality``, in the table's order (the learner's ``LABEL_KINDS``, and all).
-LABEL_KINDS = ("commanded", "posthoc", "auxiliary", "goal_set", "all")
-
-
 def label_quality(preset: str, rows: dict[str, dict[str, Any]], results: Path = RESULTS) -> dict[str, dict[str, Any]]:
     """Each row's labels read against the simulation's truth: its ``result.json``'s ``label_quality`` (rows run
     since the loop records it), else ``ablation_<preset>_labels.json`` (``benchmarks/label_quality.py``, from the
@@ -384,11 +380,9 @@ def label_markdown(rows: dict[str, dict[str, Any]]) -> str:
         return "-" if v is None else f"{v:.2f}"
 
     for key, r in rows.items():
-        for kind in LABEL_KINDS:
-            q = r["quality"].get(kind)
-            if q is not None:
-                lines.append(f"| {key} | {r['labels']} | {kind} | {q['n']} | {100 * q['true']:.1f} | "
-                             f"{f(q['mean_if_true'])} | {f(q['mean_if_false'])} | {100 * q['wrong']:.1f} |")
+        for kind, q in r["quality"].items():  # in TupleStore.label_quality's order: each kind, then all
+            lines.append(f"| {key} | {r['labels']} | {kind} | {q['n']} | {100 * q['true']:.1f} | "
+                         f"{f(q['mean_if_true'])} | {f(q['mean_if_false'])} | {100 * q['wrong']:.1f} |")
     return "\n".join(lines) + "\n"
 
 
