@@ -69,7 +69,11 @@ def train(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
     from g2v_sb3.reward.relabel import GoalRelabelingReplayBuffer
 
     torch.set_num_threads(1)
-    embedder = Grasp2Vec.pretrained()
+    embedder: Any = Grasp2Vec.pretrained()
+    if args.cache:  # each distinct scene and goal image through the frozen towers once, not once a batch
+        from g2v_sb3.representation.cache import CachedEncoder
+
+        embedder = CachedEncoder(embedder)
     with_proposals = args.proposals != "none"
     env = make_vec_env("g2v/KukaInstanceGrasp-v0", n_envs=1, seed=args.seed,
                        env_kwargs={"control": "pose", "image_size": 64, "n_objects": 5, "object_split": "train",
@@ -103,7 +107,10 @@ def train(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
     model.learn(args.grasps)
     wall = time.perf_counter() - t0
     env.close()
-    return model, {"grasps": args.grasps, "updates": int(model._n_updates), "train_s": wall,
+    cache = {"cache": bool(args.cache)}
+    if args.cache:
+        cache.update(cache_hits=sum(embedder.hits.values()), cache_misses=sum(embedder.misses.values()))
+    return model, {**cache, "grasps": args.grasps, "updates": int(model._n_updates), "train_s": wall,
                    "grasps_per_s": args.grasps / wall, "schemes": list(schemes), "goal": args.goal,
                    "proposals": args.proposals, "scene": args.scene, "critic": args.critic,
                    "batch_size": args.batch_size, "lr": args.lr}
@@ -140,6 +147,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--trials", type=int, default=300, help="evaluation trials a split")
     p.add_argument("--row", type=Path, default=RESULTS / "ablation_cpu" / "row_8", help="the cached row to pair with")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--cache", action=argparse.BooleanOptionalAction, default=True,
+                   help="wrap the frozen grasp2vec model in CachedEncoder (each distinct image through a tower once); "
+                        "--no-cache runs the towers on every batch, as before")
     p.add_argument("--out", type=Path, default=RESULTS / "sb3_door.json")
     args = p.parse_args(argv)
     if args.batch_size < 1 or not args.lr > 0:

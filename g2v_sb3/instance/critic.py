@@ -258,18 +258,29 @@ class InstanceGraspPolicy:
             candidates the grasp-success critic ranks first (repeated in order where a bin has fewer; the depth
             planner's where it has none).
         grasp_critic: the grasp-success critic of ``proposer="critic"`` (default: the shipped one).
+        hold_weight: how much the grasp-success critic's probability that a proposal holds something counts in
+            the choice (``proposer="critic"``): the proposal maximising ``log Q + hold_weight * log P(hold)``
+            (0: the critic's Q alone, as every policy chose before; 1: the product ``Q * P(hold)``). A jittered copy
+            has its proposal's ``P(hold)``.
     """
 
     def __init__(self, critic: GoalGraspCritic, model: Grasp2Vec, cem_samples: int = 64, cem_elites: int = 6,
                  cem_iterations: int = 3, seed: int = 0, selection: str = "cem", n_proposals: int = 16,
                  jitter: int = 3, jitter_scale: float = 0.04, proposer: str = "depth",
-                 grasp_critic: Any = None) -> None:
+                 grasp_critic: Any = None, hold_weight: float = 0.0) -> None:
         check_cem_settings(cem_samples, cem_elites, cem_iterations)
         if selection not in SELECTIONS:
             raise ValueError(f"selection={selection!r}: expected one of {SELECTIONS}")
         if proposer not in PROPOSERS:
             raise ValueError(f"proposer={proposer!r}: expected one of {PROPOSERS}")
         self.proposer = proposer
+        if not (isinstance(hold_weight, (int, float)) and np.isfinite(hold_weight) and hold_weight >= 0):
+            raise ValueError(f"hold_weight={hold_weight!r}: expected a finite number >= 0")
+        if hold_weight > 0 and (proposer != "critic" or selection != "proposals"):
+            raise ValueError(f"hold_weight={hold_weight} with selection={selection!r}, proposer={proposer!r}: the "
+                             "hold probabilities come from the grasp-success critic's proposals; expected "
+                             "selection='proposals' and proposer='critic'")
+        self.hold_weight = float(hold_weight)
         if proposer == "critic" and grasp_critic is None:
             from g2v_sb3.instance.grasp_critic import load_critic
 
@@ -338,9 +349,11 @@ class InstanceGraspPolicy:
 
     @torch.no_grad()
     def choose(self, scene_input: torch.Tensor, goal_input: torch.Tensor | None, proposals: np.ndarray,
-               deterministic: bool = True, generator: torch.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """The best of ``[B, K, 3]`` proposed actions and ``jitter`` perturbations of each, by the critic: actions
-        ``[B, 3]`` and their Q-values ``[B]``.
+               deterministic: bool = True, generator: torch.Generator | None = None,
+               hold: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The best of ``[B, K, 3]`` proposed actions and ``jitter`` perturbations of each, by the critic (and,
+        with ``hold_weight`` > 0, by ``hold``: ``[B, K]`` probabilities that each proposal holds something):
+        actions ``[B, 3]`` and their Q-values ``[B]``.
         """
         features = self.critic.encode(scene_input, goal_input)
         base = torch.as_tensor(np.asarray(proposals, dtype=np.float32))
@@ -350,7 +363,13 @@ class InstanceGraspPolicy:
         jittered = (base.repeat(1, self.jitter, 1) + noise).clamp(-1.0, 1.0)
         candidates = torch.cat([base, jittered], dim=1)
         scores = self.critic.head(features, candidates)
-        best = scores.argmax(dim=1)
+        rank = scores
+        if self.hold_weight > 0:
+            if hold is None:
+                raise ValueError(f"hold_weight={self.hold_weight}: choose needs the proposals' hold probabilities")
+            p_hold = torch.as_tensor(np.asarray(hold, dtype=np.float32)).reshape(b, k).repeat(1, 1 + self.jitter)
+            rank = F.logsigmoid(scores) + self.hold_weight * torch.log(p_hold.clamp(1e-6, 1.0))
+        best = rank.argmax(dim=1)
         action = candidates[torch.arange(b), best]
         return action.numpy().astype(np.float32), torch.sigmoid(scores[torch.arange(b), best]).numpy()
 
@@ -358,9 +377,16 @@ class InstanceGraspPolicy:
         """``[n_proposals, 3]`` indiscriminate pose actions for the scene of ``info`` (an env with
         ``depth=True``).
         """
-        from g2v_sb3.instance.proposals import pose_proposals
+        return self.propose_with_hold(env, info, rng)[0]
 
-        return pose_proposals(env, info, self.n_proposals, self.proposer, self.grasp_critic, rng)
+    def propose_with_hold(self, env: Any, info: dict[str, Any], rng: np.random.Generator
+                          ) -> tuple[np.ndarray, np.ndarray | None]:
+        """:meth:`propose` and the grasp-success critic's hold probability of each proposal (None for the depth
+        planner's).
+        """
+        from g2v_sb3.instance.proposals import pose_proposals_with_hold
+
+        return pose_proposals_with_hold(env, info, self.n_proposals, self.proposer, self.grasp_critic, rng)
 
     def grasp(self, env: Any, observation: dict[str, np.ndarray], info: dict[str, Any],
               goal_vector: np.ndarray | None = None, deterministic: bool = True,
@@ -374,8 +400,12 @@ class InstanceGraspPolicy:
         goal_input = self.goal_input(goal, None if goal_vector is None else np.asarray(goal_vector)[None])
         if self.selection == "cem":
             return self.act(scene, goal_input, deterministic, generator)[0][0]
-        proposals = self.propose(env, info, np.random.default_rng(self.seed) if deterministic or rng is None else rng)
-        return self.choose(scene, goal_input, proposals[None], deterministic, generator)[0][0]
+        proposals, hold = self.propose_with_hold(
+            env, info, np.random.default_rng(self.seed) if deterministic or rng is None else rng)
+        if self.hold_weight > 0 and hold is None:  # a bin with no candidate: the depth planner's, all alike
+            hold = np.ones(len(proposals), np.float32)
+        return self.choose(scene, goal_input, proposals[None], deterministic, generator,
+                           None if hold is None else hold[None])[0][0]
 
     def predict(self, observation: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
@@ -403,7 +433,7 @@ class InstanceGraspPolicy:
                     "cem": [self.cem_samples, self.cem_elites, self.cem_iterations], "seed": self.seed,
                     "selection": {"selection": self.selection, "n_proposals": self.n_proposals,
                                   "jitter": self.jitter, "jitter_scale": self.jitter_scale,
-                                  "proposer": self.proposer},
+                                  "proposer": self.proposer, "hold_weight": self.hold_weight},
                     "image_size": int(self.model.config.image_size), "meta": meta or {}}, path)
         return path
 
@@ -439,7 +469,7 @@ class InstanceGraspPolicy:
                                     "`python benchmarks/ablation.py --preset cpu`")
         saved = cls.load(path)
         settings = {"jitter": saved.jitter, "jitter_scale": saved.jitter_scale, "proposer": saved.proposer,
-                    **overrides}
+                    "hold_weight": saved.hold_weight, **overrides}
         policy = cls(saved.critic, saved.model, saved.cem_samples, saved.cem_elites, saved.cem_iterations,
                      saved.seed, saved.selection, saved.n_proposals, **settings)
         policy.meta = {**saved.meta, "pretrained": name}

@@ -46,6 +46,16 @@ def pose_proposals(env: gym.Env, info: dict[str, Any], n: int, source: str = "cr
     Raises:
         ValueError: an unknown ``source``, ``n`` < 1, or an ``info`` without the depth image.
     """
+    return pose_proposals_with_hold(env, info, n, source, grasp_critic, rng)[0]
+
+
+def pose_proposals_with_hold(env: gym.Env, info: dict[str, Any], n: int, source: str = "critic",
+                             grasp_critic: Any = None, rng: np.random.Generator | None = None
+                             ) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`pose_proposals` and, for ``source="critic"``, the grasp-success critic's probability that each
+    proposal holds something (``[n]`` float32; None for the depth planner's proposals, which have no such score,
+    and where the bin has no candidate).
+    """
     from g2v_sb3.instance.depth_grasp import grasp_proposals
 
     _check(n, source)
@@ -59,11 +69,12 @@ def pose_proposals(env: gym.Env, info: dict[str, Any], n: int, source: str = "cr
         ranked = ranked_candidates(info["scene_depth"], info["scene_calibration"], base.pose_workspace,
                                    grasp_critic if grasp_critic is not None else load_critic())
         if ranked:
-            plans = [ranked[i % len(ranked)][0].plan for i in range(n)]
-            return np.stack([base.pose_action(p.x, p.y, p.yaw) for p in plans]).astype(np.float32)
+            chosen = [ranked[i % len(ranked)] for i in range(n)]
+            actions = np.stack([base.pose_action(c.plan.x, c.plan.y, c.plan.yaw) for c, _ in chosen])
+            return actions.astype(np.float32), np.array([p for _, p in chosen], dtype=np.float32)
     plans = grasp_proposals(info["scene_depth"], info["scene_calibration"],
                             rng if rng is not None else np.random.default_rng(0), base.pose_workspace, n)
-    return np.stack([base.pose_action(p.x, p.y, p.yaw) for p in plans]).astype(np.float32)
+    return np.stack([base.pose_action(p.x, p.y, p.yaw) for p in plans]).astype(np.float32), None
 
 
 class GraspProposals(gym.Wrapper):

@@ -12,7 +12,9 @@ with its spatial map and the outcome tower ``phi_o``), saved as a checkpoint, an
 - :mod:`.train`: training (``g2v-train-embedding``); :mod:`.autoencoder`: the same towers trained as autoencoders
   (Table 2's row 5 baseline);
 - :mod:`.metrics`, :mod:`.evaluate`, :mod:`.pictures`: retrieval and localisation (``g2v-eval-embedding``) and
-  their pictures; :mod:`.demo`: the main job's embedding half.
+  their pictures; :mod:`.demo`: the main job's embedding half;
+- :mod:`.cache`: :class:`~g2v_sb3.representation.cache.CachedEncoder`, a frozen model whose towers see each
+  distinct image once (a learner reading the frozen model on every replay batch).
 
 This stage never imports the reward, the learners or instance grasping (a test checks it).
 """
