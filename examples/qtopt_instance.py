@@ -21,6 +21,7 @@ from stable_baselines3.common.env_util import make_vec_env
 
 import g2v_envs  # noqa: F401  (registers the ids)
 from g2v_sb3.qtopt import QTOpt
+from g2v_sb3.representation.cache import CachedEncoder
 from g2v_sb3.representation.embedding import Grasp2Vec
 from g2v_sb3.reward.relabel import GoalRelabelingReplayBuffer
 
@@ -82,7 +83,9 @@ def main(args: Args) -> dict[str, float]:
     env = make_vec_env("g2v/KukaInstanceGrasp-v0", n_envs=1, seed=args.seed,
                        env_kwargs={"control": "pose", "image_size": args.image_size, "n_objects": args.n_objects})
     embedder = load_embedder(args.seed)
-    policy_kwargs = {"embedder": embedder} if args.goal == "embedding" else {"goal_conditioning": "image"}
+    # the critics read phi_o(g) of every replayed goal: CachedEncoder runs each distinct goal image through it once
+    policy_kwargs = {"embedder": CachedEncoder(embedder)} if args.goal == "embedding" else {
+        "goal_conditioning": "image"}
     model = QTOpt("MultiInputPolicy", env, buffer_size=args.buffer_size, learning_starts=args.learning_starts,
                   exploration_fraction=0.4, replay_buffer_class=GoalRelabelingReplayBuffer,
                   replay_buffer_kwargs={"schemes": schemes, "model": embedder, "seed": args.seed},

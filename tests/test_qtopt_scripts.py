@@ -49,6 +49,9 @@ def test_the_sb3_door_benchmark_trains_qtopt_and_scores_it_on_table_2s_trials(tm
     assert run["grasps"] == 16 and run["updates"] == 2 * (16 - 8)
     assert run["row"] == "benchmarks/results/ablation_cpu/row_8" and run["proposals"] == "critic"
     assert run["critic"] == "goal_match" and run["scene"] == "grasp2vec"
+    # the frozen towers through CachedEncoder: 16 updates of 32 tuples drawn from at most 16 stored grasps (each a
+    # scene and a goal image), so nearly every image of a batch is one the towers have already seen
+    assert run["cache"] and run["cache_hits"] > 10 * run["cache_misses"] > 0
     for name in ("seen", "unseen"):
         cell = run[name]
         assert cell["n"] == 3 and 0.0 <= cell["success"] <= cell["held"] <= 1.0
