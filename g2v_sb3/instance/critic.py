@@ -374,16 +374,12 @@ class InstanceGraspPolicy:
         return action.numpy().astype(np.float32), torch.sigmoid(scores[torch.arange(b), best]).numpy()
 
     def propose(self, env: Any, info: dict[str, Any], rng: np.random.Generator) -> np.ndarray:
-        """``[n_proposals, 3]`` indiscriminate pose actions for the scene of ``info`` (an env with
-        ``depth=True``).
-        """
+        """``[n_proposals, 3]`` indiscriminate pose actions for the scene of ``info`` (an env with depth)."""
         return self.propose_with_hold(env, info, rng)[0]
 
     def propose_with_hold(self, env: Any, info: dict[str, Any], rng: np.random.Generator
                           ) -> tuple[np.ndarray, np.ndarray | None]:
-        """:meth:`propose` and the grasp-success critic's hold probability of each proposal (None for the depth
-        planner's).
-        """
+        """:meth:`propose` and the grasp critic's hold probability of each proposal (None for the depth planner's)."""
         from g2v_sb3.instance.proposals import pose_proposals_with_hold
 
         return pose_proposals_with_hold(env, info, self.n_proposals, self.proposer, self.grasp_critic, rng)
