@@ -9,8 +9,9 @@ produced: each observation (scene, goal and outcome images), ``pregrasp_scene``,
 ``postgrasp_scene``, ``outcome_image`` and ``scene_depth``. The record goes to a JSON with the git commit;
 ``--compare`` checks it against a recorded one (exit status 1 where any episode differs).
 
-    python benchmarks/rollout_identity.py --out benchmarks/results/rollout_identity_reference.json   # record
-    python benchmarks/rollout_identity.py --compare benchmarks/results/rollout_identity_reference.json
+    python benchmarks/rollout_identity.py --out benchmarks/results/rollout_identity_fast.json   # record
+    python benchmarks/rollout_identity.py --compare benchmarks/results/rollout_identity_fast.json
+    python benchmarks/rollout_identity.py --physics reference --compare ...rollout_identity_reference.json
     python benchmarks/rollout_identity.py --chains 2 --compare ...   # a quick look (a prefix of the record)
 """
 
@@ -52,6 +53,9 @@ class Args:
     """scene and outcome image side (pixels)"""
     seed: int = 0
     """first seed of the chains"""
+    physics: str = "fast"
+    """the envs' physics: ``fast`` (recorded in rollout_identity_fast.json) or ``reference`` (in
+    rollout_identity_reference.json, recorded at bca53d6 before the setting existed)"""
     compare: Path | None = None
     """a recorded JSON to compare against (its first ``chains`` chains); None: only record"""
     out: Path = RESULTS
@@ -113,7 +117,7 @@ def runs_of(args: Args) -> list[tuple[str, str, str, dict[str, Any]]]:
     setting (``g2v-collect``: pose grasps, six objects, 64 px, grasped objects removed).
     """
     base = {"n_objects": args.n_objects, "image_size": args.image_size, "depth": True,
-            "episodes_per_bin": args.episodes_per_chain}
+            "episodes_per_bin": args.episodes_per_chain, "physics": args.physics}
     runs = [(f"{env_id} {control}", env_id, control, base) for env_id in g2v_envs.ENV_IDS for control in CONTROLS]
     collector = {**base, "n_objects": 6, "image_size": 64, "after_grasp": "remove"}
     runs.append(("g2v/KukaBinGrasp-v0 pose remove 64px", "g2v/KukaBinGrasp-v0", "pose", collector))

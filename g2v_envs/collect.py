@@ -33,6 +33,7 @@ import gymnasium as gym
 
 import g2v_envs  # noqa: F401  (registers the ids)
 from g2v_envs.cameras import SCENE_CAMERAS
+from g2v_envs.core import PHYSICS
 
 # Re-exported: the collector's public names include its policies (they live in g2v_envs.policies).
 from g2v_envs.policies import (  # noqa: F401
@@ -358,7 +359,8 @@ def check_folder(out: str | Path, config: CollectConfig) -> None:
             raise ShardError(f"{path}: a shard of worker {worker!r} of {info.config.get('n_workers')!r}, but this "
                              f"run has {config.n_workers} workers; rerun with --workers "
                              f"{info.config.get('n_workers')} to resume, or collect into another folder")
-        check_same_config(path, info.config, config.shard_config(worker))
+        stored = {"physics": "reference", **info.config}  # shards from before the setting: the physics they had
+        check_same_config(path, stored, config.shard_config(worker))
         if info.n_triplets > config.share(worker):
             raise ShardError(f"{path}: holds {info.n_triplets} triplets, more than this run's share of "
                              f"{config.share(worker)} (--n-grasps {config.n_grasps} is smaller than before); use "
@@ -431,6 +433,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--control", default="pose", choices=["pose", "continuous", "discrete"])
     p.add_argument("--scene-camera", default=CollectConfig.scene_camera, choices=list(SCENE_CAMERAS),
                    help="scene camera: framed on the tray, or the anchor env's wider view")
+    p.add_argument("--physics", default=CollectConfig.physics, choices=list(PHYSICS),
+                   help="the env's physics ('reference': the one of the figures before 2026-12-23)")
     p.add_argument("--time-limit", default=None, type=float, help="stop each worker after this many seconds")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
@@ -469,7 +473,7 @@ def cli(argv: list[str] | None = None) -> None:
             n_grasps=a.n_grasps, object_split=a.split, n_workers=a.workers, seed=a.seed, n_objects=a.n_objects,
             image_size=a.image_size, outcome_size=a.outcome_size, object_set=a.object_set,
             after_grasp=a.after_grasp, grasps_per_bin=a.grasps_per_bin, control=a.control, policy=a.policy,
-            scene_camera=a.scene_camera,
+            scene_camera=a.scene_camera, physics=a.physics,
         )
         resolve_policy(config.policy)
         gym.make(ENV_ID, **config.env_kwargs()).close()

@@ -65,6 +65,31 @@ class GraspTiming:
 
 
 @dataclass(frozen=True)
+class Physics:
+    """A named physics setting of the world: the grasp's substep budget and the constraint solver's iterations
+    a substep (bins settle with :data:`~g2v_envs.scene.SETTLE_SOLVER_ITERATIONS` under every setting).
+    """
+
+    timing: GraspTiming
+    solver_iterations: int
+
+
+#: The envs' ``physics`` settings. ``"fast"`` (the default since 2026-12-23) closes in 40 substeps, descends 1.0 mm
+#: a substep and solves with 10 iterations: a pose grasp ~1.5x faster, its first grasp holding no less and the
+#: gripper's signal as true (``benchmarks/physics_candidate.py``, 500 bins a split, paired). Its lift stays at 10 cm in
+#: 150 substeps: the arm's motors rise ~0.7 mm a substep, and a lift in 100 left the arm ~2 cm short, with fingers
+#: still open on nothing or on an object that had not risen 4 cm (the gripper read a hold the truth did not).
+#: ``"reference"`` is the physics of every figure made before (close 60, 0.7 mm, 20 iterations): its seeded
+#: rollouts are those of ``benchmarks/results/rollout_identity_reference.json``.
+PHYSICS: dict[str, Physics] = {
+    "fast": Physics(GraspTiming(close=40, descend_per_substep=0.001), solver_iterations=10),
+    "reference": Physics(GraspTiming(), solver_iterations=20),
+}
+#: The envs' default ``physics``.
+DEFAULT_PHYSICS = "fast"
+
+
+@dataclass(frozen=True)
 class GraspOutcome:
     """What a grasp attempt produced.
 
@@ -100,19 +125,23 @@ class GraspWorld:
         image_size: side (pixels) of scene images.
         outcome_size: side (pixels) of outcome and goal images.
         use_gui: open a PyBullet window.
-        timing: physics budget of a grasp.
+        timing: physics budget of a grasp; None: that of ``physics``.
+        physics: a name of :data:`PHYSICS` (the grasp's budget and the solver's iterations).
     """
 
     def __init__(
         self, objects: tuple[ObjectSpec, ...], image_size: int, outcome_size: int, use_gui: bool = False,
-        timing: GraspTiming | None = None,
+        timing: GraspTiming | None = None, physics: str = DEFAULT_PHYSICS,
     ) -> None:
+        if physics not in PHYSICS:
+            raise ValueError(f"physics={physics!r}: expected one of {sorted(PHYSICS)}")
         self.objects = objects
         self._spec_by_id = {s.object_id: s for s in objects}
         self.image_size = image_size
         self.outcome_size = outcome_size
-        self.timing = timing or GraspTiming()
-        self.sim = Simulator(use_gui=use_gui)
+        self.physics = physics
+        self.timing = timing or PHYSICS[physics].timing
+        self.sim = Simulator(use_gui=use_gui, n_solver_iterations=PHYSICS[physics].solver_iterations)
         self.scene_camera = SCENE_CAMERA
         self._arm_free: tuple[tuple, RenderResult] | None = None  # the last arm-free scene, by what it shows
         self._build()

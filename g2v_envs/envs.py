@@ -27,7 +27,7 @@ from gymnasium import spaces
 from g2v_envs import controls
 from g2v_envs import objects as catalogue
 from g2v_envs.cameras import SCENE_CAMERAS
-from g2v_envs.core import GraspOutcome, GraspWorld
+from g2v_envs.core import DEFAULT_PHYSICS, PHYSICS, GraspOutcome, GraspWorld
 from g2v_envs.info import holds_goal, lifted_objects  # noqa: F401  (their old import path)
 from g2v_envs.objects import OBJECT_SETS, SPLITS
 from g2v_envs.robot import OPEN
@@ -87,6 +87,9 @@ class KukaBinGraspEnv(gym.Env):
             float32 depth (metres along the optical axis) of the arm-free scene, what ``control="pose"``
             observations show, and ``scene_calibration``, the scene camera's
             :class:`~g2v_envs.cameras.CameraCalibration` (pixel <-> world point): a depth camera beside the RGB one.
+        physics: ``"fast"`` (the default) or ``"reference"``, the physics every figure before 2026-12-23 was made
+            with (a longer close, a slower descent, twice the solver iterations): see
+            :data:`g2v_envs.core.PHYSICS`.
     """
 
     #: ``reset`` options this env accepts.
@@ -110,6 +113,7 @@ class KukaBinGraspEnv(gym.Env):
         render_mode: str | None = None,
         dv: float = 0.06,
         depth: bool = False,
+        physics: str = DEFAULT_PHYSICS,
     ) -> None:
         self.object_split = _check_choice("object_split", object_split, SPLITS)
         self.object_set_name = _check_choice("object_set", object_set, OBJECT_SETS)
@@ -138,6 +142,7 @@ class KukaBinGraspEnv(gym.Env):
         if not isinstance(depth, (bool, np.bool_)):
             raise ValueError(f"depth={depth!r}: expected True or False")
         self.use_depth = bool(depth)
+        self.physics = _check_choice("physics", physics, tuple(PHYSICS))
         self.objects = catalogue.object_set(self.object_set_name, self.object_split)
         if self.n_objects > len(self.objects):
             raise ValueError(f"n_objects={n_objects}: the {object_set!r} {object_split!r} split has only "
@@ -167,6 +172,7 @@ class KukaBinGraspEnv(gym.Env):
         if self._world is None:
             self._world = GraspWorld(
                 self.objects, self.image_size, self.outcome_size, use_gui=self.render_mode == "human",
+                physics=self.physics,
             )
         return self._world
 

@@ -159,6 +159,7 @@ class CollectConfig:
         control: the env's control mode (the scripted policy needs ``"pose"``).
         policy: ``"scripted"``, ``"random"`` or ``"package.module:factory"``.
         scene_camera: the env's scene camera, ``"tray"`` or ``"anchor"``.
+        physics: the env's physics, ``"fast"`` or ``"reference"`` (see :data:`g2v_envs.core.PHYSICS`).
     """
 
     n_grasps: int
@@ -174,6 +175,7 @@ class CollectConfig:
     control: str = "pose"
     policy: str = "scripted"
     scene_camera: str = "tray"
+    physics: str = "fast"
 
     def __post_init__(self) -> None:
         for name, low in (("n_grasps", 1), ("n_workers", 1), ("seed", 0), ("grasps_per_bin", 1)):
@@ -189,7 +191,7 @@ class CollectConfig:
         return {"object_split": self.object_split, "n_objects": self.n_objects, "image_size": self.image_size,
                 "outcome_size": self.outcome_size, "object_set": self.object_set, "after_grasp": self.after_grasp,
                 "episodes_per_bin": self.grasps_per_bin, "control": self.control,
-                "scene_camera": self.scene_camera}
+                "scene_camera": self.scene_camera, "physics": self.physics}
 
     def shapes(self) -> TripletShapes:
         """Array sizes of the shards."""

@@ -231,6 +231,7 @@ def test_corrupt_and_foreign_files_raise_errors_that_name_the_file(reference: Pa
     (["--after-grasp", "return"], "after_grasp: stored 'remove', requested 'return'"),
     (["--workers", "3"], "n_workers: stored 2, requested 3"),
     (["--n-grasps", "10"], "more than this run's share"),
+    (["--physics", "reference"], "physics: stored 'fast', requested 'reference'"),
 ])
 def test_a_rerun_with_other_arguments_is_refused(reference: Path, tmp_path: Path, change: list[str], message: str,
                                                  capsys: pytest.CaptureFixture[str]) -> None:
@@ -247,6 +248,22 @@ def test_a_rerun_with_other_arguments_is_refused(reference: Path, tmp_path: Path
     assert exc.value.code == 2
     assert message in capsys.readouterr().err
     _assert_same_triplets(reference, out)  # nothing was touched
+
+
+def test_a_shard_written_before_the_physics_setting_resumes_only_with_the_reference_physics(
+        reference: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "copy"
+    shutil.copytree(reference, out)
+    for path in out.glob(SHARD_GLOB):
+        with h5py.File(path, "r+") as f:
+            config = json.loads(f.attrs["config"])
+            assert config.pop("physics") == "fast"
+            f.attrs["config"] = json.dumps(config, sort_keys=True)
+    with pytest.raises(SystemExit):
+        cli(["--out", str(out), *ARGS])
+    assert "physics: stored 'reference', requested 'fast'" in capsys.readouterr().err
+    cli(["--out", str(out), *ARGS, "--physics", "reference"])  # complete: nothing to do, and no error
+    assert "already complete" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize(("args", "message"), [

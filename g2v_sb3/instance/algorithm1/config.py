@@ -15,6 +15,7 @@ from typing import Any
 import gymnasium as gym
 import torch
 
+from g2v_envs.core import DEFAULT_PHYSICS, PHYSICS
 from g2v_sb3.checks import check_positive_int, check_probability
 from g2v_sb3.instance.critic import (
     CONDITIONINGS,
@@ -43,6 +44,9 @@ EVALUATION_SEED = 20181029
 _POSITIVE_INTS = ("goal_image_size", "bins", "bins_per_chunk", "goal_tries", "n_goals", "instance_grasps",
                   "batch_size", "validate_every", "val_trials", "eval_trials", "goals_per_eval_bin", "n_objects",
                   "refit_threads")
+#: Settings added since runs were first saved whose value for a run saved without them is not today's default:
+#: those runs were made with the physics that is now ``"reference"``.
+_SAVED_BEFORE: dict[str, Any] = {"physics": "reference"}
 _PROBABILITIES = ("explore_initial", "explore_final", "explore_fraction", "random_eps")
 
 
@@ -124,6 +128,8 @@ class LoopConfig:
             trained, on the grasp-success critic's (row ``6t``).
         ae_bins: bins of indiscriminate grasps that train the autoencoder of ``es_model="autoencoder"``.
         ae_steps: its training steps.
+        physics: the envs' physics (:data:`g2v_envs.core.PHYSICS`); runs saved before the setting existed read
+            ``"reference"``, the physics they were made with.
 
     Raises:
         ValueError: a setting out of range, or settings that contradict each other (named in the message).
@@ -169,6 +175,7 @@ class LoopConfig:
     eval_proposer: str | None = None
     ae_bins: int = 150
     ae_steps: int = 1500
+    physics: str = DEFAULT_PHYSICS
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -203,6 +210,8 @@ class LoopConfig:
                              f"{PROPOSERS}")
         if self.es_model not in ES_MODELS:
             raise ValueError(f"es_model={self.es_model!r}: expected one of {ES_MODELS}")
+        if self.physics not in PHYSICS:
+            raise ValueError(f"physics={self.physics!r}: expected one of {sorted(PHYSICS)}")
         if not isinstance(self.composite, bool):
             raise ValueError(f"composite={self.composite!r}: expected True or False")
         for name in _POSITIVE_INTS:
@@ -246,7 +255,7 @@ class LoopConfig:
         """A saved :meth:`to_dict` with the settings added since it was saved filled in with their defaults (as
         :meth:`from_dict` reads them), for comparing a saved run's settings with a new one's.
         """
-        return {**cls().to_dict(), **d}
+        return {**cls().to_dict(), **_SAVED_BEFORE, **d}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> LoopConfig:
@@ -255,7 +264,7 @@ class LoopConfig:
         Raises:
             ValueError: a dict without these settings (e.g. a run saved before runs named their settings).
         """
-        d = dict(d)
+        d = {**_SAVED_BEFORE, **d}
         unknown = sorted(set(d) - {f.name for f in dataclasses.fields(cls)})
         if unknown:
             raise ValueError(f"settings {unknown} are not LoopConfig fields: a run saved by another version "
@@ -289,7 +298,8 @@ class LoopConfig:
 def make_env(split: str, config: LoopConfig) -> gym.Env:
     """The instance env of the loop and its evaluation."""
     return gym.make(ENV_ID, object_split=split, n_objects=config.n_objects, image_size=config.image_size,
-                    outcome_size=64, control="pose", depth=True, after_grasp="return", episodes_per_bin=10**9)
+                    outcome_size=64, control="pose", depth=True, after_grasp="return", episodes_per_bin=10**9,
+                    physics=config.physics)
 
 
 def make_critic(config: LoopConfig) -> GoalGraspCritic:

@@ -84,7 +84,8 @@ def train_es_autoencoder(config: LoopConfig, path: Path) -> Path:
     if path.exists():
         return path
     env = gym.make(ENV_ID, object_split="train", n_objects=config.n_objects, image_size=config.image_size,
-                   outcome_size=64, control="pose", depth=True, after_grasp="remove", episodes_per_bin=10**9)
+                   outcome_size=64, control="pose", depth=True, after_grasp="remove", episodes_per_bin=10**9,
+                   physics=config.physics)
     pre, post, out = [], [], []
     try:
         for b in range(config.ae_bins):
