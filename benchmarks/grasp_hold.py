@@ -35,6 +35,7 @@ if __package__ in (None, ""):  # run as `python benchmarks/<name>.py`: `benchmar
 
 import g2v_envs  # noqa: F401, E402  (registers the ids)
 from benchmarks.common import paired_difference, parent_parser, results_path, write_results  # noqa: E402
+from g2v_envs.core import DEFAULT_PHYSICS, PHYSICS  # noqa: E402
 from g2v_envs.scripted import scripted_pose_action  # noqa: E402
 from g2v_sb3.instance.depth_grasp import indiscriminate_plan, segment_grasps  # noqa: E402
 from g2v_sb3.instance.grasp_critic import GraspCritic, load_critic, ranked_candidates  # noqa: E402
@@ -79,10 +80,11 @@ PLANNERS: dict[str, Planner] = {"scripted": _scripted, "blob_pixel": _blob_pixel
                                 "critic": _critic}
 
 
-def first_grasps(split: str, seeds: range, n_objects: int, image_size: int) -> dict[str, Any]:
+def first_grasps(split: str, seeds: range, n_objects: int, image_size: int,
+                 physics: str = DEFAULT_PHYSICS) -> dict[str, Any]:
     """Every planner's first grasp of every bin: held something or not, and the planner's milliseconds."""
     env = gym.make("g2v/KukaBinGrasp-v0", object_split=split, n_objects=n_objects, image_size=image_size,
-                   control="pose", depth=True)
+                   control="pose", depth=True, physics=physics)
     held: dict[str, dict[int, float]] = {name: {} for name in PLANNERS}
     lifted: dict[str, dict[int, float]] = {name: {} for name in PLANNERS}
     plan_ms: dict[str, list[float]] = {name: [] for name in PLANNERS}
@@ -118,6 +120,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--bins", type=int, default=300, help="bins a split (default: 300)")
     p.add_argument("--n-objects", type=int, default=6)
     p.add_argument("--image-size", type=int, default=64)
+    p.add_argument("--physics", default=DEFAULT_PHYSICS, choices=sorted(PHYSICS),
+                   help="the env's physics ('reference': the figures before 2026-12-23)")
     p.add_argument("--out", type=Path, default=None, help="the JSON (default: grasp_hold.json in --results)")
     args = p.parse_args(argv)
     args.out = args.out or results_path("grasp_hold", args.results)
@@ -125,7 +129,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         p.error(f"--bins={args.bins}: expected at least 2 (the paired differences need two bins)")
     seeds = range(args.seed, args.seed + args.bins)
     t0 = time.perf_counter()
-    splits = {split: first_grasps(split, seeds, args.n_objects, args.image_size) for split in ("train", "test")}
+    splits = {split: first_grasps(split, seeds, args.n_objects, args.image_size, args.physics)
+              for split in ("train", "test")}
     result = {"settings": vars(args) | {"out": str(args.out), "results": str(args.results)},
               "target_held": 0.85, "splits": splits, "wall_s": time.perf_counter() - t0}
     for split, r in splits.items():

@@ -39,6 +39,7 @@ if __package__ in (None, ""):  # run as `python benchmarks/<name>.py`: `benchmar
 
 import g2v_envs  # noqa: F401  (registers the ids)
 from benchmarks.common import RESULTS_DIR, paired_difference, parent_parser, results_path, write_results
+from g2v_envs.core import DEFAULT_PHYSICS, PHYSICS
 from g2v_envs.scripted import reset_with_outcome_goals
 from g2v_sb3.instance.localise import LocalisingGrasper, Trial
 from g2v_sb3.representation.embedding import Grasp2Vec
@@ -68,6 +69,7 @@ class Config:
     model: str = ""  # a checkpoint; "" is the shipped weights of image_size
     check_model: str = ""  # a checkpoint whose outcome tower makes the keep check; "" is the model's own
     seed_offset: int = 0  # added to SEEDS (a second, untouched range of bins)
+    physics: str = DEFAULT_PHYSICS  # the env's (g2v_envs.core.PHYSICS; "reference": the figures before 2026-12-23)
 
 
 def _attempt_class(trial: Trial, k: int) -> str:
@@ -88,7 +90,8 @@ def run_config(config: Config) -> dict[str, Any]:
     """Run one configuration's trials; returns its summary (and per-trial records)."""
     torch.set_num_threads(1)
     env = gym.make("g2v/KukaInstanceGrasp-v0", object_split=config.split, image_size=config.image_size,
-                   outcome_size=64, n_objects=config.n_objects, control="pose", depth=True, after_grasp="return")
+                   outcome_size=64, n_objects=config.n_objects, control="pose", depth=True, after_grasp="return",
+                   physics=config.physics)
     model = Grasp2Vec.load(config.model) if config.model else Grasp2Vec.pretrained(image_size=config.image_size)
     grasper = LocalisingGrasper(model, threshold=config.threshold, planner=config.planner,
                                 avoid_rejected=config.avoid_rejected,
@@ -142,7 +145,7 @@ def run_config(config: Config) -> dict[str, Any]:
 def configs(args: argparse.Namespace) -> list[Config]:
     """Every row the arguments ask for."""
     rows = []
-    off = {"seed_offset": args.seed_offset}
+    off = {"seed_offset": args.seed_offset, "physics": args.physics}
     for size in args.sizes:
         for split in SPLITS:
             rows.append(Config(f"depth_{size}px", split, size, n_trials=args.trials, **off))
@@ -297,6 +300,8 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--candidate-threshold", type=float, default=0.7)
     p.add_argument("--seed-offset", type=int, default=0,
                    help="added to every trial's bin seed (10000 + t seen, 20000 + t novel): a second range of bins")
+    p.add_argument("--physics", default=DEFAULT_PHYSICS, choices=sorted(PHYSICS),
+                   help="the env's physics ('reference': the figures before 2026-12-23)")
     p.add_argument("--workers", type=int, default=2, help="processes (one core each)")
     p.add_argument("--out", default=None, help="the JSON (default: localise_grasp.json in --results; and .md)")
     args = p.parse_args(argv)

@@ -2,9 +2,11 @@
 
 Issue 28 needed a pose grasp ~1.75x faster, and the grasp is ~88 % physics (``benchmarks/profile_grasp.py``,
 ``benchmarks/substep_cost.py``). ``physics="fast"`` (:data:`g2v_envs.core.PHYSICS`, the envs' default since
-2026-12-23) changes the grasp budget (close in 40 substeps not 60, descend at 1.0 mm a substep not 0.7) and the
-solver (10 iterations a substep, not 20); the script's first candidate also lifted in 100 substeps, not 150, which
-left the arm short of its lift and the gripper's signal wrong (``--lift 100`` measures it again);
+2026-12-23) closes in 40 substeps, not 60, and solves with 10 iterations a substep, not 20. The script's first
+candidate also lifted in 100 substeps, not 150, and descended at 1.0 mm a substep, not 0.7: both saved substeps by
+not finishing the motion (the arm short of its lift, the fingers closing ~13 mm above the commanded pose), which the
+first grasp's hold rate here did not show (``--lift 100 --descend 0.001`` measure that candidate again; the
+descent and lift are checked in ``tests/test_physics.py``);
 ``"reference"`` is the physics of every figure before. For each seeded bin of each split (``g2v/KukaBinGrasp-v0``,
 pose control, 6 objects) both grasp the highest object with the privileged scripted grasp, in alternating order;
 the script reports how often each first grasp held something (the simulation's truth: an object rose with the
@@ -31,7 +33,7 @@ if __package__ in (None, ""):  # run as `python benchmarks/<name>.py`: `benchmar
 
 import g2v_envs  # noqa: F401  (registers the ids)
 from benchmarks.common import parse_script_args, results_path, write_results
-from g2v_envs.core import PHYSICS
+from g2v_envs.core import PHYSICS, GraspTiming
 from g2v_envs.scripted import scripted_pose_action
 
 RESULTS = results_path("physics_candidate")
@@ -47,19 +49,30 @@ class Args:
     """first bin seed (a range no physics setting was chosen on)"""
     lift: int | None = None
     """substeps of the fast physics' lift (None: its own, 150)"""
+    descend: float | None = None
+    """the fast physics' descent, metres a substep (None: its own, 0.0007)"""
     out: Path = RESULTS
     """where the JSON goes"""
 
 
+def _timing(args: Args) -> GraspTiming:
+    timing = PHYSICS["fast"].timing
+    if args.lift is not None:
+        timing = replace(timing, lift=args.lift)
+    if args.descend is not None:
+        timing = replace(timing, descend_per_substep=args.descend)
+    return timing
+
+
 def make(split: str, candidate: bool, args: Args) -> gym.Env:
-    """A pose env of ``split``: ``physics="fast"`` (its lift as ``args.lift`` asks) with ``candidate``, else
+    """A pose env of ``split``: ``physics="fast"`` (its lift and descent as ``args`` ask) with ``candidate``, else
     ``"reference"``.
     """
     env = gym.make("g2v/KukaBinGrasp-v0", control="pose", n_objects=6, image_size=64, object_split=split,
                    physics="fast" if candidate else "reference", disable_env_checker=True)
-    if candidate and args.lift is not None:
+    if candidate:
         world = env.unwrapped.world  # type: ignore[attr-defined]
-        world.timing = replace(world.timing, lift=args.lift)
+        world.timing = _timing(args)
     return env
 
 
@@ -107,7 +120,7 @@ def main(args: Args) -> dict[str, Any]:
               f"{r['ms_grasp_fast']:.0f} ms ({r['speedup']:.2f}x); the gripper's signal is the truth in "
               f"{100 * r['signal_agrees_reference']:.1f} / {100 * r['signal_agrees_fast']:.1f} %", flush=True)
     settings = {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(args).items()}
-    timing = PHYSICS["fast"].timing if args.lift is None else replace(PHYSICS["fast"].timing, lift=args.lift)
+    timing = _timing(args)
     result = {"candidate": {"physics": "fast", "timing": asdict(timing),
                             "solver_iterations": PHYSICS["fast"].solver_iterations}, "today": "reference",
               "splits": splits, "settings": settings}

@@ -67,7 +67,10 @@ def _episode(env: gym.Env, control: str, seed: int) -> None:
     env.reset(seed=seed)
     done = False
     while not done:
-        action = scripted_pose_action(env) if control == "pose" else rng.uniform(-1, 1, 2).astype(np.float32)
+        if control == "pose":
+            action = scripted_pose_action(env)
+        else:
+            action = rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
         _, _, terminated, truncated, _ = env.step(action)
         done = terminated or truncated
 

@@ -57,6 +57,17 @@ class SB3Grasper:
         return np.asarray(action)
 
 
+def row_config(folder: Path) -> Any:
+    """The :class:`~g2v_sb3.instance.algorithm1.LoopConfig` of the cached row in ``folder`` (its physics is the one
+    the door trains and is evaluated under, so that the pairing compares like with like).
+    """
+    from g2v_sb3.instance.algorithm1 import LoopConfig
+
+    config = json.loads((folder / "result.json").read_text())["config"]
+    config.pop("row", None)  # rows cached before runs named their settings
+    return LoopConfig.from_dict(config)
+
+
 def train(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
     """QTOpt + GoalRelabelingReplayBuffer for ``args.grasps`` grasps, as outside code builds them."""
     import torch
@@ -77,7 +88,7 @@ def train(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
     with_proposals = args.proposals != "none"
     env = make_vec_env("g2v/KukaInstanceGrasp-v0", n_envs=1, seed=args.seed,
                        env_kwargs={"control": "pose", "image_size": 64, "n_objects": 5, "object_split": "train",
-                                   "depth": with_proposals},
+                                   "depth": with_proposals, "physics": row_config(args.row).physics},
                        wrapper_class=GraspProposals if with_proposals else None,
                        wrapper_kwargs={"n": 16, "source": args.proposals, "seed": args.seed}
                        if with_proposals else None)
@@ -122,7 +133,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from benchmarks import common
     from benchmarks.proposer_swap import paired, paired_line, row_trials
-    from g2v_sb3.instance.algorithm1 import LoopConfig
     from g2v_sb3.instance.algorithm1.config import EVALUATION_SEED, EVALUATION_WORKER, make_env
     from g2v_sb3.instance.algorithm1.evaluation import evaluate
 
@@ -165,7 +175,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
           f"({entry['grasps_per_s']:.2f} grasps/s)", flush=True)
     row = json.loads((args.row / "result.json").read_text())
     row["config"].pop("row", None)  # rows cached before runs named their settings
-    config = LoopConfig.from_dict(row["config"])
+    config = row_config(args.row)
     grasper = SB3Grasper(model, "embedding" if args.goal == "embedding" else "image", args.proposals)
     root = Path(__file__).resolve().parents[1]
     where = args.row.resolve()

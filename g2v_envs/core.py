@@ -74,15 +74,17 @@ class Physics:
     solver_iterations: int
 
 
-#: The envs' ``physics`` settings. ``"fast"`` (the default since 2026-12-23) closes in 40 substeps, descends 1.0 mm
-#: a substep and solves with 10 iterations: a pose grasp ~1.5x faster, its first grasp holding no less and the
-#: gripper's signal as true (``benchmarks/physics_candidate.py``, 500 bins a split, paired). Its lift stays at 10 cm in
-#: 150 substeps: the arm's motors rise ~0.7 mm a substep, and a lift in 100 left the arm ~2 cm short, with fingers
-#: still open on nothing or on an object that had not risen 4 cm (the gripper read a hold the truth did not).
-#: ``"reference"`` is the physics of every figure made before (close 60, 0.7 mm, 20 iterations): its seeded
-#: rollouts are those of ``benchmarks/results/rollout_identity_reference.json``.
+#: The envs' ``physics`` settings. ``"fast"`` (the default since 2026-12-23) closes the gripper in 40 substeps and
+#: solves with 10 iterations a substep: the grasp step ~1.2x faster, its first grasp holding no less and the
+#: gripper's signal as true (``benchmarks/physics_candidate.py``, 500 bins a split, paired). Two more budget cuts were
+#: measured and left out, because each saved substeps by not finishing a motion: a lift in 100 substeps (the arm's
+#: motors rise ~0.7 mm a substep, so it ended ~2 cm short, fingers still open on nothing or on an object that had
+#: not risen 4 cm: the gripper read holds the truth did not) and a descent at 1.0 mm a substep (the fingers closed
+#: 13 mm above the commanded pose on average, 26 mm at the 90th percentile). ``"reference"`` is the physics of every
+#: figure made before (close in 60, 20 iterations): its seeded rollouts are those of
+#: ``benchmarks/results/rollout_identity_reference.json``.
 PHYSICS: dict[str, Physics] = {
-    "fast": Physics(GraspTiming(close=40, descend_per_substep=0.001), solver_iterations=10),
+    "fast": Physics(GraspTiming(close=40), solver_iterations=10),
     "reference": Physics(GraspTiming(), solver_iterations=20),
 }
 #: The envs' default ``physics``.

@@ -88,7 +88,7 @@ class KukaBinGraspEnv(gym.Env):
             observations show, and ``scene_calibration``, the scene camera's
             :class:`~g2v_envs.cameras.CameraCalibration` (pixel <-> world point): a depth camera beside the RGB one.
         physics: ``"fast"`` (the default) or ``"reference"``, the physics every figure before 2026-12-23 was made
-            with (a longer close, a slower descent, twice the solver iterations): see
+            with (a longer close and twice the solver iterations): see
             :data:`g2v_envs.core.PHYSICS`.
     """
 

@@ -79,6 +79,17 @@ def test_the_committed_cpu_rows_read_back_to_the_committed_report(tmp_path: Path
     assert not (tmp_path / "work").exists()  # nothing ran
 
 
+def test_a_row_made_before_the_physics_setting_reads_back_only_with_the_reference_physics(tmp_path: Path) -> None:
+    results = tmp_path / "results"
+    shutil.copytree(COMMITTED / "ablation_cpu10k" / "row_8u", results / "ablation_cpu10k" / "row_8u",
+                    ignore=shutil.ignore_patterns("*.pt"))
+    with pytest.raises(ValueError, match=r"other settings \(physics='reference', not 'fast'\)"):
+        ablation.run_row("cpu10k", "8u", tmp_path / "work", 1, 0, results)
+    cached = ablation.run_row("cpu10k", "8u", tmp_path / "work", 1, 0, results, physics="reference")
+    assert cached["seen"]["success"] == pytest.approx(0.623, abs=5e-4)  # the README's 62.3
+    assert not (tmp_path / "work").exists()  # nothing ran
+
+
 def test_the_smoke_preset_runs_every_row_and_writes_the_report(tmp_path: Path) -> None:
     summary = ablation.main(["--preset", "smoke", "--work", str(tmp_path / "work"), "--results",
                              str(tmp_path / "results")])
