@@ -64,6 +64,8 @@ class Args:
     before: Path | None = None
     """another checkout (the code before a change: a git worktree of the old commit, with this script copied in):
     each scenario is profiled there too, in turns with this one, and the JSON holds both and their ratios"""
+    physics: str = "fast"
+    """the envs' physics (``reference``: the one before 2026-12-23; a checkout from before has no such setting)"""
     out: Path = RESULTS
     """where the JSON goes"""
 
@@ -116,8 +118,8 @@ class _CountingClient:
         return attr
 
 
-def _make(scenario: str) -> gym.Env:
-    kwargs: dict[str, Any] = {"image_size": 64, "n_objects": 5, "disable_env_checker": True}
+def _make(scenario: str, physics: str = "fast") -> gym.Env:
+    kwargs: dict[str, Any] = {"image_size": 64, "n_objects": 5, "disable_env_checker": True, "physics": physics}
     if scenario == "collect":
         kwargs.update(n_objects=6, after_grasp="remove", episodes_per_bin=10)
     return gym.make("g2v/KukaBinGrasp-v0", control="continuous" if scenario == "continuous" else "pose", **kwargs)
@@ -178,7 +180,7 @@ def _instrument(env: gym.Env, timer: PhaseTimer) -> None:
 
 def profile(scenario: str, args: Args) -> dict[str, Any]:
     """One scenario's table: milliseconds per episode by phase and leaf, substeps and PyBullet calls."""
-    env = _make(scenario)
+    env = _make(scenario, args.physics)
     env.reset(seed=args.seed)
     _episodes(env, scenario, args.seed, 5, first=1)  # warm-up: object meshes and resting orientations loaded
     # Counted pass (the counting proxy costs time, so it is not the timed one).
@@ -193,7 +195,7 @@ def profile(scenario: str, args: Args) -> dict[str, Any]:
     sim._client = plain
     env.close()
     # Timed pass, on a fresh env of the same scenario.
-    env = _make(scenario)
+    env = _make(scenario, args.physics)
     env.reset(seed=args.seed)
     _episodes(env, scenario, args.seed, 5, first=1)
     timer = PhaseTimer()
