@@ -359,8 +359,7 @@ def check_folder(out: str | Path, config: CollectConfig) -> None:
             raise ShardError(f"{path}: a shard of worker {worker!r} of {info.config.get('n_workers')!r}, but this "
                              f"run has {config.n_workers} workers; rerun with --workers "
                              f"{info.config.get('n_workers')} to resume, or collect into another folder")
-        stored = {"physics": "reference", **info.config}  # shards from before the setting: the physics they had
-        check_same_config(path, stored, config.shard_config(worker))
+        check_same_config(path, info.config, config.shard_config(worker))
         if info.n_triplets > config.share(worker):
             raise ShardError(f"{path}: holds {info.n_triplets} triplets, more than this run's share of "
                              f"{config.share(worker)} (--n-grasps {config.n_grasps} is smaller than before); use "

@@ -333,11 +333,17 @@ def pad_ids(ids: np.ndarray | Sequence[int], n: int, what: str = "ids") -> np.nd
     return np.concatenate([ids, np.full(n - ids.size, -1, np.int64)])
 
 
+#: Collection settings added since shards were first written, with the value a shard written without them was
+#: made with (``physics``: the envs' physics before 2026-12-23, now ``"reference"``).
+ADDED_SETTINGS: dict[str, Any] = {"physics": "reference"}
+
+
 def check_same_config(path: Path, stored: dict[str, Any], requested: Mapping[str, Any]) -> None:
     """Raise :class:`ShardError` naming every difference between a shard's stored configuration and a
-    requested one.
+    requested one (a setting of :data:`ADDED_SETTINGS` that the shard lacks reads as the value it was made with).
     """
     requested = json.loads(json.dumps(dict(requested)))
+    stored = {**{k: v for k, v in ADDED_SETTINGS.items() if k in requested}, **stored}
     if stored == requested:
         return
     diffs = [f"{k}: stored {stored.get(k, '<absent>')!r}, requested {requested.get(k, '<absent>')!r}"
