@@ -111,14 +111,16 @@ def test_smoke_run_collects_trains_and_writes(tmp_path: Path, monkeypatch: pytes
     monkeypatch.setattr(study, "BINS_PER_FILE", 1)
     out = tmp_path / "study.json"
     study.main(["--collect", "15", "--collect-val", "15", "--workers", "1", "--sizes", "15",
-                "--variants", "pooled", "factor_all", "--labels", "oracle", "--steps", "4", "--eval-every", "2",
+                "--variants", "pooled_all", "factor_all", "--labels", "oracle", "--steps", "4", "--eval-every", "2",
                 "--threads", "1", "--out", str(out)])
     results = json.loads(out.read_text())
-    assert [(r["variant"], r["labels"]) for r in results["runs"]] == [("pooled", "oracle"), ("factor_all", "oracle")]
+    assert [(r["variant"], r["labels"]) for r in results["runs"]] == [("pooled_all", "oracle"),
+                                                                      ("factor_all", "oracle")]
     data = study.load("train")
     assert len(data["bin"]) >= 10 and data["mask"].shape[1:] == (64, 64)
-    # the factored critic's match head trains on held tuples only
-    assert results["runs"][1]["tuples"] <= results["runs"][0]["tuples"]
+    # the factored critic's match head trains on the held grasps' tuples only: those of the same labels (every
+    # goal of the set) less the failed grasps'
+    assert 0 < results["runs"][1]["tuples"] < results["runs"][0]["tuples"]
     for r in results["runs"]:
         assert [c["step"] for c in r["curve"]] == [2, 4]
         assert 0.0 <= r["final"]["val_seen"]["cell_top1"] <= 1.0 or np.isnan(r["final"]["val_seen"]["cell_top1"])

@@ -182,9 +182,9 @@ def _pairs(samples: Any, first: int = 0) -> list[tuple[np.ndarray, np.ndarray, f
     return out
 
 
-def _make_venv(n_envs: int = 2, model: Any = None) -> VecEnv:
+def _make_venv(n_envs: int = 2, model: Any = None, **kwargs: Any) -> VecEnv:
     def make() -> gym.Env:
-        env = gym.make("g2v/KukaInstanceGrasp-v0", **KW)
+        env = gym.make("g2v/KukaInstanceGrasp-v0", **{**KW, **kwargs})
         return env if model is None else Grasp2VecReward(env, model)
     # Two envs in one process behind VecTransposeImage, as SB3's algorithms set them up: HER asks the first env to
     # score both envs' transitions.
@@ -248,7 +248,9 @@ def test_relabeling_buffer_oracle_scores_every_label_by_what_its_goal_shows() ->
     """``GoalRelabelingReplayBuffer(oracle=True)`` on the real env: commanded, posthoc and auxiliary goals all get
     reward 1 exactly when the goal image shows an object the grasp lifted.
     """
-    venv = _make_venv()
+    # Bins of three kept for five episodes: an auxiliary goal (another episode's goal) then often shows an object
+    # of the bin, so some auxiliary labels are reached, whatever the physics makes of the grasps.
+    venv = _make_venv(episodes_per_bin=5)
     buffer = GoalRelabelingReplayBuffer(256, venv.observation_space, venv.action_space, n_envs=venv.num_envs,
                                         device="cpu", schemes=("pl", "aux"), oracle=True, seed=0)
     truth = _fill(venv, buffer, n_episodes=10, seed=11)
