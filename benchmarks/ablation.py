@@ -48,7 +48,7 @@ if __package__ in (None, ""):  # run as `python benchmarks/ablation.py`: `benchm
 from benchmarks import common  # noqa: E402
 from benchmarks.ablation_report import RESULTS, cached_dir, gather, report  # noqa: E402
 from benchmarks.ablation_rows import LABEL_ROWS, TABLE_ROWS, U_ROWS, iter_rows, row  # noqa: E402
-from g2v_envs.core import DEFAULT_PHYSICS, PHYSICS  # noqa: E402
+from g2v_envs.core import DEFAULT_PHYSICS  # noqa: E402
 from g2v_sb3.instance.algorithm1 import LoopConfig, run_loop, train_es_autoencoder  # noqa: E402
 
 #: Each preset: the rows it runs by default and the LoopConfig settings of every row.
@@ -192,8 +192,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="collectors as spawned processes (local) or Ray actors (ray)")
     p.add_argument("--ray-address", default=None, help="join this running Ray cluster (--backend ray); "
                    "default: start a local one")
-    p.add_argument("--physics", default=DEFAULT_PHYSICS, choices=sorted(PHYSICS),
-                   help="the envs' physics ('reference': the rows made before 2026-12-23, which read back only so)")
+    common.add_physics_flag(p)
     p.add_argument("--dry-run", action="store_true", help="print the preset's estimated cost, run nothing")
     p.add_argument("--report", action="store_true", help="only write the report from the cached rows")
     args = p.parse_args(argv)

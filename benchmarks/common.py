@@ -127,6 +127,16 @@ def parent_parser(seed: int | None = None) -> argparse.ArgumentParser:
 
 
 # -- flags from a dataclass ------------------------------------------------------------------------------------------
+def add_physics_flag(p: argparse.ArgumentParser) -> None:
+    """``--physics``: the envs' physics (:data:`g2v_envs.core.PHYSICS`; ``reference`` reproduces what was made
+    before 2026-12-23, the default ``fast`` since).
+    """
+    from g2v_envs.core import DEFAULT_PHYSICS, PHYSICS
+
+    p.add_argument("--physics", default=DEFAULT_PHYSICS, choices=sorted(PHYSICS),
+                   help="the envs' physics ('reference': the figures made before 2026-12-23)")
+
+
 def field_docs(cls: type) -> dict[str, str]:
     """The docstrings of a dataclass's fields (the string literal under each annotated field, as CleanRL's ``Args``
     documents its fields), each on one line with its reST literals and roles made plain text; base classes'

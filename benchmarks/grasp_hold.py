@@ -34,8 +34,8 @@ if __package__ in (None, ""):  # run as `python benchmarks/<name>.py`: `benchmar
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import g2v_envs  # noqa: F401, E402  (registers the ids)
-from benchmarks.common import paired_difference, parent_parser, results_path, write_results  # noqa: E402
-from g2v_envs.core import DEFAULT_PHYSICS, PHYSICS  # noqa: E402
+from benchmarks.common import add_physics_flag, paired_difference, parent_parser, results_path, write_results  # noqa: E402
+from g2v_envs.core import DEFAULT_PHYSICS  # noqa: E402
 from g2v_envs.scripted import scripted_pose_action  # noqa: E402
 from g2v_sb3.instance.depth_grasp import indiscriminate_plan, segment_grasps  # noqa: E402
 from g2v_sb3.instance.grasp_critic import GraspCritic, load_critic, ranked_candidates  # noqa: E402
@@ -120,8 +120,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--bins", type=int, default=300, help="bins a split (default: 300)")
     p.add_argument("--n-objects", type=int, default=6)
     p.add_argument("--image-size", type=int, default=64)
-    p.add_argument("--physics", default=DEFAULT_PHYSICS, choices=sorted(PHYSICS),
-                   help="the env's physics ('reference': the figures before 2026-12-23)")
+    add_physics_flag(p)
     p.add_argument("--out", type=Path, default=None, help="the JSON (default: grasp_hold.json in --results)")
     args = p.parse_args(argv)
     args.out = args.out or results_path("grasp_hold", args.results)

@@ -38,8 +38,15 @@ if __package__ in (None, ""):  # run as `python benchmarks/<name>.py`: `benchmar
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import g2v_envs  # noqa: F401  (registers the ids)
-from benchmarks.common import RESULTS_DIR, paired_difference, parent_parser, results_path, write_results
-from g2v_envs.core import DEFAULT_PHYSICS, PHYSICS
+from benchmarks.common import (
+    RESULTS_DIR,
+    add_physics_flag,
+    paired_difference,
+    parent_parser,
+    results_path,
+    write_results,
+)
+from g2v_envs.core import DEFAULT_PHYSICS
 from g2v_envs.scripted import reset_with_outcome_goals
 from g2v_sb3.instance.localise import LocalisingGrasper, Trial
 from g2v_sb3.representation.embedding import Grasp2Vec
@@ -300,8 +307,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--candidate-threshold", type=float, default=0.7)
     p.add_argument("--seed-offset", type=int, default=0,
                    help="added to every trial's bin seed (10000 + t seen, 20000 + t novel): a second range of bins")
-    p.add_argument("--physics", default=DEFAULT_PHYSICS, choices=sorted(PHYSICS),
-                   help="the env's physics ('reference': the figures before 2026-12-23)")
+    add_physics_flag(p)
     p.add_argument("--workers", type=int, default=2, help="processes (one core each)")
     p.add_argument("--out", default=None, help="the JSON (default: localise_grasp.json in --results; and .md)")
     args = p.parse_args(argv)

@@ -333,8 +333,9 @@ def pad_ids(ids: np.ndarray | Sequence[int], n: int, what: str = "ids") -> np.nd
     return np.concatenate([ids, np.full(n - ids.size, -1, np.int64)])
 
 
-#: Collection settings added since shards were first written, with the value a shard written without them was
-#: made with (``physics``: the envs' physics before 2026-12-23, now ``"reference"``).
+#: Settings added since saved configurations were first written (a shard's here; an Algorithm 1 run's in
+#: ``LoopConfig``), with the value a configuration saved without them was made with (``physics``: the envs'
+#: physics before 2026-12-23, now ``"reference"``).
 ADDED_SETTINGS: dict[str, Any] = {"physics": "reference"}
 
 

@@ -8,15 +8,14 @@ from __future__ import annotations
 import json
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import g2v_envs  # noqa: F401  (registers the ids)
-from benchmarks import rollout_identity
-from g2v_envs.core import DEFAULT_PHYSICS, PHYSICS, GraspTiming, GraspWorld
+from benchmarks import physics_motions, rollout_identity
+from g2v_envs.core import DEFAULT_PHYSICS, PHYSICS, GraspTiming
 from g2v_envs.scripted import scripted_pose_action
 
 RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
@@ -48,32 +47,19 @@ def test_the_two_physics_are_different_worlds() -> None:
 
 
 @pytest.mark.parametrize("physics", sorted(PHYSICS))
-def test_every_physics_finishes_the_descent_and_the_lift_it_commands(physics: str,
-                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+def test_every_physics_finishes_the_descent_and_the_lift_it_commands(physics: str) -> None:
     # A budget that saves substeps by not finishing a motion is a different grasp, not a faster one: the fingers
     # must close where the pose action put them and a hold must be judged at the top of the lift. (A descent at
     # 1.0 mm a substep closed 13 mm high on average; a lift in 100 substeps ended ~2 cm short.)
-    at_close: list[float] = []
-    at_judgement: list[float] = []
-    grasp, held_objects = GraspWorld.grasp, GraspWorld._held_objects
-
-    def spy_grasp(self: GraspWorld) -> Any:
-        at_close.append(float(self.robot.end_effector_position()[2] - self.robot.target_position[2]))
-        return grasp(self)
-
-    def spy_held(self: GraspWorld, bottoms: dict[int, float]) -> list[int]:
-        at_judgement.append(float(self.robot.target_position[2] - self.robot.end_effector_position()[2]))
-        return held_objects(self, bottoms)
-
-    monkeypatch.setattr(GraspWorld, "grasp", spy_grasp)
-    monkeypatch.setattr(GraspWorld, "_held_objects", spy_held)
     env = gym.make("g2v/KukaBinGrasp-v0", control="pose", n_objects=6, image_size=32, after_grasp="remove",
                    episodes_per_bin=6, physics=physics)
-    for b in range(3):  # six grasps a bin, the lowest objects last: the longest descents
-        for k in range(6):
-            env.reset(seed=900 + b if k == 0 else None)
-            env.step(scripted_pose_action(env))
+    with physics_motions.spied() as seen:
+        for b in range(3):  # six grasps a bin, the lowest objects last: the longest descents
+            for k in range(6):
+                env.reset(seed=900 + b if k == 0 else None)
+                env.step(scripted_pose_action(env))
     env.close()
+    at_close, at_judgement = seen["at_close"], seen["at_judgement"]
     assert len(at_close) == 18 and len(at_judgement) >= 6
     assert np.mean(at_close) < 0.002 and max(at_close) < 0.008, at_close  # metres above the commanded pose
     assert max(at_judgement) < 0.003, at_judgement  # metres short of the lift's top

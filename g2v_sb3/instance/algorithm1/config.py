@@ -16,6 +16,7 @@ import gymnasium as gym
 import torch
 
 from g2v_envs.core import DEFAULT_PHYSICS, PHYSICS
+from g2v_envs.shards import ADDED_SETTINGS
 from g2v_sb3.checks import check_positive_int, check_probability
 from g2v_sb3.instance.critic import (
     CONDITIONINGS,
@@ -44,9 +45,6 @@ EVALUATION_SEED = 20181029
 _POSITIVE_INTS = ("goal_image_size", "bins", "bins_per_chunk", "goal_tries", "n_goals", "instance_grasps",
                   "batch_size", "validate_every", "val_trials", "eval_trials", "goals_per_eval_bin", "n_objects",
                   "refit_threads")
-#: Settings added since runs were first saved whose value for a run saved without them is not today's default:
-#: those runs were made with the physics that is now ``"reference"``.
-_SAVED_BEFORE: dict[str, Any] = {"physics": "reference"}
 _PROBABILITIES = ("explore_initial", "explore_final", "explore_fraction", "random_eps")
 
 
@@ -255,7 +253,7 @@ class LoopConfig:
         """A saved :meth:`to_dict` with the settings added since it was saved filled in with their defaults (as
         :meth:`from_dict` reads them), for comparing a saved run's settings with a new one's.
         """
-        return {**cls().to_dict(), **_SAVED_BEFORE, **d}
+        return {**cls().to_dict(), **ADDED_SETTINGS, **d}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> LoopConfig:
@@ -264,7 +262,7 @@ class LoopConfig:
         Raises:
             ValueError: a dict without these settings (e.g. a run saved before runs named their settings).
         """
-        d = {**_SAVED_BEFORE, **d}
+        d = {**ADDED_SETTINGS, **d}
         unknown = sorted(set(d) - {f.name for f in dataclasses.fields(cls)})
         if unknown:
             raise ValueError(f"settings {unknown} are not LoopConfig fields: a run saved by another version "
