@@ -13,7 +13,7 @@ from g2v_envs.collect import collect
 from g2v_envs.protocol import CollectConfig
 from g2v_sb3 import Grasp2Vec, grasp2vec_loss
 from g2v_sb3.representation.embedding import CheckpointError, Grasp2VecConfig, heatmap_argmax, upsample_heatmap
-from g2v_sb3.representation.losses import grasp2vec_loss_terms, npairs_loss
+from g2v_sb3.representation.losses import grasp2vec_loss_terms, localisation_loss, npairs_loss
 from g2v_sb3.representation.metrics import (
     embed_triplets,
     localisation_hits,
@@ -22,7 +22,7 @@ from g2v_sb3.representation.metrics import (
 )
 from g2v_sb3.representation.resnet import RESNET50, SMALL, SMALL_STRIDE2, ResNetConfig, ResNetTrunk
 from g2v_sb3.representation.train import BatchSampler, TrainConfig, train
-from g2v_sb3.representation.triplets import _shift, load_triplets, split_by_bin
+from g2v_sb3.representation.triplets import Triplets, _shift, load_triplets, split_by_bin
 
 
 def _np_npairs(a: np.ndarray, p: np.ndarray, lam: float) -> float:
@@ -57,6 +57,47 @@ def test_loss_rejects_mismatched_shapes() -> None:
         grasp2vec_loss(torch.zeros(4, 8), torch.zeros(4, 8), torch.zeros(4, 9))
     with pytest.raises(ValueError, match=r"\[batch, dim\]"):
         grasp2vec_loss(torch.zeros(4), torch.zeros(4), torch.zeros(4))
+
+
+def test_localisation_loss_by_hand_and_against_a_loop() -> None:
+    # One feature, two cells: the object (feature 2) is in cell 0 of the pre-grasp scene and gone after.
+    o = torch.tensor([[1.0]])
+    pre = torch.tensor([[[[2.0, 0.0]]]])
+    post = torch.zeros(1, 1, 1, 2)
+    # softplus(log(e^0 + e^0) - log(e^2 + e^0)) = log(1 + 2 / (e^2 + 1))
+    assert float(localisation_loss(o, pre, post, 1.0)) == pytest.approx(np.log(1 + 2 / (np.e**2 + 1)))
+    # at T = 2 the object's cell reads 1: log(1 + 2 / (e + 1))
+    assert float(localisation_loss(o, pre, post, 2.0)) == pytest.approx(np.log(1 + 2 / (np.e + 1)))
+    rng = np.random.default_rng(1)
+    out, a, b = rng.normal(size=(5, 3)), rng.uniform(0, 2, (5, 3, 4, 4)), rng.uniform(0, 2, (5, 3, 4, 4))
+    ref = []
+    for i in range(5):
+        h_pre = [out[i] @ a[i, :, r, c] for r in range(4) for c in range(4)]
+        h_post = [out[i] @ b[i, :, r, c] for r in range(4) for c in range(4)]
+        ref.append(-np.log(np.exp(h_pre).sum() / (np.exp(h_pre).sum() + np.exp(h_post).sum())))
+    got = localisation_loss(*(torch.tensor(x) for x in (out, a, b)), temperature=1.0)
+    assert float(got) == pytest.approx(np.mean(ref))
+
+
+def test_localisation_loss_falls_only_when_the_grasped_object_outscores_the_others() -> None:
+    # Cell 0 holds the grasped object A in the pre-grasp scene only; cell 1 a distractor B in both scenes.
+    def loss(a_response: float, b_response: float) -> float:
+        o = torch.tensor([[1.0, 0.0]])  # the outcome's embedding
+        pre = torch.zeros(1, 2, 1, 2)
+        pre[0, 0, 0, 0], pre[0, 0, 0, 1] = a_response, b_response
+        post = pre.clone()
+        post[0, :, 0, 0] = 0.0  # A has left the bin
+        return float(localisation_loss(o, pre, post, 1.0))
+
+    assert loss(8.0, 1.0) < 0.01  # A's cell dominates both scenes' softmax
+    assert loss(1.0, 8.0) > 0.6  # the distractor answers the goal as much in the scene A has left: ~log 2
+    assert loss(8.0, 1.0) < loss(4.0, 1.0) < loss(4.0, 4.0) < loss(1.0, 4.0)
+    with pytest.raises(ValueError, match=r"\[batch, dim, h, w\]"):
+        localisation_loss(torch.zeros(2, 3), torch.zeros(2, 3, 4, 4), torch.zeros(2, 3, 4, 5))
+    with pytest.raises(ValueError, match="to match"):
+        localisation_loss(torch.zeros(2, 4), torch.zeros(2, 3, 4, 4), torch.zeros(2, 3, 4, 4))
+    with pytest.raises(ValueError, match="temperature=0"):
+        localisation_loss(torch.zeros(2, 3), torch.zeros(2, 3, 4, 4), torch.zeros(2, 3, 4, 4), 0)
 
 
 def test_resnet50_towers_have_the_papers_shape() -> None:
@@ -269,6 +310,40 @@ def test_training_is_seeded_and_resumes_to_the_same_weights(triplets_dir: Path, 
     assert len(set(train_idx) & set(val_idx)) == 0 and len(train_idx) + len(val_idx) == 12
 
 
+def _localisation_term(model: Grasp2Vec, data: Triplets) -> float:
+    model.eval()
+    with torch.no_grad():
+        o = model.embed_outcome(data.outcome)
+        return float(localisation_loss(o, model.scene_spatial(data.pregrasp), model.scene_spatial(data.postgrasp)))
+
+
+def test_the_localisation_term_trains_from_a_checkpoint_and_falls(triplets_dir: Path, tmp_path: Path) -> None:
+    data = load_triplets(triplets_dir)
+    kw = dict(data=(str(triplets_dir),), batch_size=12, augment=False, val_fraction=0.0, val_every=0,
+              checkpoint_every=1000, threads=2, progress=False)
+    start = train(TrainConfig(out=str(tmp_path / "a.pt"), steps=60, lr=1e-3, **kw))  # type: ignore[arg-type]
+    # init: the run starts from the checkpoint's weights (a rate too small to move them shows it)
+    same = train(TrainConfig(out=str(tmp_path / "b.pt"), steps=2, lr=1e-12, init=str(tmp_path / "a.pt"),
+                             **kw))  # type: ignore[arg-type]
+    for (k, v), w in zip(start.model.state_dict().items(), same.model.state_dict().values(), strict=True):
+        if k.endswith("weight") and v.ndim == 4:
+            assert torch.allclose(v, w, atol=1e-8), k
+    before = _localisation_term(start.model, data)
+    tuned = train(TrainConfig(out=str(tmp_path / "c.pt"), steps=60, lr=1e-3, init=str(tmp_path / "a.pt"),
+                              localisation_weight=1.0, **kw))  # type: ignore[arg-type]
+    after = _localisation_term(tuned.model, data)
+    assert after < 0.5 * before, (before, after)
+    assert "localisation" in tuned.summary["history"][-1] and "localisation" not in start.summary["history"][-1]
+    e = embed_triplets(tuned.model, data)
+    assert retrieval_accuracy(e.pregrasp - e.postgrasp, e.outcome, data.object_id) == 1.0  # retrieval kept
+    with pytest.raises(ValueError, match="differs from the one --arch"):
+        train(TrainConfig(out=str(tmp_path / "d.pt"), steps=1, arch="small-s2", init=str(tmp_path / "a.pt"),
+                          **kw))  # type: ignore[arg-type]
+    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+        train(TrainConfig(out=str(tmp_path / "d.pt"), steps=1, init=str(tmp_path / "none.pt"),
+                          **kw))  # type: ignore[arg-type]
+
+
 def test_a_folder_without_triplets_is_a_clear_error(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match="no shard"):
         train(TrainConfig(data=(str(tmp_path),), out=str(tmp_path / "m.pt"), progress=False))
@@ -316,6 +391,8 @@ def test_train_config_rejects_bad_settings(tmp_path: Path) -> None:
         TrainConfig(data=(str(tmp_path),), out=str(tmp_path / "m.pt"), lr_schedule="linear")
     with pytest.raises(ValueError, match="batch_size=1"):
         TrainConfig(data=(str(tmp_path),), out=str(tmp_path / "m.pt"), batch_size=1)
+    with pytest.raises(ValueError, match="localisation_weight=-1"):
+        TrainConfig(data=(str(tmp_path),), out=str(tmp_path / "m.pt"), localisation_weight=-1.0)
 
 
 def test_pictures_draw_scenes_and_smaller_outcomes_side_by_side(tmp_path: Path) -> None:
@@ -323,7 +400,6 @@ def test_pictures_draw_scenes_and_smaller_outcomes_side_by_side(tmp_path: Path) 
     import cv2
 
     from g2v_sb3.representation.pictures import GREEN, SCALE, save_heatmaps, save_retrievals
-    from g2v_sb3.representation.triplets import Triplets
 
     rng = np.random.default_rng(0)
     n, big, small = 3, 24, 16

@@ -25,6 +25,8 @@ import torch.nn.functional as F
 
 #: The paper's weight of the squared-norm regulariser.
 REG_LAMBDA = 0.0005
+#: The default temperature of :func:`localisation_loss`, in units of the heatmap's raw dot products.
+LOCALISATION_TEMPERATURE = 10.0
 
 
 class LossTerms(NamedTuple):
@@ -97,6 +99,46 @@ def grasp2vec_loss_terms(
     a_to_o = F.cross_entropy(logits, labels)
     o_to_a = F.cross_entropy(logits.T, labels)
     return LossTerms(a_to_o + o_to_a + 2 * reg, a_to_o, o_to_a, reg)
+
+
+def localisation_loss(outcome: torch.Tensor, pre_spatial: torch.Tensor, post_spatial: torch.Tensor,
+                      temperature: float = LOCALISATION_TEMPERATURE) -> torch.Tensor:
+    """The grasped object is in the pre-grasp scene and not in the post-grasp one (a label-free localisation term;
+    not in the paper).
+
+    With the heatmaps ``h_pre = phi_o(o) . phi_spatial(pre)`` and ``h_post`` per cell, the loss is the
+    cross-entropy of "the outcome lies in the pre-grasp scene" when one softmax at ``temperature`` runs over the
+    cells of both:
+
+        mean_i softplus( LSE_c (h_post_i(c) / T) - LSE_c (h_pre_i(c) / T) ),   LSE_c x(c) = log sum_c exp x(c).
+
+    The other objects of the bin are in both scenes, so the term only falls when the grasped object's cells of the
+    pre-grasp scene outscore every other object's: the localisation the paper's heatmap is read for. The n-pairs
+    loss sees only the pooled maps, where a distractor's response cancels in ``pre - post``. The temperature
+    matters: a trained model's heatmap peaks at ~200, so at T = 1 the softmax is a hard max, and where a distractor
+    outscores the object the term sits at log 2 with no gradient towards the object's cells.
+
+    Args:
+        outcome: ``[B, D]`` outcome embeddings.
+        pre_spatial: ``[B, D, h, w]`` scene maps before the grasps.
+        post_spatial: ``[B, D, h, w]`` scene maps after them.
+        temperature: divides every heatmap value (> 0).
+
+    Returns:
+        The scalar loss.
+    """
+    _check("outcome", outcome)
+    if not temperature > 0:
+        raise ValueError(f"temperature={temperature}: expected > 0")
+    if pre_spatial.ndim != 4 or pre_spatial.shape != post_spatial.shape:
+        raise ValueError(f"pre_spatial {tuple(pre_spatial.shape)} and post_spatial {tuple(post_spatial.shape)}: "
+                         "expected one [batch, dim, h, w] shape")
+    if pre_spatial.shape[:2] != outcome.shape:
+        raise ValueError(f"pre_spatial {tuple(pre_spatial.shape)} and outcome {tuple(outcome.shape)}: expected "
+                         "[batch, dim] to match")
+    h_pre = torch.einsum("bd,bdhw->bhw", outcome, pre_spatial).flatten(1)
+    h_post = torch.einsum("bd,bdhw->bhw", outcome, post_spatial).flatten(1)
+    return F.softplus(torch.logsumexp(h_post / temperature, 1) - torch.logsumexp(h_pre / temperature, 1)).mean()
 
 
 def grasp2vec_loss(

@@ -28,7 +28,12 @@ import torch
 
 from g2v_sb3.checks import check_positive_int
 from g2v_sb3.representation.embedding import Grasp2Vec, Grasp2VecConfig, to_float_images
-from g2v_sb3.representation.losses import REG_LAMBDA, grasp2vec_loss_terms
+from g2v_sb3.representation.losses import (
+    LOCALISATION_TEMPERATURE,
+    REG_LAMBDA,
+    grasp2vec_loss_terms,
+    localisation_loss,
+)
 from g2v_sb3.representation.metrics import embed_triplets, retrieval_accuracy
 from g2v_sb3.representation.triplets import Triplets, augment_triplets, load_triplets, split_by_bin
 
@@ -51,6 +56,11 @@ class TrainConfig:
         lr: Adam learning rate (the paper's 1e-4); with ``lr_schedule="cosine"`` the rate of the first step.
         lr_schedule: ``"constant"`` (the paper's) or ``"cosine"`` (annealed from ``lr`` to 0 over ``steps``).
         reg_lambda: weight of the squared-norm regulariser (the paper's 0.0005).
+        localisation_weight: weight of :func:`~g2v_sb3.representation.losses.localisation_loss` added to the
+            n-pairs loss (0: the paper's loss alone, bit for bit the runs before the option).
+        localisation_temperature: that term's softmax temperature.
+        init: start from this checkpoint's weights (its towers; a new optimiser) instead of a random
+            initialisation; None: random.
         augment: the authors' random crops and flips.
         flip_scenes_together: pre and post share their random flips (see
             :func:`g2v_sb3.representation.triplets.augment_triplets`; False is the authors' independent flips).
@@ -74,6 +84,9 @@ class TrainConfig:
     lr: float = 1e-4
     lr_schedule: str = "constant"
     reg_lambda: float = REG_LAMBDA
+    localisation_weight: float = 0.0
+    localisation_temperature: float = LOCALISATION_TEMPERATURE
+    init: str | None = None
     augment: bool = True
     flip_scenes_together: bool = True
     val_fraction: float = 0.05
@@ -95,6 +108,10 @@ class TrainConfig:
             raise ValueError(f"lr={self.lr}: expected > 0")
         if self.lr_schedule not in ("constant", "cosine"):
             raise ValueError(f"lr_schedule={self.lr_schedule!r}: expected 'constant' or 'cosine'")
+        if not (math.isfinite(self.localisation_weight) and self.localisation_weight >= 0):
+            raise ValueError(f"localisation_weight={self.localisation_weight}: expected a finite value >= 0")
+        if not self.localisation_temperature > 0:
+            raise ValueError(f"localisation_temperature={self.localisation_temperature}: expected > 0")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction={self.val_fraction}: expected 0 <= val_fraction < 1")
 
@@ -211,6 +228,8 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
     torch.manual_seed(config.seed)
     size = int(data.pregrasp.shape[1])
     model = Grasp2Vec(Grasp2VecConfig.named(config.arch, size, int(data.outcome.shape[1])))
+    if config.init is not None:
+        model = _init_from(config.init, model.config)
     model.train()
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
     g = torch.Generator().manual_seed(config.seed)
@@ -248,10 +267,20 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
             for group in optimizer.param_groups:
                 group["lr"] = config.lr * 0.5 * (1.0 + math.cos(math.pi * step / config.steps))
         pre, post, outcome = _batch(train_data, idx, config.augment, g, config.flip_scenes_together)
-        emb = model(pre, post, outcome)
-        terms = grasp2vec_loss_terms(emb.pregrasp, emb.postgrasp, emb.outcome, config.reg_lambda)
+        if config.localisation_weight > 0:
+            maps = model.scene_spatial(torch.cat([pre, post]))  # one batch-norm pass, as in model(...)
+            pre_maps, post_maps = maps.split(pre.shape[0])
+            emb_outcome = model.embed_outcome(outcome)
+            terms = grasp2vec_loss_terms(pre_maps.mean(dim=(2, 3)), post_maps.mean(dim=(2, 3)), emb_outcome,
+                                         config.reg_lambda)
+            loc = localisation_loss(emb_outcome, pre_maps, post_maps, config.localisation_temperature)
+            loss = terms.loss + config.localisation_weight * loc
+        else:
+            emb = model(pre, post, outcome)
+            terms = grasp2vec_loss_terms(emb.pregrasp, emb.postgrasp, emb.outcome, config.reg_lambda)
+            loc, loss = None, terms.loss
         optimizer.zero_grad(set_to_none=True)
-        terms.loss.backward()
+        loss.backward()
         optimizer.step()
         step += 1
         n_window += 1
@@ -259,9 +288,11 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
             now = time.perf_counter()
             images_per_s = 3 * config.batch_size * n_window / (now - t_window)
             t_window, n_window = now, 0
-            record = {"step": step, "loss": terms.loss.item(), "anchor_to_outcome": terms.anchor_to_outcome.item(),
+            record = {"step": step, "loss": loss.item(), "anchor_to_outcome": terms.anchor_to_outcome.item(),
                       "outcome_to_anchor": terms.outcome_to_anchor.item(), "regularizer": terms.regularizer.item(),
                       "images_per_s": images_per_s, "wall_s": now - start}
+            if loc is not None:
+                record["localisation"] = loc.item()
             if config.val_every and step % config.val_every == 0 and len(val_data):
                 record["val_retrieval"] = validate(model, val_data)
             history.append(record)
@@ -297,6 +328,19 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
     return TrainResult(model, summary)
 
 
+def _init_from(path: str, config: Grasp2VecConfig) -> Grasp2Vec:
+    """A model of ``config`` holding the weights of the checkpoint at ``path`` (refused unless its towers and image
+    sizes are ``config``'s).
+    """
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"init={path!r}: no checkpoint there")
+    start = Grasp2Vec.load(path)
+    if start.config != config:
+        raise ValueError(f"init={path!r}: its model ({start.config.to_dict()}) differs from the one --arch and the "
+                         f"data ask for ({config.to_dict()})")
+    return start.train()
+
+
 def _save_resume(out: Path, model: Grasp2Vec, optimizer: torch.optim.Optimizer, g: torch.Generator,
                  rng: np.random.Generator, step: int, elapsed: float, history: list[dict[str, Any]]) -> None:
     path = _resume_path(out)
@@ -321,6 +365,10 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, bool]:
     p.add_argument("--lr", type=float, default=d.lr)
     p.add_argument("--lr-schedule", choices=["constant", "cosine"], default=d.lr_schedule)
     p.add_argument("--reg-lambda", type=float, default=d.reg_lambda)
+    p.add_argument("--localisation-weight", type=float, default=d.localisation_weight,
+                   help="weight of the label-free localisation term (0: the paper's loss alone)")
+    p.add_argument("--localisation-temperature", type=float, default=d.localisation_temperature)
+    p.add_argument("--init", default=None, help="start from this checkpoint's weights (a new optimiser)")
     p.add_argument("--no-augment", action="store_true")
     p.add_argument("--authors-flips", action="store_true", help="flip pre and post scenes independently")
     p.add_argument("--val-fraction", type=float, default=d.val_fraction)
@@ -338,7 +386,9 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, bool]:
     config = TrainConfig(
         data=tuple(a.data), out=a.out, arch=a.arch, steps=a.steps, batch_size=a.batch_size,
         grasps_per_bin=a.grasps_per_bin, lr=a.lr,
-        lr_schedule=a.lr_schedule, reg_lambda=a.reg_lambda, augment=not a.no_augment,
+        lr_schedule=a.lr_schedule, reg_lambda=a.reg_lambda,
+        localisation_weight=a.localisation_weight, localisation_temperature=a.localisation_temperature,
+        init=a.init, augment=not a.no_augment,
         flip_scenes_together=not a.authors_flips,
         val_fraction=a.val_fraction, val_every=a.val_every, checkpoint_every=a.checkpoint_every, seed=a.seed,
         threads=a.threads, log_dir=log_dir, max_triplets=a.max_triplets, time_limit_s=a.time_limit,
