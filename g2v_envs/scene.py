@@ -25,6 +25,18 @@ SETTLE_DAMPING = (2.0, 10.0)
 SETTLE_SOLVER_ITERATIONS = 8
 
 
+#: An object box of this size (metres, along any axis) or a top this far above the tray floor is a physics blow-up:
+#: the objects are a few centimetres across and the arm reaches ~0.5 m above the floor. A procedural object once
+#: reached a finite height of ~4e252 m, and the next descent, timed from the top of what lies under the gripper,
+#: asked for that many substeps (a collector worker spun forever).
+BLOWN_UP_EXTENT = 2.0
+
+
+def blown_up(lo: np.ndarray, hi: np.ndarray, floor_z: float) -> bool:
+    """Whether an object's finite box ``lo``-``hi`` is a physics blow-up (see :data:`BLOWN_UP_EXTENT`)."""
+    return bool((hi - lo).max() > BLOWN_UP_EXTENT or hi[2] - floor_z > BLOWN_UP_EXTENT)
+
+
 @dataclass(frozen=True)
 class TrayConfig:
     """The tray (metres, world frame): an open box whose floor top is at ``floor_z``."""
@@ -256,16 +268,21 @@ class BinScene:
         return n
 
     def drop_out_of_bin(self) -> list[int]:
-        """Objects that left the tray (fell over a wall), or whose pose the physics made non-finite (a blow-up: no
-        grasp could aim at it); they are parked and returned.
+        """Objects that left the tray (fell over a wall), or whose pose the physics blew up (non-finite, or finite
+        with a box larger than :data:`BLOWN_UP_EXTENT` or a top that far above the floor: no grasp could aim at it,
+        and a descent from its top would never end); they are parked and returned.
         """
         t = self.tray
         gone = []
         for object_id in list(self.in_bin):
             lo, hi = self.sim.get_aabb(self._pool[object_id])
+            if not (np.isfinite(lo).all() and np.isfinite(hi).all()) or blown_up(lo, hi, t.floor_z):
+                self.park(object_id)
+                gone.append(object_id)
+                continue
             pos = 0.5 * (lo + hi)  # the mesh origin is not its centre
             outside = abs(pos[0] - t.centre_x) > t.half_x or abs(pos[1] - t.centre_y) > t.half_y
-            if outside or hi[2] < t.floor_z or not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+            if outside or hi[2] < t.floor_z:
                 self.park(object_id)
                 gone.append(object_id)
         return gone
