@@ -39,9 +39,12 @@ PRETRAINED_PATH = PRETRAINED_PATHS[64]
 #: Every shipped checkpoint by name (``Grasp2Vec.pretrained(name=...)``), the defaults included, so that earlier
 #: weights stay loadable for comparison: ``paper44_*`` were trained on the paper object set's 44 training objects;
 #: ``diverse_64`` on 12k triplets of the procedural set's ~890 training objects and 6k of the paper's 44 (it retrieves
-#: novel objects far better, 80 % against 65, and seen ones and localisation worse: docs/embedding.md).
+#: novel objects far better, 80 % against 65, and seen ones and localisation worse: docs/embedding.md);
+#: ``mixloc_64`` is ``paper44_64`` fine-tuned with the label-free localisation term on 15k paper-set and 13k
+#: procedural triplets (novel retrieval and localisation +3 / +2 points, seen ones the same within noise).
 PRETRAINED_NAMES = {"paper44_64": PRETRAINED_PATHS[64], "paper44_96": PRETRAINED_PATHS[96],
-                    "diverse_64": _WEIGHTS / "grasp2vec_diverse_64.pt"}
+                    "diverse_64": _WEIGHTS / "grasp2vec_diverse_64.pt",
+                    "mixloc_64": _WEIGHTS / "grasp2vec_mixloc_64.pt"}
 
 ImageBatch = np.ndarray | torch.Tensor
 
