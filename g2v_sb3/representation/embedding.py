@@ -40,7 +40,7 @@ PRETRAINED_PATH = PRETRAINED_PATHS[64]
 #: weights stay loadable for comparison: ``paper44_*`` were trained on the paper object set's 44 training objects;
 #: ``diverse_64`` on 12k triplets of the procedural set's ~890 training objects and 6k of the paper's 44 (it retrieves
 #: novel objects far better, 80 % against 65, and seen ones and localisation worse: docs/embedding.md);
-#: ``mixloc_64`` is ``paper44_64`` fine-tuned with the label-free localisation term on 15k paper-set and 13k
+#: ``mixloc_64`` is ``paper44_64`` fine-tuned with the label-free localisation term on 16k paper-set and 14k
 #: procedural triplets for 4,000 steps (novel retrieval +8 points, localisation +2, seen ones within 1.5);
 #: ``mixloc16k_64`` the same for 16,000 steps (novel 78.2 / 88.5 against the default's 62.5 / 83.5).
 PRETRAINED_NAMES = {"paper44_64": PRETRAINED_PATHS[64], "paper44_96": PRETRAINED_PATHS[96],
