@@ -33,7 +33,11 @@ BLOWN_UP_EXTENT = 2.0
 
 
 def blown_up(lo: np.ndarray, hi: np.ndarray, floor_z: float) -> bool:
-    """Whether an object's finite box ``lo``-``hi`` is a physics blow-up (see :data:`BLOWN_UP_EXTENT`)."""
+    """Whether an object's box ``lo``-``hi`` is a physics blow-up: non-finite, or finite and absurd (see
+    :data:`BLOWN_UP_EXTENT`).
+    """
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+        return True
     return bool((hi - lo).max() > BLOWN_UP_EXTENT or hi[2] - floor_z > BLOWN_UP_EXTENT)
 
 
@@ -276,7 +280,7 @@ class BinScene:
         gone = []
         for object_id in list(self.in_bin):
             lo, hi = self.sim.get_aabb(self._pool[object_id])
-            if not (np.isfinite(lo).all() and np.isfinite(hi).all()) or blown_up(lo, hi, t.floor_z):
+            if blown_up(lo, hi, t.floor_z):
                 self.park(object_id)
                 gone.append(object_id)
                 continue
