@@ -81,7 +81,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if len(chunks) != config.n_chunks:
         p.error(f"{args.run}: {len(chunks)} chunks of {config.n_chunks}: expected a finished run")
     torch.set_num_threads(args.threads)
-    g2v = Grasp2Vec.pretrained(image_size=config.image_size)
+    g2v = Grasp2Vec.pretrained(name=config.embedding)
 
     @torch.no_grad()
     def encode(images: np.ndarray) -> np.ndarray:

@@ -36,9 +36,10 @@ import torch
 import torch.nn.functional as F  # noqa: N812 - the usual torch alias
 from torch import nn
 
+from g2v_sb3.instance.shipped import DEFAULT_POLICY, PRETRAINED_POLICIES, WEIGHTS
 from g2v_sb3.qtopt.cem import cem_maximize, check_cem_settings
 from g2v_sb3.qtopt.networks import GoalImageEncoder, QNetwork
-from g2v_sb3.representation.embedding import Grasp2Vec, to_float_images
+from g2v_sb3.representation.embedding import LEGACY_EMBEDDINGS, Grasp2Vec, to_float_images
 
 CONDITIONINGS = ("none", "image", "embedding")
 #: The goal CNN of ``conditioning="image"``: ``"flat"`` (convolutions, a flatten layer to ``n_hidden``, a linear map
@@ -56,7 +57,6 @@ PROPOSERS = ("depth", "critic")
 SCENES = ("grasp2vec", "own")
 #: The pose action's size (x, y, yaw, each in [-1, 1]).
 ACTION_DIM = 3
-WEIGHTS = Path(__file__).resolve().parent.parent / "weights"
 
 
 class OwnSceneTower(nn.Module):
@@ -420,8 +420,8 @@ class InstanceGraspPolicy:
 
     # -- files ------------------------------------------------------------------------------------------------
     def save(self, path: str | Path, meta: dict[str, Any] | None = None) -> Path:
-        """Save the critic (its settings and weights) and the CEM settings; the grasp2vec model is named by its
-        ``image_size`` and must be the shipped one (``Grasp2Vec.pretrained``).
+        """Save the critic (its settings and weights) and the CEM settings; the grasp2vec model is recorded by its
+        shipped name (``Grasp2Vec.pretrained``; any other model must be passed to :meth:`load` again).
         """
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -430,16 +430,25 @@ class InstanceGraspPolicy:
                     "selection": {"selection": self.selection, "n_proposals": self.n_proposals,
                                   "jitter": self.jitter, "jitter_scale": self.jitter_scale,
                                   "proposer": self.proposer, "hold_weight": self.hold_weight},
-                    "image_size": int(self.model.config.image_size), "meta": meta or {}}, path)
+                    "image_size": int(self.model.config.image_size), "embedding": self.model.pretrained_name,
+                    "meta": meta or {}}, path)
         return path
 
     @classmethod
     def load(cls, path: str | Path, model: Grasp2Vec | None = None) -> InstanceGraspPolicy:
-        """Load :meth:`save`'s file; ``model`` defaults to the shipped grasp2vec weights of its image size."""
+        """Load :meth:`save`'s file; ``model`` defaults to the shipped grasp2vec weights it was saved with (a file
+        saved before files named them: :data:`~g2v_sb3.representation.embedding.LEGACY_EMBEDDINGS`' of its size).
+
+        Raises:
+            ValueError: a file saved with a model that is not shipped, and no ``model``.
+        """
         data = torch.load(Path(path), map_location="cpu", weights_only=False)
         critic = GoalGraspCritic(**data["critic"])
         critic.load_state_dict(data["state_dict"])
-        model = model or Grasp2Vec.pretrained(image_size=int(data["image_size"]))
+        name = data.get("embedding", LEGACY_EMBEDDINGS.get(int(data["image_size"])))
+        if model is None and name is None:
+            raise ValueError(f"{path} was saved with a grasp2vec model that is not shipped: pass it as model=")
+        model = model or Grasp2Vec.pretrained(name=name)
         samples, elites, iterations = data["cem"]
         policy = cls(critic, model, samples, elites, iterations, int(data["seed"]), **data.get("selection", {}))
         policy.meta = dict(data.get("meta", {}))
@@ -473,26 +482,6 @@ class InstanceGraspPolicy:
 
     meta: dict[str, Any] = {}  # noqa: RUF012 - replaced per instance by load
 
-
-#: The shipped policies by name: (file in ``g2v_sb3/weights``, settings that replace the saved ones).
-#: ``row8``: Table 2's row 8 of the cpu preset (PL + ES, ``phi_o(g)``) with the depth planner's jittered proposals,
-#: as it was trained and evaluated (46.3 / 34.7 %); ``row8_critic``: the same critic choosing among the
-#: grasp-success critic's first candidates (56.0 / 37.3 %); ``raw_10k``: row 6's conditioning (the goal read by the
-#: critic's own CNN, trained from scratch by PL + ES labels), on the ~10k grasps of row ``6t`` (preset ``cpu10k``),
-#: refitted with 4,500 steps (``benchmarks/refit_run.py``), acting on the grasp critic's proposals (60.7 / 50.3 %).
-#: ``row7_10k`` and ``row8_10k``: rows ``7u`` (raw image CNN, PL + Aux + ES: 65.3 / 46.0 %) and ``8u`` (``phi_o(g)``,
-#: PL + ES: 62.3 / 53.7 %) of the ~10k table (``--preset cpu10k``), their chosen checkpoints as evaluated. The four
-#: 10k policies are within two standard errors of each other on each split (300 trials, paired); ``raw_10k`` stays
-#: the default.
-PRETRAINED_POLICIES: dict[str, tuple[str, dict[str, Any]]] = {
-    "raw_10k": ("instance_policy_raw_64.pt", {}),
-    "row7_10k": ("instance_policy_row7_10k_64.pt", {}),
-    "row8_10k": ("instance_policy_row8_10k_64.pt", {}),
-    "row8": ("instance_policy_64.pt", {}),
-    "row8_critic": ("instance_policy_64.pt", {"proposer": "critic", "jitter": 0}),
-}
-#: What :meth:`InstanceGraspPolicy.pretrained` loads by default.
-DEFAULT_POLICY = "raw_10k"
 
 __all__ = ["CONDITIONINGS", "DEFAULT_POLICY", "GOAL_ENCODERS", "PRETRAINED_POLICIES", "PROPOSERS", "SCENES",
            "SELECTIONS", "GoalGraspCritic", "InstanceGraspPolicy", "OwnSceneTower", "PooledGoalEncoder"]

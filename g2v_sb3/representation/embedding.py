@@ -31,22 +31,43 @@ from g2v_sb3.representation.resnet import CONFIGS, SMALL, SMALL_STRIDE2, ResNetC
 CHECKPOINT_FORMAT = "g2v-grasp2vec"
 CHECKPOINT_VERSION = 1
 _WEIGHTS = Path(__file__).resolve().parents[1] / "weights"
-#: The default shipped weights by the side of the scene images they were trained on (made by the commands in the
-#: README): what ``Grasp2Vec.pretrained(image_size=...)`` loads.
-PRETRAINED_PATHS = {size: _WEIGHTS / f"grasp2vec_small_{size}.pt" for size in (64, 96)}
-#: The weights for the envs' default 64 px scenes (``Grasp2Vec.pretrained()``).
-PRETRAINED_PATH = PRETRAINED_PATHS[64]
-#: Every shipped checkpoint by name (``Grasp2Vec.pretrained(name=...)``), the defaults included, so that earlier
-#: weights stay loadable for comparison: ``paper44_*`` were trained on the paper object set's 44 training objects;
-#: ``diverse_64`` on 12k triplets of the procedural set's ~890 training objects and 6k of the paper's 44 (it retrieves
-#: novel objects far better, 80 % against 65, and seen ones and localisation worse: docs/embedding.md);
-#: ``mixloc_64`` is ``paper44_64`` fine-tuned with the label-free localisation term on 16k paper-set and 14k
-#: procedural triplets for 4,000 steps (novel retrieval +8 points, localisation +2, seen ones within 1.5);
-#: ``mixloc16k_64`` the same for 16,000 steps (novel 78.2 / 88.5 against the default's 62.5 / 83.5).
-PRETRAINED_NAMES = {"paper44_64": PRETRAINED_PATHS[64], "paper44_96": PRETRAINED_PATHS[96],
+#: Every shipped checkpoint by name (``Grasp2Vec.pretrained(name=...)``), so that earlier weights stay loadable for
+#: comparison: ``paper44_*`` were trained on the paper object set's 44 training objects; ``diverse_64`` on 12k
+#: triplets of the procedural set's ~890 training objects and 6k of the paper's 44 (it retrieves novel objects far
+#: better, 80 % against 65, and seen ones and localisation worse: docs/embedding.md); ``mixloc_64`` is
+#: ``paper44_64`` fine-tuned with the label-free localisation term on 16k paper-set and 14k procedural triplets for
+#: 4,000 steps (novel retrieval +8 points, localisation +2, seen ones within 1.5); ``mixloc16k_64`` the same for
+#: 16,000 steps (novel 78.2 / 88.5 against paper44_64's 62.5 / 83.5).
+PRETRAINED_NAMES = {"paper44_64": _WEIGHTS / "grasp2vec_small_64.pt", "paper44_96": _WEIGHTS / "grasp2vec_small_96.pt",
                     "diverse_64": _WEIGHTS / "grasp2vec_diverse_64.pt",
                     "mixloc_64": _WEIGHTS / "grasp2vec_mixloc_64.pt",
                     "mixloc16k_64": _WEIGHTS / "grasp2vec_mixloc16k_64.pt"}
+#: The side of the scene images each shipped checkpoint reads.
+PRETRAINED_IMAGE_SIZES = {name: int(name.rsplit("_", 1)[1]) for name in PRETRAINED_NAMES}
+#: What ``Grasp2Vec.pretrained(image_size=...)`` loads for each scene size (made by the commands in the README).
+DEFAULT_EMBEDDINGS = {64: "paper44_64", 96: "paper44_96"}
+#: The embedding that anything saved before files named theirs was made with (a policy file, an Algorithm 1 run):
+#: the defaults until 2026-12-24.
+LEGACY_EMBEDDINGS = {64: "paper44_64", 96: "paper44_96"}
+#: The default shipped weights by the side of the scene images they read.
+PRETRAINED_PATHS = {size: PRETRAINED_NAMES[name] for size, name in DEFAULT_EMBEDDINGS.items()}
+#: The weights for the envs' default 64 px scenes (``Grasp2Vec.pretrained()``).
+PRETRAINED_PATH = PRETRAINED_PATHS[64]
+
+
+def check_embedding_name(name: object, image_size: int | None = None) -> str:
+    """``name`` if it names a shipped checkpoint (reading ``image_size`` px scenes, where given).
+
+    Raises:
+        ValueError: an unknown name, or one whose weights read another scene size.
+    """
+    if not isinstance(name, str) or name not in PRETRAINED_NAMES:
+        raise ValueError(f"embedding={name!r}: the shipped weights are {sorted(PRETRAINED_NAMES)}")
+    if image_size is not None and PRETRAINED_IMAGE_SIZES[name] != image_size:
+        raise ValueError(f"embedding={name!r} reads {PRETRAINED_IMAGE_SIZES[name]} px scenes, not "
+                         f"image_size={image_size}: expected one of "
+                         f"{sorted(n for n, s in PRETRAINED_IMAGE_SIZES.items() if s == image_size)}")
+    return name
 
 ImageBatch = np.ndarray | torch.Tensor
 
@@ -279,14 +300,20 @@ class Grasp2Vec(nn.Module):
         Raises:
             ValueError: no weights ship for that image size or name.
         """
-        if name is not None:
-            if name not in PRETRAINED_NAMES:
-                raise ValueError(f"name={name!r}: the shipped weights are {sorted(PRETRAINED_NAMES)}")
-            return cls.load(PRETRAINED_NAMES[name], map_location)
-        if image_size not in PRETRAINED_PATHS:
-            raise ValueError(f"image_size {image_size!r}: weights ship for scene images of "
-                             f"{' or '.join(map(str, sorted(PRETRAINED_PATHS)))} px")
-        return cls.load(PRETRAINED_PATHS[image_size], map_location)
+        if name is None:
+            if image_size not in DEFAULT_EMBEDDINGS:
+                raise ValueError(f"image_size {image_size!r}: weights ship for scene images of "
+                                 f"{' or '.join(map(str, sorted(DEFAULT_EMBEDDINGS)))} px")
+            name = DEFAULT_EMBEDDINGS[image_size]
+        elif name not in PRETRAINED_NAMES:
+            raise ValueError(f"name={name!r}: the shipped weights are {sorted(PRETRAINED_NAMES)}")
+        model = cls.load(PRETRAINED_NAMES[name], map_location)
+        model.pretrained_name = name
+        return model
+
+    #: The shipped checkpoint's name where :meth:`pretrained` made the model (None otherwise): what a policy file
+    #: records so that loading it pairs the critic with the embedding it was trained on.
+    pretrained_name: str | None = None
 
 
 def upsample_heatmap(heatmap: torch.Tensor, image_size: tuple[int, int], stride: int | None = None) -> torch.Tensor:

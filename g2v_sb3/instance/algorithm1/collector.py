@@ -59,7 +59,7 @@ class Collector:
         torch.set_num_threads(1)
         self.config = config
         self.env = make_env(split, config)
-        self.model = Grasp2Vec.pretrained(image_size=config.image_size)
+        self.model = Grasp2Vec.pretrained(name=config.embedding)
         self.policy = config.make_policy(make_critic(config), self.model)
         self.autoencoder: Grasp2Vec | None = None
         if config.uses_autoencoder:

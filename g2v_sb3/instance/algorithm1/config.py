@@ -26,7 +26,7 @@ from g2v_sb3.instance.critic import (
     GoalGraspCritic,
     InstanceGraspPolicy,
 )
-from g2v_sb3.representation.embedding import Grasp2Vec
+from g2v_sb3.representation.embedding import DEFAULT_EMBEDDINGS, LEGACY_EMBEDDINGS, Grasp2Vec, check_embedding_name
 from g2v_sb3.reward.labels import LabelScheme
 
 ENV_ID = "g2v/KukaInstanceGrasp-v0"
@@ -128,6 +128,9 @@ class LoopConfig:
         ae_steps: its training steps.
         physics: the envs' physics (:data:`g2v_envs.core.PHYSICS`); runs saved before the setting existed read
             ``"reference"``, the physics they were made with.
+        embedding: the shipped grasp2vec weights the run reads (``Grasp2Vec.pretrained(name=...)``: the scene
+            features, the ES rewards, the ``phi_o(g)`` goals); None (the default) is the default weights of
+            ``image_size``. Runs saved before the setting existed read :data:`LEGACY_EMBEDDINGS`' (``paper44_64``).
 
     Raises:
         ValueError: a setting out of range, or settings that contradict each other (named in the message).
@@ -174,8 +177,12 @@ class LoopConfig:
     ae_bins: int = 150
     ae_steps: int = 1500
     physics: str = DEFAULT_PHYSICS
+    embedding: str | None = None
 
     def __post_init__(self) -> None:
+        if self.embedding is None and self.image_size in DEFAULT_EMBEDDINGS:
+            object.__setattr__(self, "embedding", DEFAULT_EMBEDDINGS[self.image_size])
+        check_embedding_name(self.embedding, self.image_size)
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"name={self.name!r}: expected a non-empty string")
         if self.conditioning not in CONDITIONINGS:
@@ -253,7 +260,7 @@ class LoopConfig:
         """A saved :meth:`to_dict` with the settings added since it was saved filled in with their defaults (as
         :meth:`from_dict` reads them), for comparing a saved run's settings with a new one's.
         """
-        return {**cls().to_dict(), **ADDED_SETTINGS, **d}
+        return {**cls().to_dict(), **_added_settings(d), **d}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> LoopConfig:
@@ -262,7 +269,7 @@ class LoopConfig:
         Raises:
             ValueError: a dict without these settings (e.g. a run saved before runs named their settings).
         """
-        d = {**ADDED_SETTINGS, **d}
+        d = {**_added_settings(d), **d}
         unknown = sorted(set(d) - {f.name for f in dataclasses.fields(cls)})
         if unknown:
             raise ValueError(f"settings {unknown} are not LoopConfig fields: a run saved by another version "
@@ -291,6 +298,11 @@ class LoopConfig:
         span = max(self.explore_fraction * self.bins, 1e-9)
         frac = min(bin_index / span, 1.0)
         return self.explore_initial + frac * (self.explore_final - self.explore_initial)
+
+
+def _added_settings(saved: dict[str, Any]) -> dict[str, Any]:
+    """The settings a run saved before they existed reads as the values it was made with."""
+    return {**ADDED_SETTINGS, "embedding": LEGACY_EMBEDDINGS.get(saved.get("image_size", 64))}
 
 
 def make_env(split: str, config: LoopConfig) -> gym.Env:

@@ -121,7 +121,7 @@ def run_loop(config: LoopConfig, out: str | Path, workers: int = 1, stop_after_c
     (out / "chunks").mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(config.to_dict(), indent=1))
     say = log or (lambda _: None)
-    g2v = Grasp2Vec.pretrained(image_size=config.image_size)
+    g2v = Grasp2Vec.pretrained(name=config.embedding)
     learner = Learner(config, g2v)
 
     @torch.no_grad()
