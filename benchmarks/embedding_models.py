@@ -6,7 +6,9 @@ fresh ones, whose bins no model trained on: a checkpoint's own held-out-bin rule
 shards). With ``--flips``, each model is also read with a left-right flip averaged in at test time: every scene and
 outcome embedding is the mean of the image's and its mirror's, and every heatmap the mean of the scene's and its
 mirror's (flipped back on the pixel grid), both on the query ``phi_o`` averaged the same way. The flip costs
-twice the forward passes.
+twice the forward passes. With ``--paired-with NAME``, every other model's plain reading is also compared with
+``NAME``'s grasp by grasp: the mean difference of the per-grasp hits (retrieval by cosine, localisation) and its
+standard error, in points (the same grasps, so the bins' spread cancels).
 
 Writes ``benchmarks/results/embedding_models.json`` and ``.md``. Usage:
 ``python benchmarks/embedding_models.py --data out/data/seen_fresh2 out/data/test_fresh --flips
@@ -30,9 +32,13 @@ from benchmarks.common import parent_parser, write_results  # noqa: E402
 from g2v_sb3.representation.embedding import PRETRAINED_NAMES, Grasp2Vec, upsample_heatmap  # noqa: E402
 from g2v_sb3.representation.evaluate import evaluate_model  # noqa: E402
 from g2v_sb3.representation.metrics import (  # noqa: E402
+    embed_triplets,
+    heatmap_pixels,
+    heatmaps,
     localisation_hits,
     outcome_neighbour_accuracy,
     retrieval_accuracy,
+    retrieve,
 )
 from g2v_sb3.representation.triplets import Triplets, load_triplets  # noqa: E402
 
@@ -84,6 +90,24 @@ def flip_averaged(model: Grasp2Vec, data: Triplets, batch_size: int = 128) -> di
             "localisation": float(localisation_hits(pixels, data.mask, data.held).mean())}
 
 
+@torch.no_grad()
+def per_grasp_hits(model: Grasp2Vec, data: Triplets) -> dict[str, np.ndarray]:
+    """``[N]`` booleans a grasp: its retrieval (by cosine) and its localisation hit, as :func:`evaluate_model`
+    counts them (their means are its ``retrieval`` and ``localisation``).
+    """
+    model.eval()
+    emb = embed_triplets(model, data)
+    pixels = heatmap_pixels(heatmaps(model, data), data.pregrasp.shape[1:3])
+    return {"retrieval": data.object_id[retrieve(emb.pregrasp - emb.postgrasp, emb.outcome)] == data.object_id,
+            "localisation": localisation_hits(pixels, data.mask, data.held).astype(bool)}
+
+
+def paired_difference(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """Mean and standard error of ``a - b`` (per-grasp hits of two models on the same grasps), in points."""
+    d = 100.0 * (np.asarray(a, np.float64) - np.asarray(b, np.float64))
+    return float(d.mean()), float(d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else float("nan")
+
+
 def markdown(results: dict[str, Any]) -> str:
     """The table: a row per model (and its flipped reading), seen and novel columns."""
     sets = results["sets"]
@@ -101,6 +125,15 @@ def markdown(results: dict[str, Any]) -> str:
                                for s in sets)
             label = name if variant == "plain" else f"{name}, flips"
             lines.append(f"| {label} | {trained if variant == 'plain' else ''} | {cells} |")
+    if "paired" in results:
+        base = results["paired"]["with"]
+        lines += ["", f"Paired with `{base}` on the same grasps (mean difference +- standard error, points):", "",
+                  "| Model | " + " | ".join(f"{s} retrieval | {s} localisation" for s in sets) + " |",
+                  "|" + "---|" * (1 + 2 * len(sets))]
+        for name, diff in results["paired"]["models"].items():
+            cells = " | ".join(f"{diff[s][m][0]:+.2f} +- {diff[s][m][1]:.2f}" for s in sets
+                               for m in ("retrieval", "localisation"))
+            lines.append(f"| {name} | {cells} |")
     return "\n".join(lines) + "\n"
 
 
@@ -118,6 +151,7 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
         raise ValueError(f"--data {args.data}: no triplet of the train or test split")
     results: dict[str, Any] = {"command": "python benchmarks/embedding_models.py " + " ".join(args.argv),
                                "data": list(args.data), "sets": {k: len(v) for k, v in sets.items()}, "models": {}}
+    hits: dict[str, dict[str, dict[str, np.ndarray]]] = {}
     for name, path in specs:
         model, meta = Grasp2Vec.load_with_meta(path)
         model.eval()
@@ -133,7 +167,14 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
             if args.flips:
                 line += f" (flips: {entry['flips'][s]['retrieval']:.4f}, {entry['flips'][s]['localisation']:.4f})"
             print(line, flush=True)
+            if args.paired_with is not None:
+                hits.setdefault(name, {})[s] = per_grasp_hits(model, data)
         results["models"][name] = entry
+    if args.paired_with is not None:
+        base = hits[args.paired_with]
+        results["paired"] = {"with": args.paired_with, "models": {
+            name: {s: {m: paired_difference(h[s][m], base[s][m]) for m in ("retrieval", "localisation")}
+                   for s in sets} for name, h in hits.items() if name != args.paired_with}}
     out = write_results("embedding_models", results, results_dir=args.results, out=args.out)
     out.with_suffix(".md").write_text(markdown(results))
     print(markdown(results))
@@ -147,14 +188,18 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--model", nargs="+", default=["paper44_64"],
                    help="NAME=CHECKPOINT or a shipped name, one or more (64 px scenes for 64 px data, ...)")
     p.add_argument("--flips", action="store_true", help="also read each model with the left-right flip averaged in")
+    p.add_argument("--paired-with", default=None, metavar="NAME",
+                   help="one of the --model names: every other model's per-grasp differences from it")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--out", default=None, help="JSON file (default: benchmarks/results/embedding_models.json)")
     args = p.parse_args(argv)
     args.argv = list(argv if argv is not None else sys.argv[1:])
     try:
-        [model_spec(s) for s in args.model]
+        names = [model_spec(s)[0] for s in args.model]
     except ValueError as e:
         p.error(str(e))
+    if args.paired_with is not None and args.paired_with not in names:
+        p.error(f"--paired-with {args.paired_with!r}: expected one of the --model names {names}")
     return args
 
 

@@ -61,3 +61,29 @@ def test_rows_are_g2v_eval_embeddings_and_models_load_by_name_or_path(novel: Pat
         model_spec("nope")
     with pytest.raises(ValueError, match="'x=missing.pt': expected NAME=CHECKPOINT of an existing file"):
         model_spec("x=missing.pt")
+
+
+def test_paired_differences_are_the_per_grasp_hits_differences(novel: Path, tmp_path: Path) -> None:
+    from benchmarks.embedding_models import paired_difference, per_grasp_hits
+
+    data = load_triplets([novel], split="test")
+    model = Grasp2Vec.pretrained()
+    hits = per_grasp_hits(model, data)
+    reference = evaluate_model(model, data)
+    # the hits' means are the evaluation's figures
+    assert hits["retrieval"].mean() == pytest.approx(reference["retrieval"])
+    assert hits["localisation"].mean() == pytest.approx(reference["localisation"])
+    # by hand: hits 1, 1, 0, 0 against 1, 0, 0, 1 differ by 0, 1, 0, -1: mean 0, s.e. sqrt(2/3) / 2
+    mean, se = paired_difference(np.array([1, 1, 0, 0]), np.array([1, 0, 0, 1]))
+    assert mean == 0.0 and se == pytest.approx(100 * np.sqrt(2 / 3) / 2)
+    out = tmp_path / "paired.json"
+    results = main(parse(["--data", str(novel), "--model", "paper44_64", "mixloc_64", "--paired-with", "paper44_64",
+                          "--out", str(out), "--threads", "1"]))
+    other = per_grasp_hits(Grasp2Vec.pretrained(name="mixloc_64"), data)
+    got = results["paired"]["models"]["mixloc_64"]["novel"]
+    assert got["retrieval"] == pytest.approx(paired_difference(other["retrieval"], hits["retrieval"]))
+    assert got["localisation"][0] == pytest.approx(
+        100 * (results["models"]["mixloc_64"]["plain"]["novel"]["localisation"] - reference["localisation"]))
+    assert "Paired with `paper44_64`" in out.with_suffix(".md").read_text()
+    with pytest.raises(SystemExit):
+        parse(["--data", str(novel), "--model", "paper44_64", "--paired-with", "mixloc_64"])
