@@ -50,6 +50,7 @@ from benchmarks.ablation_report import RESULTS, cached_dir, gather, report  # no
 from benchmarks.ablation_rows import LABEL_ROWS, TABLE_ROWS, U_ROWS, iter_rows, row  # noqa: E402
 from g2v_envs.core import DEFAULT_PHYSICS  # noqa: E402
 from g2v_sb3.instance.algorithm1 import LoopConfig, run_loop, train_es_autoencoder  # noqa: E402
+from g2v_sb3.representation.embedding import PRETRAINED_NAMES  # noqa: E402
 
 #: Each preset: the rows it runs by default and the LoopConfig settings of every row.
 PRESETS: dict[str, dict[str, Any]] = {
@@ -71,13 +72,16 @@ PRESETS: dict[str, dict[str, Any]] = {
 DEFAULT_RATES = {"collector_grasps_per_s": 5.0, "learner_updates_per_s": 20.0, "eval_s_per_trial": 0.5}
 
 
-def preset_config(preset: str, key: str, seed: int = 0, physics: str = DEFAULT_PHYSICS) -> LoopConfig:
+def preset_config(preset: str, key: str, seed: int = 0, physics: str = DEFAULT_PHYSICS,
+                  embedding: str | None = None) -> LoopConfig:
     """The LoopConfig of row ``key`` under ``preset`` (with the envs' ``physics``: ``"reference"`` for the rows
-    made before 2026-12-23).
+    made before 2026-12-23; and the shipped grasp2vec weights ``embedding``, None: the default, ``"paper44_64"``
+    for the rows made before 2026-12-24).
     """
     if preset not in PRESETS:
         raise ValueError(f"preset {preset!r}: expected one of {sorted(PRESETS)}")
-    return LoopConfig(**row(key).settings(), seed=seed, physics=physics, **PRESETS[preset]["config"])
+    return LoopConfig(**row(key).settings(), seed=seed, physics=physics, embedding=embedding,
+                      **PRESETS[preset]["config"])
 
 
 def same_settings(cached: dict[str, Any], config: LoopConfig) -> str | None:
@@ -99,14 +103,15 @@ def same_settings(cached: dict[str, Any], config: LoopConfig) -> str | None:
 
 
 def run_row(preset: str, key: str, work: Path, workers: int, seed: int, results: Path = RESULTS,
-            backend: str = "local", ray_address: str | None = None, physics: str = DEFAULT_PHYSICS) -> dict[str, Any]:
+            backend: str = "local", ray_address: str | None = None, physics: str = DEFAULT_PHYSICS,
+            embedding: str | None = None) -> dict[str, Any]:
     """Run (or resume, or read back) one row; a finished row's files are copied to the results folder.
 
     ``workers`` collectors (0: one, in this process) on ``backend`` (``"local"`` processes or ``"ray"`` actors,
     on ``ray_address``'s cluster if given). The collector count is part of a row's settings (it sets which
     weights each chunk is collected with); the backend is not.
     """
-    config = preset_config(preset, key, seed, physics)
+    config = preset_config(preset, key, seed, physics, embedding)
     cache = cached_dir(preset, key, results)
     if (cache / "result.json").exists():
         result = json.loads((cache / "result.json").read_text())
@@ -193,6 +198,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--ray-address", default=None, help="join this running Ray cluster (--backend ray); "
                    "default: start a local one")
     common.add_physics_flag(p)
+    p.add_argument("--embedding", default=None, choices=sorted(PRETRAINED_NAMES),
+                   help="the shipped grasp2vec weights the rows read (default: the default 64 px ones; "
+                        "'paper44_64' for the rows made before 2026-12-24)")
     p.add_argument("--dry-run", action="store_true", help="print the preset's estimated cost, run nothing")
     p.add_argument("--report", action="store_true", help="only write the report from the cached rows")
     args = p.parse_args(argv)
@@ -220,7 +228,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         for key in args.rows:
             t0 = time.perf_counter()
             r = run_row(args.preset, key, args.work, args.workers, args.seed, args.results, args.backend,
-                        args.ray_address, args.physics)
+                        args.ray_address, args.physics, args.embedding)
             print(f"row {key} done in {time.perf_counter() - t0:.0f} s: seen {100 * r['seen']['success']:.1f} %, "
                   f"unseen {100 * r['unseen']['success']:.1f} %", flush=True)
     return report(args.preset, args.results)

@@ -79,13 +79,18 @@ def test_the_committed_cpu_rows_read_back_to_the_committed_report(tmp_path: Path
     assert not (tmp_path / "work").exists()  # nothing ran
 
 
-def test_a_row_made_before_the_physics_setting_reads_back_only_with_the_reference_physics(tmp_path: Path) -> None:
+def test_a_row_made_before_the_physics_and_embedding_settings_reads_back_only_with_its_own(
+        tmp_path: Path) -> None:
     results = tmp_path / "results"
     shutil.copytree(COMMITTED / "ablation_cpu10k" / "row_8u", results / "ablation_cpu10k" / "row_8u",
                     ignore=shutil.ignore_patterns("*.pt"))
-    with pytest.raises(ValueError, match=r"other settings \(physics='reference', not 'fast'\)"):
+    with pytest.raises(ValueError, match=r"other settings \(embedding='paper44_64', not 'mixloc32k_64'\)"):
         ablation.run_row("cpu10k", "8u", tmp_path / "work", 1, 0, results)
-    cached = ablation.run_row("cpu10k", "8u", tmp_path / "work", 1, 0, results, physics="reference")
+    with pytest.raises(ValueError, match=r"other settings \(physics='reference', not 'fast'\)"):
+        ablation.run_row("cpu10k", "8u", tmp_path / "work", 1, 0, results, embedding="paper44_64")
+    # the row was made with the earlier default embedding too: it reads back with both settings it was made with
+    cached = ablation.run_row("cpu10k", "8u", tmp_path / "work", 1, 0, results, physics="reference",
+                              embedding="paper44_64")
     assert cached["seen"]["success"] == pytest.approx(0.623, abs=5e-4)  # the README's 62.3
     assert not (tmp_path / "work").exists()  # nothing ran
 

@@ -67,7 +67,7 @@ def test_paired_differences_are_the_per_grasp_hits_differences(novel: Path, tmp_
     from benchmarks.embedding_models import paired_difference, per_grasp_hits
 
     data = load_triplets([novel], split="test")
-    model = Grasp2Vec.pretrained()
+    model = Grasp2Vec.pretrained(name="paper44_64")
     hits = per_grasp_hits(model, data)
     reference = evaluate_model(model, data)
     # the hits' means are the evaluation's figures

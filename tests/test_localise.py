@@ -164,15 +164,18 @@ def test_a_check_model_makes_the_keep_check_and_the_first_model_still_localises(
     similarity is the check model's cosine of its embeddings of the outcome and the goal image, by hand."""
     model, checker = Grasp2Vec.pretrained(), Grasp2Vec.pretrained(name="diverse_64")
     env = gym.make("g2v/KukaInstanceGrasp-v0", control="pose", depth=True, n_objects=4, after_grasp="return")
-    start = reset_with_outcome_goals(env, 10_003, 1)
-    assert start is not None
-    obs, info, images, ids = start
-    plain = LocalisingGrasper(model, threshold=None, max_attempts=1).plan(
-        obs["observation"], info["scene_depth"], info["scene_calibration"], LocalisingGrasper(model).goal_embedding(
-            images[0]), workspace=env.unwrapped.pose_workspace)[1]
     grasper = LocalisingGrasper(model, threshold=0.99, max_attempts=2, check_model=checker)
-    trial = grasper.run(env, obs, info, goal_images=np.stack(images), goal_objects=ids)
-    assert np.array_equal(trial.attempts[0].heatmap, plain)
+    for seed in range(10_003, 10_013):  # the first bin where a grasp holds something (the check needs an outcome)
+        start = reset_with_outcome_goals(env, seed, 1)
+        assert start is not None
+        obs, info, images, ids = start
+        plain = LocalisingGrasper(model, threshold=None, max_attempts=1).plan(
+            obs["observation"], info["scene_depth"], info["scene_calibration"],
+            LocalisingGrasper(model).goal_embedding(images[0]), workspace=env.unwrapped.pose_workspace)[1]
+        trial = grasper.run(env, obs, info, goal_images=np.stack(images), goal_objects=ids)
+        assert np.array_equal(trial.attempts[0].heatmap, plain)
+        if any(a.grasp_success for a in trial.attempts):
+            break
 
     def unit(m: Grasp2Vec, image: np.ndarray) -> np.ndarray:
         with torch.no_grad():
@@ -180,7 +183,7 @@ def test_a_check_model_makes_the_keep_check_and_the_first_model_still_localises(
         return z / np.linalg.norm(z)
 
     held = [a for a in trial.attempts if a.grasp_success]
-    assert held, "the bin's grasps held nothing: pick another seed"
+    assert held, "no bin's grasps held anything in 10 seeds"
     for a in held:
         expected = float(unit(checker, a.outcome) @ unit(checker, images[0]))
         assert a.similarity == pytest.approx(expected, abs=1e-6)

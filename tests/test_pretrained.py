@@ -83,6 +83,6 @@ def test_eval_cli_with_pretrained_writes_its_json_in_the_current_folder_not_in_t
     monkeypatch.chdir(tmp_path)
     results = main(parse_args(["--model", "pretrained", "--data", str(folder), "--threads", "1"]))
     assert results["model"] == str(PRETRAINED_PATHS[64])
-    written = json.loads((tmp_path / "grasp2vec_small_64_eval.json").read_text())
+    written = json.loads((tmp_path / f"{PRETRAINED_PATHS[64].stem}_eval.json").read_text())
     assert written["sets"]["novel"]["localisation"] == results["sets"]["novel"]["localisation"]
     assert sorted(PRETRAINED_PATH.parent.iterdir()) == package_files

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from g2v_sb3.representation.embedding import PRETRAINED_PATH
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -44,10 +46,11 @@ def test_demo_writes_its_picture(tmp_path: Path) -> None:
 
 def test_localise_grasp_benchmark_writes_json_and_markdown(tmp_path: Path) -> None:
     out = tmp_path / "localise_grasp.json"
+    shipped = f"g2v_sb3/weights/{PRETRAINED_PATH.name}"  # the default 64 px weights, as a file
     _run("benchmarks/localise_grasp.py", "--trials", "2", "--sizes", "64", "--planner-trials", "0",
          "--ablation-trials", "0", "--curve-trials", "1", "--thresholds", "0.9", "--composite-trials", "1",
          "--critic-trials", "1", "--workers", "1", "--out", str(out),
-         "--candidate", "same=g2v_sb3/weights/grasp2vec_small_64.pt", "--candidate-planner", "depth")
+         "--candidate", f"same={shipped}", "--candidate-planner", "depth")
     result = json.loads(out.read_text())
     rows = {(r["config"]["name"], r["config"]["split"]): r for r in result["results"]}
     assert set(rows) == {(n, s) for n in ("depth_64px", "same", "critic_planner_64px", "threshold_0.90_64px",
@@ -65,13 +68,13 @@ def test_localise_grasp_benchmark_writes_json_and_markdown(tmp_path: Path) -> No
     _run("benchmarks/localise_grasp.py", "--trials", "2", "--sizes", "--reference", str(out), "--planner-trials", "0",
          "--ablation-trials", "0", "--curve-trials", "0", "--composite-trials", "0", "--critic-trials", "0",
          "--workers", "1", "--out", str(again), "--candidate-threshold", "0.5",
-         "--candidate", "same=g2v_sb3/weights/grasp2vec_small_64.pt@0.7",
-         "self_check=g2v_sb3/weights/grasp2vec_small_64.pt,g2v_sb3/weights/grasp2vec_small_64.pt@0.7",
+         "--candidate", f"same={shipped}@0.7",
+         f"self_check={shipped},{shipped}@0.7",
          "--candidate-planner", "depth")
     rerun = {(r["config"]["name"], r["config"]["split"]): r for r in json.loads(again.read_text())["results"]}
     assert set(rerun) == {(n, s) for n in ("depth_64px", "same", "self_check") for s in ("train", "test")}
     for split in ("train", "test"):  # a keep check by a second copy of the same weights: the same trials
-        assert rerun["self_check", split]["config"]["check_model"].endswith("grasp2vec_small_64.pt")
+        assert rerun["self_check", split]["config"]["check_model"].endswith(PRETRAINED_PATH.name)
         assert rerun["self_check", split]["trials"] == rerun["same", split]["trials"]
     for split in ("train", "test"):
         assert rerun["depth_64px", split]["copied_from"] == str(out) and "copied_from" not in rerun["same", split]

@@ -1,5 +1,6 @@
 """The main job's instance-grasping part: fetch a commanded object from fresh bins of novel objects with the shipped
-grasp2vec model and no policy training (:class:`~g2v_sb3.instance.localise.LocalisingGrasper`).
+grasp2vec model and no policy training (:class:`~g2v_sb3.instance.localise.LocalisingGrasper`, its best measured
+configuration: the critic planner, the keep threshold 0.7 that the default embedding calibrates at on seen objects).
 
 For each trial a bin of six novel objects is dropped; the scripted grasper lifts one of them and drops it back,
 and that outcome image is the goal (as in the paper's real-robot experiment). Writes ``instance_grasping.png``
@@ -162,7 +163,7 @@ def _trial(env: gym.Env, grasper: LocalisingGrasper, seed: int) -> tuple[np.ndar
 def run(out: Path, n_trials: int, seed: int) -> dict[str, Any]:
     """Run ``n_trials`` trials on novel objects; write the picture, the animation and the figures."""
     torch.set_num_threads(1)
-    grasper = LocalisingGrasper(Grasp2Vec.pretrained())
+    grasper = LocalisingGrasper(Grasp2Vec.pretrained(), planner="critic")
     env = gym.make("g2v/KukaInstanceGrasp-v0", object_split="test", control="pose", depth=True, n_objects=6)
     rows: list[tuple[np.ndarray, Trial]] = []
     seeds: list[int] = []

@@ -32,20 +32,20 @@ CHECKPOINT_FORMAT = "g2v-grasp2vec"
 CHECKPOINT_VERSION = 1
 _WEIGHTS = Path(__file__).resolve().parents[1] / "weights"
 #: Every shipped checkpoint by name (``Grasp2Vec.pretrained(name=...)``), so that earlier weights stay loadable for
-#: comparison: ``paper44_*`` were trained on the paper object set's 44 training objects; ``diverse_64`` on 12k
-#: triplets of the procedural set's ~890 training objects and 6k of the paper's 44 (it retrieves novel objects far
-#: better, 80 % against 65, and seen ones and localisation worse: docs/embedding.md); ``mixloc_64`` is
-#: ``paper44_64`` fine-tuned with the label-free localisation term on 16k paper-set and 14k procedural triplets for
-#: 4,000 steps (novel retrieval +8 points, localisation +2, seen ones within 1.5); ``mixloc16k_64`` the same for
-#: 16,000 steps (novel 78.2 / 88.5 against paper44_64's 62.5 / 83.5).
+#: comparison: ``paper44_*`` were trained on the paper object set's 44 training objects (the 64 px default until
+#: 2026-12-24); ``diverse_64`` on 12k triplets of the procedural set's ~890 training objects and 6k of the paper's 44;
+#: ``mixloc_64`` is ``paper44_64`` fine-tuned with the label-free localisation term on 16k paper-set and 14k
+#: procedural triplets for 4,000 steps, ``mixloc16k_64`` the same for 16,000 steps, and ``mixloc32k_64`` (the
+#: 64 px default) ``mixloc16k_64`` fine-tuned the same way for 16,000 steps more (docs/embedding.md has the figures).
 PRETRAINED_NAMES = {"paper44_64": _WEIGHTS / "grasp2vec_small_64.pt", "paper44_96": _WEIGHTS / "grasp2vec_small_96.pt",
                     "diverse_64": _WEIGHTS / "grasp2vec_diverse_64.pt",
                     "mixloc_64": _WEIGHTS / "grasp2vec_mixloc_64.pt",
-                    "mixloc16k_64": _WEIGHTS / "grasp2vec_mixloc16k_64.pt"}
+                    "mixloc16k_64": _WEIGHTS / "grasp2vec_mixloc16k_64.pt",
+                    "mixloc32k_64": _WEIGHTS / "grasp2vec_mixloc32k_64.pt"}
 #: The side of the scene images each shipped checkpoint reads.
 PRETRAINED_IMAGE_SIZES = {name: int(name.rsplit("_", 1)[1]) for name in PRETRAINED_NAMES}
 #: What ``Grasp2Vec.pretrained(image_size=...)`` loads for each scene size (made by the commands in the README).
-DEFAULT_EMBEDDINGS = {64: "paper44_64", 96: "paper44_96"}
+DEFAULT_EMBEDDINGS = {64: "mixloc32k_64", 96: "paper44_96"}
 #: The embedding that anything saved before files named theirs was made with (a policy file, an Algorithm 1 run):
 #: the defaults until 2026-12-24.
 LEGACY_EMBEDDINGS = {64: "paper44_64", 96: "paper44_96"}
@@ -287,9 +287,10 @@ class Grasp2Vec(nn.Module):
     @classmethod
     def pretrained(cls, map_location: str | torch.device = "cpu", image_size: int = 64,
                    name: str | None = None) -> Grasp2Vec:
-        """The weights shipped with the package: the ``small`` towers trained on triplets of the ``paper`` object
-        set's training split whose scene images are ``image_size`` px (64, the envs' default, or 96: the one that
-        reaches the paper's Table 1; its outcome images are 64 px as well). See the README for the commands,
+        """The weights shipped with the package for ``image_size`` px scenes (:data:`DEFAULT_EMBEDDINGS`; 64 px
+        outcomes either way): for 64 px, the envs' default, ``mixloc32k_64`` (the ``small`` towers trained on the
+        paper object set's training split, then fine-tuned with the label-free localisation term on it and the
+        procedural set's); for 96 px, ``paper44_96`` (the paper set only). See docs/embedding.md for the commands,
         training times and figures.
 
         Args:
