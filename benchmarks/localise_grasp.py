@@ -77,6 +77,7 @@ class Config:
     check_model: str = ""  # a checkpoint whose outcome tower makes the keep check; "" is the model's own
     seed_offset: int = 0  # added to SEEDS (a second, untouched range of bins)
     physics: str = DEFAULT_PHYSICS  # the env's (g2v_envs.core.PHYSICS; "reference": the figures before 2026-12-23)
+    hold_power: float = 1.0  # the critic planner's exponent on P(hold) (LocalisingGrasper's hold_power)
 
 
 def _attempt_class(trial: Trial, k: int) -> str:
@@ -102,7 +103,8 @@ def run_config(config: Config) -> dict[str, Any]:
     model = Grasp2Vec.load(config.model) if config.model else Grasp2Vec.pretrained(image_size=config.image_size)
     grasper = LocalisingGrasper(model, threshold=config.threshold, planner=config.planner,
                                 avoid_rejected=config.avoid_rejected,
-                                check_model=Grasp2Vec.load(config.check_model) if config.check_model else None)
+                                check_model=Grasp2Vec.load(config.check_model) if config.check_model else None,
+                                hold_power=config.hold_power)
     trials, seconds, seeds, skipped = [], [], [], 0
     for t in range(config.n_trials):
         seed = SEEDS[config.split] + config.seed_offset + t
@@ -160,7 +162,8 @@ def configs(args: argparse.Namespace) -> list[Config]:
         name, path, threshold, check = candidate_spec(spec, args.candidate_threshold)
         for split in SPLITS:
             rows.append(Config(name, split, planner=args.candidate_planner, threshold=threshold,
-                               n_trials=args.trials, model=path, check_model=check, **off))
+                               n_trials=args.trials, model=path, check_model=check,
+                               hold_power=args.candidate_hold_power, **off))
     for split in SPLITS:
         if args.ablation_trials:
             rows.append(Config("no_avoid_rejected_64px", split, avoid_rejected=0.0, n_trials=args.ablation_trials,
@@ -305,6 +308,8 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
                         "--candidate-threshold), paired against depth_64px")
     p.add_argument("--candidate-planner", default="critic", choices=["depth", "heatmap", "critic"])
     p.add_argument("--candidate-threshold", type=float, default=0.7)
+    p.add_argument("--candidate-hold-power", type=float, default=1.0,
+                   help="the candidates' critic-planner exponent on P(hold) (LocalisingGrasper's hold_power)")
     p.add_argument("--seed-offset", type=int, default=0,
                    help="added to every trial's bin seed (10000 + t seen, 20000 + t novel): a second range of bins")
     add_physics_flag(p)

@@ -191,3 +191,37 @@ def test_a_check_model_makes_the_keep_check_and_the_first_model_still_localises(
     with pytest.raises(ValueError, match="goal_images"):
         grasper.run(env, obs, info, goal=grasper.goal_embedding(images[0]))
     env.close()
+
+
+def test_the_critic_planners_hold_power_is_the_exponent_on_p_hold_by_hand() -> None:
+    """The critic planner's choice is the argmax over the depth segments' candidates of P(hold) ** hold_power times
+    the blob's height at the candidate's seed pixel, recomputed here from the critic and the heatmap."""
+    import cv2
+
+    from g2v_sb3.instance.grasp_critic import bin_inputs
+
+    env = gym.make("g2v/KukaInstanceGrasp-v0", control="pose", depth=True, n_objects=6)
+    start = reset_with_outcome_goals(env, 103, 1)  # a bin where the three exponents choose three candidates
+    assert start is not None
+    obs, info, images, _ = start
+    workspace = env.unwrapped.pose_workspace
+    env.close()
+    model = Grasp2Vec.pretrained()
+    chosen = {}
+    for power in (1.0, 3.0, 12.0):
+        grasper = LocalisingGrasper(model, planner="critic", hold_power=power)
+        goal = grasper.goal_embedding(images[0])
+        plan, heat = grasper.plan(obs["observation"], info["scene_depth"], info["scene_calibration"], goal,
+                                  workspace=workspace)
+        candidates, crops, scalars = bin_inputs(info["scene_depth"], info["scene_calibration"], workspace)
+        weights = np.clip(heat - 0.5 * heat.max(), 0.0, None)
+        hot = cv2.blur((weights / weights.max()).astype(np.float32), (3, 3))
+        p = grasper.critic.probabilities(crops, scalars)
+        best = candidates[int(np.argmax(p ** power * np.array([hot[c.plan.seed_pixel] for c in candidates])))].plan
+        assert (plan.x, plan.y, plan.yaw) == (best.x, best.y, best.yaw), power
+        chosen[power] = int(np.argmax(p ** power * np.array([hot[c.plan.seed_pixel] for c in candidates])))
+        # a larger exponent never picks a candidate less likely to hold
+        assert p[chosen[power]] >= max(p[chosen[q]] for q in chosen) - 1e-6
+    assert len(set(chosen.values())) == 3, chosen  # the exponent moves the choice here (not a vacuous check)
+    with pytest.raises(ValueError, match="hold_power=0.0: expected an exponent > 0"):
+        LocalisingGrasper(model, planner="critic", hold_power=0.0)

@@ -170,12 +170,14 @@ class LocalisingGrasper:
         check_model: another grasp2vec model whose outcome tower makes the keep check (the cosine of its
             embeddings of the outcome and the goal image); None: ``model``'s. One model may localise better and
             another check better (a check whose threshold, calibrated on seen objects, holds on novel ones).
+        hold_power: the critic planner scores a candidate by ``P(hold) ** hold_power`` times the heatmap's height
+            at it (1: the product; larger: a candidate that holds more often, a little off the peak, wins more).
     """
 
     def __init__(self, model: Grasp2Vec, threshold: float | None = DEFAULT_THRESHOLD,
                  max_attempts: int = DEFAULT_MAX_ATTEMPTS, planner: str = "depth",
                  avoid_rejected: float = DEFAULT_AVOID_REJECTED, critic: GraspCritic | None = None,
-                 check_model: Grasp2Vec | None = None) -> None:
+                 check_model: Grasp2Vec | None = None, hold_power: float = 1.0) -> None:
         if threshold is not None and not (np.isfinite(threshold) and -1.0 <= threshold <= 1.0):
             raise ValueError(f"threshold={threshold!r}: expected None or a cosine in [-1, 1]")
         if isinstance(max_attempts, bool) or not isinstance(max_attempts, int) or max_attempts < 1:
@@ -189,6 +191,9 @@ class LocalisingGrasper:
         if not (np.isfinite(avoid_rejected) and avoid_rejected >= 0.0):
             raise ValueError(f"avoid_rejected={avoid_rejected!r}: expected a weight >= 0")
         self.avoid_rejected = float(avoid_rejected)
+        if not (np.isfinite(hold_power) and hold_power > 0.0):
+            raise ValueError(f"hold_power={hold_power!r}: expected an exponent > 0")
+        self.hold_power = float(hold_power)
         self.critic = critic if critic is not None or planner != "critic" else load_critic()
         self.check_model = check_model.eval() if check_model is not None else None
 
@@ -271,7 +276,8 @@ class LocalisingGrasper:
         if not candidates or weights.max() <= 0:
             return None
         hot = cv2.blur((weights / weights.max()).astype(np.float32), (3, 3))
-        score = self.critic.probabilities(crops, scalars) * np.array([hot[c.plan.seed_pixel] for c in candidates])
+        score = self.critic.probabilities(crops, scalars) ** self.hold_power * np.array(
+            [hot[c.plan.seed_pixel] for c in candidates])
         for i, c in enumerate(candidates):
             if any(np.hypot(f.x - c.plan.x, f.y - c.plan.y) < 0.01
                    and abs((f.yaw - c.plan.yaw + np.pi / 2) % np.pi - np.pi / 2) < 0.3 for f in failed):
