@@ -58,8 +58,9 @@ class SB3Grasper:
 
 
 def row_config(folder: Path) -> Any:
-    """The :class:`~g2v_sb3.instance.algorithm1.LoopConfig` of the cached row in ``folder`` (its physics is the one
-    the door trains and is evaluated under, so that the pairing compares like with like).
+    """The :class:`~g2v_sb3.instance.algorithm1.LoopConfig` of the cached row in ``folder`` (its physics and its
+    grasp2vec weights are the ones the door trains and is evaluated with, so that the pairing compares like with
+    like).
     """
     from g2v_sb3.instance.algorithm1 import LoopConfig
 
@@ -80,7 +81,7 @@ def train(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
     from g2v_sb3.reward.relabel import GoalRelabelingReplayBuffer
 
     torch.set_num_threads(1)
-    embedder: Any = Grasp2Vec.pretrained()
+    embedder: Any = Grasp2Vec.pretrained(name=row_config(args.row).embedding)
     if args.cache:  # each distinct scene and goal image through the frozen towers once, not once a batch
         from g2v_sb3.representation.cache import CachedEncoder
 
