@@ -81,7 +81,8 @@ def train(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
     from g2v_sb3.reward.relabel import GoalRelabelingReplayBuffer
 
     torch.set_num_threads(1)
-    embedder: Any = Grasp2Vec.pretrained(name=row_config(args.row).embedding)
+    paired = row_config(args.row)  # the row's physics and embedding, so the pairing compares like with like
+    embedder: Any = Grasp2Vec.pretrained(name=paired.embedding)
     if args.cache:  # each distinct scene and goal image through the frozen towers once, not once a batch
         from g2v_sb3.representation.cache import CachedEncoder
 
@@ -89,7 +90,7 @@ def train(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
     with_proposals = args.proposals != "none"
     env = make_vec_env("g2v/KukaInstanceGrasp-v0", n_envs=1, seed=args.seed,
                        env_kwargs={"control": "pose", "image_size": 64, "n_objects": 5, "object_split": "train",
-                                   "depth": with_proposals, "physics": row_config(args.row).physics},
+                                   "depth": with_proposals, "physics": paired.physics},
                        wrapper_class=GraspProposals if with_proposals else None,
                        wrapper_kwargs={"n": 16, "source": args.proposals, "seed": args.seed}
                        if with_proposals else None)
