@@ -52,17 +52,25 @@ from g2v_envs.core import DEFAULT_PHYSICS  # noqa: E402
 from g2v_sb3.instance.algorithm1 import LoopConfig, run_loop, train_es_autoencoder  # noqa: E402
 from g2v_sb3.representation.embedding import PRETRAINED_NAMES  # noqa: E402
 
-#: Each preset: the rows it runs by default and the LoopConfig settings of every row.
+#: Each preset: the rows it runs by default, the LoopConfig settings of every row and, where its rows were made
+#: before a default changed, the envs' ``physics`` and the grasp2vec ``embedding`` they were made with (pinned).
 PRESETS: dict[str, dict[str, Any]] = {
     "smoke": {"rows": TABLE_ROWS, "config": {
         "bins": 2, "bins_per_chunk": 1, "goal_tries": 3, "n_goals": 2, "instance_grasps": 3, "steps_per_grasp": 1.0,
         "batch_size": 8, "validate_every": 1, "val_trials": 2, "eval_trials": 2, "goals_per_eval_bin": 2,
         "ae_bins": 2, "ae_steps": 3, "cem": (16, 4, 2)}},
+    # Made before 2026-12-23: its cached rows read the reference physics and the grasp2vec weights paper44_64.
     "cpu": {"rows": [*TABLE_ROWS, *LABEL_ROWS, "6s"], "config": {
-        "bins": 200, "bins_per_chunk": 10, "validate_every": 4, "val_trials": 90, "eval_trials": 300}},
-    # The cpu preset with ~10k grasps a row (the offline study's second point), for the refitted rows.
-    "cpu10k": {"rows": ["6t", *U_ROWS], "config": {
+        "bins": 200, "bins_per_chunk": 10, "validate_every": 4, "val_trials": 90, "eval_trials": 300},
+        "physics": "reference", "embedding": "paper44_64"},
+    # The cpu preset with ~10k grasps a row (the offline study's second point), for the refitted rows: today's
+    # physics and grasp2vec weights (issue 27's rerun).
+    "cpu10k": {"rows": U_ROWS, "config": {
         "bins": 650, "bins_per_chunk": 10, "validate_every": 13, "val_trials": 90, "eval_trials": 300}},
+    # The first ~10k table (2026-12-21), kept as it was made: the reference physics and paper44_64.
+    "cpu10k_paper44": {"rows": ["6t", *U_ROWS], "config": {
+        "bins": 650, "bins_per_chunk": 10, "validate_every": 13, "val_trials": 90, "eval_trials": 300},
+        "physics": "reference", "embedding": "paper44_64"},
     "paper": {"rows": [*TABLE_ROWS, *LABEL_ROWS, "6s"], "config": {
         "bins": 20_000, "bins_per_chunk": 50, "validate_every": 20, "val_trials": 300, "eval_trials": 700,
         "n_goals": 10, "goal_tries": 20, "n_objects": 6}},
@@ -72,14 +80,28 @@ PRESETS: dict[str, dict[str, Any]] = {
 DEFAULT_RATES = {"collector_grasps_per_s": 5.0, "learner_updates_per_s": 20.0, "eval_s_per_trial": 0.5}
 
 
-def preset_config(preset: str, key: str, seed: int = 0, physics: str = DEFAULT_PHYSICS,
-                  embedding: str | None = None) -> LoopConfig:
-    """The LoopConfig of row ``key`` under ``preset`` (with the envs' ``physics``: ``"reference"`` for the rows
-    made before 2026-12-23; and the shipped grasp2vec weights ``embedding``, None: the default, ``"paper44_64"``
-    for the rows made before 2026-12-24).
+def preset_pins(preset: str, physics: str | None = None, embedding: str | None = None) -> tuple[str, str | None]:
+    """The envs' physics and the grasp2vec weights of ``preset``'s rows: the preset's pins (the settings its
+    cached rows were made with), else ``physics`` (None: today's default) and ``embedding`` (None: the default of
+    the image size). A setting given that differs from the preset's pin is an error: those rows are another table.
     """
     if preset not in PRESETS:
         raise ValueError(f"preset {preset!r}: expected one of {sorted(PRESETS)}")
+    spec = PRESETS[preset]
+    for name, given in (("physics", physics), ("embedding", embedding)):
+        pinned = spec.get(name)
+        if given is not None and pinned is not None and given != pinned:
+            raise ValueError(f"preset {preset!r} is made with {name} {pinned!r} (its cached rows), not {given!r}: "
+                             f"leave --{name} out, or run a preset without that pin (e.g. 'cpu10k')")
+    return (spec.get("physics") or physics or DEFAULT_PHYSICS), (spec.get("embedding") or embedding)
+
+
+def preset_config(preset: str, key: str, seed: int = 0, physics: str | None = None,
+                  embedding: str | None = None) -> LoopConfig:
+    """The LoopConfig of row ``key`` under ``preset``, with the envs' ``physics`` and the shipped grasp2vec
+    weights ``embedding`` (None: the preset's pins, else today's defaults; see :func:`preset_pins`).
+    """
+    physics, embedding = preset_pins(preset, physics, embedding)
     return LoopConfig(**row(key).settings(), seed=seed, physics=physics, embedding=embedding,
                       **PRESETS[preset]["config"])
 
@@ -103,7 +125,7 @@ def same_settings(cached: dict[str, Any], config: LoopConfig) -> str | None:
 
 
 def run_row(preset: str, key: str, work: Path, workers: int, seed: int, results: Path = RESULTS,
-            backend: str = "local", ray_address: str | None = None, physics: str = DEFAULT_PHYSICS,
+            backend: str = "local", ray_address: str | None = None, physics: str | None = None,
             embedding: str | None = None) -> dict[str, Any]:
     """Run (or resume, or read back) one row; a finished row's files are copied to the results folder.
 
@@ -197,10 +219,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="collectors as spawned processes (local) or Ray actors (ray)")
     p.add_argument("--ray-address", default=None, help="join this running Ray cluster (--backend ray); "
                    "default: start a local one")
-    common.add_physics_flag(p)
+    common.add_physics_flag(p, default=None, help="the envs' physics (default: the preset's, else today's)")
     p.add_argument("--embedding", default=None, choices=sorted(PRETRAINED_NAMES),
-                   help="the shipped grasp2vec weights the rows read (default: the default 64 px ones; "
-                        "'paper44_64' for the rows made before 2026-12-24)")
+                   help="the shipped grasp2vec weights the rows read (default: the preset's, else the default "
+                        "64 px ones; presets 'cpu' and 'cpu10k_paper44' are made with 'paper44_64')")
     p.add_argument("--dry-run", action="store_true", help="print the preset's estimated cost, run nothing")
     p.add_argument("--report", action="store_true", help="only write the report from the cached rows")
     args = p.parse_args(argv)
@@ -212,6 +234,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         p.error(f"--rows: {e}")
     if args.workers < 0:
         p.error(f"--workers {args.workers}: expected 0 (one process) or a number of collectors")
+    try:
+        preset_pins(args.preset, args.physics, args.embedding)
+    except ValueError as e:
+        p.error(str(e))
     if args.ray_address is not None and args.backend != "ray":
         p.error(f"--ray-address {args.ray_address}: goes with --backend ray")
     return args

@@ -19,6 +19,7 @@ import numpy as np
 
 from benchmarks import common
 from benchmarks.ablation_rows import PAPER_COMPOSITE, ROWS, TABLE_ROWS, U_ROWS
+from g2v_sb3.instance.algorithm1 import LoopConfig
 
 RESULTS = common.RESULTS_DIR
 
@@ -73,6 +74,11 @@ def markdown(preset: str, rows: dict[str, dict[str, Any]]) -> str:
     n = {r["seen"]["n"] for r in rows.values()} | {r["unseen"]["n"] for r in rows.values()}
     lines += ["", f"Trials a cell: {sorted(n)}; the evaluation bins are the same for every row (paired)."
               " 'grasps': collected in training; 'best at': grasps at the checkpoint chosen on seen-object validation."]
+    made = sorted({(c["physics"], str(c["embedding"])) for c in
+                   (LoopConfig.with_defaults(r["config"]) for r in rows.values() if "config" in r)})
+    if made:
+        lines.append("Made with " + "; ".join(f"the envs' `{ph}` physics and the grasp2vec weights `{em}`"
+                                              for ph, em in made) + (" (rows differ)." if len(made) > 1 else "."))
     if any(key not in rows for key in table):
         lines.append(f"Missing rows (`-`) are not run yet: `python benchmarks/ablation.py --preset {preset} --rows "
                      "KEYS`.")

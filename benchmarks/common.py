@@ -127,14 +127,14 @@ def parent_parser(seed: int | None = None) -> argparse.ArgumentParser:
 
 
 # -- flags from a dataclass ------------------------------------------------------------------------------------------
-def add_physics_flag(p: argparse.ArgumentParser) -> None:
+def add_physics_flag(p: argparse.ArgumentParser, default: str | None = "", help: str | None = None) -> None:
     """``--physics``: the envs' physics (:data:`g2v_envs.core.PHYSICS`; ``reference`` reproduces what was made
-    before 2026-12-23, the default ``fast`` since).
+    before 2026-12-23, the default ``fast`` since). ``default`` ``""``: that default; None: the script resolves it.
     """
     from g2v_envs.core import DEFAULT_PHYSICS, PHYSICS
 
-    p.add_argument("--physics", default=DEFAULT_PHYSICS, choices=sorted(PHYSICS),
-                   help="the envs' physics ('reference': the figures made before 2026-12-23)")
+    p.add_argument("--physics", default=DEFAULT_PHYSICS if default == "" else default, choices=sorted(PHYSICS),
+                   help=help or "the envs' physics ('reference': the figures made before 2026-12-23)")
 
 
 def field_docs(cls: type) -> dict[str, str]:

@@ -7,7 +7,7 @@
   in a PNG (beside a few real holds, for comparison).
 
 Usage:
-    python benchmarks/label_inspect.py out/ablation/cpu10k/row_5u --chunks 5
+    python benchmarks/label_inspect.py out/ablation/cpu10k_paper44/row_5u --chunks 5
 
 Writes ``benchmarks/results/label_inspect_<row folder>.json`` and ``.png``.
 """

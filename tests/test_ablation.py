@@ -37,8 +37,13 @@ def test_rows_are_named_as_in_the_paper_and_are_settings_not_ids() -> None:
     # 6t is 6r evaluated on the grasp critic's proposals; cpu10k is the cpu preset with 650 bins (~10k grasps)
     t = ablation.preset_config("cpu", "6t").to_dict()
     assert {k for k in r if r[k] != t[k]} == {"name", "eval_proposer"} and t["eval_proposer"] == "critic"
-    big = ablation.preset_config("cpu10k", "6t").to_dict()
+    big = ablation.preset_config("cpu10k_paper44", "6t").to_dict()
     assert {k for k in t if t[k] != big[k]} == {"bins", "validate_every"} and big["bins"] == 650
+    # cpu10k is cpu10k_paper44 with today's physics and grasp2vec weights, and nothing else
+    new, old = ablation.preset_config("cpu10k", "6u").to_dict(), ablation.preset_config("cpu10k_paper44", "6u")
+    assert {k for k in new if new[k] != old.to_dict()[k]} == {"physics", "embedding"}
+    assert (old.physics, old.embedding) == ("reference", "paper44_64") == (t["physics"], t["embedding"])
+    assert (new["physics"], new["embedding"]) == ("fast", "mixloc32k_64")
     # The ~10k table's rows are the paper's rows with 6u's learner; goals of the set are labelled only where the
     # labels score goals (ES), and the goal CNN exists only where the goal is an image.
     u = {k: ablation.preset_config("cpu10k", f"{k}u").to_dict() for k in "12345678"}
@@ -52,7 +57,8 @@ def test_rows_are_named_as_in_the_paper_and_are_settings_not_ids() -> None:
         assert u[k]["refit_steps"] == 4500 and u[k]["eval_proposer"] == "critic"
     assert ablation_rows.ROWS["6u"].learner == (*ablation_rows.STUDY_LEARNER, *ablation_rows.REFIT_LONG,
                                                  *ablation_rows.CRITIC_AT_TEST)
-    assert ablation.PRESETS["cpu10k"]["rows"] == ["6t", *[f"{k}u" for k in "12345678"]]
+    assert ablation.PRESETS["cpu10k_paper44"]["rows"] == ["6t", *[f"{k}u" for k in "12345678"]]
+    assert ablation.PRESETS["cpu10k"]["rows"] == [f"{k}u" for k in "12345678"]
     with pytest.raises(ValueError, match="row '9'"):
         ablation_rows.row("9")
 
@@ -82,16 +88,24 @@ def test_the_committed_cpu_rows_read_back_to_the_committed_report(tmp_path: Path
 def test_a_row_made_before_the_physics_and_embedding_settings_reads_back_only_with_its_own(
         tmp_path: Path) -> None:
     results = tmp_path / "results"
-    shutil.copytree(COMMITTED / "ablation_cpu10k" / "row_8u", results / "ablation_cpu10k" / "row_8u",
+    # the first ~10k table's row 8u, put where today's preset keeps its rows: it refuses, naming the setting
+    shutil.copytree(COMMITTED / "ablation_cpu10k_paper44" / "row_8u", results / "ablation_cpu10k" / "row_8u",
                     ignore=shutil.ignore_patterns("*.pt"))
     with pytest.raises(ValueError, match=r"other settings \(embedding='paper44_64', not 'mixloc32k_64'\)"):
         ablation.run_row("cpu10k", "8u", tmp_path / "work", 1, 0, results)
     with pytest.raises(ValueError, match=r"other settings \(physics='reference', not 'fast'\)"):
         ablation.run_row("cpu10k", "8u", tmp_path / "work", 1, 0, results, embedding="paper44_64")
-    # the row was made with the earlier default embedding too: it reads back with both settings it was made with
+    # it reads back with both settings it was made with, and under its own preset (which pins them) with none
     cached = ablation.run_row("cpu10k", "8u", tmp_path / "work", 1, 0, results, physics="reference",
                               embedding="paper44_64")
     assert cached["seen"]["success"] == pytest.approx(0.623, abs=5e-4)  # the README's 62.3
+    shutil.copytree(results / "ablation_cpu10k", results / "ablation_cpu10k_paper44")
+    assert ablation.run_row("cpu10k_paper44", "8u", tmp_path / "work", 1, 0, results)["seen"] == cached["seen"]
+    # a setting against a preset's pin is an error before anything runs, on the command line too
+    with pytest.raises(ValueError, match="preset 'cpu10k_paper44' is made with physics 'reference'.*not 'fast'"):
+        ablation.run_row("cpu10k_paper44", "8u", tmp_path / "work", 1, 0, results, physics="fast")
+    with pytest.raises(SystemExit):
+        ablation.parse_args(["--preset", "cpu", "--embedding", "mixloc32k_64"])
     assert not (tmp_path / "work").exists()  # nothing ran
 
 
@@ -201,15 +215,15 @@ def test_paired_differences_pair_trials_by_bin_and_goal_and_the_targets_read_the
     assert b["row"] == "7e" and b["seen"]["held"] == 0.75 and b["seen"]["goal_given_held"] == pytest.approx(2 / 3)
 
 
-    # Another preset's row by "preset:key" (every preset evaluates on the same bins): 6t of cpu10k against row 8
+    # Another preset's row by "preset:key" (every preset evaluates on the same bins): 6t of cpu10k_paper44 against row 8
     # of cpu, 45 against 30 successes of the same 100 trials
-    folder = results / "ablation_cpu10k" / "row_6t"
+    folder = results / "ablation_cpu10k_paper44" / "row_6t"
     folder.mkdir(parents=True)
     for name in ("seen", "unseen"):
         (folder / f"trials_{name}.json").write_text(json.dumps([trial(i, i, i < 45) for i in range(n_trials)]))
     (folder / "result.json").write_text(json.dumps({"seen": {"success": 0.45, "se": 0.05, "n": 100},
                                                      "unseen": {"success": 0.45, "se": 0.05, "n": 100}}))
-    (c,) = [c for c in ablation_report.comparisons("cpu10k", results) if c["against"] == "cpu:8"]
+    (c,) = [c for c in ablation_report.comparisons("cpu10k_paper44", results) if c["against"] == "cpu:8"]
     assert c["row"] == "6t" and c["seen"]["n"] == n_trials and c["unseen"]["mean"] == pytest.approx(0.15)
     shutil.rmtree(results / "ablation_cpu" / "row_7e")  # the breakdown's 4 trials pair with no row
     assert not [c for c in ablation_report.comparisons("cpu", results) if ":" in c["against"]]
