@@ -193,6 +193,9 @@ COMPARISONS: list[tuple[str, str, str]] = [
     ("7f", "7u", "the cheaper learner (stride-2 goal CNN, bfloat16, the refit on 2 threads) against 7u's"),
     ("8u", "cpu:8", "phi_o(g) at ~10k grasps (a 4,500-step refit) against row 8 of the cpu preset"),
     ("1u", "cpu:1", "indiscriminate at ~10k grasps (the grasp critic's proposals) against row 1 of the cpu preset"),
+    # the rerun (preset cpu10k: the fast physics, mixloc32k_64) against the first ~10k table, row by row
+    *[(f"{k}u", f"cpu10k_paper44:{k}u", "today's physics and grasp2vec weights against the first ~10k table's "
+       "(the reference physics, paper44_64)") for k in "12345678"],
     # policies outside the presets' rows, paired on the same trials
     ("6u", "raw_10k", "the loop's 4,500-step refit against the shipped raw_10k (6t's store refitted offline)"),
     ("7u", "raw_10k", "row 7u (shipped as row7_10k) against the shipped default raw_10k"),
