@@ -95,7 +95,32 @@ EXTERNAL_TRIALS: dict[str, str] = {
     "row8_critic": "proposer_swap/row_8_critic/trials_{name}.json",
     # the SB3 door: QTOpt + GoalRelabelingReplayBuffer with row 8's critic (benchmarks/sb3_door.py)
     "sb3_door": "sb3_door/trials_embedding_pl+es_3076_critic_g2vscene_goal_match_x3_b64_lr0.001_{name}.json",
+    # grasp2vec's localisation alone, one grasp a trial, no learning (benchmarks/table2_localiser.py), under the
+    # cpu10k preset's physics and embedding
+    "localiser_fast_mixloc32k_64": "table2_localiser/fast_mixloc32k_64/trials_{name}.json",
 }
+
+
+#: The outside policies each preset's report shows beside its rows (in its grasp breakdown and a line under the
+#: table), where their trials exist.
+PRESET_REFERENCES: dict[str, tuple[str, ...]] = {"cpu10k": ("localiser_fast_mixloc32k_64",)}
+
+
+def reference_markdown(preset: str, results: Path = RESULTS) -> str:
+    """A line a reference policy of :data:`PRESET_REFERENCES` with trials: its success in each cell."""
+    lines = []
+    for key in PRESET_REFERENCES.get(preset, ()):
+        cells = []
+        for name in ("seen", "unseen", "composite_seen", "composite_unseen"):
+            trials = load_trials(preset, key, name, results)
+            if trials:
+                s = np.array([t["success"] for t in trials], dtype=np.float64)
+                se = np.sqrt(max(s.mean() * (1 - s.mean()), 1e-12) / s.size)
+                cells.append(f"{name} {100 * s.mean():.1f} ± {100 * se:.1f}")
+        if cells:
+            lines.append(f"Without learning, `{key}` (grasp2vec's localisation alone, one grasp a trial: "
+                         f"`benchmarks/table2_localiser.py`) on the same trials: {'; '.join(cells)}.")
+    return "\n".join(lines) + ("\n" if lines else "")
 
 
 def load_trials(preset: str, key: str, name: str, results: Path = RESULTS) -> list[dict[str, Any]] | None:
@@ -196,7 +221,9 @@ COMPARISONS: list[tuple[str, str, str]] = [
     # the rerun (preset cpu10k: the fast physics, mixloc32k_64) against the first ~10k table, row by row
     *[(f"{k}u", f"cpu10k_paper44:{k}u", "today's physics and grasp2vec weights against the first ~10k table's "
        "(the reference physics, paper44_64)") for k in "12345678"],
-    # policies outside the presets' rows, paired on the same trials
+    # policies outside the presets' rows, paired on the same trials ("preset:row": only in that preset's report)
+    *[(f"cpu10k:{k}u", "localiser_fast_mixloc32k_64", "the learned row against grasp2vec's localisation alone (one "
+       "grasp, the grasp critic's candidate under the heatmap's peak; no learning)") for k in "12345678"],
     ("6u", "raw_10k", "the loop's 4,500-step refit against the shipped raw_10k (6t's store refitted offline)"),
     ("7u", "raw_10k", "row 7u (shipped as row7_10k) against the shipped default raw_10k"),
     ("8u", "raw_10k", "row 8u (shipped as row8_10k) against the shipped default raw_10k"),
@@ -211,6 +238,10 @@ def comparisons(preset: str, results: Path = RESULTS) -> list[dict[str, Any]]:
     for a, b, what in COMPARISONS:
         if b.startswith(f"{preset}:"):
             continue  # the preset's own row: compared without the prefix
+        if ":" in a:  # a row of one preset against an outside policy: reported with that preset only
+            if not a.startswith(f"{preset}:"):
+                continue
+            a = a.split(":", 1)[1]
         if a in EXTERNAL_TRIALS and preset != "cpu":
             continue  # an outside policy against a row: reported once, with the cpu preset
         cells = {}
@@ -471,9 +502,10 @@ def report(preset: str, results: Path = RESULTS) -> dict[str, Any]:
     }
     summary["comparisons"] = comparisons(preset, results)
     summary["targets"] = targets(preset, rows, results)
-    summary["grasp_breakdown"] = grasp_breakdown(preset, list(rows), results)
-    text = markdown(preset, rows) + "\n" + comparison_markdown(summary["comparisons"], summary["targets"],
-                                                                summary["grasp_breakdown"])
+    references = [k for k in PRESET_REFERENCES.get(preset, ()) if load_trials(preset, k, "seen", results)]
+    summary["grasp_breakdown"] = grasp_breakdown(preset, [*rows, *references], results)
+    text = (markdown(preset, rows) + reference_markdown(preset, results) + "\n"
+            + comparison_markdown(summary["comparisons"], summary["targets"], summary["grasp_breakdown"]))
     quality = label_quality(preset, rows, results)
     if quality:
         summary["label_quality"] = quality
@@ -488,6 +520,6 @@ def report(preset: str, results: Path = RESULTS) -> dict[str, Any]:
     return summary
 
 
-__all__ = ["COMPARISONS", "EXTERNAL_TRIALS", "bar_plot", "cached_dir", "comparison_markdown", "comparisons",
-           "curve_plot", "gather", "grasp_breakdown", "label_markdown", "label_quality", "load_trials", "markdown",
-           "paired_difference", "paired_rows", "report", "targets"]
+__all__ = ["COMPARISONS", "EXTERNAL_TRIALS", "PRESET_REFERENCES", "bar_plot", "cached_dir", "comparison_markdown",
+           "comparisons", "curve_plot", "gather", "grasp_breakdown", "label_markdown", "label_quality", "load_trials",
+           "markdown", "paired_difference", "paired_rows", "reference_markdown", "report", "targets"]

@@ -14,7 +14,8 @@ the chosen one). Every evaluation's trials are kept beside the JSON (a rerun rea
 Writes ``benchmarks/results/hold_weight.json``.
 
 Usage:
-    python benchmarks/hold_weight.py benchmarks/results/ablation_cpu10k_paper44/row_8u [--weights 0,0.5,1,2] [--trials 300]
+    python benchmarks/hold_weight.py benchmarks/results/ablation_cpu10k_paper44/row_8u \
+        [--weights 0,0.5,1,2] [--trials 300]
     python benchmarks/hold_weight.py benchmarks/results/ablation_cpu10k_paper44/row_7u --weights 1   # a chosen weight
 """
 

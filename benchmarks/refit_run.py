@@ -6,7 +6,8 @@ with ``--steps`` (and ``--lr``), and runs Table 2's evaluation (the same bins an
 paired trial by trial with the row's cached trials. Writes ``benchmarks/results/refit_run.json``.
 
 Usage:
-    python benchmarks/refit_run.py out/ablation/cpu10k_paper44/row_6t --row benchmarks/results/ablation_cpu10k_paper44/row_6t \
+    python benchmarks/refit_run.py out/ablation/cpu10k_paper44/row_6t \
+        --row benchmarks/results/ablation_cpu10k_paper44/row_6t \
         --steps 4500
 """
 

@@ -12,12 +12,13 @@ WEIGHTS = Path(__file__).resolve().parent.parent / "weights"
 #: ``row8``: Table 2's row 8 of the cpu preset (PL + ES, ``phi_o(g)``) with the depth planner's jittered proposals,
 #: as it was trained and evaluated (46.3 / 34.7 %); ``row8_critic``: the same critic choosing among the
 #: grasp-success critic's first candidates (56.0 / 37.3 %); ``raw_10k``: row 6's conditioning (the goal read by the
-#: critic's own CNN, trained from scratch by PL + ES labels), on the ~10k grasps of row ``6t`` (preset ``cpu10k_paper44``),
-#: refitted with 4,500 steps (``benchmarks/refit_run.py``), acting on the grasp critic's proposals (60.7 / 50.3 %).
-#: ``row7_10k`` and ``row8_10k``: rows ``7u`` (raw image CNN, PL + Aux + ES: 65.3 / 46.0 %) and ``8u`` (``phi_o(g)``,
-#: PL + ES: 62.3 / 53.7 %) of the ~10k table (``--preset cpu10k_paper44``), their chosen checkpoints as evaluated. The four
-#: 10k policies are within two standard errors of each other on each split (300 trials, paired); ``raw_10k`` stays
-#: the default.
+#: critic's own CNN, trained from scratch by PL + ES labels), on the ~10k grasps of row ``6t`` (preset
+#: ``cpu10k_paper44``), refitted with 4,500 steps (``benchmarks/refit_run.py``), acting on the grasp critic's
+#: proposals (60.7 / 50.3 %). ``row7_10k`` and ``row8_10k``: rows ``7u`` (raw image CNN, PL + Aux + ES: 65.3 /
+#: 46.0 %) and ``8u`` (``phi_o(g)``, PL + ES: 62.3 / 53.7 %) of the first ~10k table (``--preset cpu10k_paper44``),
+#: their chosen checkpoints as evaluated. The four 10k policies are within two standard errors of each other on each
+#: split (300 trials, paired); ``raw_10k`` stays the default. All were made with ``paper44_64`` and the reference
+#: physics.
 PRETRAINED_POLICIES: dict[str, tuple[str, dict[str, Any]]] = {
     "raw_10k": ("instance_policy_raw_64.pt", {}),
     "row7_10k": ("instance_policy_row7_10k_64.pt", {}),

@@ -1,0 +1,170 @@
+"""grasp2vec's localisation alone, scored as Table 2 scores a learned row: no reinforcement learning at all.
+
+Table 2's rows learn, from their own grasps, which proposal to pick for a goal. What does the frozen embedding
+give without any of that? :class:`~g2v_sb3.instance.localise.LocalisingGrasper` (the goal's heatmap over
+``phi_spatial`` of the scene; with ``planner="critic"``, the grasp critic's candidate under the heatmap's peak that
+most likely holds) makes **one grasp a trial**, with no check and no retry, on exactly Table 2's evaluation trials
+(:func:`g2v_sb3.instance.algorithm1.evaluation.evaluate`: the same bins, goals and composite goals as every row of
+``--preset``, 300 trials a cell). The report (:mod:`benchmarks.ablation_report`) pairs rows with it trial by trial
+(``localiser_<physics>_<embedding>``): a learned row is worth its training where it beats this.
+
+Writes the trials to ``benchmarks/results/table2_localiser/<physics>_<embedding>/trials_<cell>.json`` (each cell
+as it ends: a rerun reads the finished ones back) and a summary to ``benchmarks/results/table2_localiser.json``.
+
+Usage:
+    python benchmarks/table2_localiser.py                       # preset cpu10k's physics and embedding
+    python benchmarks/table2_localiser.py --planner depth --trials 100
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+if __package__ in (None, ""):  # run as `python benchmarks/table2_localiser.py`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks import common  # noqa: E402
+
+#: Table 2's cells: (name, env split, composite goals).
+CELLS = (("seen", "train", False), ("unseen", "test", False), ("composite_seen", "train", True),
+         ("composite_unseen", "test", True))
+
+
+class LocaliserPolicy:
+    """A :class:`~g2v_sb3.instance.localise.LocalisingGrasper`'s first grasp as Table 2's evaluation calls a
+    policy (``grasp``; ``unit_embedding`` and ``critic.conditioning == "embedding"`` for composite goals, which
+    command the mean of the goals' unit embeddings, as row 8 is commanded).
+    """
+
+    def __init__(self, grasper: Any) -> None:
+        self.grasper = grasper
+        self.critic = SimpleNamespace(conditioning="embedding")
+
+    def unit_embedding(self, images: np.ndarray) -> np.ndarray:
+        """``[B, D]`` unit ``phi_o`` of ``[B, H, W, 3]`` images."""
+        return np.stack([self.grasper.goal_embedding(im) for im in np.asarray(images)])
+
+    def grasp(self, env: Any, observation: dict[str, np.ndarray], info: dict[str, Any],
+              goal_vector: np.ndarray | None = None, deterministic: bool = True) -> np.ndarray:
+        """The pose action of the grasper's plan for the goal image (or ``goal_vector``) in this scene."""
+        base = env.unwrapped
+        goal = self.grasper.goal_embedding(observation["desired_goal"]) if goal_vector is None else goal_vector
+        plan, _ = self.grasper.plan(observation["observation"], info.get("scene_depth"), info["scene_calibration"],
+                                    np.asarray(goal, np.float64), workspace=base.pose_workspace)
+        return np.asarray(base.pose_action(plan.x, plan.y, plan.yaw))
+
+
+def cell_trials(job: tuple[dict[str, Any], str, str, bool, int, str, float]) -> list[dict[str, Any]]:
+    """One cell's trials: ``(loop config dict, cell name, split, composite, trials, planner, hold power)`` (one
+    picklable argument, for a process pool).
+    """
+    import torch
+
+    from g2v_sb3.instance.algorithm1.config import EVALUATION_SEED, EVALUATION_WORKER, LoopConfig, make_env
+    from g2v_sb3.instance.algorithm1.evaluation import evaluate
+    from g2v_sb3.instance.localise import LocalisingGrasper
+    from g2v_sb3.representation.embedding import Grasp2Vec
+
+    config, _name, split, composite, n_trials, planner, hold_power = job
+    torch.set_num_threads(1)
+    cfg = LoopConfig.from_dict(config)
+    grasper = LocalisingGrasper(Grasp2Vec.pretrained(name=cfg.embedding), planner=planner, hold_power=hold_power)
+    env = make_env(split, cfg)
+    try:
+        return evaluate(LocaliserPolicy(grasper), env, n_trials, EVALUATION_SEED,  # type: ignore[arg-type]
+                        EVALUATION_WORKER, cfg.goals_per_eval_bin, composite)
+    finally:
+        env.close()
+
+
+def summary(trials: list[dict[str, Any]]) -> dict[str, Any]:
+    """Success with its standard error, and the share of trials whose grasp held something."""
+    s = np.array([t["success"] for t in trials], dtype=np.float64)
+    p = float(s.mean()) if s.size else float("nan")
+    return {"success": p, "se": float(np.sqrt(max(p * (1 - p), 1e-12) / max(s.size, 1))), "n": int(s.size),
+            "held": float(np.mean([len(t["held"]) > 0 for t in trials])) if trials else float("nan")}
+
+
+def folder_name(physics: str, embedding: str, planner: str, hold_power: float) -> str:
+    """The trials' folder under ``table2_localiser/`` (the comparisons' name without ``localiser_``)."""
+    extra = "" if planner == "critic" else f"_{planner}"
+    extra += "" if hold_power == 1.0 else f"_hp{hold_power:g}"
+    return f"{physics}_{embedding}{extra}"
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The command line (errors name the bad value and what was expected)."""
+    from benchmarks.ablation import PRESETS
+    from g2v_sb3.instance.localise import PLANNERS
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], parents=[common.parent_parser(seed=0)])
+    p.add_argument("--preset", default="cpu10k", help=f"the Table 2 preset whose evaluation to run: {sorted(PRESETS)}")
+    p.add_argument("--planner", default="critic", choices=PLANNERS, help="LocalisingGrasper's planner")
+    p.add_argument("--hold-power", type=float, default=1.0, help="the critic planner's exponent on P(hold)")
+    p.add_argument("--trials", type=int, default=None, help="trials a cell (default: the preset's)")
+    p.add_argument("--cells", default=",".join(c[0] for c in CELLS), help="comma-separated cells")
+    p.add_argument("--workers", type=int, default=2, help="cells evaluated side by side (processes)")
+    args = p.parse_args(argv)
+    if args.preset not in PRESETS:
+        p.error(f"--preset {args.preset!r}: expected one of {sorted(PRESETS)}")
+    names = [c[0] for c in CELLS]
+    args.cells = [c.strip() for c in args.cells.split(",") if c.strip()]
+    if not args.cells or any(c not in names for c in args.cells):
+        p.error(f"--cells {','.join(args.cells)!r}: expected a comma-separated list of {names}")
+    if args.trials is not None and args.trials < 1:
+        p.error(f"--trials {args.trials}: expected at least 1")
+    if args.workers < 1:
+        p.error(f"--workers {args.workers}: expected at least 1")
+    return args
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Evaluate the missing cells, print and write the summary; returns it."""
+    from benchmarks.ablation import preset_config
+
+    args = parse_args(argv)
+    config = preset_config(args.preset, "8u", args.seed)  # every row of a preset is evaluated on the same bins
+    n_trials = args.trials or config.eval_trials
+    folder = args.results / "table2_localiser" / folder_name(config.physics, str(config.embedding), args.planner,
+                                                            args.hold_power)
+    folder.mkdir(parents=True, exist_ok=True)
+    cells = {name: (split, composite) for name, split, composite in CELLS if name in args.cells}
+    done: dict[str, list[dict[str, Any]]] = {}
+    for name in cells:
+        path = folder / f"trials_{name}.json"
+        if path.exists() and len(cached := json.loads(path.read_text())) == n_trials:
+            done[name] = cached
+    todo = [n for n in cells if n not in done]
+    t0 = time.perf_counter()
+    jobs = [(config.to_dict(), n, *cells[n], n_trials, args.planner, args.hold_power) for n in todo]
+    with ProcessPoolExecutor(max_workers=min(args.workers, max(len(jobs), 1))) as pool:
+        for name, trials in zip(todo, pool.map(cell_trials, jobs), strict=True):
+            (folder / f"trials_{name}.json").write_text(json.dumps(trials))  # each cell kept as it ends
+            done[name] = trials
+    wall = time.perf_counter() - t0
+    entry: dict[str, Any] = {"preset": args.preset, "physics": config.physics, "embedding": config.embedding,
+                             "planner": args.planner, "hold_power": args.hold_power, "trials": n_trials,
+                             "folder": str(folder.relative_to(args.results)), "wall_s": wall,
+                             "evaluated": todo, **{n: summary(done[n]) for n in cells}}
+    for n in cells:
+        s = entry[n]
+        print(f"LocalisingGrasper ({args.planner}), one grasp, {n}: {100 * s['success']:.1f} +- {100 * s['se']:.1f} %"
+              f" (held something {100 * s['held']:.1f} %, {s['n']} trials)")
+    path = args.results / "table2_localiser.json"
+    runs = json.loads(path.read_text()).get("runs", []) if path.exists() else []
+    runs = [r for r in runs if r.get("folder") != entry["folder"]] + [entry]
+    common.write_results("table2_localiser", {"runs": runs}, args.results)
+    return entry
+
+
+if __name__ == "__main__":
+    main()
