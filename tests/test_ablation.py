@@ -69,7 +69,8 @@ def test_the_committed_cpu_rows_read_back_to_the_committed_report(tmp_path: Path
     results = tmp_path / "results"
     shutil.copytree(COMMITTED / "ablation_cpu", results / "ablation_cpu", ignore=shutil.ignore_patterns("*.pt"))
     for folder in {p.split("/")[0] for p in ablation_report.EXTERNAL_TRIALS.values()}:  # the outside policies'
-        shutil.copytree(COMMITTED / folder, results / folder, ignore=shutil.ignore_patterns("*.pt"))
+        if (COMMITTED / folder).exists():
+            shutil.copytree(COMMITTED / folder, results / folder, ignore=shutil.ignore_patterns("*.pt"))
     summary = ablation.main(["--preset", "cpu", "--report", "--results", str(results)])
     found = {(c["row"], c["against"]) for c in summary["comparisons"]}
     assert {("sb3_door", "8"), ("sb3_door", "row8_critic")} <= found
