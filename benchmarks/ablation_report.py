@@ -92,7 +92,7 @@ EXTERNAL_TRIALS: dict[str, str] = {
     # the shipped raw_10k: row 6t's store refitted 4,500 steps outside the loop (benchmarks/refit_run.py)
     "raw_10k": "refit_run/row_6t_4500_0/trials_{name}.json",
     # row 8's critic evaluated on the grasp critic's proposals (benchmarks/proposer_swap.py)
-    "row8_critic": "proposer_swap/row_8_critic/trials_{name}.json",
+    "row8_critic": "proposer_swap/ablation_cpu_row_8_critic/trials_{name}.json",
     # the SB3 door: QTOpt + GoalRelabelingReplayBuffer with row 8's critic (benchmarks/sb3_door.py)
     "sb3_door": "sb3_door/trials_embedding_pl+es_3076_critic_g2vscene_goal_match_x3_b64_lr0.001_{name}.json",
     # grasp2vec's localisation alone, one grasp a trial, no learning (benchmarks/table2_localiser.py), under the

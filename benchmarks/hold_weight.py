@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if policy.selection != "proposals" or policy.proposer != "critic":
         p.error(f"{args.row}: a policy with selection={policy.selection!r}, proposer={policy.proposer!r}; expected "
                 "the grasp-success critic's proposals (the hold probabilities are its)")
-    kept = args.out.parent / args.out.stem / args.row.name
+    kept = args.out.parent / args.out.stem / f"{args.row.parent.name}_{args.row.name}"  # two tables hold a row_8u
     kept.mkdir(parents=True, exist_ok=True)
 
     def with_weight(w: float) -> InstanceGraspPolicy:

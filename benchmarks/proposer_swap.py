@@ -99,6 +99,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("row", type=Path, help="a cached row's folder (best.pt, result.json, trials_*.json)")
     p.add_argument("--proposer", default="critic", choices=PROPOSERS)
     p.add_argument("--trials", type=int, default=300, help="trials a split (at most the row's own count)")
+    p.add_argument("--n-proposals", type=int, default=None,
+                   help="proposals a grasp (default: the policy's own; the grasp critic's ranked candidates, "
+                        "cycled where a bin has fewer)")
     p.add_argument("--splits", default="seen,unseen", help="comma-separated, of seen and unseen")
     p.add_argument("--out", type=Path, default=RESULTS / "proposer_swap.json")
     args = p.parse_args(argv)
@@ -109,15 +112,22 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     result.setdefault("name", f"row {result['row']}")  # rows cached before the name was written (row 8) ...
     result["config"].pop("row", None)  # ... kept their row in the config too; the evaluation needs neither
     policy = InstanceGraspPolicy.load(args.row / "best.pt")
+    if args.n_proposals is not None and args.n_proposals < 1:
+        p.error(f"--n-proposals {args.n_proposals}: expected at least 1")
+    n_proposals = policy.n_proposals if args.n_proposals is None else args.n_proposals
     swapped = InstanceGraspPolicy(policy.critic, policy.model, policy.cem_samples, policy.cem_elites,
-                                  policy.cem_iterations, policy.seed, policy.selection, policy.n_proposals,
+                                  policy.cem_iterations, policy.seed, policy.selection, n_proposals,
                                   jitter=0 if args.proposer == "critic" else 3, jitter_scale=policy.jitter_scale,
                                   proposer=args.proposer)
     entry: dict[str, Any] = {"row": str(args.row), "name": result["name"], "proposer": args.proposer,
                              "was": policy.proposer, "date": time.strftime("%Y-%m-%d")}
+    if n_proposals != policy.n_proposals:
+        entry["n_proposals"] = n_proposals
     # every evaluation's trials are kept beside the JSON (a run that stops loses nothing it evaluated; a rerun
     # reads them back)
-    kept = args.out.parent / args.out.stem / f"{args.row.name}_{args.proposer}"
+    more = "" if n_proposals == policy.n_proposals else f"_n{n_proposals}"
+    # named by the row's table too: two tables hold a row_8u
+    kept = args.out.parent / args.out.stem / f"{args.row.parent.name}_{args.row.name}_{args.proposer}{more}"
     kept.mkdir(parents=True, exist_ok=True)
 
     def trials_of(file: Path, policy_path: Path, split: str) -> list[dict[str, Any]]:
@@ -137,7 +147,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             entry[name] = {**paired(trials, own), "row_trials": source}
             entry[name]["wall_s"] = time.perf_counter() - t0
             print(f"{result['name']} with proposer={args.proposer}, {name}: {paired_line(entry[name])}", flush=True)
-    return common.replace_run(args.out, entry, lambda r: (r["row"], r["proposer"]), keep=SPLITS)
+    return common.replace_run(args.out, entry, lambda r: (r["row"], r["proposer"], r.get("n_proposals")),
+                              keep=SPLITS)
 
 
 if __name__ == "__main__":
