@@ -56,6 +56,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--weights", default="0,0.5,1,2", help="comma-separated hold weights to tune among (>= 0)")
     p.add_argument("--trials", type=int, default=300, help="trials a split (at most the row's own count)")
     p.add_argument("--tuning-trials", type=int, default=300, help="trials on the tuning bins a weight")
+    p.add_argument("--n-proposals", type=int, default=None,
+                   help="proposals a grasp (default: the policy's own; the grasp critic's ranked candidates, "
+                        "cycled where a bin has fewer)")
     p.add_argument("--out", type=Path, default=RESULTS / "hold_weight.json")
     args = p.parse_args(argv)
     try:
@@ -75,12 +78,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if policy.selection != "proposals" or policy.proposer != "critic":
         p.error(f"{args.row}: a policy with selection={policy.selection!r}, proposer={policy.proposer!r}; expected "
                 "the grasp-success critic's proposals (the hold probabilities are its)")
-    kept = args.out.parent / args.out.stem / f"{args.row.parent.name}_{args.row.name}"  # two tables hold a row_8u
+    if args.n_proposals is not None and args.n_proposals < 1:
+        p.error(f"--n-proposals {args.n_proposals}: expected at least 1")
+    n_proposals = policy.n_proposals if args.n_proposals is None else args.n_proposals
+    more = "" if n_proposals == policy.n_proposals else f"_n{n_proposals}"
+    kept = args.out.parent / args.out.stem / f"{args.row.parent.name}_{args.row.name}{more}"  # two tables: row_8u
     kept.mkdir(parents=True, exist_ok=True)
 
     def with_weight(w: float) -> InstanceGraspPolicy:
         return InstanceGraspPolicy(policy.critic, policy.model, policy.cem_samples, policy.cem_elites,
-                                   policy.cem_iterations, policy.seed, policy.selection, policy.n_proposals,
+                                   policy.cem_iterations, policy.seed, policy.selection, n_proposals,
                                    policy.jitter, policy.jitter_scale, policy.proposer, policy.grasp_critic,
                                    hold_weight=w)
 
@@ -93,6 +100,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     entry: dict[str, Any] = {"row": str(args.row), "name": result["name"], "weights": weights,
                              "tuning_worker": TUNING_WORKER, "date": time.strftime("%Y-%m-%d")}
+    if n_proposals != policy.n_proposals:
+        entry["n_proposals"] = n_proposals
     tuning: dict[str, Any] = {}
     if len(weights) > 1:
         env = make_env("train", config)
@@ -124,7 +133,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             own, source = row_trials(args.row, result["config"], name, trials, kept / f"row_trials_{name}.json")
             entry[name] = {**paired(trials, own), "row_trials": source, "wall_s": time.perf_counter() - t0}
             print(f"{result['name']} with hold_weight {chosen:g}, {name}: {paired_line(entry[name])}", flush=True)
-    return common.replace_run(args.out, entry, lambda r: (r["row"], tuple(r["weights"])), keep=SPLITS)
+    return common.replace_run(args.out, entry, lambda r: (r["row"], tuple(r["weights"]), r.get("n_proposals")),
+                              keep=SPLITS)
 
 
 if __name__ == "__main__":
