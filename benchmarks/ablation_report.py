@@ -20,6 +20,7 @@ import numpy as np
 from benchmarks import common
 from benchmarks.ablation_rows import PAPER_COMPOSITE, ROWS, TABLE_ROWS, U_ROWS
 from g2v_sb3.instance.algorithm1 import LoopConfig
+from g2v_sb3.instance.algorithm1.evaluation import success_rate
 
 RESULTS = common.RESULTS_DIR
 
@@ -114,9 +115,8 @@ def reference_markdown(preset: str, results: Path = RESULTS) -> str:
         for name in ("seen", "unseen", "composite_seen", "composite_unseen"):
             trials = load_trials(preset, key, name, results)
             if trials:
-                s = np.array([t["success"] for t in trials], dtype=np.float64)
-                se = np.sqrt(max(s.mean() * (1 - s.mean()), 1e-12) / s.size)
-                cells.append(f"{name} {100 * s.mean():.1f} ± {100 * se:.1f}")
+                rate, se = success_rate(trials)
+                cells.append(f"{name} {100 * rate:.1f} ± {100 * se:.1f}")
         if cells:
             lines.append(f"Without learning, `{key}` (grasp2vec's localisation alone, one grasp a trial: "
                          f"`benchmarks/table2_localiser.py`) on the same trials: {'; '.join(cells)}.")

@@ -87,10 +87,11 @@ def cell_trials(job: tuple[dict[str, Any], str, str, bool, int, str, float]) -> 
 
 
 def summary(trials: list[dict[str, Any]]) -> dict[str, Any]:
-    """Success with its standard error, and the share of trials whose grasp held something."""
-    s = np.array([t["success"] for t in trials], dtype=np.float64)
-    p = float(s.mean()) if s.size else float("nan")
-    return {"success": p, "se": float(np.sqrt(max(p * (1 - p), 1e-12) / max(s.size, 1))), "n": int(s.size),
+    """Success with its standard error (as the rows report it), and the share of trials whose grasp held something."""
+    from g2v_sb3.instance.algorithm1.evaluation import success_rate
+
+    p, se = success_rate(trials)
+    return {"success": p, "se": se, "n": len(trials),
             "held": float(np.mean([len(t["held"]) > 0 for t in trials])) if trials else float("nan")}
 
 
@@ -159,10 +160,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         s = entry[n]
         print(f"LocalisingGrasper ({args.planner}), one grasp, {n}: {100 * s['success']:.1f} +- {100 * s['se']:.1f} %"
               f" (held something {100 * s['held']:.1f} %, {s['n']} trials)")
-    path = args.results / "table2_localiser.json"
-    runs = json.loads(path.read_text()).get("runs", []) if path.exists() else []
-    runs = [r for r in runs if r.get("folder") != entry["folder"]] + [entry]
-    common.write_results("table2_localiser", {"runs": runs}, args.results)
+    entry.update(common.provenance())
+    common.replace_run(args.results / "table2_localiser.json", entry, lambda r: r["folder"])
     return entry
 
 
