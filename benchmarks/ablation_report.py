@@ -91,7 +91,7 @@ def markdown(preset: str, rows: dict[str, dict[str, Any]]) -> str:
 #: results and the file's pattern (``{name}``: the cell). They were evaluated on the same bins and goals.
 EXTERNAL_TRIALS: dict[str, str] = {
     # the shipped raw_10k: row 6t's store refitted 4,500 steps outside the loop (benchmarks/refit_run.py)
-    "raw_10k": "refit_run/row_6t_4500_0/trials_{name}.json",
+    "raw_10k": "refit_run/cpu10k_paper44_row_6t_4500_0/trials_{name}.json",
     # row 8's critic evaluated on the grasp critic's proposals (benchmarks/proposer_swap.py)
     "row8_critic": "proposer_swap/ablation_cpu_row_8_critic/trials_{name}.json",
     # the SB3 door: QTOpt + GoalRelabelingReplayBuffer with row 8's critic (benchmarks/sb3_door.py)

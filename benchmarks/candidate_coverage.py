@@ -42,7 +42,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     env = make_env(args.split, config)
     base: Any = env.unwrapped
     critic = load_critic()
-    counts, first, every = [], [], []
+    counts, first, every, per_bin = [], [], [], []
     try:
         for b in range(args.bins):
             _, info = env.reset(seed=bin_seed(EVALUATION_SEED, EVALUATION_WORKER, b))
@@ -53,15 +53,20 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             _, _, _, _, step = env.step(base.pose_action(top.x, top.y, top.yaw))
             mask, objects = step["pregrasp_mask"], {int(o) for o in info["object_ids"]}
             on = [int(mask[c.plan.seed_pixel]) for c, _ in ranked]
+            reached_first, reached_all = len(objects & set(on[:args.first])), len(objects & set(on))
             counts.append(len(ranked))
-            first.append(len(objects & set(on[:args.first])) / len(objects))
-            every.append(len(objects & set(on)) / len(objects))
+            first.append(reached_first / len(objects))
+            every.append(reached_all / len(objects))
+            per_bin.append({"bin": b, "candidates": len(ranked), "objects": len(objects),
+                            "reached_first": reached_first, "reached_all": reached_all})
     finally:
         env.close()
+    if not counts:
+        raise RuntimeError(f"no candidates on any of the {args.bins} bins: the grasp critic proposes nothing")
     result = {"preset": args.preset, "split": args.split, "bins": len(counts), "first": args.first,
               "candidates_median": float(np.median(counts)), "candidates_min": int(min(counts)),
               "candidates_max": int(max(counts)), "objects_reached_first": float(np.mean(first)),
-              "objects_reached_all": float(np.mean(every))}
+              "objects_reached_all": float(np.mean(every)), "per_bin": per_bin}
     print(f"{len(counts)} bins: {result['candidates_median']:.0f} candidates a bin ({result['candidates_min']}-"
           f"{result['candidates_max']}); a bin's objects with a candidate among the first {args.first}: "
           f"{100 * result['objects_reached_first']:.1f} %, among all: {100 * result['objects_reached_all']:.1f} %")

@@ -111,7 +111,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                              "mean_loss": float(np.mean(losses)), "last_loss": float(np.mean(losses[-100:])),
                              "date": time.strftime("%Y-%m-%d")}
     tag = "".join(f"_{k}{v}" for k, v in sorted(overrides.items())) + ("" if args.threads == 2 else f"_t{args.threads}")
-    kept = args.out.parent / args.out.stem / f"{args.run.name}_{args.steps}_{args.sample_seed}{tag}"
+    # named by the run's table too: two tables hold a row_6u (the ~10k table and its rerun)
+    kept = (args.out.parent / args.out.stem
+            / f"{args.run.parent.name}_{args.run.name}_{args.steps}_{args.sample_seed}{tag}")
     kept.mkdir(parents=True, exist_ok=True)
     meta = {"name": f"{config.name}, refitted {args.steps} steps", "refit_steps": args.steps,
             "sample_seed": args.sample_seed, "grasps": store.n_grasps, "tuples": len(store.tuples)}

@@ -42,6 +42,9 @@ def test_refit_run_rebuilds_the_runs_store_and_refits_as_the_loop_does(tmp_path:
     for name in ("seen", "unseen"):
         assert entry[name]["n"] == 4 and entry[name]["n_paired"] == 4
     assert json.loads(out.read_text())["runs"][0]["tuples"] == result["tuples"]
+    # the kept trials are named by the run's folder and its table's (two tables hold a row_6u)
+    kept = tmp_path / "refit" / f"{tmp_path.name}_run_3_0_t1"
+    assert len(json.loads((kept / "trials_seen.json").read_text())) == 4
 
 
 def test_from_the_loops_generator_state_the_refit_is_the_loops_exactly(tmp_path: Path) -> None:
