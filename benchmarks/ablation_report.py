@@ -99,12 +99,18 @@ EXTERNAL_TRIALS: dict[str, str] = {
     # grasp2vec's localisation alone, one grasp a trial, no learning (benchmarks/table2_localiser.py), under the
     # cpu10k preset's physics and embedding
     "localiser_fast_mixloc32k_64": "table2_localiser/fast_mixloc32k_64/trials_{name}.json",
+    # the same under the first ~10k table's physics and embedding (preset cpu10k_paper44: reference, paper44_64)
+    "localiser_reference_paper44_64": "table2_localiser/reference_paper44_64/trials_{name}.json",
+    # the shipped default row8_fast: the rerun's row 8u choosing among all of the grasp critic's candidates by
+    # log Q + 0.5 log P(hold), the weight tuned on tuning bins (benchmarks/hold_weight.py)
+    "row8_fast": "hold_weight/ablation_cpu10k_row_8u_n64/trials_w0.5_{name}.json",
 }
 
 
 #: The outside policies each preset's report shows beside its rows (in its grasp breakdown and a line under the
 #: table), where their trials exist.
-PRESET_REFERENCES: dict[str, tuple[str, ...]] = {"cpu10k": ("localiser_fast_mixloc32k_64",)}
+PRESET_REFERENCES: dict[str, tuple[str, ...]] = {"cpu10k": ("localiser_fast_mixloc32k_64",),
+                                                 "cpu10k_paper44": ("localiser_reference_paper44_64",)}
 
 
 def reference_markdown(preset: str, results: Path = RESULTS) -> str:
@@ -224,6 +230,12 @@ COMPARISONS: list[tuple[str, str, str]] = [
     # policies outside the presets' rows, paired on the same trials ("preset:row": only in that preset's report)
     *[(f"cpu10k:{k}u", "localiser_fast_mixloc32k_64", "the learned row against grasp2vec's localisation alone (one "
        "grasp, the grasp critic's candidate under the heatmap's peak; no learning)") for k in "12345678"],
+    *[(f"cpu10k_paper44:{k}u", "localiser_reference_paper44_64", "the learned row against grasp2vec's "
+       "localisation alone, under the same physics and embedding (no learning)") for k in "12345678"],
+    ("cpu10k:8u", "row8_fast", "row 8u as the rows choose (its first 16 candidates, by Q) against the shipped "
+     "row8_fast (all of them, by log Q + 0.5 log P(hold))"),
+    ("cpu10k:row8_fast", "localiser_fast_mixloc32k_64", "the shipped row8_fast against grasp2vec's localisation "
+     "alone"),
     ("6u", "raw_10k", "the loop's 4,500-step refit against the shipped raw_10k (6t's store refitted offline)"),
     ("7u", "raw_10k", "row 7u (shipped as row7_10k) against the shipped default raw_10k"),
     ("8u", "raw_10k", "row 8u (shipped as row8_10k) against the shipped default raw_10k"),
@@ -238,11 +250,12 @@ def comparisons(preset: str, results: Path = RESULTS) -> list[dict[str, Any]]:
     for a, b, what in COMPARISONS:
         if b.startswith(f"{preset}:"):
             continue  # the preset's own row: compared without the prefix
-        if ":" in a:  # a row of one preset against an outside policy: reported with that preset only
+        named = ":" in a  # a row (or outside policy) of one preset against another: reported with that preset only
+        if named:
             if not a.startswith(f"{preset}:"):
                 continue
             a = a.split(":", 1)[1]
-        if a in EXTERNAL_TRIALS and preset != "cpu":
+        if a in EXTERNAL_TRIALS and preset != "cpu" and not named:
             continue  # an outside policy against a row: reported once, with the cpu preset
         cells = {}
         for name in ("seen", "unseen"):

@@ -17,6 +17,8 @@ Usage:
     python benchmarks/hold_weight.py benchmarks/results/ablation_cpu10k_paper44/row_8u \
         [--weights 0,0.5,1,2] [--trials 300]
     python benchmarks/hold_weight.py benchmarks/results/ablation_cpu10k_paper44/row_7u --weights 1   # a chosen weight
+    python benchmarks/hold_weight.py benchmarks/results/ablation_cpu10k/row_8u --n-proposals 64 \
+        --save g2v_sb3/weights/instance_policy_row8_fast_64.pt   # the shipped row8_fast (trials read back)
 """
 
 from __future__ import annotations
@@ -60,6 +62,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                    help="proposals a grasp (default: the policy's own; the grasp critic's ranked candidates, "
                         "cycled where a bin has fewer)")
     p.add_argument("--out", type=Path, default=RESULTS / "hold_weight.json")
+    p.add_argument("--save", type=Path, default=None,
+                   help="also save the policy with the chosen weight here (InstanceGraspPolicy; its meta names the "
+                        "row, the weight and the tuning)")
     args = p.parse_args(argv)
     try:
         weights = [float(w) for w in args.weights.split(",") if w.strip()]
@@ -123,8 +128,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     else:
         chosen = weights[0]
     entry.update(tuning=tuning, chosen=chosen)
+    meta = {**policy.meta, "row": str(args.row), "hold_weight": chosen, "n_proposals": n_proposals,
+            "hold_weight_tuning": {w: t["success"] for w, t in tuning.items()}, "tuning_worker": TUNING_WORKER}
     with tempfile.TemporaryDirectory() as tmp:
-        path = with_weight(chosen).save(Path(tmp) / "policy.pt", meta=policy.meta)
+        path = with_weight(chosen).save(args.save or Path(tmp) / "policy.pt", meta=meta)
         for name, split in SPLITS.items():
             t0 = time.perf_counter()
             trials = cached(kept / f"trials_w{chosen:g}_{name}.json", args.trials,

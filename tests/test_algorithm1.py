@@ -405,7 +405,7 @@ def test_oracle_labels_teach_instance_grasping_beyond_the_indiscriminate_chance(
 
 @pytest.mark.parametrize(("name", "conditioning"),
                          [("row8", "embedding"), ("raw_10k", "image"), ("row7_10k", "image"),
-                          ("row8_10k", "embedding")])
+                          ("row8_10k", "embedding"), ("row8_fast", "embedding")])
 def test_the_shipped_policy_scores_grasps_of_the_goal_object_above_the_others(name: str, conditioning: str) -> None:
     """On 20 bins of seen objects, with goals made as Algorithm 1 makes them (an indiscriminate grasp's outcome),
     the shipped critic's mean Q of the proposals that land on the goal object beats that of the other proposals in
@@ -512,5 +512,15 @@ def test_the_shipped_policies_load_by_name_and_differ_only_by_the_settings_named
     assert critic.grasp_critic is not None and row8.selection == critic.selection == "proposals"
     for key, value in row8.critic.state_dict().items():  # the same weights
         assert torch.equal(value, critic.critic.state_dict()[key]), key
+    # The rerun's row 8u, choosing among all of the grasp critic's candidates with the hold weight tuned on
+    # tuning bins (hold_weight.py): its own checkpoint, with the embedding it was trained on.
+    fast = policies["row8_fast"]
+    assert (fast.critic.conditioning, fast.proposer, fast.jitter) == ("embedding", "critic", 0)
+    assert (fast.hold_weight, fast.n_proposals, fast.model.pretrained_name) == (0.5, 64, "mixloc32k_64")
+    assert fast.meta["hold_weight_tuning"]["0.5"] == max(fast.meta["hold_weight_tuning"].values())
+    row = InstanceGraspPolicy.load(Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "ablation_cpu10k"
+                                   / "row_8u" / "best.pt")
+    for key, value in row.critic.state_dict().items():
+        assert torch.equal(value, fast.critic.state_dict()[key]), key
     with pytest.raises(ValueError, match="name='row9'"):
         InstanceGraspPolicy.pretrained("row9")
