@@ -71,6 +71,11 @@ PRESETS: dict[str, dict[str, Any]] = {
     "cpu10k_paper44": {"rows": ["6t", *U_ROWS], "config": {
         "bins": 650, "bins_per_chunk": 10, "validate_every": 13, "val_trials": 90, "eval_trials": 300},
         "physics": "reference", "embedding": "paper44_64"},
+    # Which of the two changes between those tables costs the rerun's grasps their holds (71-73 % of seen trials
+    # against 79-81)? The rerun's settings with the first table's grasp2vec weights: the fast physics, paper44_64.
+    "cpu10k_fast44": {"rows": ["1u", "8u"], "config": {
+        "bins": 650, "bins_per_chunk": 10, "validate_every": 13, "val_trials": 90, "eval_trials": 300},
+        "physics": "fast", "embedding": "paper44_64"},
     "paper": {"rows": [*TABLE_ROWS, *LABEL_ROWS, "6s"], "config": {
         "bins": 20_000, "bins_per_chunk": 50, "validate_every": 20, "val_trials": 300, "eval_trials": 700,
         "n_goals": 10, "goal_tries": 20, "n_objects": 6}},

@@ -232,6 +232,10 @@ COMPARISONS: list[tuple[str, str, str]] = [
        "grasp, the grasp critic's candidate under the heatmap's peak; no learning)") for k in "12345678"],
     *[(f"cpu10k_paper44:{k}u", "localiser_reference_paper44_64", "the learned row against grasp2vec's "
        "localisation alone, under the same physics and embedding (no learning)") for k in "12345678"],
+    # the fast physics with the first table's weights (preset cpu10k_fast44): which change moved the rerun's rows
+    *[c for k in "18" for c in (
+        (f"cpu10k_fast44:{k}u", f"cpu10k:{k}u", "paper44_64 against mixloc32k_64, both under the fast physics"),
+        (f"cpu10k_fast44:{k}u", f"cpu10k_paper44:{k}u", "the fast physics against the reference, both paper44_64"))],
     ("cpu10k:8u", "row8_fast", "row 8u as the rows choose (its first 16 candidates, by Q) against the shipped "
      "row8_fast (all of them, by log Q + 0.5 log P(hold))"),
     ("cpu10k:row8_fast", "localiser_fast_mixloc32k_64", "the shipped row8_fast against grasp2vec's localisation "

@@ -44,6 +44,12 @@ def test_rows_are_named_as_in_the_paper_and_are_settings_not_ids() -> None:
     assert {k for k in new if new[k] != old.to_dict()[k]} == {"physics", "embedding"}
     assert (old.physics, old.embedding) == ("reference", "paper44_64") == (t["physics"], t["embedding"])
     assert (new["physics"], new["embedding"]) == ("fast", "mixloc32k_64")
+    # cpu10k_fast44 is the rerun with the first table's weights: one change apart from each table
+    for k in ("1u", "8u"):
+        mid, rerun = ablation.preset_config("cpu10k_fast44", k).to_dict(), ablation.preset_config("cpu10k", k).to_dict()
+        assert {f for f in mid if mid[f] != rerun[f]} == {"embedding"} and mid["embedding"] == "paper44_64"
+        first = ablation.preset_config("cpu10k_paper44", k).to_dict()
+        assert {f for f in mid if mid[f] != first[f]} == {"physics"} and mid["physics"] == "fast"
     # The ~10k table's rows are the paper's rows with 6u's learner; goals of the set are labelled only where the
     # labels score goals (ES), and the goal CNN exists only where the goal is an image.
     u = {k: ablation.preset_config("cpu10k", f"{k}u").to_dict() for k in "12345678"}
