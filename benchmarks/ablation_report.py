@@ -104,6 +104,10 @@ EXTERNAL_TRIALS: dict[str, str] = {
     # the shipped default row8_fast: the rerun's row 8u choosing among all of the grasp critic's candidates by
     # log Q + 0.5 log P(hold), the weight tuned on tuning bins (benchmarks/hold_weight.py)
     "row8_fast": "hold_weight/ablation_cpu10k_row_8u_n64/trials_w0.5_{name}.json",
+    # shipped policies made under the first table's settings, evaluated on the rerun's trials (today's physics;
+    # benchmarks/shipped_policies.py)
+    "raw_10k_fast": "shipped_policies/ablation_cpu10k_row_8u_raw_10k/trials_{name}.json",
+    "row8_10k_fast": "shipped_policies/ablation_cpu10k_row_8u_row8_10k/trials_{name}.json",
 }
 
 
@@ -240,9 +244,16 @@ COMPARISONS: list[tuple[str, str, str]] = [
      "row8_fast (all of them, by log Q + 0.5 log P(hold))"),
     ("cpu10k:row8_fast", "localiser_fast_mixloc32k_64", "the shipped row8_fast against grasp2vec's localisation "
      "alone"),
-    ("6u", "raw_10k", "the loop's 4,500-step refit against the shipped raw_10k (6t's store refitted offline)"),
-    ("7u", "raw_10k", "row 7u (shipped as row7_10k) against the shipped default raw_10k"),
-    ("8u", "raw_10k", "row 8u (shipped as row8_10k) against the shipped default raw_10k"),
+    ("cpu10k_paper44:6u", "raw_10k", "the loop's 4,500-step refit against the shipped raw_10k (6t's store refitted "
+     "offline)"),
+    ("cpu10k_paper44:7u", "raw_10k", "row 7u (shipped as row7_10k) against the shipped raw_10k (the default until "
+     "2026-12-24)"),
+    ("cpu10k_paper44:8u", "raw_10k", "row 8u (shipped as row8_10k) against the shipped raw_10k (the default until "
+     "2026-12-24)"),
+    ("cpu10k:row8_fast", "raw_10k_fast", "the shipped default against raw_10k (the default before), both under "
+     "today's physics"),
+    ("cpu10k:8u", "row8_10k_fast", "the rerun's 8u against the first table's (row8_10k: the reference physics and "
+     "paper44_64 in training), both evaluated under today's physics"),
     ("sb3_door", "8", "the SB3 door (QTOpt + GoalRelabelingReplayBuffer, row 8's critic) against row 8"),
     ("sb3_door", "row8_critic", "the SB3 door against row 8's critic, both on the grasp critic's proposals"),
 ]
