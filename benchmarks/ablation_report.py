@@ -229,7 +229,7 @@ COMPARISONS: list[tuple[str, str, str]] = [
     ("8u", "cpu:8", "phi_o(g) at ~10k grasps (a 4,500-step refit) against row 8 of the cpu preset"),
     ("1u", "cpu:1", "indiscriminate at ~10k grasps (the grasp critic's proposals) against row 1 of the cpu preset"),
     # the rerun (preset cpu10k: the fast physics, mixloc32k_64) against the first ~10k table, row by row
-    *[(f"{k}u", f"cpu10k_paper44:{k}u", "today's physics and grasp2vec weights against the first ~10k table's "
+    *[(f"cpu10k:{k}u", f"cpu10k_paper44:{k}u", "today's physics and grasp2vec weights against the first ~10k table's "
        "(the reference physics, paper44_64)") for k in "12345678"],
     # policies outside the presets' rows, paired on the same trials ("preset:row": only in that preset's report)
     *[(f"cpu10k:{k}u", "localiser_fast_mixloc32k_64", "the learned row against grasp2vec's localisation alone (one "
