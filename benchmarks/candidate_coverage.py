@@ -23,6 +23,17 @@ if __package__ in (None, ""):
 from benchmarks import common  # noqa: E402
 
 
+def bins_parser() -> argparse.ArgumentParser:
+    """The flags of the scripts that look at Table 2's evaluation bins one by one (this one and
+    ``candidate_hold.py``), as an ``argparse`` parent: ``--preset``, ``--bins``, ``--split``.
+    """
+    p = argparse.ArgumentParser(add_help=False)
+    p.add_argument("--preset", default="cpu10k", help="the Table 2 preset whose env settings to use")
+    p.add_argument("--bins", type=int, default=40, help="evaluation bins, from the first")
+    p.add_argument("--split", default="train", choices=("train", "test"))
+    return p
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Count, print and write."""
     from benchmarks.ablation import preset_config
@@ -30,11 +41,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     from g2v_sb3.instance.algorithm1.config import EVALUATION_SEED, EVALUATION_WORKER, make_env
     from g2v_sb3.instance.grasp_critic import load_critic, ranked_candidates
 
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], parents=[common.parent_parser()])
-    p.add_argument("--preset", default="cpu10k", help="the Table 2 preset whose env settings to use")
-    p.add_argument("--bins", type=int, default=40, help="evaluation bins, from the first")
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], parents=[common.parent_parser(), bins_parser()])
     p.add_argument("--first", type=int, default=16, help="the proposals a row chooses among")
-    p.add_argument("--split", default="train", choices=("train", "test"))
     args = p.parse_args(argv)
     if args.bins < 1 or args.first < 1:
         p.error(f"--bins {args.bins}, --first {args.first}: expected at least 1")

@@ -28,7 +28,7 @@ import numpy as np
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks import common  # noqa: E402
+from benchmarks import candidate_coverage, common  # noqa: E402
 
 PHYSICS = ("reference", "fast")
 #: Rank groups the summary reports (0-based, end exclusive).
@@ -43,11 +43,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     from g2v_sb3.instance.algorithm1.config import EVALUATION_SEED, EVALUATION_WORKER, make_env
     from g2v_sb3.instance.grasp_critic import load_critic, ranked_candidates
 
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], parents=[common.parent_parser()])
-    p.add_argument("--preset", default="cpu10k", help="the Table 2 preset whose env settings to use")
-    p.add_argument("--bins", type=int, default=40, help="evaluation bins, from the first")
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                parents=[common.parent_parser(), candidate_coverage.bins_parser()])
     p.add_argument("--ranks", type=int, default=16, help="candidates tried a bin, best first")
-    p.add_argument("--split", default="train", choices=("train", "test"))
     args = p.parse_args(argv)
     if args.bins < 1 or args.ranks < 1:
         p.error(f"--bins {args.bins}, --ranks {args.ranks}: expected at least 1")

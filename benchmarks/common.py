@@ -110,6 +110,27 @@ def replace_run(path: Path, entry: dict[str, Any], key: Callable[[dict[str, Any]
     return entry
 
 
+def kept_trials(file: Path, n: int) -> list[dict[str, Any]] | None:
+    """The evaluation trials kept in ``file`` where it holds exactly ``n`` (a finished cell), else None."""
+    if file.exists() and len(trials := json.loads(file.read_text())) == n:
+        return list(trials)
+    return None
+
+
+def cached_trials(file: Path, n: int, run: Callable[[], list[dict[str, Any]]]) -> tuple[list[dict[str, Any]], bool]:
+    """``n`` evaluation trials: those kept in ``file`` (:func:`kept_trials`), else ``run()``'s, kept there.
+
+    Returns:
+        The trials, and whether they were read back (True) or run now.
+    """
+    trials = kept_trials(file, n)
+    if trials is not None:
+        return trials, True
+    trials = run()
+    file.write_text(json.dumps(trials))
+    return trials, False
+
+
 def parent_parser(seed: int | None = None) -> argparse.ArgumentParser:
     """The flags every script takes, as an ``argparse`` parent: ``--results DIR`` and, for a script that draws
     its randomness from a seed, ``--seed``.

@@ -96,13 +96,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                                    policy.jitter, policy.jitter_scale, policy.proposer, policy.grasp_critic,
                                    hold_weight=w)
 
-    def cached(file: Path, n: int, run: Any) -> list[dict[str, Any]]:
-        if file.exists() and len(done := json.loads(file.read_text())) == n:
-            return list(done)
-        trials = run()
-        file.write_text(json.dumps(trials))
-        return trials
-
     entry: dict[str, Any] = {"row": str(args.row), "name": result["name"], "weights": weights,
                              "tuning_worker": TUNING_WORKER, "date": time.strftime("%Y-%m-%d")}
     if n_proposals != policy.n_proposals:
@@ -113,7 +106,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         try:
             for w in weights:
                 t0 = time.perf_counter()
-                trials = cached(kept / f"tuning_w{w:g}.json", args.tuning_trials,
+                trials, _ = common.cached_trials(kept / f"tuning_w{w:g}.json", args.tuning_trials,
                                 lambda w=w: evaluate(with_weight(w), env, args.tuning_trials, EVALUATION_SEED,
                                                      TUNING_WORKER, config.goals_per_eval_bin))
                 rate, se = success_rate(trials)
@@ -134,7 +127,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         path = with_weight(chosen).save(args.save or Path(tmp) / "policy.pt", meta=meta)
         for name, split in SPLITS.items():
             t0 = time.perf_counter()
-            trials = cached(kept / f"trials_w{chosen:g}_{name}.json", args.trials,
+            trials, _ = common.cached_trials(kept / f"trials_w{chosen:g}_{name}.json", args.trials,
                             lambda split=split: evaluate_file((str(path), result["config"], split, args.trials,
                                                                False)))
             own, source = row_trials(args.row, result["config"], name, trials, kept / f"row_trials_{name}.json")

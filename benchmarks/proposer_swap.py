@@ -73,13 +73,14 @@ def row_trials(row: Path, config: dict[str, Any], name: str, trials: list[dict[s
     row's own (its first ``len(trials)``), or, where too few of those pair (an earlier version's bins), its
     ``best.pt`` evaluated now with ``config`` (kept in ``cache``, and read back from it, where given).
     """
+    from benchmarks import common
     from g2v_sb3.instance.algorithm1.evaluation import evaluate_file
 
     own = json.loads((row / f"trials_{name}.json").read_text())[:len(trials)]
     if pairs_enough(trials, own):
         return own, "cached"
-    if cache is not None and cache.exists() and len(done := json.loads(cache.read_text())) == len(trials):
-        own = list(done)
+    if cache is not None and (done := common.kept_trials(cache, len(trials))) is not None:
+        own = done
     else:
         own = evaluate_file((str(row / "best.pt"), config, SPLITS[name], len(trials), False))
         if cache is not None:
@@ -131,11 +132,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     kept.mkdir(parents=True, exist_ok=True)
 
     def trials_of(file: Path, policy_path: Path, split: str) -> list[dict[str, Any]]:
-        if file.exists() and len(done := json.loads(file.read_text())) == args.trials:
-            return list(done)
-        trials = evaluate_file((str(policy_path), result["config"], split, args.trials, False))
-        file.write_text(json.dumps(trials))
-        return trials
+        return common.cached_trials(file, args.trials, lambda: evaluate_file(
+            (str(policy_path), result["config"], split, args.trials, False)))[0]
 
     with tempfile.TemporaryDirectory() as tmp:
         path = swapped.save(Path(tmp) / "policy.pt", meta=policy.meta)

@@ -70,12 +70,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             for split_name, split in SPLITS.items():
                 file = kept / f"trials_{split_name}.json"
                 t0 = time.perf_counter()
-                if file.exists() and len(trials := json.loads(file.read_text())) == args.trials:
-                    source = "cached"
-                else:
-                    trials = evaluate_file((str(path), config, split, args.trials, False))
-                    file.write_text(json.dumps(trials))
-                    source = "evaluated"
+                job = (str(path), config, split, args.trials, False)
+                trials, read_back = common.cached_trials(file, args.trials, lambda job=job: evaluate_file(job))
+                source = "cached" if read_back else "evaluated"
                 own = json.loads((args.row / f"trials_{split_name}.json").read_text())[:args.trials]
                 entry[split_name] = {**paired(trials, own), "trials": source, "wall_s": time.perf_counter() - t0}
                 print(f"{name} on {table}'s trials, {split_name}: {paired_line(entry[split_name])}", flush=True)

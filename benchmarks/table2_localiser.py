@@ -141,8 +141,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     cells = {name: (split, composite) for name, split, composite in CELLS if name in args.cells}
     done: dict[str, list[dict[str, Any]]] = {}
     for name in cells:
-        path = folder / f"trials_{name}.json"
-        if path.exists() and len(cached := json.loads(path.read_text())) == n_trials:
+        if (cached := common.kept_trials(folder / f"trials_{name}.json", n_trials)) is not None:
             done[name] = cached
     todo = [n for n in cells if n not in done]
     t0 = time.perf_counter()
