@@ -18,7 +18,7 @@ import gymnasium
 __version__ = "0.1.0"
 
 _ENVS = {
-    "g2v/KukaBinGrasp-v0": "g2v_envs.envs:KukaBinGraspEnv",
+    "g2v/KukaBinGrasp-v0": "g2v_envs.bin_env:KukaBinGraspEnv",
     "g2v/KukaInstanceGrasp-v0": "g2v_envs.instance_env:KukaInstanceGraspEnv",
 }
 

@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from g2v_envs.bin_env import KukaBinGraspEnv
 from g2v_envs.core import GraspOutcome
-from g2v_envs.envs import KukaBinGraspEnv
 from g2v_envs.identities import IMAGE_IDENTITIES
 from g2v_envs.info import holds_goal, lifted_objects
 

@@ -11,7 +11,7 @@ from typing import Any, Protocol
 import gymnasium as gym
 import numpy as np
 
-from g2v_envs.envs import KukaBinGraspEnv
+from g2v_envs.bin_env import KukaBinGraspEnv
 from g2v_envs.scripted import scripted_pose_action
 
 #: Built-in policies by name; any other name is ``"package.module:factory"``, a callable ``factory(env) -> policy``.

@@ -32,7 +32,7 @@ import gymnasium as gym
 import numpy as np
 
 import g2v_envs  # noqa: F401  (registers the ids)
-from g2v_envs.envs import KukaBinGraspEnv
+from g2v_envs.bin_env import KukaBinGraspEnv
 from g2v_envs.policies import Policy
 from g2v_envs.shards import Triplet, TripletShapes
 

@@ -21,7 +21,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from g2v_envs.envs import KukaBinGraspEnv
+from g2v_envs.bin_env import KukaBinGraspEnv
 from g2v_envs.goals import Grasper, outcome_goals
 
 

@@ -90,3 +90,39 @@ def test_the_rule_reader_sees_lazy_and_relative_imports() -> None:
     names = _imports_of("def f():\n    from g2v_sb3.reward import rewards\n    from .losses import x\n",
                         "g2v_sb3.representation")
     assert "g2v_sb3.representation.losses" in names and _stages_in(names) == {"reward", "representation"}
+
+
+def _module_name(path: Path) -> str:
+    parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _module_graph(package: Path) -> dict[str, set[str]]:
+    """Each module of ``package`` -> the package's modules it imports (lazy imports included; ``from a import b``
+    counts as importing ``a.b`` where that is a module, else ``a``).
+    """
+    paths = sorted(package.rglob("*.py"))
+    modules = {_module_name(p) for p in paths}
+    graph = {}
+    for path in paths:
+        name = _module_name(path)
+        pkg = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+        graph[name] = {m for m in _imports_of(path.read_text(), pkg) if m in modules and m != name}
+    return graph
+
+
+@pytest.mark.parametrize("package", ["g2v_envs", "g2v_sb3"])
+def test_no_two_modules_import_each_other(package: str) -> None:
+    graph = _module_graph(PACKAGE.parent / package)
+    assert len(graph) > 10
+    pairs = sorted({tuple(sorted((a, b))) for a, targets in graph.items() for b in targets if a in graph.get(b, ())})
+    # A package's __init__ may re-export its submodules lazily; a submodule importing its own package's __init__
+    # back is the one allowed pair (Python resolves it: the package is already in sys.modules).
+    pairs = [(a, b) for a, b in pairs if not (b.startswith(a + ".") or a.startswith(b + "."))]
+    assert not pairs, f"modules that import each other: {pairs}"
+
+
+def test_the_cycle_reader_sees_a_lazy_circle() -> None:
+    text = {"a": "import x.b\n", "b": "def f():\n    from x import a\n"}
+    graph = {f"x.{k}": {m for m in _imports_of(v, "x") if m in ("x.a", "x.b")} for k, v in text.items()}
+    assert "x.b" in graph["x.a"] and "x.a" in graph["x.b"]

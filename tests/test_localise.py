@@ -93,8 +93,8 @@ def _trials(grasper: LocalisingGrasper, split: str, seeds: range, n_goals: int =
 def test_localising_grasper_fetches_seen_goals_and_checks_each_outcome() -> None:
     """Bins of 6 seen objects, goals from outcome images. A grasp at a random object of the bin lifts the goal ~1 in
     6 times (less: grasps fail); the method must fetch the goal in most trials, and keep only outcomes whose cosine
-    reaches the threshold, ending the trial there."""
-    grasper = LocalisingGrasper(Grasp2Vec.pretrained())
+    reaches the threshold, ending the trial there. (The depth planner, the default before 1.0.0, by name.)"""
+    grasper = LocalisingGrasper(Grasp2Vec.pretrained(), planner="depth")
     trials = _trials(grasper, "train", range(100, 112))
     assert len(trials) >= 10
     success = np.mean([t.success for t in trials])

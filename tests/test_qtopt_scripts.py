@@ -35,7 +35,8 @@ def test_learning_curves_benchmark_writes_json_and_plot(tmp_path: Path) -> None:
 
 def test_qtopt_instance_example_trains_with_the_relabeling_buffer() -> None:
     stdout = _run("examples/qtopt_instance.py", "--tiny")
-    assert re.search(r"trained 12 steps in [\d.]+ s \([\d.]+ steps/s, 6 gradient steps\)", stdout), stdout
+    # instance_qtopt's 3 gradient steps a grasp once learning starts: (12 - 6) * 3
+    assert re.search(r"trained 12 steps in [\d.]+ s \([\d.]+ steps/s, 18 gradient steps\)", stdout), stdout
     evaluation = re.search(r"instance_success ([\d.]+) grasp_success ([\d.]+)", stdout)
     assert evaluation and 0.0 <= float(evaluation.group(1)) <= float(evaluation.group(2)) <= 1.0
 

@@ -11,5 +11,21 @@ labels, the learners' CEM).
   (config, collector, pool, labels, learner, evaluation, loop);
 - :mod:`.critic`: its goal-conditioned critic and :class:`~g2v_sb3.instance.critic.InstanceGraspPolicy` (the
   shipped policy: ``InstanceGraspPolicy.pretrained()``);
+- :mod:`.sb3`: :func:`make_instance_env` and :func:`instance_qtopt`, QT-Opt at instance grasping through
+  Stable-Baselines3, configured as the measured one;
 - :mod:`.demo`: the main job's picture and animation of it.
 """
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_PUBLIC = {"instance_qtopt": "g2v_sb3.instance.sb3", "make_instance_env": "g2v_sb3.instance.sb3"}
+__all__ = sorted(_PUBLIC)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _PUBLIC:
+        raise AttributeError(f"module 'g2v_sb3.instance' has no attribute {name!r}")
+    return getattr(importlib.import_module(_PUBLIC[name]), name)

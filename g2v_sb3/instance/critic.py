@@ -36,10 +36,11 @@ import torch
 import torch.nn.functional as F  # noqa: N812 - the usual torch alias
 from torch import nn
 
-from g2v_sb3.instance.shipped import DEFAULT_POLICY, PRETRAINED_POLICIES, WEIGHTS
+from g2v_sb3.instance.shipped import DEFAULT_POLICY, PRETRAINED_POLICIES
 from g2v_sb3.qtopt.cem import cem_maximize, check_cem_settings
 from g2v_sb3.qtopt.networks import GoalImageEncoder, QNetwork
 from g2v_sb3.representation.embedding import LEGACY_EMBEDDINGS, Grasp2Vec, to_float_images
+from g2v_sb3.weights import existing_weight_path
 
 CONDITIONINGS = ("none", "image", "embedding")
 #: The goal CNN of ``conditioning="image"``: ``"flat"`` (convolutions, a flatten layer to ``n_hidden``, a linear map
@@ -462,17 +463,13 @@ class InstanceGraspPolicy:
 
         Raises:
             ValueError: an unknown ``name``.
-            FileNotFoundError: the weights are missing from the installed package.
+            g2v_sb3.weights.ArchivedWeightsError: a policy that left the wheel in 1.0.0, outside a checkout.
         """
         name = DEFAULT_POLICY if name is None else name
         if name not in PRETRAINED_POLICIES:
             raise ValueError(f"name={name!r}: expected one of {sorted(PRETRAINED_POLICIES)}")
-        file, overrides = PRETRAINED_POLICIES[name]
-        path = WEIGHTS / file
-        if not path.exists():
-            raise FileNotFoundError(f"{path} is missing: reinstall the package, or train one with "
-                                    "`python benchmarks/ablation.py --preset cpu`")
-        saved = cls.load(path)
+        weights, overrides = PRETRAINED_POLICIES[name]
+        saved = cls.load(existing_weight_path(weights))
         settings = {"jitter": saved.jitter, "jitter_scale": saved.jitter_scale, "proposer": saved.proposer,
                     "hold_weight": saved.hold_weight, **overrides}
         policy = cls(saved.critic, saved.model, saved.cem_samples, saved.cem_elites, saved.cem_iterations,

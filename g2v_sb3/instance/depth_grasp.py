@@ -66,8 +66,36 @@ def floor_height(points: np.ndarray) -> float:
     return float(np.quantile(points[..., 2], FLOOR_QUANTILE))
 
 
+@dataclass(frozen=True)
+class DepthPoints:
+    """A depth image's world points and the tray floor's height under them, made once per image
+    (:func:`depth_points`) and handed to every planner step that reads them.
+
+    Attributes:
+        points: ``(H, W, 3)`` world points of the pixels (metres).
+        floor: the tray floor's height (:func:`floor_height`, metres, world z).
+    """
+
+    points: np.ndarray
+    floor: float
+
+
+def depth_points(depth: np.ndarray, calibration: CameraCalibration) -> DepthPoints:
+    """The world points of ``depth`` and the floor under them.
+
+    Raises:
+        ValueError: a depth image that is not the calibration's size.
+    """
+    depth = np.asarray(depth, dtype=np.float64)
+    if depth.shape != (calibration.height, calibration.width):
+        raise ValueError(f"depth of shape {depth.shape}: expected ({calibration.height}, {calibration.width})")
+    points = calibration.depth_to_points(depth)
+    return DepthPoints(points, floor_height(points))
+
+
 def plan_grasp(depth: np.ndarray, calibration: CameraCalibration, seed: tuple[int, int],
-               weights: np.ndarray | None = None, radius: float = OBJECT_RADIUS) -> GraspPlan:
+               weights: np.ndarray | None = None, radius: float = OBJECT_RADIUS,
+               scene: DepthPoints | None = None) -> GraspPlan:
     """Plan a grasp of the object at (or nearest to) pixel ``seed``.
 
     Args:
@@ -76,6 +104,7 @@ def plan_grasp(depth: np.ndarray, calibration: CameraCalibration, seed: tuple[in
         seed: (row, col) of the pixel to grasp at.
         weights: ``(H, W)`` non-negative weights of the pixels (e.g. the goal's heatmap, upsampled), or None.
         radius: object points within this horizontal distance (metres) of the seed take part.
+        scene: ``depth``'s :func:`depth_points`, where the caller already made them.
 
     Returns:
         The plan; when no object point lies within ``radius``, a grasp at the seed's point with yaw 0.
@@ -86,8 +115,8 @@ def plan_grasp(depth: np.ndarray, calibration: CameraCalibration, seed: tuple[in
     row, col = int(seed[0]), int(seed[1])
     if not (0 <= row < depth.shape[0] and 0 <= col < depth.shape[1]):
         raise ValueError(f"seed=({row}, {col}): expected a pixel of the {depth.shape} image")
-    points = calibration.depth_to_points(depth)
-    floor = floor_height(points)
+    scene = scene if scene is not None else depth_points(depth, calibration)
+    points, floor = scene.points, scene.floor
     seed_point = points[row, col]
     is_object = points[..., 2] > floor + OBJECT_HEIGHT
     if not is_object[row, col]:
@@ -199,7 +228,8 @@ class Segment:
 
 
 def segment_objects(depth: np.ndarray, calibration: CameraCalibration, workspace: tuple[np.ndarray, np.ndarray],
-                    edge: float = EDGE_HEIGHT, min_pixels: int = MIN_SEGMENT_PIXELS) -> tuple[np.ndarray, np.ndarray]:
+                    edge: float = EDGE_HEIGHT, min_pixels: int = MIN_SEGMENT_PIXELS,
+                    scene: DepthPoints | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Objects segmented from a depth image: the pixels inside ``workspace`` that stand above the tray floor, split
     where the height steps by ``edge`` or more between neighbours (one object on or beside another), each part
     then grown back over the step pixels it borders.
@@ -210,6 +240,7 @@ def segment_objects(depth: np.ndarray, calibration: CameraCalibration, workspace
         workspace: (low, high) world (x, y) corners where grasps may go (an env's ``pose_workspace``).
         edge: the height step (metres) that separates two objects.
         min_pixels: smaller parts are noise (their pixels join a neighbour, or nothing).
+        scene: ``depth``'s :func:`depth_points`, where the caller already made them.
 
     Returns:
         ``(labels, points)``: ``(H, W)`` int32 labels (0: floor, walls and noise; 1..K: one segment each) and the
@@ -221,10 +252,11 @@ def segment_objects(depth: np.ndarray, calibration: CameraCalibration, workspace
     depth = np.asarray(depth, dtype=np.float64)
     if depth.shape != (calibration.height, calibration.width):
         raise ValueError(f"depth of shape {depth.shape}: expected ({calibration.height}, {calibration.width})")
-    points = calibration.depth_to_points(depth)
+    scene = scene if scene is not None else depth_points(depth, calibration)
+    points = scene.points
     lo, hi = (np.asarray(c, dtype=np.float64) for c in workspace)
     inside = np.all((points[..., :2] >= lo) & (points[..., :2] <= hi), axis=-1)
-    height = (points[..., 2] - floor_height(points)).astype(np.float32)
+    height = (points[..., 2] - scene.floor).astype(np.float32)
     mask = inside & (height > OBJECT_HEIGHT)
     kernel = np.ones((3, 3), np.uint8)
     step = cv2.dilate(height, kernel) - cv2.erode(height, kernel)  # the largest height step to a neighbour
@@ -254,8 +286,9 @@ def segment_objects(depth: np.ndarray, calibration: CameraCalibration, workspace
 def segment_grasps(depth: np.ndarray, calibration: CameraCalibration,
                    workspace: tuple[np.ndarray, np.ndarray]) -> list[Segment]:
     """Every segment of :func:`segment_objects` with its grasp, best :attr:`Segment.score` first."""
-    labels, points = segment_objects(depth, calibration, workspace)
-    return _segments(labels, points, points[..., 2] - floor_height(points))
+    scene = depth_points(depth, calibration)
+    labels, points = segment_objects(depth, calibration, workspace, scene=scene)
+    return _segments(labels, points, points[..., 2] - scene.floor)
 
 
 def _segments(labels: np.ndarray, points: np.ndarray, height: np.ndarray) -> list[Segment]:
@@ -342,14 +375,16 @@ def _plan_at(centre: np.ndarray, yaw: float, points: np.ndarray, inside: np.ndar
 
 
 def grasp_candidates(depth: np.ndarray, calibration: CameraCalibration,
-                     workspace: tuple[np.ndarray, np.ndarray]) -> list[Candidate]:
+                     workspace: tuple[np.ndarray, np.ndarray], scene: DepthPoints | None = None) -> list[Candidate]:
     """Several grasps of every segment of :func:`segment_grasps`: its box centre across the minor axis (the
     segment plan) and across the major axis, its centroid, the box centres of its two halves when it is large
     (:data:`SPLIT_PIXELS`), and the box centre of its top part (the pixels within 1.5 cm of its highest point: the
     object on top of a pile). Segments in :func:`segment_grasps`' order, their candidates in :data:`KINDS` order.
+    ``scene``: ``depth``'s :func:`depth_points`, where the caller already made them.
     """
-    labels, points = segment_objects(depth, calibration, workspace)
-    height = points[..., 2] - floor_height(points)
+    scene = scene if scene is not None else depth_points(depth, calibration)
+    labels, points = segment_objects(depth, calibration, workspace, scene=scene)
+    height = points[..., 2] - scene.floor
     out = []
     for seg in _segments(labels, points, height):
         inside = labels == seg.label
@@ -393,9 +428,10 @@ def _halves(xy: np.ndarray) -> np.ndarray:
 
 
 def height_map(points: np.ndarray, workspace: tuple[np.ndarray, np.ndarray], cell: float = CELL,
-               margin: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+               margin: float = 0.05, floor: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """A top-down heightmap (metres above the floor) of ``(H, W, 3)`` world points over ``workspace`` plus
     ``margin``: the highest point in each ``cell``, cells that no point falls in filled from their neighbours.
+    ``floor``: the floor's height where the caller has it (default :func:`floor_height` of ``points``).
 
     Returns:
         ``(heights, origin)``: the ``(rows, cols)`` float32 map, row ``i`` at world x ``origin[0] + (i + 0.5) *
@@ -404,7 +440,7 @@ def height_map(points: np.ndarray, workspace: tuple[np.ndarray, np.ndarray], cel
     lo = np.asarray(workspace[0], dtype=np.float64) - margin
     hi = np.asarray(workspace[1], dtype=np.float64) + margin
     shape = np.ceil((hi - lo) / cell).astype(int)
-    z = points[..., 2] - floor_height(points)
+    z = points[..., 2] - (floor_height(points) if floor is None else floor)
     ij = np.floor((points[..., :2].reshape(-1, 2) - lo) / cell).astype(int)
     ok = np.all((ij >= 0) & (ij < shape), axis=1)
     flat = np.full(int(shape[0] * shape[1]), -np.inf, dtype=np.float64)

@@ -29,17 +29,20 @@ from g2v_sb3.instance.depth_grasp import (
     CROP,
     KINDS,
     Candidate,
+    DepthPoints,
+    depth_points,
     grasp_candidates,
     grasp_crop,
     height_map,
 )
+from g2v_sb3.weights import weight_path
 
 #: Heights are fed in units of this many metres.
 HEIGHT_UNIT = 0.05
 #: The per-candidate numbers besides the crop (:func:`candidate_scalars`).
 N_SCALARS = len(KINDS) + 6
 #: The critic shipped with the package (trained by ``python -m g2v_sb3.instance.grasp_critic``).
-SHIPPED = Path(__file__).resolve().parents[1] / "weights" / "grasp_critic_64.pt"
+SHIPPED = weight_path("grasp_critic_64")
 
 
 def candidate_scalars(candidate: Candidate, n_candidates: int) -> np.ndarray:
@@ -54,14 +57,15 @@ def candidate_scalars(candidate: Candidate, n_candidates: int) -> np.ndarray:
     return np.concatenate([kind, np.asarray(rest, np.float32)])
 
 
-def bin_inputs(depth: np.ndarray, calibration: CameraCalibration,
-               workspace: tuple[np.ndarray, np.ndarray]) -> tuple[list[Candidate], np.ndarray, np.ndarray]:
+def bin_inputs(depth: np.ndarray, calibration: CameraCalibration, workspace: tuple[np.ndarray, np.ndarray],
+               scene: DepthPoints | None = None) -> tuple[list[Candidate], np.ndarray, np.ndarray]:
     """A bin's candidates and the critic's inputs for them: ``(candidates, crops (N, CROP, CROP), scalars (N,
-    N_SCALARS))``, heights in :data:`HEIGHT_UNIT`.
+    N_SCALARS))``, heights in :data:`HEIGHT_UNIT`. ``scene``: ``depth``'s
+    :func:`~g2v_sb3.instance.depth_grasp.depth_points`, where the caller already made them (else made here, once).
     """
-    candidates = grasp_candidates(depth, calibration, workspace)
-    points = calibration.depth_to_points(np.asarray(depth, dtype=np.float64))
-    heights, origin = height_map(points, workspace)
+    scene = scene if scene is not None else depth_points(depth, calibration)
+    candidates = grasp_candidates(depth, calibration, workspace, scene=scene)
+    heights, origin = height_map(scene.points, workspace, floor=scene.floor)
     crops = np.zeros((len(candidates), CROP, CROP), np.float32)
     scalars = np.zeros((len(candidates), N_SCALARS), np.float32)
     for i, c in enumerate(candidates):

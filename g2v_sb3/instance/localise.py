@@ -2,9 +2,11 @@
 the scene with grasp2vec's heatmap, grasp the object there, keep it if its outcome embedding is close to the
 goal's, else drop it back and try again.
 
-Each attempt: the heatmap ``phi_o(g) . phi_spatial(s)`` of the goal embedding over the scene image; its argmax
-pixel; an indiscriminate top-down grasp there chosen from the depth image alone (:mod:`.depth_grasp`: the object
-points around the pixel, weighted by the heatmap, give the centre and the yaw); the env's pose-control grasp; then
+Each attempt: the heatmap ``phi_o(g) . phi_spatial(s)`` of the goal embedding over the scene image; its peak's
+blob; a top-down grasp there chosen from the depth image alone (the default ``planner="critic"``: of the depth
+segments' candidates (:mod:`.depth_grasp`), the one the grasp critic most expects to hold, weighted by the
+heatmap; ``"depth"``: the object points around the peak, weighted by the heatmap, give the centre and the yaw);
+the env's pose-control grasp; then
 ``cos(phi_o(outcome), goal)``: kept at ``threshold`` or above, else the env drops the object back
 (``reset(options={"same_goal": True})``) and the next attempt starts from the new scene, its heatmap steered away
 from what was dropped. A grasp that held nothing is retried nearby with the gripper turned (the world is
@@ -33,7 +35,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from g2v_sb3.instance.depth_grasp import GraspPlan, across, plan_grasp
+from g2v_sb3.instance.depth_grasp import DepthPoints, GraspPlan, across, depth_points, plan_grasp
 from g2v_sb3.instance.grasp_critic import GraspCritic, bin_inputs, load_critic
 from g2v_sb3.representation.embedding import Grasp2Vec, upsample_heatmap
 
@@ -50,6 +52,10 @@ DEFAULT_AVOID_REJECTED = 0.5
 #: A plan this close (metres) to a grasp that held nothing is turned and shifted before it is tried again.
 RETRY_RADIUS = 0.02
 PLANNERS = ("depth", "heatmap", "critic")
+#: The planner of :class:`LocalisingGrasper` (since 1.0.0; ``"depth"`` before): the grasp critic's candidate on
+#: the heatmap's blob that most likely holds. With the default embedding and threshold it fetched 94.3 / 83.3 %
+#: within 5 grasps (seen / novel objects), where ``"depth"`` fetched 90.9 / 69.0 % (docs/localisation.md).
+DEFAULT_PLANNER = "critic"
 
 
 @dataclass(frozen=True)
@@ -158,11 +164,12 @@ class LocalisingGrasper:
         threshold: keep a grasp whose outcome's cosine with the goal reaches this (the paper's 0.7); None keeps
             the first grasp that holds something.
         max_attempts: grasps per trial.
-        planner: ``"depth"`` (the object points near the heatmap's peak, weighted by the heatmap, give centre
-            and yaw), ``"heatmap"`` (the peak's 3-D point, the yaw from the heatmap blob's principal axis) or
-            ``"critic"`` (of the depth segments' candidates, the one with the highest product of the grasp
-            critic's probability that it holds and the heatmap's height at it, relative to the peak; candidates
-            like a grasp that held nothing are left out).
+        planner: ``"critic"`` (the default, :data:`DEFAULT_PLANNER`: of the depth segments' candidates, the one
+            with the highest product of the grasp critic's probability that it holds and the heatmap's height at
+            it, relative to the peak; candidates like a grasp that held nothing are left out; with none on the
+            blob, as ``"depth"``), ``"depth"`` (the object points near the heatmap's peak, weighted by the
+            heatmap, give centre and yaw) or ``"heatmap"`` (the peak's 3-D point, the yaw from the heatmap blob's
+            principal axis).
         critic: the grasp-success critic of ``planner="critic"`` (default: the shipped one).
         avoid_rejected: after the check drops an object, later heatmaps of the trial use the goal vector minus
             this weight times the mean of the dropped outcomes' unit embeddings (scaled to the goal's norm), so
@@ -175,7 +182,7 @@ class LocalisingGrasper:
     """
 
     def __init__(self, model: Grasp2Vec, threshold: float | None = DEFAULT_THRESHOLD,
-                 max_attempts: int = DEFAULT_MAX_ATTEMPTS, planner: str = "depth",
+                 max_attempts: int = DEFAULT_MAX_ATTEMPTS, planner: str = DEFAULT_PLANNER,
                  avoid_rejected: float = DEFAULT_AVOID_REJECTED, critic: GraspCritic | None = None,
                  check_model: Grasp2Vec | None = None, hold_power: float = 1.0) -> None:
         if threshold is not None and not (np.isfinite(threshold) and -1.0 <= threshold <= 1.0):
@@ -251,14 +258,16 @@ class LocalisingGrasper:
         heat = self.heatmap(scene, query)
         row, col = np.unravel_index(int(np.argmax(heat)), heat.shape)
         weights = np.clip(heat - 0.5 * heat.max(), 0.0, None)  # the peak's blob
+        points = depth_points(depth, calibration)  # once a plan: the critic's candidates and the fallback share it
         if self.planner == "critic":
             if workspace is None:
                 raise ValueError("planner='critic' needs the workspace (the env's pose_workspace)")
-            chosen = self._critic_plan(weights, depth, calibration, workspace, failed)
+            chosen = self._critic_plan(weights, depth, calibration, workspace, failed, points)
             if chosen is not None:
                 return chosen, heat
         if self.planner in ("depth", "critic"):
-            plan = plan_grasp(depth, calibration, (int(row), int(col)), weights=weights, radius=OBJECT_RADIUS)
+            plan = plan_grasp(depth, calibration, (int(row), int(col)), weights=weights, radius=OBJECT_RADIUS,
+                              scene=points)
         else:
             plan = _heatmap_plan(heat, weights, depth, calibration, (int(row), int(col)))
         near = [p for p in failed if np.hypot(p.x - plan.x, p.y - plan.y) < RETRY_RADIUS]
@@ -267,12 +276,13 @@ class LocalisingGrasper:
         return plan, heat
 
     def _critic_plan(self, weights: np.ndarray, depth: np.ndarray, calibration: Any,
-                     workspace: tuple[np.ndarray, np.ndarray], failed: Sequence[GraspPlan]) -> GraspPlan | None:
+                     workspace: tuple[np.ndarray, np.ndarray], failed: Sequence[GraspPlan],
+                     points: DepthPoints | None = None) -> GraspPlan | None:
         """The candidate that most likely holds the object under the heatmap's peak blob (None: no candidate on
         the blob is left).
         """
         assert self.critic is not None
-        candidates, crops, scalars = bin_inputs(depth, calibration, workspace)
+        candidates, crops, scalars = bin_inputs(depth, calibration, workspace, scene=points)
         if not candidates or weights.max() <= 0:
             return None
         hot = cv2.blur((weights / weights.max()).astype(np.float32), (3, 3))
@@ -388,4 +398,5 @@ def _heatmap_plan(heat: np.ndarray, weights: np.ndarray, depth: np.ndarray, cali
     return GraspPlan(float(peak[0]), float(peak[1]), yaw, seed, peak, True, len(rows))
 
 
-__all__ = ["DEFAULT_MAX_ATTEMPTS", "DEFAULT_THRESHOLD", "PLANNERS", "Attempt", "LocalisingGrasper", "Trial"]
+__all__ = ["DEFAULT_MAX_ATTEMPTS", "DEFAULT_PLANNER", "DEFAULT_THRESHOLD", "PLANNERS", "Attempt", "LocalisingGrasper",
+           "Trial"]

@@ -26,22 +26,19 @@ import torch.nn.functional as F
 from torch import nn
 
 from g2v_sb3.representation.resnet import CONFIGS, SMALL, SMALL_STRIDE2, ResNetConfig, ResNetTrunk
+from g2v_sb3.weights import existing_weight_path, weight_path
 
 #: Checkpoint format tag and version; :meth:`Grasp2Vec.load` refuses anything else.
 CHECKPOINT_FORMAT = "g2v-grasp2vec"
 CHECKPOINT_VERSION = 1
-_WEIGHTS = Path(__file__).resolve().parents[1] / "weights"
-#: Every shipped checkpoint by name (``Grasp2Vec.pretrained(name=...)``), so that earlier weights stay loadable for
-#: comparison: ``paper44_*`` were trained on the paper object set's 44 training objects (the 64 px default until
-#: 2026-12-24); ``diverse_64`` on 12k triplets of the procedural set's ~890 training objects and 6k of the paper's 44;
-#: ``mixloc_64`` is ``paper44_64`` fine-tuned with the label-free localisation term on 16k paper-set and 14k
-#: procedural triplets for 4,000 steps, ``mixloc16k_64`` the same for 16,000 steps, and ``mixloc32k_64`` (the
-#: 64 px default) ``mixloc16k_64`` fine-tuned the same way for 16,000 steps more (docs/embedding.md has the figures).
-PRETRAINED_NAMES = {"paper44_64": _WEIGHTS / "grasp2vec_small_64.pt", "paper44_96": _WEIGHTS / "grasp2vec_small_96.pt",
-                    "diverse_64": _WEIGHTS / "grasp2vec_diverse_64.pt",
-                    "mixloc_64": _WEIGHTS / "grasp2vec_mixloc_64.pt",
-                    "mixloc16k_64": _WEIGHTS / "grasp2vec_mixloc16k_64.pt",
-                    "mixloc32k_64": _WEIGHTS / "grasp2vec_mixloc32k_64.pt"}
+#: Every named checkpoint (``Grasp2Vec.pretrained(name=...)``), so that earlier weights stay loadable for
+#: comparison: ``paper44_*`` were trained on the paper object set's 44 training objects (the paper-faithful models);
+#: ``mixloc32k_64`` (the 64 px default) is ``paper44_64`` fine-tuned with the label-free localisation term on 16k
+#: paper-set and 14k procedural triplets for 32,000 steps (docs/embedding.md has the figures). ``diverse_64``,
+#: ``mixloc_64`` and ``mixloc16k_64`` left the wheel in 1.0.0 (:mod:`g2v_sb3.weights`): a checkout loads them from
+#: ``archive/weights/``.
+PRETRAINED_NAMES = {name: weight_path(name) for name in
+                    ("paper44_64", "paper44_96", "diverse_64", "mixloc_64", "mixloc16k_64", "mixloc32k_64")}
 #: The side of the scene images each shipped checkpoint reads.
 PRETRAINED_IMAGE_SIZES = {name: int(name.rsplit("_", 1)[1]) for name in PRETRAINED_NAMES}
 #: What ``Grasp2Vec.pretrained(image_size=...)`` loads for each scene size (made by the commands in the README).
@@ -300,6 +297,7 @@ class Grasp2Vec(nn.Module):
 
         Raises:
             ValueError: no weights ship for that image size or name.
+            g2v_sb3.weights.ArchivedWeightsError: weights that left the wheel in 1.0.0, outside a checkout.
         """
         if name is None:
             if image_size not in DEFAULT_EMBEDDINGS:
@@ -308,7 +306,7 @@ class Grasp2Vec(nn.Module):
             name = DEFAULT_EMBEDDINGS[image_size]
         elif name not in PRETRAINED_NAMES:
             raise ValueError(f"name={name!r}: the shipped weights are {sorted(PRETRAINED_NAMES)}")
-        model = cls.load(PRETRAINED_NAMES[name], map_location)
+        model = cls.load(existing_weight_path(name), map_location)
         model.pretrained_name = name
         return model
 

@@ -42,6 +42,12 @@ VALIDATION_WORKER, EVALUATION_WORKER, AUTOENCODER_WORKER = 1, 2, 3
 #: Evaluation bins are the same for every run (paired comparisons across runs).
 EVALUATION_SEED = 20181029
 
+#: Named configurations (:meth:`LoopConfig.recipe`): the settings every row of Table 2's headline table shares
+#: (``benchmarks/ablation.py --preset cpu10k``; a test checks they are that preset's), beside the class defaults.
+RECIPES: dict[str, dict[str, Any]] = {
+    "10k": {"bins": 650, "bins_per_chunk": 10, "validate_every": 13, "val_trials": 90, "eval_trials": 300,
+            "steps_per_grasp": 1.0, "refit_steps": 4500, "eval_proposer": "critic"},
+}
 _POSITIVE_INTS = ("goal_image_size", "bins", "bins_per_chunk", "goal_tries", "n_goals", "instance_grasps",
                   "batch_size", "validate_every", "val_trials", "eval_trials", "goals_per_eval_bin", "n_objects",
                   "refit_threads")
@@ -230,6 +236,44 @@ class LoopConfig:
         if self.steps_per_grasp < 0 or self.lr <= 0:
             raise ValueError(f"steps_per_grasp={self.steps_per_grasp!r}, lr={self.lr!r}: expected >= 0 and > 0")
 
+    @classmethod
+    def recipe(cls, key: str = "10k", conditioning: str = "embedding", labels: LabelScheme | None = None,
+               **overrides: Any) -> LoopConfig:
+        """A named, measured configuration (:data:`RECIPES`) for a goal conditioning and label scheme.
+
+        ``"10k"`` is the recipe of Table 2's headline table (~10,000 grasps a row, 30-45 minutes a row on 2
+        cores): 650 bins, one gradient step a grasp, every goal of a bin's set labelled where the labels score
+        goals, the batch-normalised goal CNN (``goal_encoder="pooled"``) where the goal is an image, a fresh critic
+        refitted 4,500 steps over the whole store at the end (the run's policy), acting on the grasp critic's
+        candidates once trained. The class defaults (``LoopConfig(...)``) are the earlier ~3,100-grasp recipe,
+        whose raw-image rows stayed at the indiscriminate level.
+
+        Args:
+            key: the recipe (:data:`RECIPES`).
+            conditioning: how the critic reads the goal (``"embedding"``: ``phi_o(g)``, Table 2's row 8).
+            labels: the label scheme (default PL + ES; goal-free for ``conditioning="none"``).
+            **overrides: any other :class:`LoopConfig` setting (e.g. ``name``, ``bins``, ``seed``).
+
+        Raises:
+            ValueError: an unknown recipe, or settings :class:`LoopConfig` refuses.
+
+        Example:
+            >>> config = LoopConfig.recipe("10k", conditioning="image", labels=LabelScheme(pl=True, es=True))
+            >>> config.bins, config.refit_steps, config.goal_encoder, config.label_goal_set, config.eval_proposer
+            (650, 4500, 'pooled', True, 'critic')
+        """
+        if key not in RECIPES:
+            raise ValueError(f"recipe {key!r}: expected one of {sorted(RECIPES)}")
+        if labels is None:
+            labels = LabelScheme(goal_free=True) if conditioning == "none" else LabelScheme(pl=True, es=True)
+        settings: dict[str, Any] = {"name": f"{key} {conditioning} {labels.name}", **RECIPES[key]}
+        if conditioning == "image":
+            settings["goal_encoder"] = "pooled"
+        if labels.es:
+            settings["label_goal_set"] = True
+        settings.update(overrides)
+        return cls(conditioning=conditioning, labels=labels, **settings)
+
     @property
     def uses_autoencoder(self) -> bool:
         """Goals are scored by the autoencoder's embedding (it must be trained first)."""
@@ -321,4 +365,4 @@ def make_critic(config: LoopConfig) -> GoalGraspCritic:
 
 
 __all__ = ["AUTOENCODER_WORKER", "ENV_ID", "ES_MODELS", "EVALUATION_SEED", "EVALUATION_WORKER", "LR_SCHEDULES",
-           "PRECISIONS", "VALIDATION_WORKER", "LoopConfig", "make_critic", "make_env"]
+           "PRECISIONS", "RECIPES", "VALIDATION_WORKER", "LoopConfig", "make_critic", "make_env"]
