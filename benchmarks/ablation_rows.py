@@ -1,19 +1,18 @@
 """The paper's Table 2 as data: each row's goal conditioning, labels and scene encoder, and the paper's figures.
 
-A row is a name for :class:`~g2v_sb3.instance.algorithm1.LoopConfig` settings: the library knows no rows, only
-settings (:func:`Row.settings`). Rows ``1``-``8`` are the paper's (rows 2-7 condition on the goal image through the
-critic's own CNN, row 8 on the frozen ``phi_o(g)``); ``2e``, ``3e``, ``4e``, ``5e``, ``7e`` are rows 2-7's label
-schemes with ``phi_o(g)`` conditioning (row 6's is row 8, so there is no ``6e``); ``6s`` is row 6 with the critic's
-own scene tower instead of grasp2vec's frozen one; ``2p`` and ``6p`` are rows 2 and 6 with the learner the offline
-study picked (``benchmarks/goal_critic_study.py``: the batch-normalised goal CNN shaped like ``phi_o``, every goal of
-the bin's set labelled after each hold, and one gradient step a grasp instead of three: the study learned with
-0.15-0.5); ``2c`` and ``6c`` are ``2p`` and ``6p`` with the learning rate decayed by a cosine over the run's
-chunks (the study's best readings came at the end of such a decay); ``2r`` and ``6r`` are ``2p`` and ``6p`` whose
-policy is a fresh critic refitted over the whole store after the last chunk (``LoopConfig.refit_steps``: the chunks'
-critics, trained on a growing store, stay at chance among a bin's goals); ``2g`` and ``6g`` are ``2r`` and ``6r``
-whose proposals are the grasp-success critic's ranked candidates (``LoopConfig.proposer="critic"``) instead of the
-depth planner's object pixels, and ``1g`` is row 1 with them (their indiscriminate baseline). Rows 1 and 8 also
-run the composite goals.
+A row is a name for :class:`~g2v_sb3.instance.algorithm1.LoopConfig` settings: the library knows no rows, only settings
+(:func:`Row.settings`). Rows ``1``-``8`` are the paper's (rows 2-7 condition on the goal image through the critic's own
+CNN, row 8 on the frozen ``phi_o(g)``); ``2e``, ``3e``, ``4e``, ``5e``, ``7e`` are rows 2-7's label schemes with
+``phi_o(g)`` conditioning (row 6's is row 8, so there is no ``6e``); ``6s`` is row 6 with the critic's own scene tower
+instead of grasp2vec's frozen one; ``2p`` and ``6p`` are rows 2 and 6 with the learner the offline study picked
+(``benchmarks/studies/goal_critic_study.py``: the batch-normalised goal CNN shaped like ``phi_o``, every goal of the
+bin's set labelled after each hold, and one gradient step a grasp instead of three: the study learned with 0.15-0.5);
+``2c`` and ``6c`` are ``2p`` and ``6p`` with the learning rate decayed by a cosine over the run's chunks (the study's
+best readings came at the end of such a decay); ``2r`` and ``6r`` are ``2p`` and ``6p`` whose policy is a fresh critic
+refitted over the whole store after the last chunk (``LoopConfig.refit_steps``: the chunks' critics, trained on a
+growing store, stay at chance among a bin's goals); ``2g`` and ``6g`` are ``2r`` and ``6r`` whose proposals are the
+grasp-success critic's ranked candidates (``LoopConfig.proposer="critic"``) instead of the depth planner's object
+pixels, and ``1g`` is row 1 with them (their indiscriminate baseline). Rows 1 and 8 also run the composite goals.
 
 Example:
     >>> ROWS["7"].settings()["labels"]
@@ -117,10 +116,10 @@ GRASP_CRITIC: tuple[tuple[str, Any], ...] = (("proposer", "critic"),)
 #: grasp-success critic's proposals.
 CRITIC_AT_TEST: tuple[tuple[str, Any], ...] = (("eval_proposer", "critic"),)
 #: Rows ``2u``, ``6u``: ``2t`` and ``6t`` with a refit three times as long, the steps the 10k store needed offline
-#: (``benchmarks/refit_run.py``: 1,500 steps read 56.7 / 44.3 there, 4,500 read 60.7 / 50.3 and 63.0 / 50.7).
+#: (``benchmarks/table2_eval.py refit``: 1,500 steps read 56.7 / 44.3 there, 4,500 read 60.7 / 50.3 and 63.0 / 50.7).
 REFIT_LONG: tuple[tuple[str, Any], ...] = (("refit_steps", 4500),)
-#: Row ``7f``: row ``7u``'s learner made cheaper (issue 27's 3x): the stride-2 goal CNN, bfloat16 autocast, the
-#: refit on two threads (``benchmarks/learner_speed.py``: 2.5x ``7u``'s updates/s on one thread, 3.35x on two).
+#: Row ``7f``: row ``7u``'s learner made cheaper (aiming at 3x): the stride-2 goal CNN, bfloat16 autocast, the
+#: refit on two threads (``benchmarks/studies/learner_speed.py``: 2.5x ``7u``'s updates/s on one thread, 3.35x on two).
 FAST_LEARNER: tuple[tuple[str, Any], ...] = (("goal_encoder", "pooled_s2"), ("precision", "bfloat16"),
                                              ("refit_threads", 2))
 #: The rows of the ~10k-grasp table (preset ``cpu10k``): every paper row with the recipe of ``6u``.

@@ -75,14 +75,14 @@ class Physics:
 
 
 #: The envs' ``physics`` settings. ``"fast"`` (the default since 2026-12-23) closes the gripper in 40 substeps and
-#: solves with 10 iterations a substep: the grasp step ~1.2x faster, its first grasp holding no less and the
-#: gripper's signal as true (``benchmarks/physics_candidate.py``, 500 bins a split, paired). Two more budget cuts were
+#: solves with 10 iterations a substep: the grasp step ~1.2x faster, its first grasp holding no less and the gripper's
+#: signal as true (``benchmarks/studies/physics_candidate.py``, 500 bins a split, paired). Two more budget cuts were
 #: measured and left out, because each saved substeps by not finishing a motion: a lift in 100 substeps (the arm's
-#: motors rise ~0.7 mm a substep, so it ended ~2 cm short, fingers still open on nothing or on an object that had
-#: not risen 4 cm: the gripper read holds the truth did not) and a descent at 1.0 mm a substep (the fingers closed
-#: 13 mm above the commanded pose on average, 26 mm at the 90th percentile). ``"reference"`` is the physics of every
-#: figure made before (close in 60, 20 iterations): its seeded rollouts are those of
-#: ``benchmarks/results/rollout_identity_reference.json``.
+#: motors rise ~0.7 mm a substep, so it ended ~2 cm short, fingers still open on nothing or on an object that had not
+#: risen 4 cm: the gripper read holds the truth did not) and a descent at 1.0 mm a substep (the fingers closed 13 mm
+#: above the commanded pose on average, 26 mm at the 90th percentile). ``"reference"`` is the physics of every figure
+#: made before (close in 60, 20 iterations): its seeded rollouts are those of
+#: ``benchmarks/studies/results/rollout_identity_reference.json``.
 PHYSICS: dict[str, Physics] = {
     "fast": Physics(GraspTiming(close=40), solver_iterations=10),
     "reference": Physics(GraspTiming(), solver_iterations=20),

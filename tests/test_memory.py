@@ -1,4 +1,4 @@
-"""2,000 resets and grasp attempts in one process grow its memory by under 50 MB."""
+"""Resets and grasp attempts in one process grow its memory by under 25 KB each (600; 2,000 in the slow tier)."""
 
 from __future__ import annotations
 
@@ -7,12 +7,16 @@ import os
 import gymnasium as gym
 import numpy as np
 import psutil
+import pytest
 
 import g2v_envs  # noqa: F401  (registers the ids)
 
 
-def test_two_thousand_resets_and_grasps_do_not_leak() -> None:
-    n = int(os.environ.get("G2V_MEMORY_EPISODES", "2000"))
+@pytest.mark.parametrize("n", [pytest.param(600, id="600"), pytest.param(2000, id="2000", marks=pytest.mark.slow)])
+def test_resets_and_grasps_do_not_leak(n: int) -> None:
+    """RSS grows less than 25 KB a reset and grasp (removeBody + reload leaked ~330 KB a reset: 600 of them would
+    grow ~200 MB); the default run takes 600, ``-m slow`` 2,000 (``G2V_MEMORY_EPISODES`` overrides either)."""
+    n = int(os.environ.get("G2V_MEMORY_EPISODES", str(n)))
     env = gym.make("g2v/KukaBinGrasp-v0", control="pose", n_objects=2, image_size=16)
     rng = np.random.default_rng(0)
     process = psutil.Process()

@@ -86,7 +86,7 @@ class PooledGoalEncoder(nn.Module):
     The batch norm is what lets it learn from scratch: freshly initialised, every goal image gives nearly the same
     vector, so every goal lights the same cells and the labels' gradient moves that common vector, not what
     tells goals apart; centred and scaled over the batch, only the differences between goals remain (the offline
-    study, ``benchmarks/goal_critic_study.py``, found the critic at chance among a bin's goals without it).
+    study, ``benchmarks/studies/goal_critic_study.py``, found the critic at chance among a bin's goals without it).
 
     ``third_stride=2`` runs the third convolution at stride 2 (64 px goals: 16 x 16 -> 8 x 8, and the 1x1 at 8 x 8):
     18.7 M multiply-adds a goal image fall to 10.1 M, the same parameters.

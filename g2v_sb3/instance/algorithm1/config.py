@@ -67,7 +67,7 @@ class LoopConfig:
             ``phi_spatial``) or ``"own"``.
         goal_encoder: the goal CNN of ``conditioning="image"`` (:data:`~g2v_sb3.instance.critic.GOAL_ENCODERS`):
             ``"flat"`` (a flatten layer), ``"pooled"`` (shaped like ``phi_o``, batch-normalised: the one the
-            offline study, ``benchmarks/goal_critic_study.py``, found learning from scratch) or ``"pooled_s2"``
+            offline study, ``benchmarks/studies/goal_critic_study.py``, found learning from scratch) or ``"pooled_s2"``
             (``"pooled"`` with its third convolution at stride 2: about half its multiply-adds).
         goal_image_size: the side at which the pooled goal CNNs read goal images (resized by area from the
             env's 64 px; 32 costs a quarter of the convolutions).
@@ -98,9 +98,9 @@ class LoopConfig:
             many steps over the whole store, at :meth:`refit_rate` (a cosine from ``refit_lr`` to 0): the offline
             study's recipe. Trained chunk by chunk on a growing store, the raw-image critic stays at chance among a
             bin's goals, and steps over the whole store do not bring it back; from scratch, the same grasps teach
-            it (``benchmarks/replay_loop_chunks.py``; docs/ablation.md). The refitted critic is the run's policy,
-            whatever the earlier validations read; the chunks' critics only collect. The minibatch generator's
-            state as the refit starts is kept in ``out/refit_rng.pt`` (``benchmarks/refit_run.py --rng-state``).
+            it (``benchmarks/studies/replay_loop_chunks.py``; docs/ablation.md). The refitted critic is the run's
+            policy, whatever the earlier validations read; the chunks' critics only collect. The minibatch generator's
+            state as the refit starts is kept in ``out/refit_rng.pt`` (``benchmarks/table2_eval.py refit --rng-state``).
         refit_lr: the rate the refit starts at.
         refit_threads: torch threads of the refit (the collectors are idle by then: 2 on a 2-core machine is free
             speed; 1, the default, is what the rows so far ran, and the float sums' order, hence the weights,
@@ -108,7 +108,7 @@ class LoopConfig:
         precision: the learner's arithmetic (:data:`PRECISIONS`): ``"float32"``, or ``"bfloat16"``: the critic's
             forward pass under CPU autocast (convolutions and matrix products in bfloat16, the weights, Adam's
             state and the loss in float32), 1.5x the updates a second on CPUs with AVX-512 bfloat16
-            (``benchmarks/learner_speed.py``). Validation and evaluation run in float32 either way.
+            (``benchmarks/studies/learner_speed.py``). Validation and evaluation run in float32 either way.
         explore_initial: probability of an indiscriminate grasp instead of the policy's at the first bin.
         explore_final: the same after ``explore_fraction`` of the bins (linear decay).
         explore_fraction: fraction of the bins the decay takes.

@@ -230,7 +230,7 @@ def _learn_chunk(k: int, out: Path, config: LoopConfig, pool: CollectorPool, lea
     losses: list[float] = []
     final = ""
     if len(store.tuples) >= config.batch_size and config.refits_after(k):  # a fresh critic over the whole store
-        # The minibatch generator as the refit starts (``benchmarks/refit_run.py --rng-state`` replays the refit)
+        # The minibatch generator as the refit starts (``benchmarks/table2_eval.py refit --rng-state`` replays it)
         _atomic_save({"rng": learner.rng.bit_generator.state, "n_updates": learner.n_updates,
                       "tuples": len(store.tuples)}, out / "refit_rng.pt")
         losses = learner.refit(store)
