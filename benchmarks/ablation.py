@@ -10,24 +10,31 @@ plots) is :mod:`benchmarks.ablation_report`.
 
 Presets:
 - ``smoke``: every Table 2 row end to end on a tiny budget (CI; under 3 minutes): the plumbing, not the figures.
-- ``cpu``: every row on this 2-core machine (200 bins, ~3,100 grasps, ~25 min a row: collection on one core
-  beside the learner on the other), 300 trials a split and cell.
+- ``cpu10k``: today's table (``g2v-bench run ablation --preset cpu``): the rows ``1u``-``8u`` on this 2-core machine
+  (650 bins, ~10,000 grasps a row: collection on one core beside the learner on the other), 300 trials a split and
+  cell, with today's physics and grasp2vec weights.
+- ``cpu3k``: the first table (200 bins, ~3,100 grasps a row, every row of the paper and its variants; the reference
+  physics and ``paper44_64``). Called ``cpu`` before 1.0.0.
+- ``cpu10k_paper44``: the first ~10k table (the reference physics and ``paper44_64``); ``cpu10k_fast44``: its rows
+  ``1u`` and ``8u`` with today's physics (which of the two changes moved the rerun's rows).
 - ``paper``: the paper's evaluation (700 trials) and a budget in the paper's range; ``--dry-run`` prints what it
   would cost here.
 
 Each row is cached: its run folder under ``--work`` (resumed after a kill, chunk by chunk) and, once finished, its
-result, trials and best checkpoint under ``benchmarks/results/ablation_<preset>/row_<key>/`` (committed: a later
-session runs the remaining rows, ``--rows 3,6``, and the report gathers them all).
+result, trials and best checkpoint under ``ablation_<preset>/row_<key>/`` of the preset's results folder
+(``benchmarks/results`` for ``cpu10k``, ``smoke`` and ``paper``; ``benchmarks/studies/results`` for the older
+tables), committed: a later run does the remaining rows, ``--rows 3,6``, and the report gathers them all.
 
 Usage:
     python benchmarks/ablation.py --preset smoke
-    python benchmarks/ablation.py --preset cpu --rows 1,6,8
-    python benchmarks/ablation.py --preset cpu --report       # the table, the plots, the JSON from what is cached
+    python benchmarks/ablation.py --preset cpu10k --rows 1u,6u,8u
+    python benchmarks/ablation.py --preset cpu10k --report    # the table, the plots, the JSON from what is cached
+    python benchmarks/ablation.py --preset cpu3k --report     # the first table's, in benchmarks/studies/results
     python benchmarks/ablation.py --preset paper --dry-run --workers 100      # hours with 100 collectors
     python benchmarks/ablation.py --preset paper --backend ray --workers 100 --ray-address auto   # on a cluster
 
-Writes ``benchmarks/results/ablation_<preset>.json`` and ``.md``, ``ablation_<preset>.png`` (bars with standard
-errors, the paper's figures marked) and ``ablation_<preset>_curves.png`` (each row's validation curve).
+Writes ``ablation_<preset>.json`` and ``.md``, ``ablation_<preset>.png`` (bars with standard errors, the paper's
+figures marked) and ``ablation_<preset>_curves.png`` (each row's validation curve) into the preset's results folder.
 """
 
 from __future__ import annotations
@@ -46,7 +53,7 @@ if __package__ in (None, ""):  # run as `python benchmarks/ablation.py`: `benchm
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks import common  # noqa: E402
-from benchmarks.ablation_report import RESULTS, cached_dir, gather, report  # noqa: E402
+from benchmarks.ablation_report import cached_dir, gather, report  # noqa: E402
 from benchmarks.ablation_rows import LABEL_ROWS, TABLE_ROWS, U_ROWS, iter_rows, row  # noqa: E402
 from g2v_envs.core import DEFAULT_PHYSICS  # noqa: E402
 from g2v_sb3.instance.algorithm1 import LoopConfig, run_loop, train_es_autoencoder  # noqa: E402
@@ -59,12 +66,13 @@ PRESETS: dict[str, dict[str, Any]] = {
         "bins": 2, "bins_per_chunk": 1, "goal_tries": 3, "n_goals": 2, "instance_grasps": 3, "steps_per_grasp": 1.0,
         "batch_size": 8, "validate_every": 1, "val_trials": 2, "eval_trials": 2, "goals_per_eval_bin": 2,
         "ae_bins": 2, "ae_steps": 3, "cem": (16, 4, 2)}},
-    # Made before 2026-12-23: its cached rows read the reference physics and the grasp2vec weights paper44_64.
-    "cpu": {"rows": [*TABLE_ROWS, *LABEL_ROWS, "6s"], "config": {
+    # The first table (~3,100 grasps a row; called "cpu" before 1.0.0), made before 2026-12-23: its cached rows read
+    # the reference physics and the grasp2vec weights paper44_64.
+    "cpu3k": {"rows": [*TABLE_ROWS, *LABEL_ROWS, "6s"], "config": {
         "bins": 200, "bins_per_chunk": 10, "validate_every": 4, "val_trials": 90, "eval_trials": 300},
         "physics": "reference", "embedding": "paper44_64"},
-    # The cpu preset with ~10k grasps a row (the offline study's second point), for the refitted rows: today's
-    # physics and grasp2vec weights (issue 27's rerun).
+    # Today's table: ~10k grasps a row (the offline study's second point), the refitted rows, today's physics and
+    # grasp2vec weights (the rerun of the first ~10k table).
     "cpu10k": {"rows": U_ROWS, "config": {
         "bins": 650, "bins_per_chunk": 10, "validate_every": 13, "val_trials": 90, "eval_trials": 300}},
     # The first ~10k table (2026-12-21), kept as it was made: the reference physics and paper44_64.
@@ -80,9 +88,26 @@ PRESETS: dict[str, dict[str, Any]] = {
         "bins": 20_000, "bins_per_chunk": 50, "validate_every": 20, "val_trials": 300, "eval_trials": 700,
         "n_goals": 10, "goal_tries": 20, "n_objects": 6}},
 }
-#: Rates measured here when nothing better is cached (cpu preset, this machine): grasps/s of one collector,
+#: Presets renamed since, and their names now.
+RENAMED = {"cpu": "cpu3k"}
+#: Rates measured here when nothing better is cached (cpu3k preset, this machine): grasps/s of one collector,
 #: seconds of evaluation per trial.
 DEFAULT_RATES = {"collector_grasps_per_s": 5.0, "learner_updates_per_s": 20.0, "eval_s_per_trial": 0.5}
+
+
+def check_preset(preset: str) -> str:
+    """``preset`` if it is one of :data:`PRESETS`.
+
+    Raises:
+        ValueError: an unknown preset, or one renamed since (saying its name now, and that today's table is
+            ``cpu10k``).
+    """
+    if preset in RENAMED:
+        raise ValueError(f"preset {preset!r} was renamed {RENAMED[preset]!r} (the ~3,100-grasp table); today's "
+                         "table is 'cpu10k' (g2v-bench run ablation --preset cpu runs it)")
+    if preset not in PRESETS:
+        raise ValueError(f"preset {preset!r}: expected one of {sorted(PRESETS)}")
+    return preset
 
 
 def preset_pins(preset: str, physics: str | None = None, embedding: str | None = None) -> tuple[str, str | None]:
@@ -90,9 +115,7 @@ def preset_pins(preset: str, physics: str | None = None, embedding: str | None =
     cached rows were made with), else ``physics`` (None: today's default) and ``embedding`` (None: the default of
     the image size). A setting given that differs from the preset's pin is an error: those rows are another table.
     """
-    if preset not in PRESETS:
-        raise ValueError(f"preset {preset!r}: expected one of {sorted(PRESETS)}")
-    spec = PRESETS[preset]
+    spec = PRESETS[check_preset(preset)]
     for name, given in (("physics", physics), ("embedding", embedding)):
         pinned = spec.get(name)
         if given is not None and pinned is not None and given != pinned:
@@ -129,10 +152,11 @@ def same_settings(cached: dict[str, Any], config: LoopConfig) -> str | None:
     return None
 
 
-def run_row(preset: str, key: str, work: Path, workers: int, seed: int, results: Path = RESULTS,
+def run_row(preset: str, key: str, work: Path, workers: int, seed: int, results: Path | None = None,
             backend: str = "local", ray_address: str | None = None, physics: str | None = None,
             embedding: str | None = None) -> dict[str, Any]:
-    """Run (or resume, or read back) one row; a finished row's files are copied to the results folder.
+    """Run (or resume, or read back) one row; a finished row's files are copied to the results folder
+    (``results``, else the preset's: :func:`~benchmarks.ablation_report.preset_results`).
 
     ``workers`` collectors (0: one, in this process) on ``backend`` (``"local"`` processes or ``"ray"`` actors,
     on ``ray_address``'s cluster if given). The collector count is part of a row's settings (it sets which
@@ -164,8 +188,9 @@ def run_row(preset: str, key: str, work: Path, workers: int, seed: int, results:
     result.update(row=key, title=spec.title, labels=spec.labels_name, paper=spec.paper)
     result.setdefault("wall_s", time.perf_counter() - t0)
     result.setdefault("commit", common.git_commit())
+    result.setdefault("dirty", common.git_dirty())
     result.setdefault("date", time.strftime("%Y-%m-%d"))
-    (out / "result.json").write_text(json.dumps(result, indent=1))
+    (out / "result.json").write_text(json.dumps(common.portable(result), indent=1))
     cache.mkdir(parents=True, exist_ok=True)
     for name in ["result.json", "best.pt", *(p.name for p in out.glob("trials_*.json"))]:
         shutil.copy2(out / name, cache / name)
@@ -173,11 +198,11 @@ def run_row(preset: str, key: str, work: Path, workers: int, seed: int, results:
 
 
 def dry_run(preset: str, keys: list[str], workers: int) -> str:
-    """What ``preset`` would cost with ``workers`` collectors, from the rates measured here (cpu rows): the
+    """What ``preset`` would cost with ``workers`` collectors, from the rates measured here (the cpu3k rows): the
     collectors' grasps/s (each), the learner's updates/s and the evaluation's seconds a trial.
     """
     rates = dict(DEFAULT_RATES)
-    measured = gather("cpu")
+    measured = gather("cpu3k")
     if measured:
         grasp_rates = [r["rates"]["collector_grasps_per_s"] for r in measured.values()]
         update_rates = [r["rates"]["learner_updates_per_s"] for r in measured.values()]
@@ -206,7 +231,7 @@ def dry_run(preset: str, keys: list[str], workers: int) -> str:
                      f"trials ({eval_h:.1f} h)")
     lines.append(f"total ~{total:.1f} h with {n} collector(s) at {rates['collector_grasps_per_s']:.1f} grasps/s each, "
                  f"{rates['learner_updates_per_s']:.0f} learner updates/s and {rates['eval_s_per_trial']:.2f} s an "
-                 f"evaluation trial (measured here{'' if measured else ': defaults, no cpu rows cached yet'}); "
+                 f"evaluation trial (measured here{'' if measured else ': defaults, no cpu3k rows cached yet'}); "
                  "one learner, whatever the number of collectors.")
     return "\n".join(lines)
 
@@ -214,7 +239,9 @@ def dry_run(preset: str, keys: list[str], workers: int) -> str:
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """The command line (errors name the bad value and the choices)."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter,
-                                parents=[common.parent_parser(seed=0)])
+                                parents=[common.parent_parser(seed=0, results=None, results_help=(
+                                    "the preset's: benchmarks/results for cpu10k, smoke and paper, "
+                                    "benchmarks/studies/results for the older tables"))])
     p.add_argument("--preset", default="smoke", help=f"one of {sorted(PRESETS)}")
     p.add_argument("--rows", default=None, help="comma-separated row keys (default: the preset's rows)")
     p.add_argument("--work", type=Path, default=Path("out/ablation"), help="run folders (resumable)")
@@ -227,12 +254,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     common.add_physics_flag(p, default=None, help="the envs' physics (default: the preset's, else today's)")
     p.add_argument("--embedding", default=None, choices=sorted(PRETRAINED_NAMES),
                    help="the shipped grasp2vec weights the rows read (default: the preset's, else the default "
-                        "64 px ones; presets 'cpu' and 'cpu10k_paper44' are made with 'paper44_64')")
+                        "64 px ones; presets 'cpu3k', 'cpu10k_paper44' and 'cpu10k_fast44' are made with "
+                        "'paper44_64')")
     p.add_argument("--dry-run", action="store_true", help="print the preset's estimated cost, run nothing")
     p.add_argument("--report", action="store_true", help="only write the report from the cached rows")
     args = p.parse_args(argv)
-    if args.preset not in PRESETS:
-        p.error(f"--preset {args.preset!r}: expected one of {sorted(PRESETS)}")
+    try:
+        check_preset(args.preset)
+    except ValueError as e:
+        p.error(f"--preset: {e}")
     try:
         args.rows = [r.key for r in iter_rows(args.rows)] if args.rows else list(PRESETS[args.preset]["rows"])
     except ValueError as e:

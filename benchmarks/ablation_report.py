@@ -1,9 +1,10 @@
 """Table 2's report from the cached rows: the table beside the paper's figures, paired differences between
-rows, the issue's targets checked, each row's grasp quality and discrimination, and two plots.
+rows, the targets checked, each row's grasp quality and discrimination, and two plots.
 
-``python benchmarks/ablation.py --preset cpu --report`` writes ``benchmarks/results/ablation_<preset>.json`` and
-``.md``, ``ablation_<preset>.png`` (bars with standard errors, the paper's figures marked) and
-``ablation_<preset>_curves.png`` (each row's validation curve). Nothing here runs a row.
+``python benchmarks/ablation.py --preset cpu10k --report`` writes ``ablation_<preset>.json`` and ``.md``,
+``ablation_<preset>.png`` (bars with standard errors, the paper's figures marked) and ``ablation_<preset>_curves.png``
+(each row's validation curve) in the preset's results folder (:func:`preset_results`: ``benchmarks/results`` for
+today's table, ``benchmarks/studies/results`` for the older ones). Nothing here runs a row.
 """
 
 from __future__ import annotations
@@ -14,24 +15,52 @@ import time
 from pathlib import Path
 from typing import Any
 
-import cv2
-import numpy as np
-
 from benchmarks import common
 from benchmarks.ablation_rows import PAPER_COMPOSITE, ROWS, TABLE_ROWS, U_ROWS
+from benchmarks.table2.markdown import comparison_markdown, label_markdown
+from benchmarks.table2.plots import bar_plot, curve_plot
 from g2v_sb3.instance.algorithm1 import LoopConfig
 from g2v_sb3.instance.algorithm1.evaluation import success_rate
 
 RESULTS = common.RESULTS_DIR
+#: The presets whose tables are history (the ~3,100-grasp table, the first ~10k table and its variant): their rows
+#: and reports live with the studies' results.
+STUDY_PRESETS = ("cpu3k", "cpu10k_paper44", "cpu10k_fast44")
 
 
-def cached_dir(preset: str, key: str, results: Path = RESULTS) -> Path:
-    """Where a finished row of ``preset`` is kept (committed)."""
-    return results / f"ablation_{preset}" / f"row_{key}"
+def preset_results(preset: str, results: Path | None = None) -> Path:
+    """The folder of ``preset``'s rows and report: ``results`` where given, else ``benchmarks/studies/results`` for
+    the presets of :data:`STUDY_PRESETS` and ``benchmarks/results`` for the others (today's table ``cpu10k``,
+    ``smoke``, ``paper``).
+    """
+    if results is not None:
+        return Path(results)
+    return common.STUDIES_RESULTS if preset in STUDY_PRESETS else RESULTS
+
+
+def _folders(results: Path | None, preset: str | None = None) -> list[Path]:
+    """Where to look for trials that are not the preset's own rows (another preset's rows, an outside policy's
+    trials), in order: ``results`` where given, then, where it is one of the committed folders (or not given),
+    ``preset``'s own folder (or, for outside policies, both committed folders). A folder of its own (a test's, a
+    smoke run's) is read alone.
+    """
+    committed = [RESULTS, common.STUDIES_RESULTS]
+    if results is not None and Path(results).resolve() not in {c.resolve() for c in committed}:
+        return [Path(results)]
+    found = [Path(results)] if results is not None else []
+    found += [preset_results(preset)] if preset is not None else committed
+    return list(dict.fromkeys(found))
+
+
+def cached_dir(preset: str, key: str, results: Path | None = None) -> Path:
+    """Where a finished row of ``preset`` is kept (committed): ``ablation_<preset>/row_<key>`` in
+    :func:`preset_results`.
+    """
+    return preset_results(preset, results) / f"ablation_{preset}" / f"row_{key}"
 
 
 # -- the table -----------------------------------------------------------------------------------------------
-def gather(preset: str, results: Path = RESULTS) -> dict[str, dict[str, Any]]:
+def gather(preset: str, results: Path | None = None) -> dict[str, dict[str, Any]]:
     """Every cached row of ``preset``, in the table's order."""
     rows = {}
     for key in ROWS:
@@ -86,26 +115,26 @@ def markdown(preset: str, rows: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-# -- paired differences and the issue's targets -----------------------------------------------------------------
+# -- paired differences and the targets -----------------------------------------------------------------------
 #: Trials of policies that are not a row of a preset, by the name the comparisons use: the folder under the
 #: results and the file's pattern (``{name}``: the cell). They were evaluated on the same bins and goals.
 EXTERNAL_TRIALS: dict[str, str] = {
-    # the shipped raw_10k: row 6t's store refitted 4,500 steps outside the loop (benchmarks/refit_run.py)
+    # the shipped raw_10k: row 6t's store refitted 4,500 steps outside the loop (benchmarks/table2_eval.py refit)
     "raw_10k": "refit_run/cpu10k_paper44_row_6t_4500_0/trials_{name}.json",
-    # row 8's critic evaluated on the grasp critic's proposals (benchmarks/proposer_swap.py)
-    "row8_critic": "proposer_swap/ablation_cpu_row_8_critic/trials_{name}.json",
+    # row 8's critic evaluated on the grasp critic's proposals (benchmarks/table2_eval.py proposers)
+    "row8_critic": "proposer_swap/ablation_cpu3k_row_8_critic/trials_{name}.json",
     # the SB3 door: QTOpt + GoalRelabelingReplayBuffer with row 8's critic (benchmarks/sb3_door.py)
     "sb3_door": "sb3_door/trials_embedding_pl+es_3076_critic_g2vscene_goal_match_x3_b64_lr0.001_{name}.json",
-    # grasp2vec's localisation alone, one grasp a trial, no learning (benchmarks/table2_localiser.py), under the
+    # grasp2vec's localisation alone, one grasp a trial, no learning (benchmarks/table2_eval.py localiser), under the
     # cpu10k preset's physics and embedding
     "localiser_fast_mixloc32k_64": "table2_localiser/fast_mixloc32k_64/trials_{name}.json",
     # the same under the first ~10k table's physics and embedding (preset cpu10k_paper44: reference, paper44_64)
     "localiser_reference_paper44_64": "table2_localiser/reference_paper44_64/trials_{name}.json",
     # the shipped default row8_fast: the rerun's row 8u choosing among all of the grasp critic's candidates by
-    # log Q + 0.5 log P(hold), the weight tuned on tuning bins (benchmarks/hold_weight.py)
+    # log Q + 0.5 log P(hold), the weight tuned on tuning bins (benchmarks/table2_eval.py hold-weight)
     "row8_fast": "hold_weight/ablation_cpu10k_row_8u_n64/trials_w0.5_{name}.json",
     # shipped policies made under the first table's settings, evaluated on the rerun's trials (today's physics;
-    # benchmarks/shipped_policies.py)
+    # benchmarks/table2_eval.py shipped)
     "raw_10k_fast": "shipped_policies/ablation_cpu10k_row_8u_raw_10k/trials_{name}.json",
     "row8_10k_fast": "shipped_policies/ablation_cpu10k_row_8u_row8_10k/trials_{name}.json",
 }
@@ -117,7 +146,7 @@ PRESET_REFERENCES: dict[str, tuple[str, ...]] = {"cpu10k": ("localiser_fast_mixl
                                                  "cpu10k_paper44": ("localiser_reference_paper44_64",)}
 
 
-def reference_markdown(preset: str, results: Path = RESULTS) -> str:
+def reference_markdown(preset: str, results: Path | None = None) -> str:
     """A line a reference policy of :data:`PRESET_REFERENCES` with trials: its success in each cell."""
     lines = []
     for key in PRESET_REFERENCES.get(preset, ()):
@@ -129,22 +158,27 @@ def reference_markdown(preset: str, results: Path = RESULTS) -> str:
                 cells.append(f"{name} {100 * rate:.1f} ± {100 * se:.1f}")
         if cells:
             lines.append(f"Without learning, `{key}` (grasp2vec's localisation alone, one grasp a trial: "
-                         f"`benchmarks/table2_localiser.py`) on the same trials: {'; '.join(cells)}.")
+                         f"`benchmarks/table2_eval.py localiser`) on the same trials: {'; '.join(cells)}.")
     return "\n".join(lines) + ("\n" if lines else "")
 
 
-def load_trials(preset: str, key: str, name: str, results: Path = RESULTS) -> list[dict[str, Any]] | None:
+def load_trials(preset: str, key: str, name: str, results: Path | None = None) -> list[dict[str, Any]] | None:
     """Row ``key``'s evaluation trials of cell ``name`` (``seen``, ``unseen``, ``composite_seen``...), or None.
-    ``key`` may name another preset's row (``"cpu:6r"``), or a policy of :data:`EXTERNAL_TRIALS`: every preset
-    evaluates on the same bins and goals.
+    ``key`` may name another preset's row (``"cpu3k:6r"``), or a policy of :data:`EXTERNAL_TRIALS`: every preset
+    evaluates on the same bins and goals. The preset's own rows are read from :func:`preset_results`; another
+    preset's rows and outside policies' trials from ``results`` where it holds them, else (where ``results`` is a
+    committed folder) from theirs.
     """
     if key in EXTERNAL_TRIALS:
-        path = results / EXTERNAL_TRIALS[key].format(name=name)
-        return json.loads(path.read_text()) if path.exists() else None
-    if ":" in key:
-        preset, key = key.split(":", 1)
-    path = cached_dir(preset, key, results) / f"trials_{name}.json"
-    return json.loads(path.read_text()) if path.exists() else None
+        paths = [folder / EXTERNAL_TRIALS[key].format(name=name) for folder in _folders(results)]
+    elif ":" in key and key.split(":", 1)[0] != preset:
+        other, key = key.split(":", 1)
+        paths = [folder / f"ablation_{other}" / f"row_{key}" / f"trials_{name}.json"
+                 for folder in _folders(results, other)]
+    else:
+        paths = [cached_dir(preset, key.split(":", 1)[-1], results) / f"trials_{name}.json"]
+    path = next((p for p in paths if p.exists()), None)
+    return None if path is None else json.loads(path.read_text())
 
 
 def _trial_keys(trials: list[dict[str, Any]]) -> list[tuple[int, tuple[int, ...], int]]:
@@ -178,7 +212,7 @@ def paired_difference(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> tuple
                          "(the same preset and seed)") from e
 
 
-def paired_rows(preset: str, a: str, b: str, name: str, results: Path = RESULTS) -> tuple[float, float, int] | None:
+def paired_rows(preset: str, a: str, b: str, name: str, results: Path | None = None) -> tuple[float, float, int] | None:
     """:func:`paired_difference` of rows ``a`` and ``b`` in cell ``name``; None if either is not cached."""
     ta, tb = load_trials(preset, a, name, results), load_trials(preset, b, name, results)
     return None if ta is None or tb is None else paired_difference(ta, tb)
@@ -208,11 +242,11 @@ COMPARISONS: list[tuple[str, str, str]] = [
     ("1g", "1", "indiscriminate, the grasp critic's proposals against the depth planner's"),
     ("2g", "6g", "oracle against ES, grasp critic's proposals"),
     ("6t", "6r", "the grasp critic's proposals once trained against the depth planner's"),
-    ("6t", "cpu:6r", "~10k grasps and the grasp critic's proposals once trained, against row 6r of the cpu preset"),
-    ("6t", "cpu:8", "raw image CNN (~10k grasps, the grasp critic's proposals) against row 8 of the cpu preset"),
+    ("6t", "cpu3k:6r", "~10k grasps and the grasp critic's proposals once trained, against row 6r of the cpu3k preset"),
+    ("6t", "cpu3k:8", "raw image CNN (~10k grasps, the grasp critic's proposals) against row 8 of the cpu3k preset"),
     ("6u", "6t", "a 4,500-step refit against 1,500 (the same settings otherwise)"),
-    ("6u", "cpu:8", "raw image CNN (~10k grasps, a 4,500-step refit) against row 8 of the cpu preset"),
-    ("6u", "cpu:1", "raw image CNN (~10k grasps, a 4,500-step refit) against indiscriminate grasping (cpu preset)"),
+    ("6u", "cpu3k:8", "raw image CNN (~10k grasps, a 4,500-step refit) against row 8 of the cpu3k preset"),
+    ("6u", "cpu3k:1", "raw image CNN (~10k grasps, a 4,500-step refit) against indiscriminate grasping (cpu3k preset)"),
     ("2u", "6u", "oracle labels against PL + ES (~10k grasps, a 4,500-step refit)"),
     # the ~10k-grasp table (rows 1u-8u: row 6u's recipe), paired as the first table's rows are
     ("3u", "1u", "PL against indiscriminate"), ("2u", "1u", "oracle against indiscriminate"),
@@ -226,8 +260,8 @@ COMPARISONS: list[tuple[str, str, str]] = [
     ("7u", "8u", "the raw image CNN (PL + Aux + ES) against phi_o(g) (PL + ES)"),
     ("6u", "4u", "ES (grasp2vec) against Aux(0)"), ("7u", "4u", "Aux + ES against Aux(0)"),
     ("7f", "7u", "the cheaper learner (stride-2 goal CNN, bfloat16, the refit on 2 threads) against 7u's"),
-    ("8u", "cpu:8", "phi_o(g) at ~10k grasps (a 4,500-step refit) against row 8 of the cpu preset"),
-    ("1u", "cpu:1", "indiscriminate at ~10k grasps (the grasp critic's proposals) against row 1 of the cpu preset"),
+    ("8u", "cpu3k:8", "phi_o(g) at ~10k grasps (a 4,500-step refit) against row 8 of the cpu3k preset"),
+    ("1u", "cpu3k:1", "indiscriminate at ~10k grasps (the grasp critic's proposals) against row 1 of the cpu3k preset"),
     # the rerun (preset cpu10k: the fast physics, mixloc32k_64) against the first ~10k table, row by row
     *[(f"cpu10k:{k}u", f"cpu10k_paper44:{k}u", "today's physics and grasp2vec weights against the first ~10k table's "
        "(the reference physics, paper44_64)") for k in "12345678"],
@@ -259,7 +293,7 @@ COMPARISONS: list[tuple[str, str, str]] = [
 ]
 
 
-def comparisons(preset: str, results: Path = RESULTS) -> list[dict[str, Any]]:
+def comparisons(preset: str, results: Path | None = None) -> list[dict[str, Any]]:
     """Every paired comparison of ``COMPARISONS`` whose two rows are cached, seen and unseen."""
     out = []
     for a, b, what in COMPARISONS:
@@ -270,8 +304,8 @@ def comparisons(preset: str, results: Path = RESULTS) -> list[dict[str, Any]]:
             if not a.startswith(f"{preset}:"):
                 continue
             a = a.split(":", 1)[1]
-        if a in EXTERNAL_TRIALS and preset != "cpu" and not named:
-            continue  # an outside policy against a row: reported once, with the cpu preset
+        if a in EXTERNAL_TRIALS and preset != "cpu3k" and not named:
+            continue  # an outside policy against a row: reported once, with the cpu3k preset
         cells = {}
         for name in ("seen", "unseen"):
             found = paired_rows(preset, a, b, name, results)
@@ -282,7 +316,7 @@ def comparisons(preset: str, results: Path = RESULTS) -> list[dict[str, Any]]:
     return out
 
 
-def grasp_breakdown(preset: str, keys: list[str], results: Path = RESULTS) -> list[dict[str, Any]]:
+def grasp_breakdown(preset: str, keys: list[str], results: Path | None = None) -> list[dict[str, Any]]:
     """Each row's success split into grasp quality and discrimination, from its evaluation trials: the share of
     trials whose grasp held something, and of those, the share that held the goal (success = the product).
     """
@@ -307,8 +341,8 @@ def _target(name: str, rows: str, seen: tuple[float, float] | None, unseen: tupl
             "within_2se": bool(met is False and within_noise)}
 
 
-def targets(preset: str, rows: dict[str, dict[str, Any]], results: Path = RESULTS) -> list[dict[str, Any]]:
-    """The issue's targets, checked on what is cached (None: a row it needs is missing). ``seen``/``unseen`` are
+def targets(preset: str, rows: dict[str, dict[str, Any]], results: Path | None = None) -> list[dict[str, Any]]:
+    """The table's targets, checked on what is cached (None: a row it needs is missing). ``seen``/``unseen`` are
     the figures the check reads (a success or a paired difference, and its standard error); "no better than" is
     met unless the difference is above zero by more than two standard errors. A missed target whose figure is
     within two standard errors of it is marked ``within_2se``. The ~10k-grasp table's rows (``1u``-``8u``) are
@@ -380,51 +414,14 @@ def targets(preset: str, rows: dict[str, dict[str, Any]], results: Path = RESULT
     return out
 
 
-def _pm(v: tuple[float, float] | None, signed: bool = False) -> str:
-    if v is None:
-        return "-"
-    return f"{100 * v[0]:{'+' if signed else ''}.1f} ± {100 * v[1]:.1f}"
-
-
-def comparison_markdown(found: list[dict[str, Any]], goals: list[dict[str, Any]],
-                        breakdown: list[dict[str, Any]] | None = None) -> str:
-    """The paired differences, the targets and the grasp breakdown, as markdown."""
-    lines = []
-    if breakdown:
-        lines += ["Grasp quality and discrimination (evaluation trials; success = held something x held the goal "
-                  "given a hold), %:", "",
-                  "| row | held something, seen | held the goal given a hold, seen | held something, unseen | "
-                  "held the goal given a hold, unseen |", "|---|---|---|---|---|"]
-        for b in breakdown:
-            lines.append(f"| {b['row']} | {100 * b['seen']['held']:.1f} | {100 * b['seen']['goal_given_held']:.1f} | "
-                         f"{100 * b['unseen']['held']:.1f} | {100 * b['unseen']['goal_given_held']:.1f} |")
-        lines.append("")
-    lines += ["Paired differences (points, ± one standard error of the trial-by-trial difference):", "",
-             "| row | against | what | seen | unseen |", "|---|---|---|---|---|"]
-    for c in found:
-        lines.append(f"| {c['row']} | {c['against']} | {c['what']} | "
-                     f"{_pm((c['seen']['mean'], c['seen']['se']), True)} | "
-                     f"{_pm((c['unseen']['mean'], c['unseen']['se']), True)} |")
-    lines += ["", "The issue's targets (a difference for the comparisons, a success otherwise):", "",
-              "| target | rows | seen | unseen | met | by |", "|---|---|---|---|---|---|"]
-    signed = {"ES rows at least 15 points above PL (seen)", "Aux(0) and ES (autoencoder) no better than PL",
-              "oracle at least row 6 (seen)"}
-    for t in goals:
-        met = {True: "yes", False: "**no**", None: "not run"}[t["met"]] + (" (within 2 s.e.)" if t["within_2se"]
-                                                                          else "")
-        sg = t["target"] in signed
-        lines.append(f"| {t['target']} | {t['rows']} | {_pm(t['seen'], sg)} | {_pm(t['unseen'], sg)} | {met} | "
-                     f"{t['by']} |")
-    return "\n".join(lines) + "\n"
-
-
 # -- the labels against the simulation's truth ------------------------------------------------------------------
-def label_quality(preset: str, rows: dict[str, dict[str, Any]], results: Path = RESULTS) -> dict[str, dict[str, Any]]:
+def label_quality(preset: str, rows: dict[str, dict[str, Any]],
+                  results: Path | None = None) -> dict[str, dict[str, Any]]:
     """Each row's labels read against the simulation's truth: its ``result.json``'s ``label_quality`` (rows run
-    since the loop records it), else ``ablation_<preset>_labels.json`` (``benchmarks/label_quality.py``, from the
-    row's run folder). Rows with neither are left out.
+    since the loop records it), else ``ablation_<preset>_labels.json`` (``benchmarks/studies/label_quality.py``,
+    from the row's run folder). Rows with neither are left out.
     """
-    path = results / f"ablation_{preset}_labels.json"
+    path = preset_results(preset, results) / f"ablation_{preset}_labels.json"
     saved = json.loads(path.read_text())["rows"] if path.exists() else {}
     out = {}
     for key in ROWS:
@@ -436,93 +433,12 @@ def label_quality(preset: str, rows: dict[str, dict[str, Any]], results: Path = 
     return out
 
 
-def label_markdown(rows: dict[str, dict[str, Any]]) -> str:
-    """:func:`label_quality`'s figures as a markdown table, one line per row and kind of tuple."""
-    lines = ["Labels against the simulation's truth (every stored tuple; 'true': the grasp lifted the object the "
-             "goal shows, or for a goal-free tuple anything; 'wrong': the reward on the other side of 0.5 from the "
-             "truth):", "",
-             "| row | labels | tuple | n | true, % | mean reward if true | mean reward if false | wrong, % |",
-             "|---|---|---|---|---|---|---|---|"]
-
-    def f(v: float | None) -> str:
-        return "-" if v is None else f"{v:.2f}"
-
-    for key, r in rows.items():
-        for kind, q in r["quality"].items():  # in TupleStore.label_quality's order: each kind, then all
-            lines.append(f"| {key} | {r['labels']} | {kind} | {q['n']} | {100 * q['true']:.1f} | "
-                         f"{f(q['mean_if_true'])} | {f(q['mean_if_false'])} | {100 * q['wrong']:.1f} |")
-    return "\n".join(lines) + "\n"
-
-
-_BLUE, _ORANGE, _BLACK, _GREY = (200, 110, 30), (30, 140, 240), (0, 0, 0), (150, 150, 150)
-
-
-def bar_plot(rows: dict[str, dict[str, Any]], path: Path) -> None:
-    """Seen/unseen bars with standard errors; the paper's figures as black ticks."""
-    keys = [k for k in ROWS if k in rows]
-    w, h, left, bottom, top = max(720, 80 + 70 * len(keys)), 420, 60, 60, 40
-    img = np.full((h, w, 3), 255, np.uint8)
-
-    def y(v: float) -> int:
-        return int(round(h - bottom - v * (h - bottom - top)))
-
-    for v in np.linspace(0, 1, 6):
-        cv2.line(img, (left, y(v)), (w - 10, y(v)), (225, 225, 225), 1)
-        cv2.putText(img, f"{int(100 * v)}", (20, y(v) + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, _BLACK, 1)
-    for i, key in enumerate(keys):
-        r, x0 = rows[key], left + 20 + 70 * i
-        for j, (name, color) in enumerate((("seen", _BLUE), ("unseen", _ORANGE))):
-            p, se = r[name]["success"], r[name]["se"]
-            xa = x0 + 24 * j
-            cv2.rectangle(img, (xa, y(p)), (xa + 20, y(0)), color, -1)
-            cv2.line(img, (xa + 10, y(min(p + se, 1))), (xa + 10, y(max(p - se, 0))), _BLACK, 1)
-            if r.get("paper"):
-                py = y(r["paper"][j] / 100)
-                cv2.line(img, (xa - 2, py), (xa + 22, py), _BLACK, 2)
-        cv2.putText(img, key, (x0 + 12, h - bottom + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, _BLACK, 1)
-    cv2.putText(img, "instance success (%): seen (blue), unseen (orange), paper (black ticks)", (left, 24),
-                cv2.FONT_HERSHEY_SIMPLEX, 0.45, _BLACK, 1)
-    cv2.putText(img, "row", (left, h - 15), cv2.FONT_HERSHEY_SIMPLEX, 0.45, _BLACK, 1)
-    cv2.imwrite(str(path), img)
-
-
-def curve_plot(rows: dict[str, dict[str, Any]], path: Path) -> None:
-    """Each row's seen-object validation success against training grasps."""
-    w, h, left, bottom, top = 720, 420, 60, 50, 30
-    img = np.full((h, w, 3), 255, np.uint8)
-    max_g = max([p["grasps"] for r in rows.values() for p in r["curve"]] or [1])
-
-    def to_px(g: float, v: float) -> tuple[int, int]:
-        return (int(left + g / max_g * (w - left - 150)), int(round(h - bottom - v * (h - bottom - top))))
-
-    for v in np.linspace(0, 1, 6):
-        cv2.line(img, to_px(0, v), to_px(max_g, v), (225, 225, 225), 1)
-        cv2.putText(img, f"{int(100 * v)}", (20, to_px(0, v)[1] + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, _BLACK, 1)
-    for g in np.linspace(0, max_g, 5):
-        x, y0 = to_px(g, 0)
-        cv2.line(img, (x, y0), (x, y0 + 5), _BLACK, 1)
-        cv2.putText(img, f"{int(g):,}", (x - 15, y0 + 20), cv2.FONT_HERSHEY_SIMPLEX, 0.4, _BLACK, 1)
-    cv2.putText(img, "training grasps", (left + 200, h - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45, _BLACK, 1)
-    rng = np.random.default_rng(3)
-    for i, (key, r) in enumerate(rows.items()):
-        color = tuple(int(c) for c in rng.integers(0, 200, 3))
-        pts = [to_px(p["grasps"], p["val_success"]) for p in r["curve"]]
-        for a, b in zip(pts, pts[1:], strict=False):
-            cv2.line(img, a, b, color, 2)
-        for p in pts:
-            cv2.circle(img, p, 3, color, -1)
-        cv2.putText(img, f"row {key}", (w - 140, top + 16 * i + 10), cv2.FONT_HERSHEY_SIMPLEX, 0.45, color, 1)
-    cv2.putText(img, f"validation success on seen objects (%) against grasps (0 - {max_g})", (left, 20),
-                cv2.FONT_HERSHEY_SIMPLEX, 0.45, _BLACK, 1)
-    cv2.imwrite(str(path), img)
-
-
-def report(preset: str, results: Path = RESULTS) -> dict[str, Any]:
-    """Write the JSON, the markdown table and the plots from the cached rows."""
+def report(preset: str, results: Path | None = None) -> dict[str, Any]:
+    """Write the JSON, the markdown table and the plots from the cached rows, into :func:`preset_results`."""
     rows = gather(preset, results)
-    summary = {
+    summary: dict[str, Any] = {
         "preset": preset, "date": time.strftime("%Y-%m-%d"), "commit": common.git_commit(),
-        "machine": platform.platform(),
+        "dirty": common.git_dirty(), "machine": platform.platform(),
         "rows": {k: {n: r[n] for n in ("title", "labels", "paper", "seen", "unseen", "grasps", "best", "rates",
                                          "label_counts", "sources", "curve", "wall_s", "commit", "date")
                      if n in r} | {n: r[n] for n in ("composite_seen", "composite_unseen") if n in r}
@@ -538,16 +454,18 @@ def report(preset: str, results: Path = RESULTS) -> dict[str, Any]:
     if quality:
         summary["label_quality"] = quality
         text += "\n" + label_markdown(quality)
-    results.mkdir(parents=True, exist_ok=True)
-    (results / f"ablation_{preset}.json").write_text(json.dumps(summary, indent=1))
-    (results / f"ablation_{preset}.md").write_text(text)
+    folder = preset_results(preset, results)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / f"ablation_{preset}.json").write_text(json.dumps(summary, indent=1))
+    (folder / f"ablation_{preset}.md").write_text(text)
     if rows:
-        bar_plot(rows, results / f"ablation_{preset}.png")
-        curve_plot(rows, results / f"ablation_{preset}_curves.png")
+        bar_plot(rows, folder / f"ablation_{preset}.png")
+        curve_plot(rows, folder / f"ablation_{preset}_curves.png")
     print(text)
     return summary
 
 
-__all__ = ["COMPARISONS", "EXTERNAL_TRIALS", "PRESET_REFERENCES", "bar_plot", "cached_dir", "comparison_markdown",
-           "comparisons", "curve_plot", "gather", "grasp_breakdown", "label_markdown", "label_quality", "load_trials",
-           "markdown", "paired_difference", "paired_rows", "reference_markdown", "report", "targets"]
+__all__ = ["COMPARISONS", "EXTERNAL_TRIALS", "PRESET_REFERENCES", "STUDY_PRESETS", "bar_plot", "cached_dir",
+           "comparison_markdown", "comparisons", "curve_plot", "gather", "grasp_breakdown", "label_markdown",
+           "label_quality", "load_trials", "markdown", "paired_difference", "paired_rows", "preset_results",
+           "reference_markdown", "report", "targets"]

@@ -34,6 +34,8 @@ T = TypeVar("T")
 REPO_ROOT = Path(__file__).resolve().parents[1]
 #: Where the committed results live.
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
+#: Where the research studies' committed results live (``benchmarks/studies/``'s scripts).
+STUDIES_RESULTS = REPO_ROOT / "benchmarks" / "studies" / "results"
 
 
 def results_path(name: str, results_dir: str | Path | None = None) -> Path:
@@ -48,31 +50,74 @@ def results_path(name: str, results_dir: str | Path | None = None) -> Path:
 
 
 def git_commit(root: Path = REPO_ROOT) -> str:
-    """The checkout's short commit, with ``-dirty`` when tracked files outside ``benchmarks/results`` differ from
-    it (the code measured was not exactly that commit); ``"unknown"`` outside a git checkout.
+    """The checkout's short commit; ``"unknown"`` outside a git checkout. Whether the code measured differs from it
+    is :func:`git_dirty` (recorded apart: a commit in a result is always one that exists).
     """
     try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True,
-                                check=True, timeout=30).stdout.strip()
-        changed = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".",
-                                  ":(exclude)benchmarks/results"], cwd=root, capture_output=True, text=True,
-                                 check=True, timeout=30).stdout.strip()
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True,
+                              check=True, timeout=30).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return "unknown"
-    return commit + ("-dirty" if changed else "")
 
 
-def provenance() -> dict[str, str]:
-    """``commit`` (:func:`git_commit`), ``date`` (ISO, local) and ``machine`` (``platform.platform()``)."""
-    return {"commit": git_commit(), "date": time.strftime("%Y-%m-%d"), "machine": platform.platform()}
+def git_dirty(root: Path = REPO_ROOT) -> bool:
+    """Whether tracked files outside ``benchmarks/results`` and ``benchmarks/studies/results`` differ from the
+    checkout's commit (the code measured was not exactly that commit); False outside a git checkout.
+    """
+    try:
+        changed = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".",
+                                  ":(exclude)benchmarks/results", ":(exclude)benchmarks/studies/results"], cwd=root,
+                                 capture_output=True, text=True, check=True, timeout=30).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return bool(changed)
+
+
+def provenance() -> dict[str, Any]:
+    """``commit`` (:func:`git_commit`), ``dirty`` (:func:`git_dirty`), ``date`` (ISO, local) and ``machine``
+    (``platform.platform()``).
+    """
+    return {"commit": git_commit(), "dirty": git_dirty(), "date": time.strftime("%Y-%m-%d"),
+            "machine": platform.platform()}
+
+
+def repo_relative(path: str | Path) -> str:
+    """``path`` as results record it: relative to the checkout's root where it lies inside it (a result names no
+    folder of the machine that made it), else as given.
+
+    Example:
+        >>> repo_relative(REPO_ROOT / "benchmarks" / "results" / "ablation_cpu10k")
+        'benchmarks/results/ablation_cpu10k'
+    """
+    resolved = Path(path).resolve()
+    return resolved.relative_to(REPO_ROOT).as_posix() if resolved.is_relative_to(REPO_ROOT) else str(path)
+
+
+def portable(data: Any) -> Any:
+    """``data`` with every string that starts with the checkout's absolute root made relative to it (in keys,
+    values and lists, nested; an argument such as ``--out /abs/root/x`` in a recorded command too).
+
+    Example:
+        >>> portable({"model": f"{REPO_ROOT}/g2v_sb3/weights/paper44_64.pt", "n": 3})
+        {'model': 'g2v_sb3/weights/paper44_64.pt', 'n': 3}
+    """
+    if isinstance(data, str):
+        root = re.escape(REPO_ROOT.as_posix().rstrip("/"))
+        return re.sub(rf"(?<![\w/.-]){root}(/|(?![\w.-]))", lambda m: "" if m[1] == "/" else ".", data)
+    if isinstance(data, dict):
+        return {portable(k): portable(v) for k, v in data.items()}
+    if isinstance(data, (list, tuple)):
+        return [portable(v) for v in data]
+    return data
 
 
 def write_results(name: str, data: dict[str, Any], results_dir: str | Path | None = None, *,
                   out: str | Path | None = None, indent: int = 1) -> Path:
     """Write a benchmark's result as JSON, stamped with :func:`provenance`, and say where.
 
-    ``commit`` and ``date`` are this run's (they replace any the data holds); ``machine`` is added only where the
-    script records none of its own (several record a richer dict).
+    ``commit``, ``dirty`` and ``date`` are this run's (they replace any the data holds); ``machine`` is added only
+    where the script records none of its own (several record a richer dict). Paths inside the checkout are
+    recorded relative to its root (:func:`portable`).
 
     Args:
         name: the output's name, for :func:`results_path`.
@@ -85,11 +130,11 @@ def write_results(name: str, data: dict[str, Any], results_dir: str | Path | Non
         The file written.
     """
     stamp = provenance()
-    data.update(commit=stamp["commit"], date=stamp["date"])
+    data.update(commit=stamp["commit"], dirty=stamp["dirty"], date=stamp["date"])
     data.setdefault("machine", stamp["machine"])
     path = Path(out) if out is not None else results_path(name, results_dir)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=indent) + "\n")
+    path.write_text(json.dumps(portable(data), indent=indent) + "\n")
     print(f"wrote {path}")
     return path
 
@@ -98,8 +143,10 @@ def replace_run(path: Path, entry: dict[str, Any], key: Callable[[dict[str, Any]
                 keep: Collection[str] = ()) -> dict[str, Any]:
     """Write ``entry`` into the ``{"runs": [...]}`` JSON at ``path`` in place of the run with the same ``key``
     (appended if there is none); ``keep``: fields of that earlier run that stay where ``entry`` lacks them (e.g.
-    the splits not rerun). Returns the entry as written.
+    the splits not rerun). Paths inside the checkout are recorded relative to its root (:func:`portable`, before
+    the keys are compared). Returns the entry as written.
     """
+    entry = portable(entry)
     results = json.loads(path.read_text()) if path.exists() else {"runs": []}
     before = [r for r in results["runs"] if key(r) == key(entry)]
     if before:
@@ -131,17 +178,20 @@ def cached_trials(file: Path, n: int, run: Callable[[], list[dict[str, Any]]]) -
     return trials, False
 
 
-def parent_parser(seed: int | None = None) -> argparse.ArgumentParser:
+def parent_parser(seed: int | None = None, results: Path | None = RESULTS_DIR,
+                  results_help: str = "benchmarks/results") -> argparse.ArgumentParser:
     """The flags every script takes, as an ``argparse`` parent: ``--results DIR`` and, for a script that draws
     its randomness from a seed, ``--seed``.
 
     Args:
         seed: the script's default seed; None for a script without one.
+        results: ``--results``'s default (None: the script picks the folder, e.g. by the table it reads).
+        results_help: what the help says that default is.
     """
     p = argparse.ArgumentParser(add_help=False)
     group = p.add_argument_group("common benchmark options")
-    group.add_argument("--results", type=Path, default=RESULTS_DIR, metavar="DIR",
-                       help="folder for the JSON (default: benchmarks/results); an explicit --out wins")
+    group.add_argument("--results", type=Path, default=results, metavar="DIR",
+                       help=f"folder for the JSON (default: {results_help}); an explicit --out wins")
     if seed is not None:
         group.add_argument("--seed", type=int, default=seed, help=f"seed (default: {seed})")
     return p

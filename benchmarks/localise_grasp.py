@@ -8,14 +8,25 @@ instance success with retries and with 1 attempt, wrong objects kept, attempts u
 and where failed trials' attempts went (the heatmap's peak off the goal, a grasp that held nothing or another
 object, the goal rejected by the similarity check, a wrong object kept).
 
-Configurations: the shipped 64 and 96 px weights with the depth planner (the main rows); the same without
-steering later heatmaps away from dropped objects (``avoid_rejected=0``, 64 px); the heatmap-only planner (64 px);
-the critic planner (64 px: the grasp critic's choice among the depth segments' candidates on the heatmap's blob);
-keep thresholds other than the paper's 0.7 (64 px; fewer trials); composite goals (the average of two goals'
-embeddings, success if either object is kept).
+Configurations: ``LocalisingGrasper`` as it comes (the critic planner: the grasp critic's choice among the depth
+segments' candidates on the heatmap's blob) with the default 64 px and 96 px weights (the main rows,
+``default_<size>px``); the same without steering later heatmaps away from dropped objects (``avoid_rejected=0``,
+64 px); the heatmap-only planner and the depth planner (the default before 1.0.0; 64 px); keep thresholds other than
+the paper's 0.7 (64 px; fewer trials); composite goals (the average of two goals' embeddings, success if either
+object is kept).
 
 Usage: ``python benchmarks/localise_grasp.py --trials 300 --workers 2`` (about 25 minutes on 2 cores).
 Writes ``benchmarks/results/localise_grasp.json`` and ``localise_grasp.md``.
+
+Paired differences between rows of earlier runs, without running them again (``--pairs FILE ... --row NAME
+--against NAME ...``): every row records its trials by bin seed, and the same seed (at the same ``--seed-offset``)
+is the same bin and goal in every run, so a new candidate pairs with rows of earlier runs trial by trial. For each
+split and each ``--against`` row, it prints (and writes to ``--out``, where given) the mean difference of success
+within 5 grasps and of success at the first grasp, +- one standard error, in points
+(:func:`benchmarks.common.paired_difference`)::
+
+    python benchmarks/localise_grasp.py --pairs benchmarks/results/localise_grasp.json OTHER.json
+        --row mixloc32k_64_critic_0.70 --against paper44_64_critic_0.65
 """
 
 from __future__ import annotations
@@ -43,16 +54,19 @@ from benchmarks.common import (
     add_physics_flag,
     paired_difference,
     parent_parser,
+    portable,
     results_path,
     write_results,
 )
 from g2v_envs.core import DEFAULT_PHYSICS
 from g2v_envs.scripted import reset_with_outcome_goals
-from g2v_sb3.instance.localise import LocalisingGrasper, Trial
+from g2v_sb3.instance.localise import DEFAULT_PLANNER, LocalisingGrasper, Trial
 from g2v_sb3.representation.embedding import Grasp2Vec
 
 RESULTS = RESULTS_DIR
 SPLITS = {"train": "seen", "test": "novel"}
+#: The main rows' name: ``LocalisingGrasper`` with its defaults (``default_64px``, ``default_96px``).
+MAIN = "default"
 #: The paper's figures (instance success, %): real-robot localisation + indiscriminate grasping with retries;
 #: composite goals with its trained (row 8) policy in simulation.
 PAPER = {"localise_retry": {"train": 80.8, "test": 62.9}, "composite": {"train": 51.9, "test": 42.9}}
@@ -67,7 +81,7 @@ class Config:
     name: str
     split: str
     image_size: int = 64
-    planner: str = "depth"
+    planner: str = DEFAULT_PLANNER
     threshold: float = 0.7
     n_goals: int = 1
     n_trials: int = 300
@@ -157,7 +171,7 @@ def configs(args: argparse.Namespace) -> list[Config]:
     off = {"seed_offset": args.seed_offset, "physics": args.physics}
     for size in args.sizes:
         for split in SPLITS:
-            rows.append(Config(f"depth_{size}px", split, size, n_trials=args.trials, **off))
+            rows.append(Config(f"{MAIN}_{size}px", split, size, n_trials=args.trials, **off))
     for spec in args.candidate:
         name, path, threshold, check = candidate_spec(spec, args.candidate_threshold)
         for split in SPLITS:
@@ -170,8 +184,8 @@ def configs(args: argparse.Namespace) -> list[Config]:
                                **off))
         if args.planner_trials:
             rows.append(Config("heatmap_planner_64px", split, planner="heatmap", n_trials=args.planner_trials, **off))
-        if args.critic_trials:
-            rows.append(Config("critic_planner_64px", split, planner="critic", n_trials=args.critic_trials, **off))
+        if args.depth_trials:
+            rows.append(Config("depth_planner_64px", split, planner="depth", n_trials=args.depth_trials, **off))
         for thr in args.thresholds if args.curve_trials else ():
             rows.append(Config(f"threshold_{thr:.2f}_64px", split, threshold=thr, n_trials=args.curve_trials,
                                **off))
@@ -187,7 +201,7 @@ def successes(row: dict[str, Any]) -> dict[int, float]:
     return {seed: float(success) for seed, success, *_ in row["trials"]}
 
 
-def markdown(results: list[dict[str, Any]], reference: str = "depth_64px") -> str:
+def markdown(results: list[dict[str, Any]], reference: str = f"{MAIN}_64px") -> str:
     """The results as one table, seen and novel side by side, with the paper's figures and each row's success
     against the reference row on the same trials.
     """
@@ -227,8 +241,67 @@ def markdown(results: list[dict[str, Any]], reference: str = "depth_64px") -> st
     return "\n".join(lines) + "\n"
 
 
-def main(args: argparse.Namespace) -> list[dict[str, Any]]:
-    """Run every configuration (``--workers`` at a time), print and write the results."""
+def per_trial(row: dict[str, Any]) -> dict[str, dict[int, float]]:
+    """A row's success within its grasps and at the first grasp, per bin seed (trials are ``[seed, success,
+    wrong_kept, attempts]``).
+    """
+    return {"success": {int(t[0]): float(t[1]) for t in row["trials"]},
+            "first_grasp": {int(t[0]): float(t[1] and t[3] == 1) for t in row["trials"]}}
+
+
+def load_rows(files: list[str]) -> dict[tuple[str, str, int], dict[str, Any]]:
+    """Every row of the files by (name, split, seed offset); a row in several files is read from the first."""
+    rows: dict[tuple[str, str, int], dict[str, Any]] = {}
+    for path in files:
+        for r in json.loads(Path(path).read_text())["results"]:
+            c = r["config"]
+            rows.setdefault((c["name"], c["split"], int(c.get("seed_offset", 0))), r)
+    return rows
+
+
+def pairs(files: list[str], row: str, against: list[str], seed_offset: int = 0) -> dict[str, Any]:
+    """``row`` minus each ``against`` row of earlier runs' files, per split and figure: ``[mean, se, n]`` in points.
+
+    Raises:
+        ValueError: a row missing from the files for a split at that seed offset (naming it).
+    """
+    rows = load_rows(files)
+    out: dict[str, Any] = {}
+    for name in [row, *against]:
+        for split in SPLITS:
+            if (name, split, seed_offset) not in rows:
+                raise ValueError(f"row {name!r} ({split}, seed offset {seed_offset}) is in none of {files}")
+    for other in against:
+        out[other] = {}
+        for split, label in SPLITS.items():
+            a, b = per_trial(rows[(row, split, seed_offset)]), per_trial(rows[(other, split, seed_offset)])
+            out[other][label] = {}
+            for figure in ("success", "first_grasp"):
+                mean, se, n = paired_difference(a[figure], b[figure])
+                out[other][label][figure] = [round(100 * mean, 2), round(100 * se, 2), n]
+    return out
+
+
+def pairs_report(args: argparse.Namespace) -> dict[str, Any]:
+    """The ``--pairs`` mode: print the pairs and write them (to ``--out`` only where given); returns them."""
+    result = pairs(args.pairs, args.row, args.against, args.seed_offset)
+    for other, by_split in result.items():
+        cells = ", ".join(f"{s} {f.replace('_', ' ')} {m:+.1f} +- {se:.1f} (n={n})"
+                          for s, figs in by_split.items() for f, (m, se, n) in figs.items())
+        print(f"{args.row} - {other}: {cells}")
+    report = {"command": "python benchmarks/localise_grasp.py " + " ".join(args.argv), "row": args.row,
+              "seed_offset": args.seed_offset, "points": "mean, standard error, trials paired", "against": result}
+    if args.out:
+        Path(args.out).write_text(json.dumps(portable(report), indent=1) + "\n")
+    return report
+
+
+def main(args: argparse.Namespace) -> Any:
+    """Run every configuration (``--workers`` at a time), print and write the results (a list of rows); with
+    ``--pairs``, the paired differences of earlier runs' rows instead (:func:`pairs_report`).
+    """
+    if args.pairs:
+        return pairs_report(args)
     rows = configs(args)
     print(f"{len(rows)} configurations, {sum(r.n_trials for r in rows)} trials, {args.workers} worker(s)")
     results = list(args.reference_rows)  # read (and checked) once, by parse
@@ -241,7 +314,7 @@ def main(args: argparse.Namespace) -> list[dict[str, Any]]:
                   flush=True)
     out = write_results("localise_grasp", {"command": "python benchmarks/localise_grasp.py " + " ".join(args.argv),
                                            "date": time.strftime("%Y-%m-%d"), "results": results}, out=args.out)
-    table = markdown(results)
+    table = markdown(results, results[0]["config"]["name"] if args.reference_rows else f"{MAIN}_64px")
     out.with_suffix(".md").write_text(table)
     print(table)
     return results
@@ -268,7 +341,7 @@ def candidate_spec(spec: str, default_threshold: float) -> tuple[str, str, float
     return name, path, threshold, check
 
 
-def reference_rows(path: str, seed_offset: int, name: str = "depth_64px") -> list[dict[str, Any]]:
+def reference_rows(path: str, seed_offset: int, name: str = f"{MAIN}_64px") -> list[dict[str, Any]]:
     """The ``name`` rows (seen and novel) of an earlier run of this script, to pair against without running them
     again: the simulation is deterministic, so the same seeds give the same trials (each row is marked with the file
     it came from).
@@ -276,8 +349,10 @@ def reference_rows(path: str, seed_offset: int, name: str = "depth_64px") -> lis
     Raises:
         ValueError: the file has no such row for both splits at this seed offset.
     """
-    rows = [r for r in json.loads(Path(path).read_text())["results"]
-            if r["config"]["name"] == name and r["config"].get("seed_offset", 0) == seed_offset]
+    results = json.loads(Path(path).read_text())["results"]
+    if name == f"{MAIN}_64px" and not any(r["config"]["name"] == name for r in results):
+        name = "depth_64px"  # the main rows of runs before 1.0.0 (the depth planner, then the default)
+    rows = [r for r in results if r["config"]["name"] == name and r["config"].get("seed_offset", 0) == seed_offset]
     if sorted(r["config"]["split"] for r in rows) != sorted(SPLITS):
         raise ValueError(f"--reference {path}: expected its {name} rows of both splits at seed offset {seed_offset}, "
                          f"found {len(rows)}")
@@ -291,21 +366,21 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--sizes", type=int, nargs="*", default=[64, 96], choices=[64, 96],
                    help="shipped weights (none: no depth_* rows; pair with --reference)")
     p.add_argument("--reference", default=None,
-                   help="an earlier run's JSON whose depth_64px rows (at the same --seed-offset) the other rows pair "
+                   help="an earlier run's JSON whose default_64px rows (at the same --seed-offset) the other rows pair "
                         "against, instead of running them (needs --sizes without 64)")
     p.add_argument("--ablation-trials", type=int, default=300,
                    help="trials of the 64 px row without avoid_rejected (0: skip)")
     p.add_argument("--planner-trials", type=int, default=300, help="trials of the heatmap-only planner (0: skip)")
-    p.add_argument("--critic-trials", type=int, default=300,
-                   help="trials of the critic planner (the grasp critic's ranking of the depth segments' candidates "
-                        "on the heatmap's blob; 0: skip)")
+    p.add_argument("--depth-trials", type=int, default=300,
+                   help="trials of the depth planner (the default before 1.0.0: the depth segment under the heatmap's "
+                        "peak; 0: skip)")
     p.add_argument("--curve-trials", type=int, default=100, help="trials per other keep threshold (0: skip)")
     p.add_argument("--thresholds", type=float, nargs="+", default=[0.6, 0.8, 0.9])
     p.add_argument("--composite-trials", type=int, default=150, help="trials of composite goals (0: skip)")
     p.add_argument("--candidate", nargs="*", default=[], metavar="NAME=CHECKPOINT[,CHECK_CHECKPOINT][@THRESHOLD]",
                    help="extra rows: a 64 px embedding checkpoint (and another whose outcome tower makes the keep "
                         "check), --trials a split, with --candidate-planner and its keep threshold (default "
-                        "--candidate-threshold), paired against depth_64px")
+                        "--candidate-threshold), paired against default_64px")
     p.add_argument("--candidate-planner", default="critic", choices=["depth", "heatmap", "critic"])
     p.add_argument("--candidate-threshold", type=float, default=0.7)
     p.add_argument("--candidate-hold-power", type=float, default=1.0,
@@ -314,28 +389,42 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
                    help="added to every trial's bin seed (10000 + t seen, 20000 + t novel): a second range of bins")
     add_physics_flag(p)
     p.add_argument("--workers", type=int, default=2, help="processes (one core each)")
-    p.add_argument("--out", default=None, help="the JSON (default: localise_grasp.json in --results; and .md)")
+    p.add_argument("--out", default=None, help="the JSON (default: localise_grasp.json in --results; and .md; with "
+                   "--pairs: print only)")
+    pairing = p.add_argument_group("paired differences between rows of earlier runs (no trials run)")
+    pairing.add_argument("--pairs", nargs="+", default=None, metavar="FILE", help="localise_grasp.py result JSONs")
+    pairing.add_argument("--row", default=None, help="the row compared")
+    pairing.add_argument("--against", nargs="+", default=None, metavar="ROW", help="the rows it is compared with")
     args = p.parse_args(argv)
+    args.argv = list(argv) if argv is not None else sys.argv[1:]
+    if args.pairs is not None or args.row is not None or args.against is not None:
+        if not (args.pairs and args.row and args.against):
+            p.error("--pairs, --row and --against go together: the files, the row compared and the rows it is "
+                    "compared with")
+        try:
+            pairs(args.pairs, args.row, args.against, args.seed_offset)
+        except (OSError, ValueError, KeyError) as e:
+            p.error(str(e))
+        return args
     args.out = str(args.out or results_path("localise_grasp", args.results))
     for spec in args.candidate:
         try:
             candidate_spec(spec, args.candidate_threshold)
         except ValueError as e:
             p.error(str(e))
-    for name in ("trials", "ablation_trials", "planner_trials", "critic_trials", "curve_trials", "composite_trials"):
+    for name in ("trials", "ablation_trials", "planner_trials", "depth_trials", "curve_trials", "composite_trials"):
         if getattr(args, name) < 0:
             p.error(f"--{name.replace('_', '-')}={getattr(args, name)}: expected a count >= 0")
     if args.trials < 1 or args.workers < 1:
         p.error(f"--trials={args.trials} and --workers={args.workers}: expected integers >= 1")
     if args.reference and 64 in args.sizes:
-        p.error("--reference replaces the depth_64px rows: pass --sizes without 64 (e.g. --sizes with no value)")
+        p.error("--reference replaces the default_64px rows: pass --sizes without 64 (e.g. --sizes with no value)")
     args.reference_rows = []
     if args.reference:
         try:
             args.reference_rows = reference_rows(args.reference, args.seed_offset)
         except (OSError, ValueError, KeyError) as e:
             p.error(str(e))
-    args.argv = list(argv) if argv is not None else __import__("sys").argv[1:]
     return args
 
 

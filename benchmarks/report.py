@@ -1,9 +1,10 @@
-"""``g2v-bench report``: one markdown page of every figure in a results folder's JSONs, each beside its anchor.
+"""``g2v-bench report``: one markdown page of the suite's figures in a results folder, each beside its anchor.
 
 Anchors: PyBullet's ``KukaDiverseObjectEnv``, a naive collector and SB3's ``HerReplayBuffer`` for speed and memory;
 the paper's Table 1 for the embedding; its instance-grasping figures and Table 2 for grasping to a goal; a uniform
-random policy for what was learned. Every file's section says at which commit and on which date it was measured:
-from the JSON where the script recorded it, else from the file's last git commit.
+random policy for what was learned. The page is made from the suite's JSON files alone (those ``g2v-bench run``
+writes: :func:`suite_files`), the same files giving the same page byte for byte: each file's section says at which
+commit and on which date it was measured, as the file records it (no clock and no git history is read).
 
 Example:
     ``g2v-bench report`` (writes ``benchmarks/results/REPORT.md``); ``g2v-bench report --results DIR``.
@@ -13,14 +14,12 @@ from __future__ import annotations
 
 import fnmatch
 import json
-import subprocess
-import time
 from collections.abc import Callable, Iterator
 from functools import cache
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import REPO_ROOT, RESULTS_DIR, git_commit
+from benchmarks.common import REPO_ROOT, RESULTS_DIR
 
 Row = tuple[str, str, str, str]  # figure, ours, anchor, note
 #: The paper's Table 1, simulation columns, when a JSON does not carry it (benchmarks/embedding_table.py's PAPER).
@@ -39,14 +38,6 @@ def _num(x: Any, digits: int = 2) -> str:
 
 def _pair(a: Any, b: Any) -> str:
     return f"{_pct(a)} / {_pct(b)}"
-
-
-def _get(d: Any, *keys: str) -> Any:
-    for k in keys:
-        if not isinstance(d, dict) or k not in d:
-            return None
-        d = d[k]
-    return d
 
 
 @cache
@@ -113,7 +104,7 @@ def collect_throughput(d: dict[str, Any]) -> list[Row]:
                      _num(m["triplets_per_hour_per_core"], 0), anchor, note))
     if "target_triplets_per_hour_per_core" in d:
         rows.append(("target triplets/h/core", "met" if d.get("target_met") else "NOT met",
-                     _num(d["target_triplets_per_hour_per_core"], 0), "issue target"))
+                     _num(d["target_triplets_per_hour_per_core"], 0), "the target set for it"))
     return rows
 
 
@@ -139,16 +130,6 @@ def distributed_loop(d: dict[str, Any]) -> list[Row]:
                      anchor, f"{_num(r.get('ratio_over_one_process'), 1)}x; learner "
                      f"{_num(r['learner_updates_per_s'], 1)} updates/s, lag {_num(r['policy_lag_updates'], 0)}"))
     return rows
-
-
-def scene_camera(d: dict[str, Any]) -> list[Row]:
-    """Object pixels under the tray camera beside the anchor's camera."""
-    px, ratio = d.get("object_pixels_mean", {}), d.get("tray_over_anchor_ratio", {})
-    hidden = d.get("hidden_objects_total", {})
-    return [("object pixels a scene (tray camera)", _num(px.get("tray"), 0), f"{_num(px.get('anchor'), 0)} (anchor "
-             "camera)", f"{_num(ratio.get('mean'))}x (min {_num(ratio.get('min'))}, max {_num(ratio.get('max'))})"),
-            ("objects hidden from the scene camera", str(hidden.get("tray", "—")), f"{hidden.get('anchor', '—')} "
-             "(anchor camera)", f"{_get(d, 'settings', 'bins')} bins")]
 
 
 # -- the embedding: Table 1 ------------------------------------------------------------------------------------
@@ -183,19 +164,6 @@ def embedding_sets(d: dict[str, Any], paper: dict[str, dict[str, float]] | None 
                      f"{_pct(s['retrieval'])}, {_pct(s['localisation'])}", anchor,
                      "first lifted object: " + _pct(s["localisation_first_object"])
                      if "localisation_first_object" in s else ""))
-    return rows
-
-
-def localisation_misses(d: dict[str, Any]) -> list[Row]:
-    """Localisation hits per set beside the paper's, and where the misses went."""
-    paper = _table1()["localisation"]
-    rows: list[Row] = []
-    for name, s in d.get("sets", {}).items():
-        split = "seen" if name.startswith("seen") else "novel"
-        rows.append((f"localisation hit, {name} ({s['n_triplets']} grasps)", _pct(s["hit"]),
-                     f"{_pct(paper[split])} (paper, {split})",
-                     f"misses: other object {_pct(s['miss_on_other_object'])}, tray "
-                     f"{_pct(s['miss_on_tray_or_floor'])}, false positive {_pct(s['miss_false_positive'])}"))
     return rows
 
 
@@ -248,6 +216,85 @@ def _composite_anchor(key: str) -> str:
     return f"{PAPER_COMPOSITE[0]} / {PAPER_COMPOSITE[1]} % (paper)"
 
 
+@cache
+def _row8() -> tuple[float, float]:
+    try:
+        from benchmarks.ablation_rows import PAPER
+    except ImportError:
+        return (78.4, 45.4)
+    return PAPER["8"]
+
+
+def _row8_anchor() -> str:
+    seen, unseen = _row8()
+    return f"{seen} / {unseen} % (paper, row 8)"
+
+
+def _cell(c: Any) -> str:
+    return "—" if not isinstance(c, dict) else f"{100 * c['success']:.1f} ± {100 * c['se']:.1f} %" if "se" in c \
+        else _pct(c.get("success"))
+
+
+def _paired_note(r: dict[str, Any]) -> str:
+    cells = [c for c in (r.get("seen"), r.get("unseen")) if isinstance(c, dict) and "difference" in c]
+    if len(cells) != 2:
+        return ""
+    return "against the row, paired: " + " / ".join(f"{100 * c['difference']:+.1f} ± {100 * c['difference_se']:.1f}"
+                                                     for c in cells) + " points"
+
+
+def shipped_policies(d: dict[str, Any]) -> list[Row]:
+    """Each shipped policy on a Table 2 row's trials beside the paper's row 8, and its difference from the row."""
+    rows: list[Row] = []
+    for r in d.get("runs", []):
+        seen, unseen = r.get("seen", {}), r.get("unseen", {})
+        rows.append((f"shipped `{r['name']}`: instance success, one grasp, seen / unseen ({seen.get('n', 0)} / "
+                     f"{unseen.get('n', 0)} trials of {r.get('row', '?')})", _pair(seen.get("success"),
+                     unseen.get("success")), _row8_anchor(), _paired_note(r)))
+    return rows
+
+
+def table2_localiser(d: dict[str, Any]) -> list[Row]:
+    """grasp2vec's localisation alone, one grasp, on a preset's Table 2 trials, beside the paper's row 8."""
+    rows: list[Row] = []
+    for r in d.get("runs", []):
+        rows.append((f"`LocalisingGrasper` ({r.get('planner')}), one grasp, no learning, seen / unseen (preset "
+                     f"{r.get('preset')}: {r.get('physics')} physics, {r.get('embedding')})",
+                     f"{_cell(r.get('seen'))} / {_cell(r.get('unseen'))}", _row8_anchor(),
+                     f"composite goals {_cell(r.get('composite_seen'))} / {_cell(r.get('composite_unseen'))}"
+                     if "composite_seen" in r else ""))
+    return rows
+
+
+def sb3_door(d: dict[str, Any]) -> list[Row]:
+    """QT-Opt through SB3 at instance grasping, on Table 2's trials, beside the paper's row 8."""
+    rows: list[Row] = []
+    for r in d.get("runs", []):
+        seen, unseen = r.get("seen", {}), r.get("unseen", {})
+        rows.append((f"QTOpt + GoalRelabelingReplayBuffer ({r.get('goal')} goal, {'+'.join(r.get('schemes', []))}, "
+                     f"critic {r.get('critic', 'qnetwork')}, proposals {r.get('proposals', 'none')}), "
+                     f"{r.get('grasps')} grasps, seen / unseen", _pair(seen.get("success"), unseen.get("success")),
+                     _row8_anchor(), f"{_paired_note(r)} ({r.get('row', '?')})" if _paired_note(r) else ""))
+    return rows
+
+
+def grasp_hold(d: dict[str, Any]) -> list[Row]:
+    """How often the first grasp of a bin holds something, each planner beside the privileged scripted grasp."""
+    splits = d.get("splits", {})
+    seen, novel = splits.get("train", {}).get("rates", {}), splits.get("test", {}).get("rates", {})
+    base_seen, base_novel = seen.get("scripted", {}), novel.get("scripted", {})
+    rows: list[Row] = []
+    for planner in seen:
+        if planner == "scripted":
+            continue
+        s, n = seen[planner], novel.get(planner, {})
+        rows.append((f"the first grasp of a bin holds something, {planner} planner, seen / novel "
+                     f"({s.get('n', 0)} / {n.get('n', 0)} bins)", _pair(s.get("held"), n.get("held")),
+                     f"{_pair(base_seen.get('held'), base_novel.get('held'))} (privileged scripted grasp)",
+                     f"target {_pct(d.get('target_held'))}" if "target_held" in d else ""))
+    return rows
+
+
 # -- learning ----------------------------------------------------------------------------------------------------
 def learning_curves(d: dict[str, Any]) -> list[Row]:
     """Each run's last greedy success beside a random policy of the same control."""
@@ -261,22 +308,6 @@ def learning_curves(d: dict[str, Any]) -> list[Row]:
     return rows
 
 
-def policy_image_use(d: dict[str, Any]) -> list[Row]:
-    """The greedy policy beside its own mean action and random actions."""
-    s, settings = d.get("success", {}), d.get("settings", {})
-    return [(f"greedy success after {settings.get('steps')} grasps ({settings.get('readout', 'dense')} readout, "
-             f"{settings.get('scene_features', 'own')} scene features, {settings.get('episodes')} bins)",
-             _pct(s.get("greedy")), f"{_pct(s.get('random'))} (random)",
-             f"its mean action for every bin: {_pct(s.get('fixed_mean_action'))}")]
-
-
-def pose_critic_offline(d: dict[str, Any]) -> list[Row]:
-    """Each critic's held-out AUC and greedy success beside chance and random actions."""
-    return [(f"{name}: held-out ROC AUC; greedy success", f"{_num(c['final_val_auc'], 3)}; {_pct(c['greedy_success'])}",
-             f"0.5 (chance); {_pct(d.get('random_greedy_bins'))} (random)", f"{d.get('grasps')} grasps")
-            for name, c in d.get("critics", {}).items()]
-
-
 def other(d: dict[str, Any]) -> list[Row]:
     """A file no section knows: its top-level numbers."""
     return [(k, _num(v, 4), "—", "") for k, v in d.items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
@@ -286,35 +317,46 @@ def other(d: dict[str, Any]) -> list[Row]:
 Handler = Callable[[dict[str, Any]], list[Row]]
 SECTIONS: list[tuple[str, str, list[tuple[str, Handler]]]] = [
     ("Speed and memory", "PyBullet's KukaDiverseObjectEnv, a naive collector built as it builds a grasp, SB3's "
-     "HerReplayBuffer, the anchor's camera",
+     "HerReplayBuffer",
      [("throughput.json", throughput), ("collect_throughput.json", collect_throughput),
-      ("buffer_memory.json", buffer_memory), ("scene_camera.json", scene_camera),
-      ("distributed_loop.json", distributed_loop)]),
+      ("buffer_memory.json", buffer_memory), ("distributed_loop.json", distributed_loop)]),
     ("The embedding (Table 1)", "the paper's Table 1, simulation columns (retrieval and localisation on seen and "
      "novel objects) for grasp2vec models; none for the untrained and autoencoder baselines",
-     [("localisation_misses*.json", localisation_misses), ("embedding_*.json", embedding_sets)]),
+     [("embedding_table_*.json", embedding_sets)]),
     ("Instance grasping (Table 2)", "the paper's instance-grasping figures: localisation with retries (real robot), "
-     "composite goals and Table 2's rows (simulation)",
-     [("localise_grasp.json", localise_grasp), ("ablation_*.json", ablation)]),
-    ("Learning to grasp", "a uniform random policy of the same control mode (and chance for a classifier)",
-     [("learning_curves.json", learning_curves), ("policy_image_use*.json", policy_image_use),
-      ("pose_critic_offline.json", pose_critic_offline)]),
+     "composite goals and Table 2's rows (simulation); a privileged scripted grasp for the grasps that hold",
+     [("localise_grasp.json", localise_grasp), ("grasp_hold.json", grasp_hold), ("ablation_*.json", ablation),
+      ("shipped_policies.json", shipped_policies), ("table2_localiser.json", table2_localiser),
+      ("sb3_door.json", sb3_door)]),
+    ("Learning to grasp", "a uniform random policy of the same control mode",
+     [("learning_curves.json", learning_curves)]),
 ]
 
 
-def measured_at(path: Path, data: dict[str, Any]) -> str:
-    """Commit and date a result was measured at: the JSON's own record, else the file's last git commit."""
+def suite_files(results: Path) -> list[Path]:
+    """The JSON files of ``results`` that the suite writes (an output of a ``g2v-bench`` entry, any preset of
+    ``ablation``), in name order: what the page is made from.
+    """
+    from benchmarks.suite import BENCHMARKS
+
+    patterns = {o.replace("{preset}", "*") for b in BENCHMARKS for o in b.outputs}
+    return sorted(p for p in Path(results).glob("*.json")
+                  if p.is_file() and any(fnmatch.fnmatch(p.name, pat) for pat in patterns))
+
+
+def measured_at(data: dict[str, Any]) -> str:
+    """Commit and date a result was measured at, as the file records them: its own ``commit`` and ``date``, else
+    the dates of its runs, else "not recorded".
+    """
     commit, date = data.get("commit"), data.get("date")
+    dirty = " (with changes not committed)" if data.get("dirty") else ""
     if commit and date:
-        return f"{commit}, {date} (recorded in the file)"
-    try:
-        out = subprocess.run(["git", "log", "-1", "--format=%h %cs", "--", path.name], cwd=path.parent,
-                             capture_output=True, text=True, timeout=30).stdout.split()
-    except (OSError, subprocess.SubprocessError):
-        out = []
-    if len(out) == 2:
-        return f"{out[0]}, {date or out[1]} (the file's last commit)"
-    return f"{commit or 'unknown commit'}, {date or 'unknown date'} (not committed)"
+        return f"commit {commit}{dirty}, {date}"
+    dates = sorted({r["date"] for r in data.get("runs", []) if isinstance(r, dict) and r.get("date")}) \
+        if isinstance(data.get("runs"), list) else []
+    if dates:
+        return f"{dates[0]}" + (f" to {dates[-1]}" if len(dates) > 1 else "") + " (its runs' dates)"
+    return f"{date} (no commit recorded)" if date else "no commit or date recorded in the file"
 
 
 def _settings(data: dict[str, Any]) -> str:
@@ -327,15 +369,15 @@ def _settings(data: dict[str, Any]) -> str:
 
 
 def build_report(results: Path = RESULTS_DIR) -> str:
-    """The page for every ``*.json`` of ``results``."""
-    files = sorted(p for p in Path(results).glob("*.json") if p.is_file())
+    """The page for the suite's JSON files in ``results`` (:func:`suite_files`): the same files give the same page."""
+    files = suite_files(results)
     shown = Path(results).resolve()
     shown = shown.relative_to(REPO_ROOT) if shown.is_relative_to(REPO_ROOT) else shown
     lines = ["# Benchmark report", "",
-             f"Written by `g2v-bench report` on {time.strftime('%Y-%m-%d')} at commit {git_commit()} from the "
-             f"{len(files)} JSON files of `{shown}`. Each figure stands beside its anchor; each file's heading says "
-             "at which commit and on which date it was measured (the file's own record, else its last git commit). "
-             "Rerun a benchmark with `g2v-bench run NAME --preset cpu`; `g2v-bench list` gives the costs.", ""]
+             f"Written by `g2v-bench report` from the {len(files)} JSON files of the suite in `{shown.as_posix()}`. "
+             "Each figure stands beside its anchor; each file's heading says at which commit and on which date it "
+             "was measured, as the file records it. Rerun a benchmark with `g2v-bench run NAME --preset cpu`; "
+             "`g2v-bench list` gives the costs.", ""]
     done: set[Path] = set()
     sections: list[tuple[str, str, list[tuple[str, Handler]]]] = [*SECTIONS, ("Other results", "none known",
                                                                            [("*.json", other)])]
@@ -375,7 +417,7 @@ def _file_section(path: Path, handler: Handler) -> list[str]:
         data = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as e:
         return [f"### `{path.name}`", "", f"unreadable: {e}", ""]
-    out = [f"### `{path.name}`", "", f"Measured at {measured_at(path, data)}."]
+    out = [f"### `{path.name}`", "", f"Measured: {measured_at(data)}."]
     settings = _settings(data)
     if settings:
         out[-1] += f" Settings: {settings}."

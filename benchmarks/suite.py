@@ -1,11 +1,16 @@
-"""``g2v-bench``: the benchmark scripts as one suite, each run with the arguments of a preset, and one report.
+"""``g2v-bench``: the suite, one script a table or headline figure of the front page, each run with the arguments
+of a preset, and one report.
+
+The suite is the top of ``benchmarks/``: ``throughput``, ``collect_throughput``, ``buffer_memory``,
+``embedding_table`` (Table 1), ``localise_grasp``, ``grasp_hold``, ``ablation`` (Table 2), ``table2_eval``,
+``sb3_door``, ``learning_curves`` and ``distributed_loop``. Research probes live in ``benchmarks/studies/``.
 
 Presets:
 
 - ``smoke``: tiny arguments that run each benchmark end to end in seconds (the plumbing, not the figures), into a
   temporary folder (or ``--results DIR``), never into ``benchmarks/results``;
 - ``cpu``: the arguments that made today's ``benchmarks/results/*.json`` (each script's defaults, but for the
-  few noted in ``g2v-bench list``);
+  few noted in ``g2v-bench list``; ``ablation`` runs its preset ``cpu10k``, today's Table 2);
 - ``paper``: larger budgets where a larger budget changes the figure (the learning benchmarks, the instance
   grasping trials, ``ablation``'s paper preset), else the cpu arguments; written to ``benchmarks/results/paper/``
   (``ablation`` names its files by preset and writes to ``benchmarks/results``).
@@ -14,7 +19,7 @@ Every benchmark runs as its own process (``python benchmarks/NAME.py ...``, from
 alone: several pin themselves to one core or own PyBullet's default client.
 
 Example:
-    ``g2v-bench list``; ``g2v-bench run throughput scene_camera --preset smoke``; ``g2v-bench run all --preset
+    ``g2v-bench list``; ``g2v-bench run throughput buffer_memory --preset smoke``; ``g2v-bench run all --preset
     cpu --dry-run``; ``g2v-bench report``.
 """
 
@@ -40,13 +45,14 @@ from benchmarks.common import REPO_ROOT, RESULTS_DIR
 
 PRESETS = ("smoke", "cpu", "paper")
 SCRIPTS = Path(__file__).resolve().parent
-SHIPPED_64 = "g2v_sb3/weights/grasp2vec_small_64.pt"
+#: The default 64 px embedding and the paper-faithful one, by name (``Grasp2Vec.pretrained(name=...)``; named here,
+#: not imported, so that ``g2v-bench list`` loads no torch).
+SHIPPED_64, PAPER_64 = "mixloc32k_64", "paper44_64"
 #: How the cpu and paper presets' data folders are made (the README's commands).
 DATA_COMMANDS = {
-    "out/data/train": "g2v-collect --out out/data/train --n-grasps 16000 --workers 2 --seed 0",
-    "out/data/test": "g2v-collect --out out/data/test --split test --n-grasps 2000 --workers 2 --seed 1",
-    "out/data/seen_fresh": "g2v-collect --out out/data/seen_fresh --n-grasps 4000 --split train --workers 1 --seed 7 "
-                           "--n-objects 6 --grasps-per-bin 10",
+    "out/data/seen_fast": "g2v-collect --out out/data/seen_fast --n-grasps 2000 --split train --workers 2 --seed 37 "
+                          "--n-objects 6 --grasps-per-bin 10",
+    "out/data/test_fast": "g2v-collect --out out/data/test_fast --n-grasps 2000 --split test --workers 2 --seed 31",
 }
 #: The smoke preset's own tiny collections under ``WORK/data`` (folder: split, triplets, seed), as in the tests.
 SMOKE_DATA = {"train": ("train", 12, 4), "test": ("test", 6, 5), "seen_fresh": ("train", 6, 7)}
@@ -65,7 +71,8 @@ class Costs(NamedTuple):
 class Benchmark:
     """One benchmark script and the arguments each preset gives it.
 
-    Arguments may name ``{work}`` (the run's work folder) and ``{preset}``; every run adds ``--results DIR``.
+    Arguments may name ``{work}`` (the run's work folder) and ``{preset}`` (the script's own preset for the
+    suite's: :attr:`script_presets`); every run adds ``--results DIR``.
 
     Attributes:
         name: the script's stem, ``benchmarks/<name>.py``.
@@ -79,6 +86,7 @@ class Benchmark:
         uses_smoke_data: its smoke run reads the smoke collections (``{work}/data``).
         has_seed: it takes ``--seed``.
         note: said after its line in ``g2v-bench list``.
+        script_presets: the script's own preset for a suite preset, where its name differs (``{preset}``).
     """
 
     name: str
@@ -92,6 +100,7 @@ class Benchmark:
     uses_smoke_data: bool = False
     has_seed: bool = False
     note: str = ""
+    script_presets: tuple[tuple[str, str], ...] = ()
 
     def arguments(self, preset: str) -> tuple[str, ...]:
         """The arguments of ``preset`` (templates not yet filled)."""
@@ -101,8 +110,13 @@ class Benchmark:
             return self.paper
         return self.cpu
 
+    def script_preset(self, preset: str) -> str:
+        """The script's own preset for the suite's ``preset`` (``ablation``: cpu -> cpu10k)."""
+        return dict(self.script_presets).get(preset, preset)
 
-_EMBEDDING_DATA = ("out/data/train", "out/data/test")
+
+#: Table 1's grasps: fresh collections, no bin of which either model trained on (seen and novel objects).
+_EMBEDDING_DATA = ("out/data/seen_fast", "out/data/test_fast")
 BENCHMARKS: tuple[Benchmark, ...] = (
     Benchmark("throughput", "env episodes/s and steps/s beside PyBullet's KukaDiverseObjectEnv (one core)",
               Costs(12, 540, 540), ("--seconds", "2", "--slice-seconds", "1", "--sizes", "32", "--n-scripted", "2",
@@ -114,29 +128,20 @@ BENCHMARKS: tuple[Benchmark, ...] = (
     Benchmark("buffer_memory", "bytes/transition of GoalRelabelingReplayBuffer beside SB3's HerReplayBuffer",
               Costs(5, 250, 250), ("--episodes", "2", "--transitions", "64", "--image-size", "36", "--controls",
                                     "discrete"), outputs=("buffer_memory.json",), has_seed=True),
-    Benchmark("scene_camera", "object pixels per scene: the tray camera beside the anchor's camera",
-              Costs(3, 20, 20), ("--bins", "2"), outputs=("scene_camera.json",)),
-    Benchmark("embedding_table", "Table 1 (simulation): retrieval and localisation of grasp2vec, untrained and "
-              "autoencoder towers", Costs(25, 700, 700),
+    Benchmark("embedding_table", "Table 1 (simulation): retrieval and localisation of the default and the "
+              "paper-faithful grasp2vec, untrained and autoencoder towers", Costs(30, 900, 900),
               ("--data", "{work}/data/train", "{work}/data/test", "--ae-steps", "3", "--ae-time-limit", "30",
-               "--ae-model", "{work}/autoencoder.pt", "--threads", "1"),
-              outputs=("embedding_table.json",), needs=_EMBEDDING_DATA, uses_smoke_data=True,
-              note="cpu: ~1.5 min with out/autoencoder.pt in place, ~12 min training it"),
-    Benchmark("held_objects_eval", "the shipped 64 px model's Table 1 figures on seen, novel and fresh seen grasps "
-              "(any lifted object)", Costs(5, 90, 90),
-              ("--root", "{work}/data", "--model", f"64px_shipped={SHIPPED_64}"),
-              cpu=("--root", "out/data", "--model", f"64px_shipped={SHIPPED_64}"),
-              outputs=("embedding_eval_held_objects.json",), needs=(*_EMBEDDING_DATA, "out/data/seen_fresh"),
-              uses_smoke_data=True, note="cpu: the README's command (the script has no default model); the other "
-              "models in its JSON are checkpoints outside the repository and stay as recorded"),
-    Benchmark("localisation_misses", "where the shipped model's localisation misses land; cell-to-pixel mappings",
-              Costs(6, 90, 90), ("--data", "{work}/data/train", "{work}/data/test"),
-              outputs=("localisation_misses.json",), needs=_EMBEDDING_DATA, uses_smoke_data=True),
+               "--ae-model", "{work}/autoencoder.pt", "--threads", "1", "--model", SHIPPED_64, PAPER_64),
+              cpu=("--data", *_EMBEDDING_DATA, "--model", SHIPPED_64, PAPER_64),
+              outputs=(f"embedding_table_{SHIPPED_64}.json", f"embedding_table_{PAPER_64}.json"),
+              needs=_EMBEDDING_DATA, uses_smoke_data=True,
+              note=f"cpu: {SHIPPED_64} (the default) and {PAPER_64} (the paper-faithful model), a file each, on "
+              "fresh grasps no model trained on; ~5 min with out/autoencoder.pt in place, ~15 min training it"),
     Benchmark("localise_grasp", "instance grasping by grasp2vec localisation with retries, beside the paper's "
               "80.8 / 62.9 %", Costs(8, 1500, 4000),
               ("--trials", "2", "--sizes", "64", "--planner-trials", "0", "--ablation-trials", "0", "--curve-trials",
-               "0", "--composite-trials", "1", "--critic-trials", "1", "--workers", "1"),
-              paper=("--trials", "700", "--ablation-trials", "700", "--planner-trials", "700", "--critic-trials", "700",
+               "0", "--composite-trials", "1", "--depth-trials", "1", "--workers", "1"),
+              paper=("--trials", "700", "--ablation-trials", "700", "--planner-trials", "700", "--depth-trials", "700",
                      "--curve-trials", "300",
                      "--composite-trials", "700"), outputs=("localise_grasp.json",),
               note="paper: the paper's 700 trials a cell (300 per other threshold)"),
@@ -144,6 +149,25 @@ BENCHMARKS: tuple[Benchmark, ...] = (
               "today's planner and the privileged scripted grasp", Costs(10, 1140, 1140), ("--bins", "2"),
               outputs=("grasp_hold.json",), has_seed=True,
               note="its default seeds (7000 on) are bins the planner was not designed on"),
+    Benchmark("ablation", "Table 2: instance grasping learned with Algorithm 1, every goal conditioning and label "
+              "scheme", Costs(180, 24_000, 1_380_000), ("--preset", "{preset}", "--work", "{work}/ablation"),
+              cpu=("--preset", "{preset}", "--work", "{work}/ablation"),
+              paper=("--preset", "{preset}", "--work", "{work}/ablation"), outputs=("ablation_{preset}.json",),
+              script_presets=(("cpu", "cpu10k"),), has_seed=True,
+              note="cpu: its preset cpu10k, today's table (~10k grasps a row); its other presets (the older tables "
+              "cpu3k, cpu10k_paper44, cpu10k_fast44: benchmarks/ablation.py --preset P --report) and costs "
+              "(--dry-run) are the script's; cached rows resume"),
+    Benchmark("table2_eval", "Table 2's trials for policies outside its rows: the shipped policy and grasp2vec's "
+              "localisation alone (one grasp)", Costs(40, 1800, 1800),
+              ("headline", "--trials", "2", "--workers", "1"), cpu=("headline",),
+              outputs=("shipped_policies.json", "table2_localiser.json"),
+              note="cpu: evaluations already kept beside the JSONs are read back; its other subcommands "
+              "(hold-weight, proposers, refit: benchmarks/table2_eval.py --help) run alone"),
+    Benchmark("sb3_door", "QT-Opt through SB3 (instance_qtopt: QTOpt + GoalRelabelingReplayBuffer) at instance "
+              "grasping, on Table 2's trials beside its row 8u", Costs(30, 3300, 3300),
+              ("--grasps", "16", "--learning-starts", "8", "--gradient-steps", "2", "--trials", "2"),
+              outputs=("sb3_door.json",), has_seed=True,
+              note="cpu: 3,076 grasps (as a row of the cpu3k table collects), the README's instance_qtopt call"),
     Benchmark("learning_curves", "indiscriminate grasp success against env steps: QT-Opt and DQN beside a random "
               "policy", Costs(8, 1500, 15000),
               ("--steps", "8", "--eval-every", "4", "--eval-episodes", "1", "--random-episodes", "2", "--runs",
@@ -151,26 +175,10 @@ BENCHMARKS: tuple[Benchmark, ...] = (
               paper=("--steps", "20000", "--eval-every", "2000", "--eval-episodes", "100", "--random-episodes", "300",
                      "--workers", "2"), outputs=("learning_curves.json",), has_seed=True,
               note="cpu: --workers 2, as today's JSON was made; paper: 10x the env steps, 100 evaluation episodes"),
-    Benchmark("policy_image_use", "does a learned pose policy read the scene: greedy vs its mean action vs random",
-              Costs(20, 290, 3000), ("--steps", "100", "--learning-starts", "96", "--episodes", "2"),
-              paper=("--steps", "10000", "--episodes", "300"), outputs=("policy_image_use.json",), has_seed=True,
-              note="paper: 10x the grasps, 300 evaluation bins"),
-    Benchmark("pose_critic_offline", "held-out ROC AUC and greedy success of QT-Opt critics trained offline on "
-              "random pose grasps", Costs(18, 1260, 7000),
-              ("--grasps", "50", "--workers", "1", "--steps", "5", "--eval-episodes", "2", "--cache",
-               "{work}/pose_grasps"), paper=("--grasps", "20000", "--steps", "15000", "--eval-episodes", "300"),
-              outputs=("pose_critic_offline.json",),
-              note="cpu: ~9 min once out/pose_grasps holds the grasps (+12 min collecting them); paper: 5x the grasps"),
     Benchmark("distributed_loop", "Algorithm 1's loop: grasps/s and learner updates/s with 1 and 2 collectors "
               "beside the single-process loop", Costs(25, 420, 420),
               ("--bins", "6", "--instance-grasps", "2", "--variants", "inline"),
               outputs=("distributed_loop.json",), has_seed=True),
-    Benchmark("ablation", "Table 2: instance grasping learned with Algorithm 1, every goal conditioning and label "
-              "scheme", Costs(180, 24_000, 1_380_000), ("--preset", "smoke", "--work", "{work}/ablation"),
-              cpu=("--preset", "cpu", "--work", "{work}/ablation"),
-              paper=("--preset", "paper", "--work", "{work}/ablation"), outputs=("ablation_{preset}.json",),
-              has_seed=True, note="its own presets (benchmarks/ablation.py --preset P --dry-run gives the cost); "
-              "cached rows resume"),
 )
 NAMES = tuple(b.name for b in BENCHMARKS)
 _BY_NAME = {b.name: b for b in BENCHMARKS}
@@ -242,7 +250,7 @@ def results_folder(preset: str, benchmark: Benchmark, given: Path | None, smoke_
 
 def make_job(benchmark: Benchmark, preset: str, results: Path, work: Path, seed: int | None) -> Job:
     """The command that runs ``benchmark`` with ``preset``'s arguments."""
-    fill = {"work": str(work), "preset": preset}
+    fill = {"work": str(work), "preset": benchmark.script_preset(preset)}
     args = [a.format(**fill) for a in benchmark.arguments(preset)]
     command = [sys.executable, str(SCRIPTS / f"{benchmark.name}.py"), *args, "--results", str(results)]
     if seed is not None and benchmark.has_seed:

@@ -1,4 +1,4 @@
-"""benchmarks/candidate_coverage.py: the share of a bin's objects the grasp critic's candidates reach."""
+"""benchmarks/studies/candidate_coverage.py: the share of a bin's objects the grasp critic's candidates reach."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks import candidate_coverage
+from benchmarks.studies import candidate_coverage
 
 
 def test_the_shares_count_objects_under_the_candidates_on_evaluation_bins(tmp_path: Path) -> None:

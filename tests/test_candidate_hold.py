@@ -1,4 +1,4 @@
-"""benchmarks/candidate_hold.py: every ranked candidate tried from the bin made afresh, under both physics."""
+"""benchmarks/studies/candidate_hold.py: every ranked candidate tried from the bin made afresh, under both physics."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks import candidate_hold
+from benchmarks.studies import candidate_hold
 
 
 def test_each_rank_is_tried_under_both_physics_and_summarised_from_its_grasps(tmp_path: Path) -> None:

@@ -83,7 +83,7 @@ def test_held_objects_benchmark_merges_models_into_one_json(workdir: Path, tmp_p
         (root / name).symlink_to(workdir / target)
     out = tmp_path / "held.json"
     for name in ("a", "b"):
-        _run(sys.executable, "benchmarks/held_objects_eval.py", "--root", str(root), "--model",
+        _run(sys.executable, "benchmarks/studies/held_objects_eval.py", "--root", str(root), "--model",
              f"{name}={workdir / 'm.pt'}", "--out", str(out))
     models = json.loads(out.read_text())["models"]
     assert set(models) == {"a", "b"} and models["a"]["novel"] == models["b"]["novel"]
@@ -109,7 +109,8 @@ def test_a_model_is_not_evaluated_on_scenes_of_another_size(workdir: Path) -> No
 
 
 def _misses_module() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("localisation_misses", ROOT / "benchmarks" / "localisation_misses.py")
+    spec = importlib.util.spec_from_file_location("localisation_misses",
+                                                  ROOT / "benchmarks" / "studies" / "localisation_misses.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

@@ -1,5 +1,6 @@
-"""benchmarks/goal_critic_study.py: its labels on a hand-made bin (Algorithm 1's rules and every goal of the set),
-its measures on hand-made scores and heatmaps, the goal images' augmentation, and a smoke run on a real collection."""
+"""benchmarks/studies/goal_critic_study.py and its data (goal_critic_data.py): its labels on a hand-made bin
+(Algorithm 1's rules and every goal of the set), its measures on hand-made scores and heatmaps, the goal images'
+augmentation, and a smoke run on a real collection."""
 
 from __future__ import annotations
 
@@ -9,9 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import benchmarks.goal_critic_study as study
+import benchmarks.studies.goal_critic_data as study_data
+import benchmarks.studies.goal_critic_study as study
 from benchmarks.common import roc_auc as auc
-from benchmarks.goal_critic_study import Prepared, augment, cell_top1, held_pairs, label_schemes, top1, tuples_of
+from benchmarks.studies.goal_critic_data import Prepared, cell_top1, held_pairs, label_schemes, top1, tuples_of
+from benchmarks.studies.goal_critic_study import augment
 
 
 def hand_bin() -> Prepared:
@@ -107,8 +110,8 @@ def test_augment_shifts_flips_and_scales_within_range() -> None:
 
 
 def test_smoke_run_collects_trains_and_writes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(study, "DATA", tmp_path / "data")
-    monkeypatch.setattr(study, "BINS_PER_FILE", 1)
+    monkeypatch.setattr(study_data, "DATA", tmp_path / "data")
+    monkeypatch.setattr(study_data, "BINS_PER_FILE", 1)
     out = tmp_path / "study.json"
     study.main(["--collect", "15", "--collect-val", "15", "--workers", "1", "--sizes", "15",
                 "--variants", "pooled_all", "factor_all", "--labels", "oracle", "--steps", "4", "--eval-every", "2",
@@ -116,7 +119,7 @@ def test_smoke_run_collects_trains_and_writes(tmp_path: Path, monkeypatch: pytes
     results = json.loads(out.read_text())
     assert [(r["variant"], r["labels"]) for r in results["runs"]] == [("pooled_all", "oracle"),
                                                                       ("factor_all", "oracle")]
-    data = study.load("train")
+    data = study_data.load("train")
     assert len(data["bin"]) >= 10 and data["mask"].shape[1:] == (64, 64)
     # the factored critic's match head trains on the held grasps' tuples only: those of the same labels (every
     # goal of the set) less the failed grasps'
@@ -129,7 +132,7 @@ def test_smoke_run_collects_trains_and_writes(tmp_path: Path, monkeypatch: pytes
 def test_located_heat_samples_the_grasp_pixels_cell() -> None:
     import torch
 
-    from benchmarks.goal_critic_study import located_heat
+    from benchmarks.studies.goal_critic_study import located_heat
 
     heat = torch.zeros(2, 16, 16)
     heat[:, 5, 9] = 1.0
@@ -141,7 +144,7 @@ def test_located_heat_samples_the_grasp_pixels_cell() -> None:
 def test_grasp_pixels_land_on_the_held_object() -> None:
     """The calibration's projection of a grasp's centre lies where the object it lifted was seen (within the
     objects' size), and the fitted inverse map takes those pixels back to the action."""
-    from benchmarks.goal_critic_study import grasp_pixels, pixel_to_action_map
+    from benchmarks.studies.goal_critic_data import grasp_pixels, pixel_to_action_map
 
     actions = np.array([[-0.5, -0.5, 0.0], [0.0, 0.0, 0.0], [0.6, -0.2, 0.3]], np.float32)
     pixels = grasp_pixels(actions)
@@ -182,7 +185,7 @@ def test_oracle_labels_teach_the_raw_cnn_critic_to_rank_the_goal_first(tmp_path:
     """Offline, on ~1,500 fresh grasps: the study's critic (the batch-normalised goal CNN, every goal of
     the set labelled) trained by the oracle's labels ranks a held grasp's own goal first among its bin's goals far
     above chance (0.38 on these bins; today's flat goal CNN stays there)."""
-    monkeypatch.setattr(study, "DATA", tmp_path / "data")
+    monkeypatch.setattr(study_data, "DATA", tmp_path / "data")
     out = tmp_path / "study.json"
     study.main(["--collect", "1500", "--collect-val", "400", "--workers", "2", "--sizes", "1500",
                 "--variants", "pooled_all", "--labels", "oracle", "--steps", "1200", "--eval-every", "400",

@@ -1,6 +1,6 @@
 """The learner's faster forward pass computes the same function: the critic's trunk against the concatenating
-reference (``benchmarks/learner_speed.py``'s baseline), channels-last training against contiguous, and the pooled
-goal CNN's 32 px reading against a hand-made 2x2 average."""
+reference (``benchmarks/studies/learner_speed.py``'s baseline), channels-last training against contiguous, and the
+pooled goal CNN's 32 px reading against a hand-made 2x2 average."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from benchmarks.learner_speed import ConcatCritic, SyntheticStore, make_learner
+from benchmarks.studies.learner_speed import ConcatCritic, SyntheticStore, make_learner
 from g2v_sb3.instance.critic import GoalGraspCritic, PooledGoalEncoder
 
 

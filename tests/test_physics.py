@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 import g2v_envs  # noqa: F401  (registers the ids)
-from benchmarks import physics_motions, rollout_identity
+from benchmarks.studies import physics_motions, rollout_identity
 from g2v_envs.core import DEFAULT_PHYSICS, PHYSICS, GraspTiming
 from g2v_envs.scripted import scripted_pose_action
 
-RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
+RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "studies" / "results"
 
 
 @pytest.mark.parametrize(("physics", "record"), [("reference", "rollout_identity_reference.json"),

@@ -1,12 +1,12 @@
-"""benchmarks/profile_grasp.py (the phases and leaves add up to the episode's time) and
-benchmarks/rollout_identity.py (a rerun is identical, a changed rollout is caught).
+"""benchmarks/studies/profile_grasp.py (the phases and leaves add up to the episode's time) and
+benchmarks/studies/rollout_identity.py (a rerun is identical, a changed rollout is caught).
 """
 
 from __future__ import annotations
 
 import pytest
 
-from benchmarks import profile_grasp, rollout_identity
+from benchmarks.studies import profile_grasp, rollout_identity
 
 
 @pytest.mark.parametrize("scenario", ["pose", "continuous"])

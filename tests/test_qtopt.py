@@ -431,10 +431,10 @@ def test_spatial_readout_reads_the_cell_the_action_points_at():
 
 @pytest.mark.slow
 def test_qtopt_beats_random_on_indiscriminate_pose_grasping():
-    """The configuration of ``benchmarks/policy_image_use.py --steps 3000 --readout spatial --scene-features grasp2vec
-    --exploration-fraction 0.5 --final-eps 0.3``, which measured greedy 0.50 against random 0.19 (150 bins). The
-    critic's own image tower instead learned little beyond where objects usually lie: 0.29-0.45 against 0.19-0.25
-    across runs of 2,000-4,000 steps (``benchmarks/pose_critic_offline.py`` shows why)."""
+    """The configuration of ``benchmarks/studies/policy_image_use.py --steps 3000 --readout spatial --scene-features
+    grasp2vec --exploration-fraction 0.5 --final-eps 0.3``, which measured greedy 0.50 against random 0.19 (150
+    bins). The critic's own image tower instead learned little beyond where objects usually lie: 0.29-0.45 against
+    0.19-0.25 across runs of 2,000-4,000 steps (``benchmarks/studies/pose_critic_offline.py`` shows why)."""
     import g2v_envs  # noqa: F401
     from g2v_sb3 import Grasp2Vec
 

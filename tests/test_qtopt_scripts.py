@@ -44,19 +44,20 @@ def test_qtopt_instance_example_trains_with_the_relabeling_buffer() -> None:
 def test_the_sb3_door_benchmark_trains_qtopt_and_scores_it_on_table_2s_trials(tmp_path: Path) -> None:
     out = tmp_path / "door.json"
     stdout = _run("benchmarks/sb3_door.py", "--grasps", "16", "--learning-starts", "8", "--gradient-steps", "2",
-                  "--trials", "3", "--scene", "grasp2vec", "--critic", "goal_match", "--out", str(out))
+                  "--trials", "3", "--out", str(out))  # the rest: instance_qtopt's configuration
     run = json.loads(out.read_text())["runs"][0]
     # SB3 trains after each step once learning has started: 16 - 8 steps, 2 gradient steps each
     assert run["grasps"] == 16 and run["updates"] == 2 * (16 - 8)
-    assert run["row"] == "benchmarks/results/ablation_cpu/row_8" and run["proposals"] == "critic"
+    assert run["row"] == "benchmarks/results/ablation_cpu10k/row_8u" and run["proposals"] == "critic"
+    assert run["call"] == "instance_qtopt" and (run["physics"], run["embedding"]) == ("fast", "mixloc32k_64")
     assert run["critic"] == "goal_match" and run["scene"] == "grasp2vec"
-    # the frozen towers through CachedEncoder: 16 updates of 32 tuples drawn from at most 16 stored grasps (each a
+    # the frozen towers through CachedEncoder: 16 updates of 64 tuples drawn from at most 16 stored grasps (each a
     # scene and a goal image), so nearly every image of a batch is one the towers have already seen
     assert run["cache"] and run["cache_hits"] > 10 * run["cache_misses"] > 0
     for name in ("seen", "unseen"):
         cell = run[name]
         assert cell["n"] == 3 and 0.0 <= cell["success"] <= cell["held"] <= 1.0
-        tag = "embedding_pl+es_16_critic_g2vscene_goal_match_x2"
+        tag = "embedding_pl+es_16_critic_g2vscene_goal_match_x2_b64_lr0.001_fast_mixloc32k_64"
         trials = json.loads((tmp_path / "door" / f"trials_{tag}_{name}.json").read_text())
         assert len(trials) == 3 and cell["success"] == sum(t["success"] for t in trials) / 3
         # a success is a held goal, by the simulation's truth

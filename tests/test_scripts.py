@@ -49,35 +49,36 @@ def test_localise_grasp_benchmark_writes_json_and_markdown(tmp_path: Path) -> No
     shipped = f"g2v_sb3/weights/{PRETRAINED_PATH.name}"  # the default 64 px weights, as a file
     _run("benchmarks/localise_grasp.py", "--trials", "2", "--sizes", "64", "--planner-trials", "0",
          "--ablation-trials", "0", "--curve-trials", "1", "--thresholds", "0.9", "--composite-trials", "1",
-         "--critic-trials", "1", "--workers", "1", "--out", str(out),
-         "--candidate", f"same={shipped}", "--candidate-planner", "depth")
+         "--depth-trials", "1", "--workers", "1", "--out", str(out),
+         "--candidate", f"same={shipped}", "--candidate-planner", "critic")
     result = json.loads(out.read_text())
     rows = {(r["config"]["name"], r["config"]["split"]): r for r in result["results"]}
-    assert set(rows) == {(n, s) for n in ("depth_64px", "same", "critic_planner_64px", "threshold_0.90_64px",
+    assert set(rows) == {(n, s) for n in ("default_64px", "same", "depth_planner_64px", "threshold_0.90_64px",
                                           "composite_64px") for s in ("train", "test")}
-    assert rows["critic_planner_64px", "train"]["config"]["planner"] == "critic"
+    assert rows["default_64px", "train"]["config"]["planner"] == "critic"  # LocalisingGrasper's default
+    assert rows["depth_planner_64px", "train"]["config"]["planner"] == "depth"
     for split in ("train", "test"):  # the shipped weights loaded from their file, as the main row: the same trials
-        assert rows["same", split]["trials"] == rows["depth_64px", split]["trials"]
+        assert rows["same", split]["trials"] == rows["default_64px", split]["trials"]
     for r in rows.values():
         assert 0.0 <= r["wrong_kept"] <= 1.0 - r["success"] + 1e-9 and 1.0 <= r["attempts"] <= 5.0
         assert r["success_1_attempt"] <= r["success"]
     table = out.with_suffix(".md").read_text()
-    assert "| depth_64px | 2 / 2 |" in table and "80.8 / 62.9" in table and "51.9 / 42.9" in table
+    assert "| default_64px | 2 / 2 |" in table and "80.8 / 62.9" in table and "51.9 / 42.9" in table
     # a candidate paired against the reference rows of that run, read from its file instead of run again
     again = tmp_path / "again.json"
     _run("benchmarks/localise_grasp.py", "--trials", "2", "--sizes", "--reference", str(out), "--planner-trials", "0",
-         "--ablation-trials", "0", "--curve-trials", "0", "--composite-trials", "0", "--critic-trials", "0",
+         "--ablation-trials", "0", "--curve-trials", "0", "--composite-trials", "0", "--depth-trials", "0",
          "--workers", "1", "--out", str(again), "--candidate-threshold", "0.5",
          "--candidate", f"same={shipped}@0.7",
          f"self_check={shipped},{shipped}@0.7",
-         "--candidate-planner", "depth")
+         "--candidate-planner", "critic")
     rerun = {(r["config"]["name"], r["config"]["split"]): r for r in json.loads(again.read_text())["results"]}
-    assert set(rerun) == {(n, s) for n in ("depth_64px", "same", "self_check") for s in ("train", "test")}
+    assert set(rerun) == {(n, s) for n in ("default_64px", "same", "self_check") for s in ("train", "test")}
     for split in ("train", "test"):  # a keep check by a second copy of the same weights: the same trials
         assert rerun["self_check", split]["config"]["check_model"].endswith(PRETRAINED_PATH.name)
         assert rerun["self_check", split]["trials"] == rerun["same", split]["trials"]
     for split in ("train", "test"):
-        assert rerun["depth_64px", split]["copied_from"] == str(out) and "copied_from" not in rerun["same", split]
+        assert rerun["default_64px", split]["copied_from"] == str(out) and "copied_from" not in rerun["same", split]
         assert rerun["same", split]["config"]["threshold"] == 0.7  # its own threshold wins over the default
         assert rerun["same", split]["trials"] == rows["same", split]["trials"]
     assert "| same | 2 / 2 |" in again.with_suffix(".md").read_text()
