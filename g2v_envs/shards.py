@@ -18,6 +18,12 @@ Triplets are appended as grasps finish and the file is flushed after each, so ki
 grasp in flight. The attribute ``n_triplets`` is the commit mark: rows past it (a write cut short) are dropped on
 the next open.
 
+Every dataset of a shard written since 2026-12-24 carries HDF5's fletcher32 checksum on each chunk; a reopen for
+appending reads every committed record back first and refuses a corrupt shard, and a failed read anywhere names the
+shard, the dataset and the index (:mod:`g2v_envs.shard_checks`, which also diagnoses a file that will not open).
+The layout, and so ``format_version``, is unchanged: older shards read and resume as before, checked by zlib's
+check of their compressed images and the consistency of their ids and bin records.
+
 Example:
     >>> import tempfile, numpy as np
     >>> from pathlib import Path
@@ -50,6 +56,7 @@ from typing import Any
 import h5py
 import numpy as np
 
+from g2v_envs.shard_checks import open_h5, read_rows, verify_records
 from g2v_envs.shard_records import BinRecord, ShardError, ShardInfo, Triplet, TripletBatch, TripletShapes
 
 __all__ = [
@@ -95,13 +102,7 @@ def package_versions() -> dict[str, str]:
 
 
 def _open(path: Path, mode: str) -> h5py.File:
-    try:
-        return h5py.File(path, mode)
-    except OSError as e:
-        hint = ("another process has it open (a collection still running?)" if "lock" in str(e).lower() else
-                "it is corrupt or not HDF5; a shard of an interrupted collection can be deleted, and a rerun with "
-                "the same arguments regenerates the same triplets")
-        raise ShardError(f"{path}: cannot open the shard: {hint} ({e})") from e
+    return open_h5(path, mode)  # a failure diagnosed from what the file and folder are (g2v_envs.shard_checks)
 
 
 def _per_triplet(version: int) -> tuple[str, ...]:
@@ -126,6 +127,10 @@ def _read_info(f: h5py.File, path: Path) -> ShardInfo:
     short = [name for name in per_triplet if f[name].shape[0] < n]
     if n < 0 or short:
         raise ShardError(f"{path}: damaged shard: {n} triplets committed but datasets {short} are shorter")
+    n_bins = int(f.attrs.get("n_bins", 0))
+    short = [f"bins/{b}" for b in _BIN_FIELDS if f[f"bins/{b}"].shape[0] < n_bins]
+    if n_bins < 0 or short:
+        raise ShardError(f"{path}: damaged shard: {n_bins} bins committed but datasets {short} are shorter")
     try:
         config = json.loads(f.attrs["config"])
         versions = json.loads(f.attrs["versions"])
@@ -158,7 +163,8 @@ class ShardWriter:
     def open(
         cls, path: str | Path, config: Mapping[str, Any], shapes: TripletShapes, compression: str | None = "gzip",
     ) -> ShardWriter:
-        """Create a shard, or reopen one written with the same ``config`` to append to it.
+        """Create a shard, or reopen one written with the same ``config`` to append to it, after reading back
+        every record it holds (:func:`~g2v_envs.shard_checks.verify_records`: a corrupt shard is never extended).
 
         Args:
             path: the shard file.
@@ -168,7 +174,8 @@ class ShardWriter:
             compression: lossless HDF5 filter of the image datasets (``"gzip"``, ``"lzf"`` or None).
 
         Raises:
-            ShardError: the file is unreadable, foreign, or was written with another configuration.
+            ShardError: the file is unreadable, foreign, or was written with another configuration; a
+                :class:`~g2v_envs.shard_checks.ShardCorruptError` names the dataset and index of a corrupt record.
         """
         path = Path(path)
         missing = [k for k in REQUIRED_CONFIG if k not in config]
@@ -177,7 +184,7 @@ class ShardWriter:
         stored: dict[str, Any] = json.loads(json.dumps(dict(config)))  # as in the file (tuples become lists)
         if not path.exists():
             cls._create(path, stored, shapes, compression)
-        f = _open(path, "a")
+        f = _open(path, "r+")
         try:
             info = _read_info(f, path)
             if info.format_version < FORMAT_VERSION:
@@ -188,6 +195,8 @@ class ShardWriter:
             sizes = (f["pregrasp"].shape[1], f["outcome"].shape[1], f["bin_objects"].shape[1])
             if sizes != (shapes.image_size, shapes.outcome_size, shapes.n_objects):
                 raise ShardError(f"{path}: holds images/objects of sizes {sizes}, expected {shapes}")
+            verify_records(f, path, info.n_triplets, int(f.attrs.get("n_bins", 0)), info.config, _PER_TRIPLET,
+                           _BIN_FIELDS)
             return cls(f, info)
         except BaseException:
             f.close()
@@ -202,19 +211,19 @@ class ShardWriter:
         with h5py.File(tmp, "w") as f:
             for name, shape in (("pregrasp", (s, s, 3)), ("postgrasp", (s, s, 3)), ("outcome", (o, o, 3))):
                 f.create_dataset(name, (0, *shape), np.uint8, maxshape=(None, *shape), chunks=(1, *shape),
-                                 compression=compression)
+                                 compression=compression, fletcher32=True)
             f.create_dataset("mask", (0, s, s), np.int16, maxshape=(None, s, s), chunks=(1, s, s),
-                             compression=compression)
+                             compression=compression, fletcher32=True)
             scalars: tuple[tuple[str, Any], ...] = (("object_id", np.int64), ("split", _SPLIT_DTYPE),
                                                     ("episode", np.int64), ("grasp", np.int64))
             for name, dtype in scalars:
-                f.create_dataset(name, (0,), dtype, maxshape=(None,), chunks=(256,))
+                f.create_dataset(name, (0,), dtype, maxshape=(None,), chunks=(256,), fletcher32=True)
             for name in ("bin_objects", "held_objects"):
                 f.create_dataset(name, (0, shapes.n_objects), np.int64, maxshape=(None, shapes.n_objects),
-                                 chunks=(256, shapes.n_objects), fillvalue=-1)
+                                 chunks=(256, shapes.n_objects), fillvalue=-1, fletcher32=True)
             bins = f.create_group("bins")
             for name, dtype in zip(_BIN_FIELDS, (np.int64, np.int64, np.int64, np.bool_), strict=True):
-                bins.create_dataset(name, (0,), dtype, maxshape=(None,), chunks=(256,))
+                bins.create_dataset(name, (0,), dtype, maxshape=(None,), chunks=(256,), fletcher32=True)
             f.attrs["format"] = FORMAT
             f.attrs["format_version"] = FORMAT_VERSION
             f.attrs["config"] = json.dumps(config, sort_keys=True)
@@ -394,8 +403,8 @@ class ShardReader:
         f = self.file
         self.info = _read_info(f, path)
         n = self.info.n_triplets
-        self.object_id = np.asarray(f["object_id"][:n], dtype=np.int64)
-        self.split = np.asarray(f["split"][:n]).astype(str)
+        self.object_id = read_rows(f, path, "object_id", slice(0, n)).astype(np.int64)
+        self.split = read_rows(f, path, "split", slice(0, n)).astype(str)
         self.shapes = (f["pregrasp"].shape[1:], f["outcome"].shape[1:], f["bin_objects"].shape[1:])
         self.close()  # reopened on first read: a folder of a thousand shards must not hold a thousand files open
 
@@ -409,13 +418,17 @@ class ShardReader:
     def read(self, rows: np.ndarray) -> dict[str, np.ndarray]:
         """Rows ``rows`` (sorted, unique, committed) of every per-triplet dataset, by dataset name; a version-1
         shard's ``held_objects`` is its ``object_id`` padded with -1.
+
+        Raises:
+            ShardCorruptError: a record fails its checksum or cannot be decoded (naming the dataset and index).
         """
         f = self.file
         if rows.size and np.all(np.diff(rows) == 1):
             sel: slice | np.ndarray = slice(int(rows[0]), int(rows[-1]) + 1)
         else:
             sel = rows
-        out = {name: np.asarray(f[name][sel]) for name in _per_triplet(self.info.format_version) if name != "split"}
+        out = {name: read_rows(f, self.path, name, sel) for name in _per_triplet(self.info.format_version)
+               if name != "split"}
         out["split"] = self.split[rows]
         out["object_id"] = self.object_id[rows]
         if "held_objects" not in out:  # a version-1 shard: the grasped object alone
@@ -428,7 +441,7 @@ class ShardReader:
         """The recorded bins, in order."""
         f = self.file
         m = int(f.attrs.get("n_bins", 0))
-        columns = [f[f"bins/{name}"][:m] for name in _BIN_FIELDS]
+        columns = [read_rows(f, self.path, f"bins/{name}", slice(0, m)) for name in _BIN_FIELDS]
         return [BinRecord(int(e), int(a), int(t), bool(c)) for e, a, t, c in zip(*columns, strict=True)]
 
     def close(self) -> None:

@@ -29,6 +29,13 @@ from g2v_envs.data import TripletDataset
 SHIFT = 4
 
 
+class NoTripletsError(ValueError):
+    """Collection folders that hold no triplet (of the split asked for): a :class:`ValueError` apart from a
+    :class:`~g2v_envs.shards.ShardError` (a broken shard), so that a caller that skips an empty split never hides a
+    corrupt one.
+    """
+
+
 class Triplets(NamedTuple):
     """Grasp triplets as arrays (images uint8 HWC; the rest for evaluation only)."""
 
@@ -64,12 +71,14 @@ def load_triplets(folders: str | Path | Iterable[str | Path], split: str | None 
 
     Raises:
         FileNotFoundError: a folder has no shards.
-        ValueError: the folders hold no triplet (of that split).
+        NoTripletsError: the folders hold no triplet (of that split).
+        ShardError: a shard cannot be opened or read (a :class:`~g2v_envs.shard_checks.ShardCorruptError` names
+            the shard, dataset and index of a record that fails its checksum).
     """
     with TripletDataset(folders, split=split) as data:
         n = len(data) if max_triplets is None else min(len(data), max_triplets)
         if n == 0:
-            raise ValueError(f"{folders}: no triplets{'' if split is None else f' of split {split!r}'} "
+            raise NoTripletsError(f"{folders}: no triplets{'' if split is None else f' of split {split!r}'} "
                              "(a collection with no successful grasp?)")
         sources = [shard_source(info.config) for info in data.shards]
         source = np.array(sources)[data.shard[:n]] if n else np.zeros(0, str)
