@@ -21,7 +21,7 @@ Example:
 
 from __future__ import annotations
 
-import argparse
+import os
 import sys
 import time
 import traceback
@@ -32,8 +32,15 @@ from typing import Any, Protocol
 import gymnasium as gym
 
 import g2v_envs  # noqa: F401  (registers the ids)
-from g2v_envs.cameras import SCENE_CAMERAS
-from g2v_envs.core import PHYSICS
+from g2v_envs.collect_args import (
+    BACKENDS,  # noqa: F401  (re-exported: it was defined here)
+    active_workers,
+    check_backend,
+    check_time_limit,
+    check_workers,
+    exit_with_parent,
+    parser,
+)
 
 # Re-exported: the collector's public names include its policies (they live in g2v_envs.policies).
 from g2v_envs.policies import (  # noqa: F401
@@ -53,6 +60,7 @@ from g2v_envs.protocol import (  # noqa: F401
     bin_seed,
     collect_bin,
 )
+from g2v_envs.shard_checks import FolderError, check_out_folder
 from g2v_envs.shards import (
     SHARD_GLOB,
     BinRecord,
@@ -63,7 +71,6 @@ from g2v_envs.shards import (
     shard_path,
 )
 
-BACKENDS = ("local", "ray")
 # --------------------------------------------------------------------------------------------------------------
 # one worker
 
@@ -244,8 +251,10 @@ class _Progress:
             self._bar.close()
 
 
-def _process_main(out: str, config: CollectConfig, worker: int, queue: Any, time_limit_s: float | None) -> None:
+def _process_main(out: str, config: CollectConfig, worker: int, queue: Any, time_limit_s: float | None,
+                  parent_pid: int) -> None:
     # Entry point of a spawned worker process: report the result (or the error) through the queue.
+    exit_with_parent(parent_pid)  # an orphan would go on writing its shard, and a rerun would be refused
     try:
         queue.put(("done", worker, run_worker(out, config, worker, queue, time_limit_s)))
     except BaseException as e:  # noqa: BLE001 - reported to the parent, which raises
@@ -256,16 +265,17 @@ def _process_main(out: str, config: CollectConfig, worker: int, queue: Any, time
 
 def _run_local(out: Path, config: CollectConfig, progress: _Progress,
                time_limit_s: float | None) -> list[WorkerSummary]:
-    if config.n_workers == 1:
-        return [run_worker(out, config, 0, progress, time_limit_s)]
+    workers = active_workers(config)  # a worker with no share starts no process
+    if len(workers) == 1:
+        return [run_worker(out, config, workers[0], progress, time_limit_s)]
     import multiprocessing as mp
     import queue as queue_module
 
     ctx = mp.get_context("spawn")  # never fork a live PyBullet client (nor anything else)
     q = ctx.Queue()
-    procs = [ctx.Process(target=_process_main, args=(str(out), config, k, q, time_limit_s), daemon=True,
-                         name=f"g2v-collect-{k}") for k in range(config.n_workers)]
-    for p in procs:
+    procs = {k: ctx.Process(target=_process_main, args=(str(out), config, k, q, time_limit_s, os.getpid()),
+                            daemon=True, name=f"g2v-collect-{k}") for k in workers}
+    for p in procs.values():
         p.start()
     results: dict[int, WorkerSummary] = {}
 
@@ -284,7 +294,7 @@ def _run_local(out: Path, config: CollectConfig, progress: _Progress,
                 handle(q.get(timeout=0.5))
             except queue_module.Empty:
                 pass
-            dead = [k for k, p in enumerate(procs) if k not in results and p.exitcode is not None]
+            dead = [k for k, p in procs.items() if k not in results and p.exitcode is not None]
             if dead:  # it may have reported before it exited: read what it left in the queue, then judge
                 deadline = time.monotonic() + 2.0
                 while time.monotonic() < deadline and any(k not in results for k in dead):
@@ -297,11 +307,11 @@ def _run_local(out: Path, config: CollectConfig, progress: _Progress,
                         raise RuntimeError(f"worker {k} exited with code {procs[k].exitcode} without a result; "
                                            "rerun with the same arguments to resume")
     finally:
-        for p in procs:
+        for p in procs.values():
             if p.is_alive() and len(results) < len(procs):
                 p.terminate()
             p.join(timeout=10)
-    return [results[k] for k in range(config.n_workers)]
+    return [results[k] for k in workers]
 
 
 def _run_ray(out: Path, config: CollectConfig, progress: _Progress, time_limit_s: float | None,
@@ -314,14 +324,14 @@ def _run_ray(out: Path, config: CollectConfig, progress: _Progress, time_limit_s
     started = not ray.is_initialized()
     if started:
         if address is None:  # a local cluster of one CPU per worker
-            ray.init(num_cpus=config.n_workers, include_dashboard=False, log_to_driver=False)
+            ray.init(num_cpus=len(active_workers(config)), include_dashboard=False, log_to_driver=False)
         else:
             ray.init(address=address, log_to_driver=False)
     try:
         q = Queue()
         # A retried task resumes its shard, so retries are safe.
         task: Any = ray.remote(num_cpus=1, max_retries=2)(run_worker)
-        pending = [task.remote(str(out), config, k, q, time_limit_s) for k in range(config.n_workers)]
+        pending = [task.remote(str(out), config, k, q, time_limit_s) for k in active_workers(config)]
         refs = list(pending)
         while pending:
             _, pending = ray.wait(pending, num_returns=len(pending), timeout=0.5)
@@ -355,10 +365,15 @@ def check_folder(out: str | Path, config: CollectConfig) -> None:
     for path in sorted(Path(out).glob(SHARD_GLOB)):
         info = read_shard_info(path)
         worker = info.config.get("worker")
-        if not isinstance(worker, int) or not 0 <= worker < config.n_workers or path != shard_path(out, worker):
-            raise ShardError(f"{path}: a shard of worker {worker!r} of {info.config.get('n_workers')!r}, but this "
-                             f"run has {config.n_workers} workers; rerun with --workers "
-                             f"{info.config.get('n_workers')} to resume, or collect into another folder")
+        made_with = info.config.get("n_workers")
+        if not isinstance(worker, int) or not 0 <= worker < config.n_workers:
+            raise ShardError(f"{path}: the shard of worker {worker!r} of a collection made with --workers "
+                             f"{made_with!r}, which this run (--workers {config.n_workers}) has no worker for; "
+                             f"rerun with --workers {made_with!r} to resume it, or collect into another folder")
+        if path != shard_path(out, worker):
+            raise ShardError(f"{path}: holds worker {worker}'s triplets, but worker {worker}'s shard is named "
+                             f"{shard_path(out, worker).name} (a file renamed, or copied from another collection); "
+                             "move it out of the folder, or give it its name")
         check_same_config(path, info.config, config.shard_config(worker))
         if info.n_triplets > config.share(worker):
             raise ShardError(f"{path}: holds {info.n_triplets} triplets, more than this run's share of "
@@ -382,15 +397,18 @@ def collect(
         ray_address: address of a running Ray cluster (``"auto"``); None starts a local one.
 
     Raises:
-        ValueError: on invalid arguments.
-        ShardError: a shard is unreadable, foreign or was written with other arguments.
+        ValueError: on invalid arguments (more workers than :func:`~g2v_envs.collect_args.check_workers` allows, a
+            time limit that is not positive and finite, a Ray address without the Ray backend).
+        FolderError: ``out`` is empty, a file, under a file, or read-only.
+        ShardError: a shard is unreadable, foreign, corrupt or was written with other arguments.
         RuntimeError: a worker failed.
     """
-    if backend not in BACKENDS:
-        raise ValueError(f"backend={backend!r}: expected one of {BACKENDS}")
+    check_backend(backend, ray_address)
+    check_workers(config, backend)
+    check_time_limit(time_limit_s)
     resolve_policy(config.policy)
     gym.make(ENV_ID, **config.env_kwargs()).close()  # the env checks its arguments (it starts no simulator)
-    out = Path(out)
+    out = check_out_folder(out)
     out.mkdir(parents=True, exist_ok=True)
     check_folder(out, config)
     start = time.perf_counter()
@@ -409,36 +427,6 @@ def collect(
 # command line
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="g2v-collect", description="Collect grasp triplets (pre-grasp scene, post-grasp scene, outcome image) "
-        "into HDF5 shards, one per worker. A rerun with the same arguments resumes.",
-    )
-    p.add_argument("--out", required=True, type=Path, help="collection folder")
-    p.add_argument("--n-grasps", required=True, type=int, help="successful grasps (triplets) to collect in all")
-    p.add_argument("--split", default="train", choices=["train", "test"], help="object split")
-    p.add_argument("--workers", default=1, type=int, help="parallel workers (one shard each; part of the seed)")
-    p.add_argument("--seed", default=0, type=int, help="global seed (>= 0)")
-    p.add_argument("--backend", default="local", choices=list(BACKENDS), help="local processes or Ray tasks")
-    p.add_argument("--ray-address", default=None, help="a running Ray cluster (default: start a local one)")
-    p.add_argument("--image-size", default=64, type=int, help="scene image side (pixels)")
-    p.add_argument("--outcome-size", default=None, type=int, help="outcome image side (default: --image-size)")
-    p.add_argument("--n-objects", default=CollectConfig.n_objects, type=int, help="objects per bin")
-    p.add_argument("--object-set", default="paper", choices=["paper", "procedural"])
-    p.add_argument("--after-grasp", default=CollectConfig.after_grasp, choices=["remove", "return"],
-                   help="remove a grasped object or drop it back into the bin")
-    p.add_argument("--grasps-per-bin", default=10, type=int, help="grasp attempts per bin")
-    p.add_argument("--policy", default="scripted", help="'scripted', 'random' or 'package.module:factory'")
-    p.add_argument("--control", default="pose", choices=["pose", "continuous", "discrete"])
-    p.add_argument("--scene-camera", default=CollectConfig.scene_camera, choices=list(SCENE_CAMERAS),
-                   help="scene camera: framed on the tray, or the anchor env's wider view")
-    p.add_argument("--physics", default=CollectConfig.physics, choices=list(PHYSICS),
-                   help="the env's physics ('reference': the one of the figures before 2026-12-23)")
-    p.add_argument("--time-limit", default=None, type=float, help="stop each worker after this many seconds")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    return p
-
-
 def _summary_text(s: CollectSummary) -> str:
     c = s.config
     if s.n_attempts == 0:
@@ -450,7 +438,7 @@ def _summary_text(s: CollectSummary) -> str:
         + (f", {dropped} of them again: their bins were cut short" if dropped else "") + ")",
         f"  {s.n_attempts} grasp attempts, {s.n_attempts - s.n_new} failures, success rate "
         f"{s.success_rate:.2f}; {s.seconds:.1f} s, "
-        f"{3600 * s.n_new / max(s.seconds, 1e-9) / c.n_workers:.0f} triplets per hour per worker",
+        f"{3600 * s.n_new / max(s.seconds, 1e-9) / len(s.workers):.0f} triplets per hour per worker",
     ]
     lines += [f"  {Path(w.shard).name}: {w.n_triplets} triplets ({w.n_new} new, {w.n_attempts} attempts)"
               for w in s.workers]
@@ -459,31 +447,33 @@ def _summary_text(s: CollectSummary) -> str:
 
 def cli(argv: list[str] | None = None) -> None:
     """Console entry point ``g2v-collect``."""
-    parser = _parser()
-    a = parser.parse_args(argv)
+    p = parser()
+    a = p.parse_args(argv)
     if a.n_grasps < 1:
-        parser.error(f"--n-grasps={a.n_grasps}: expected at least 1")
+        p.error(f"--n-grasps={a.n_grasps}: expected at least 1")
     if a.workers < 1:
-        parser.error(f"--workers={a.workers}: expected at least 1")
-    if a.time_limit is not None and a.time_limit <= 0:
-        parser.error(f"--time-limit={a.time_limit}: expected a positive number of seconds")
+        p.error(f"--workers={a.workers}: expected at least 1")
     try:
+        check_time_limit(a.time_limit)
+        check_backend(a.backend, a.ray_address)
         config = CollectConfig(
             n_grasps=a.n_grasps, object_split=a.split, n_workers=a.workers, seed=a.seed, n_objects=a.n_objects,
             image_size=a.image_size, outcome_size=a.outcome_size, object_set=a.object_set,
             after_grasp=a.after_grasp, grasps_per_bin=a.grasps_per_bin, control=a.control, policy=a.policy,
             scene_camera=a.scene_camera, physics=a.physics,
         )
+        check_workers(config, a.backend)
         resolve_policy(config.policy)
         gym.make(ENV_ID, **config.env_kwargs()).close()
-    except ValueError as e:
-        parser.error(str(e))
+        check_out_folder(a.out)
+    except ValueError as e:  # FolderError included
+        p.error(str(e))
     try:
         summary = collect(a.out, config, a.backend, not a.no_progress, a.time_limit, a.ray_address)
-    except ShardError as e:
-        parser.exit(2, f"g2v-collect: error: {e}\n")
-    except (RuntimeError, ValueError) as e:
-        parser.exit(1, f"g2v-collect: error: {e}\n")
+    except (ShardError, FolderError) as e:
+        p.exit(2, f"g2v-collect: error: {e}\n")
+    except (RuntimeError, ValueError, OSError) as e:
+        p.exit(1, f"g2v-collect: error: {e}\n")
     print(_summary_text(summary))
 
 
