@@ -60,7 +60,7 @@ from g2v_envs.protocol import (  # noqa: F401
     bin_seed,
     collect_bin,
 )
-from g2v_envs.shard_checks import FolderError, check_out_folder
+from g2v_envs.shard_checks import FolderError, check_out_folder, check_writable
 from g2v_envs.shards import (
     SHARD_GLOB,
     BinRecord,
@@ -345,7 +345,7 @@ def _run_ray(out: Path, config: CollectConfig, progress: _Progress, time_limit_s
         except ray.exceptions.RayTaskError as e:
             cause = getattr(e, "cause", None)
             if isinstance(cause, ShardError):
-                raise ShardError(str(cause)) from None
+                raise type(cause)(str(cause)) from None  # ShardCorruptError, ShardBusyError, ... as they were
             raise RuntimeError(f"a Ray worker failed: {e}") from None
         while not q.empty():
             progress.put(q.get_nowait())
@@ -357,7 +357,7 @@ def _run_ray(out: Path, config: CollectConfig, progress: _Progress, time_limit_s
 
 def check_folder(out: str | Path, config: CollectConfig) -> None:
     """Check the shards already in ``out`` before any worker starts: each must be readable, ours, written with
-    ``config`` by one of its workers, and hold at most that worker's share.
+    ``config`` by one of its workers, writable, and hold at most that worker's share.
 
     Raises:
         ShardError: naming the first shard that is not.
@@ -375,6 +375,7 @@ def check_folder(out: str | Path, config: CollectConfig) -> None:
                              f"{shard_path(out, worker).name} (a file renamed, or copied from another collection); "
                              "move it out of the folder, or give it its name")
         check_same_config(path, info.config, config.shard_config(worker))
+        check_writable(path)  # every worker opens its shard to append (or to find it complete)
         if info.n_triplets > config.share(worker):
             raise ShardError(f"{path}: holds {info.n_triplets} triplets, more than this run's share of "
                              f"{config.share(worker)} (--n-grasps {config.n_grasps} is smaller than before); use "

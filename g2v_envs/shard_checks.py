@@ -34,7 +34,7 @@ from g2v_envs.shard_records import ShardError
 
 __all__ = [
     "HDF5_SIGNATURE", "FolderError", "ShardBusyError", "ShardCorruptError", "ShardPermissionError",
-    "check_out_folder", "diagnose_open_error", "open_h5", "read_rows", "verify_records",
+    "check_out_folder", "check_writable", "diagnose_open_error", "open_h5", "read_rows", "verify_records",
 ]
 
 #: The eight bytes an HDF5 file starts with (HDF5 also looks at 512, 1024, ... for a user block; shards have none).
@@ -151,6 +151,16 @@ def _superblock_end(head: bytes) -> int | None:
     base = int.from_bytes(head[start:start + width], "little")
     eof = int.from_bytes(head[start + 2 * width:start + 3 * width], "little")
     return base + eof
+
+
+def check_writable(path: Path) -> None:
+    """Refuse, before any worker starts, a shard the collector would have to append to but may not write.
+
+    Raises:
+        ShardPermissionError: the file is read-only for this process.
+    """
+    if not os.access(path, os.W_OK):
+        raise diagnose_open_error(path, "r+", PermissionError(errno.EACCES, "not writable"))
 
 
 # --------------------------------------------------------------------------------------------------------------

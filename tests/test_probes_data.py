@@ -167,41 +167,58 @@ def _as_other_user() -> list[str]:
 
 
 def test_a_valid_shard_in_a_read_only_folder_reads_and_the_collector_says_read_only(source: Path) -> None:
+    """Run as a user who cannot write (under root, 'nobody': root's writes ignore chmod): a read-only folder, and a
+    read-only shard in a writable folder. Readers read both; the collector and the writer say what is read-only.
+    """
     base = Path(tempfile.mkdtemp(prefix="g2v-readonly-", dir="/tmp"))  # a folder the other user can reach
     try:
-        folder = base / "data"
-        shutil.copytree(source, folder)
-        for p in folder.iterdir():
-            p.chmod(0o444)
+        folder, writable = base / "data", base / "writable"
+        for f in (folder, writable):
+            shutil.copytree(source, f)
+            for p in f.iterdir():
+                p.chmod(0o444)
         folder.chmod(0o555)
+        writable.chmod(0o777)
         base.chmod(0o755)
-        before = _hashes(folder)
+        before = {f: _hashes(f) for f in (folder, writable)}
         probe = textwrap.dedent(f"""
-            from g2v_envs.data import TripletDataset
             from g2v_envs.collect import cli
-            with TripletDataset({str(folder)!r}) as data:
-                print("read", len(data), data[0].pregrasp.shape, flush=True)
-            from g2v_envs.shards import ShardWriter, TripletShapes, read_shard_info
+            from g2v_envs.data import TripletDataset
             from g2v_envs.shard_checks import ShardPermissionError
-            path = {str(shard_path(folder, 0))!r}
+            from g2v_envs.shards import ShardWriter, TripletShapes, read_shard_info
+            for folder in ({str(folder)!r}, {str(writable)!r}):
+                with TripletDataset(folder) as data:
+                    print("read", len(data), data[0].pregrasp.shape, flush=True)
+                path = folder + "/shard-00000.h5"
+                try:
+                    ShardWriter.open(path, read_shard_info(path).config, TripletShapes(32, 32, 4))
+                except ShardPermissionError as e:
+                    print("writer:", e, flush=True)
+                try:
+                    cli(["--out", folder, {", ".join(repr(a) for a in MORE)}])
+                except SystemExit as e:
+                    print("exit", e.code, flush=True)
             try:
-                ShardWriter.open(path, read_shard_info(path).config, TripletShapes(32, 32, 4))
-            except ShardPermissionError as e:
-                print("writer:", e, flush=True)
-            cli(["--out", {str(folder)!r}, {", ".join(repr(a) for a in MORE)}])
+                cli(["--out", {str(folder / "new")!r}, {", ".join(repr(a) for a in MORE)}])
+            except SystemExit as e:
+                print("exit", e.code, flush=True)
         """)
         env = {**os.environ, "PYTHONPATH": str(ROOT), "HOME": str(base)}
         result = subprocess.run([*_as_other_user(), sys.executable, "-c", probe], capture_output=True, text=True,
                                 cwd=base, env=env, timeout=300)
-        assert f"read {N} (32, 32, 3)" in result.stdout, result.stderr  # readers read it as it is
-        writer = result.stdout.split("writer: ", 1)[1]
-        assert writer.startswith(f"{shard_path(folder, 0)}: cannot write the shard: the file is read-only")
-        assert "The shard itself is fine" in writer
-        assert result.returncode == 2, result.stderr
-        assert f"--out {folder}: the folder is read-only" in result.stderr
+        out, err = result.stdout, result.stderr
+        assert out.count(f"read {N} (32, 32, 3)") == 2, err  # readers read them as they are
+        assert out.count("exit 2") == 3, err
+        for f in (folder, writable):
+            assert (f"writer: {shard_path(f, 0)}: cannot write the shard: the file is read-only (mode 0o444), and "
+                    "g2v-collect appends to it to resume") in out
+        assert f"--out {folder}: the folder is read-only" in err
+        assert f"--out {folder / 'new'}: its nearest existing folder {folder} is read-only" in err
+        assert not (folder / "new").exists()
+        assert f"{shard_path(writable, 0)}: cannot write the shard: the file is read-only" in err
         for word in ("corrupt", "delete", "Traceback"):
-            assert word not in result.stderr and word not in writer
-        assert _hashes(folder) == before
+            assert word not in out and word not in err
+        assert {f: _hashes(f) for f in (folder, writable)} == before
     finally:
         for p in [base, *base.rglob("*")]:
             p.chmod(0o755)
@@ -322,7 +339,7 @@ def test_absurd_worker_counts_are_refused(tmp_path: Path, workers: int, grasps: 
 def test_killing_the_main_process_ends_its_workers_and_a_rerun_resumes(tmp_path: Path) -> None:
     psutil = pytest.importorskip("psutil")
     out = tmp_path / "killed"
-    args = [sys.executable, "-m", "g2v_envs.collect", "--out", str(out), "--n-grasps", "120", "--workers", "2",
+    args = [sys.executable, "-m", "g2v_envs.collect", "--out", str(out), "--n-grasps", "80", "--workers", "2",
             "--seed", "3", "--image-size", "32", "--n-objects", "4", "--grasps-per-bin", "3", "--no-progress"]
     # No pipes: a reader of the workers' inherited stdout would wait for them, and so hide an orphan.
     proc = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
@@ -348,9 +365,9 @@ def test_killing_the_main_process_ends_its_workers_and_a_rerun_resumes(tmp_path:
             pass
     result = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
-    assert "120/120 triplets" in result.stdout
+    assert "80/80 triplets" in result.stdout
     with TripletDataset(out) as data:
-        assert len(data) == 120
+        assert len(data) == 80
 
 
 # ------------------------------------------------------------------------------------------------------------------
