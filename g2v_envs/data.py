@@ -81,7 +81,10 @@ class TripletDataset:
         object_ids: keep only triplets of these grasped objects.
 
     Raises:
-        ShardError: a shard is unreadable or foreign, or the shards' image sizes differ.
+        ShardError: a shard is unreadable or foreign, or the shards' image sizes differ (a subclass of
+            :mod:`g2v_envs.shard_checks` names the cause: busy, read-only, corrupt); reads raise
+            :class:`~g2v_envs.shard_checks.ShardCorruptError` naming the shard, dataset and index of a record that
+            fails its checksum.
         FileNotFoundError: no shard in the folders.
 
     Example:

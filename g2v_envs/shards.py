@@ -56,7 +56,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from g2v_envs.shard_checks import open_h5, read_rows, verify_records
+from g2v_envs.shard_checks import ShardCorruptError, open_h5, read_rows, verify_records
 from g2v_envs.shard_records import BinRecord, ShardError, ShardInfo, Triplet, TripletBatch, TripletShapes
 
 __all__ = [
@@ -195,8 +195,12 @@ class ShardWriter:
             sizes = (f["pregrasp"].shape[1], f["outcome"].shape[1], f["bin_objects"].shape[1])
             if sizes != (shapes.image_size, shapes.outcome_size, shapes.n_objects):
                 raise ShardError(f"{path}: holds images/objects of sizes {sizes}, expected {shapes}")
-            verify_records(f, path, info.n_triplets, int(f.attrs.get("n_bins", 0)), info.config, _PER_TRIPLET,
-                           _BIN_FIELDS)
+            try:
+                verify_records(f, path, info.n_triplets, int(f.attrs.get("n_bins", 0)), info.config, _PER_TRIPLET,
+                               _BIN_FIELDS)
+            except ShardCorruptError as e:
+                raise ShardCorruptError(f"{e}. The shard was not extended, nor changed: a resume appends only to a "
+                                        "shard whose every record reads back intact") from e
             return cls(f, info)
         except BaseException:
             f.close()

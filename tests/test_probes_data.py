@@ -260,7 +260,7 @@ def test_a_resume_refuses_to_extend_a_shard_with_a_corrupt_record(copy: Path, na
     before = _hashes(copy)
     err = _cli_error(capsys, "--out", str(copy), *MORE)
     assert f"{path}: dataset '{name}'" in err and "index" in err and "fails its checksum" in err
-    assert "move it out of the folder" in err
+    assert "move it out of the folder" in err and "The shard was not extended, nor changed" in err
     assert _hashes(copy) == before
 
 
