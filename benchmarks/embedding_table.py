@@ -54,7 +54,7 @@ from g2v_sb3.representation.metrics import (  # noqa: E402
     retrieve,
 )
 from g2v_sb3.representation.train import recalibrate_batch_norm  # noqa: E402
-from g2v_sb3.representation.triplets import Triplets, load_triplets  # noqa: E402
+from g2v_sb3.representation.triplets import NoTripletsError, Triplets, load_triplets  # noqa: E402
 
 #: Table 1 of the paper, simulation columns.
 PAPER = {"retrieval": {"seen": 0.88, "novel": 0.64}, "localisation": {"seen": 0.96, "novel": 0.77}}
@@ -254,7 +254,7 @@ def compare(args: argparse.Namespace) -> dict[str, Any]:
     for name, split in (("seen", "train"), ("novel", "test")):
         try:
             sets[name] = load_triplets(args.data, split=split)
-        except ValueError:
+        except NoTripletsError:  # no triplet of this split (a broken shard is an error, never skipped)
             continue
     if not sets:
         raise ValueError(f"--data {args.data}: no triplet of the train or test split")
