@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from g2v_sb3.checks import check_non_negative_int, check_positive_int
 from g2v_sb3.representation.embedding import PRETRAINED_PATHS, CheckpointError, Grasp2Vec, Grasp2VecConfig
 from g2v_sb3.representation.metrics import (
     embed_triplets,
@@ -129,8 +131,15 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                         "grasp2vec_small_SIZE_eval.json in the current folder, not inside the installed package)")
     p.add_argument("--pictures", default=None, help="folder for heatmap and retrieval PNGs")
     p.add_argument("--max-triplets", type=int, default=None, help="at most this many triplets a set")
-    p.add_argument("--threads", type=int, default=0)
-    return p.parse_args(argv)
+    p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    a = p.parse_args(argv)
+    try:
+        if a.max_triplets is not None:
+            check_positive_int("--max-triplets", a.max_triplets)
+        check_non_negative_int("--threads", a.threads)
+    except ValueError as e:
+        p.error(str(e))
+    return a
 
 
 def main(args: argparse.Namespace) -> dict[str, Any]:
@@ -174,10 +183,12 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
 
 def cli(argv: Sequence[str] | None = None) -> None:
     """Entry point of ``g2v-eval-embedding``."""
+    args = parse_args(argv)  # argparse's own errors exit with status 2
     try:
-        main(parse_args(argv))
+        main(args)
     except (ValueError, FileNotFoundError, CheckpointError) as e:
-        raise SystemExit(f"g2v-eval-embedding: {e}") from None
+        print(f"g2v-eval-embedding: error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
 
 
 if __name__ == "__main__":

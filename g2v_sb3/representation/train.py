@@ -3,7 +3,9 @@
 Reads a triplet collection into memory, holds out a fraction of its bins for validation, and minimises the
 symmetric n-pairs loss with Adam on random batches of augmented triplets. Writes a checkpoint of the model and the
 optimiser every ``checkpoint_every`` steps (``OUT.resume.pt``; a rerun with ``--resume`` goes on from it, drawing the
-same batches as an uninterrupted run would), TensorBoard scalars (loss, its parts, images/s, validation retrieval),
+same batches as an uninterrupted run would; a rerun without it refuses to overwrite that checkpoint, the model or its
+summary unless told ``--overwrite``, and a resume whose settings differ from the checkpoint's is refused, every
+difference listed), TensorBoard scalars (loss, its parts, images/s, validation retrieval),
 and the final model to ``OUT``.
 
 Example:
@@ -26,7 +28,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 
-from g2v_sb3.checks import check_positive_int
+from g2v_sb3.checks import check_finite, check_non_negative_int, check_positive_int
 from g2v_sb3.representation.embedding import Grasp2Vec, Grasp2VecConfig, to_float_images
 from g2v_sb3.representation.losses import (
     LOCALISATION_TEMPERATURE,
@@ -36,6 +38,12 @@ from g2v_sb3.representation.losses import (
 )
 from g2v_sb3.representation.metrics import embed_triplets, retrieval_accuracy
 from g2v_sb3.representation.triplets import Triplets, augment_triplets, load_triplets, split_by_bin
+from g2v_sb3.runfiles import RunFileError, check_no_clobber, check_same_settings, load_checkpoint
+
+#: Settings a resume may change: where the files go and how the run is watched, and when it stops (``steps``
+#: only under the constant rate: the cosine schedule is drawn over ``steps``). Every other setting changes the run.
+RESUMABLE_CHANGES = ("out", "log_dir", "progress", "threads", "time_limit_s", "val_every", "checkpoint_every")
+ARCHS = ("small", "small-s2", "resnet50")
 
 
 @dataclass(frozen=True)
@@ -100,20 +108,40 @@ class TrainConfig:
     progress: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.data, tuple) or not all(isinstance(d, str) and d for d in self.data):
+            raise ValueError(f"data={self.data!r}: expected a tuple of collection folders")
+        if not isinstance(self.out, str):
+            raise ValueError(f"out={self.out!r}: expected a model file path")
+        if self.arch not in ARCHS:
+            raise ValueError(f"arch={self.arch!r}: expected one of {ARCHS}")
         for name in ("steps", "batch_size", "grasps_per_bin", "checkpoint_every"):
             check_positive_int(name, getattr(self, name))
+        for name in ("val_every", "seed", "threads"):
+            check_non_negative_int(name, getattr(self, name))
         if self.batch_size < 2:
             raise ValueError(f"batch_size={self.batch_size}: the n-pairs loss needs >= 2 grasps a batch")
-        if self.lr <= 0:
+        if not check_finite("lr", self.lr) > 0:
             raise ValueError(f"lr={self.lr}: expected > 0")
         if self.lr_schedule not in ("constant", "cosine"):
             raise ValueError(f"lr_schedule={self.lr_schedule!r}: expected 'constant' or 'cosine'")
-        if not (math.isfinite(self.localisation_weight) and self.localisation_weight >= 0):
-            raise ValueError(f"localisation_weight={self.localisation_weight}: expected a finite value >= 0")
-        if not self.localisation_temperature > 0:
+        for name in ("reg_lambda", "localisation_weight"):
+            if not check_finite(name, getattr(self, name)) >= 0:
+                raise ValueError(f"{name}={getattr(self, name)}: expected a finite value >= 0")
+        if not check_finite("localisation_temperature", self.localisation_temperature) > 0:
             raise ValueError(f"localisation_temperature={self.localisation_temperature}: expected > 0")
-        if not 0.0 <= self.val_fraction < 1.0:
+        if not 0.0 <= check_finite("val_fraction", self.val_fraction) < 1.0:
             raise ValueError(f"val_fraction={self.val_fraction}: expected 0 <= val_fraction < 1")
+        if self.max_triplets is not None:
+            check_positive_int("max_triplets", self.max_triplets)
+        if self.time_limit_s is not None and not check_finite("time_limit_s", self.time_limit_s) > 0:
+            raise ValueError(f"time_limit_s={self.time_limit_s}: expected a positive number of seconds, or None")
+
+    def run_settings(self) -> dict[str, Any]:
+        """The settings a resume must share with the run it goes on from (the data as absolute paths)."""
+        d = asdict(self)
+        d["data"] = [str(Path(p).resolve()) for p in self.data]
+        ignore = RESUMABLE_CHANGES + (("steps",) if self.lr_schedule == "constant" else ())
+        return {k: v for k, v in d.items() if k not in ignore}
 
 
 class TrainResult(NamedTuple):
@@ -125,6 +153,30 @@ class TrainResult(NamedTuple):
 
 def _resume_path(out: Path) -> Path:
     return out.with_name(out.name + ".resume.pt")
+
+
+def run_files(out: str | Path) -> tuple[Path, Path, Path]:
+    """The files a run writes: the model (``out``), its resume checkpoint and its JSON summary."""
+    out = Path(out)
+    return out, _resume_path(out), out.with_name(out.name + ".json")
+
+
+def check_out(config: TrainConfig, resume: bool, overwrite: bool) -> None:
+    """Refuse, before anything is read or trained, an ``out`` that cannot be written, a fresh run over files an
+    earlier run made (unless ``overwrite``), and ``resume`` together with ``overwrite``.
+    """
+    out = Path(config.out)
+    if not config.out or out.is_dir() or config.out.endswith(os.sep):
+        raise ValueError(f"out={config.out!r}: expected the path of a model file (.pt), not a folder")
+    for parent in out.parents:
+        if parent.exists() and not parent.is_dir():
+            raise ValueError(f"out={config.out!r}: {parent} is a file, not a folder")
+    if resume and overwrite:
+        raise ValueError("--resume and --overwrite: expected one of them (go on from the checkpoint, or start again)")
+    if not resume and not overwrite:
+        check_no_clobber(run_files(out), "g2v-train-embedding",
+                         "rerun with --resume to go on from the checkpoint, with --overwrite to start again, or "
+                         "with another --out")
 
 
 def _batch(data: Triplets, idx: np.ndarray, augment: bool, g: torch.Generator,
@@ -209,14 +261,30 @@ def recalibrate_batch_norm(model: Grasp2Vec, data: Triplets, batch_size: int, se
         m.momentum = momentum
 
 
-def train(config: TrainConfig, resume: bool = False) -> TrainResult:
+def train(config: TrainConfig, resume: bool = False, overwrite: bool = False) -> TrainResult:
     """Train a model as ``config`` says (see :class:`TrainConfig`); with ``resume``, go on from ``OUT.resume.pt``.
 
+    Args:
+        config: the run's settings.
+        resume: go on from ``OUT.resume.pt`` (its settings must be ``config``'s, but for
+            :data:`RESUMABLE_CHANGES`).
+        overwrite: a fresh run may replace the files of an earlier one (refused without it).
+
     Raises:
-        FileNotFoundError: a data folder has no shards, or ``resume`` without a checkpoint.
-        ValueError: the data holds fewer training triplets than a batch.
+        FileNotFoundError: a data folder has no shards.
+        ValueError: the data holds fewer training triplets than a batch; ``out`` is a folder;
+            :class:`~g2v_sb3.runfiles.RunFileError`: a fresh run over an earlier run's files, a resume without a
+            checkpoint, an unreadable one, or one made with other settings (each difference named).
     """
+    check_out(config, resume, overwrite)
     out = Path(config.out)
+    ck: dict[str, Any] | None = None
+    if resume:
+        ck = load_checkpoint(_resume_path(out), "resume checkpoint (--resume)")
+        saved = ck.get("settings") if isinstance(ck, dict) else None
+        if saved is not None:  # checkpoints written before runs saved their settings cannot be compared
+            check_same_settings(_resume_path(out), saved, config.run_settings(),
+                                "resume with the saved settings, or train into another --out")
     if config.threads:
         torch.set_num_threads(config.threads)
     data = load_triplets(config.data, split="train", max_triplets=config.max_triplets)
@@ -236,16 +304,16 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
     rng = np.random.default_rng(config.seed)
     sample = BatchSampler(train_data.bin_key, config.batch_size, config.grasps_per_bin)
     step, elapsed, history = 0, 0.0, []
-    if resume:
-        path = _resume_path(out)
-        if not path.is_file():
-            raise FileNotFoundError(f"--resume: no checkpoint at {path}")
-        ck = torch.load(path, map_location="cpu", weights_only=False)
-        model.load_state_dict(ck["model"])
-        optimizer.load_state_dict(ck["optimizer"])
-        g.set_state(ck["generator"])
-        rng.bit_generator.state = ck["rng"]
-        step, elapsed, history = ck["step"], ck["elapsed"], ck["history"]
+    if ck is not None:
+        try:
+            model.load_state_dict(ck["model"])
+            optimizer.load_state_dict(ck["optimizer"])
+            g.set_state(ck["generator"])
+            rng.bit_generator.state = ck["rng"]
+            step, elapsed, history = ck["step"], ck["elapsed"], ck["history"]
+        except (KeyError, TypeError, RuntimeError, ValueError) as e:
+            raise RunFileError(f"{_resume_path(out)}: not a resume checkpoint of this model ({e}); train into "
+                               "another --out, or rerun with --overwrite to start again") from e
     writer = None
     if config.log_dir:
         from torch.utils.tensorboard import SummaryWriter
@@ -307,7 +375,8 @@ def train(config: TrainConfig, resume: bool = False) -> TrainResult:
             bar.update(1)
         is_late = config.time_limit_s is not None and time.perf_counter() - start > config.time_limit_s
         if step % config.checkpoint_every == 0 or step == config.steps or is_late:
-            _save_resume(out, model, optimizer, g, rng, step, time.perf_counter() - start, history)
+            _save_resume(out, model, optimizer, g, rng, step, time.perf_counter() - start, history,
+                         config.run_settings())
         if is_late:
             break
     if bar is not None:
@@ -342,16 +411,18 @@ def _init_from(path: str, config: Grasp2VecConfig) -> Grasp2Vec:
 
 
 def _save_resume(out: Path, model: Grasp2Vec, optimizer: torch.optim.Optimizer, g: torch.Generator,
-                 rng: np.random.Generator, step: int, elapsed: float, history: list[dict[str, Any]]) -> None:
+                 rng: np.random.Generator, step: int, elapsed: float, history: list[dict[str, Any]],
+                 settings: dict[str, Any]) -> None:
     path = _resume_path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     torch.save({"model": model.state_dict(), "optimizer": optimizer.state_dict(), "generator": g.get_state(),
-                "rng": rng.bit_generator.state, "step": step, "elapsed": elapsed, "history": history}, tmp)
+                "rng": rng.bit_generator.state, "step": step, "elapsed": elapsed, "history": history,
+                "settings": settings}, tmp)
     os.replace(tmp, path)
 
 
-def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, bool]:
+def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, bool, bool]:
     """The command line of ``g2v-train-embedding``."""
     p = argparse.ArgumentParser(prog="g2v-train-embedding", description=__doc__.split("\n\n")[0])
     p.add_argument("--data", nargs="+", required=True, help="collection folder(s) from g2v-collect")
@@ -379,31 +450,39 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[TrainConfig, bool]:
     p.add_argument("--log-dir", default=None, help="TensorBoard folder (default: OUT without suffix + _tb)")
     p.add_argument("--max-triplets", type=int, default=None)
     p.add_argument("--time-limit", type=float, default=None, help="stop after this many seconds")
-    p.add_argument("--resume", action="store_true", help="go on from OUT.resume.pt")
+    p.add_argument("--resume", action="store_true", help="go on from OUT.resume.pt (with the same settings)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="start again over OUT, OUT.resume.pt and OUT.json of an earlier run (refused without it)")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
+    if not a.out:
+        p.error("--out='': expected the path of a model file (.pt)")
     log_dir = a.log_dir if a.log_dir is not None else str(Path(a.out).with_suffix("")) + "_tb"
-    config = TrainConfig(
-        data=tuple(a.data), out=a.out, arch=a.arch, steps=a.steps, batch_size=a.batch_size,
-        grasps_per_bin=a.grasps_per_bin, lr=a.lr,
-        lr_schedule=a.lr_schedule, reg_lambda=a.reg_lambda,
-        localisation_weight=a.localisation_weight, localisation_temperature=a.localisation_temperature,
-        init=a.init, augment=not a.no_augment,
-        flip_scenes_together=not a.authors_flips,
-        val_fraction=a.val_fraction, val_every=a.val_every, checkpoint_every=a.checkpoint_every, seed=a.seed,
-        threads=a.threads, log_dir=log_dir, max_triplets=a.max_triplets, time_limit_s=a.time_limit,
-        progress=not a.no_progress,
-    )
-    return config, bool(a.resume)
+    try:
+        config = TrainConfig(
+            data=tuple(a.data), out=a.out, arch=a.arch, steps=a.steps, batch_size=a.batch_size,
+            grasps_per_bin=a.grasps_per_bin, lr=a.lr,
+            lr_schedule=a.lr_schedule, reg_lambda=a.reg_lambda,
+            localisation_weight=a.localisation_weight, localisation_temperature=a.localisation_temperature,
+            init=a.init, augment=not a.no_augment,
+            flip_scenes_together=not a.authors_flips,
+            val_fraction=a.val_fraction, val_every=a.val_every, checkpoint_every=a.checkpoint_every, seed=a.seed,
+            threads=a.threads, log_dir=log_dir, max_triplets=a.max_triplets, time_limit_s=a.time_limit,
+            progress=not a.no_progress,
+        )
+    except ValueError as e:
+        p.error(str(e))
+    return config, bool(a.resume), bool(a.overwrite)
 
 
 def cli(argv: Sequence[str] | None = None) -> None:
     """Entry point of ``g2v-train-embedding``."""
+    config, resume, overwrite = parse_args(argv)  # argparse's own errors exit with status 2
     try:
-        config, resume = parse_args(argv)
-        result = train(config, resume)
+        result = train(config, resume, overwrite)
     except (ValueError, FileNotFoundError) as e:
-        raise SystemExit(f"g2v-train-embedding: {e}") from None
+        print(f"g2v-train-embedding: error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
     s = result.summary
     print(f"g2v-train-embedding: {s['steps']} steps in {s['wall_s']:.0f} s ({s['images_per_s']:.0f} images/s, "
           f"{s['threads']} threads); final loss {s['final_loss']:.3f}; validation retrieval "
@@ -411,4 +490,4 @@ def cli(argv: Sequence[str] | None = None) -> None:
           f"on {s['val_triplets']} held-out grasps -> {config.out}")
 
 
-__all__ = ["BatchSampler", "TrainConfig", "TrainResult", "cli", "train"]
+__all__ = ["RESUMABLE_CHANGES", "BatchSampler", "TrainConfig", "TrainResult", "check_out", "cli", "run_files", "train"]
