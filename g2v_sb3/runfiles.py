@@ -112,9 +112,13 @@ class FolderLock:
         """Take the lock, or raise :class:`FolderBusy` naming the folder and the process holding it."""
         import fcntl
 
-        self.folder.mkdir(parents=True, exist_ok=True)
         path = self.folder / ".lock"
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as e:
+            raise RunFileError(f"{self.folder}: cannot write the run's folder ({e.strerror}); expected a folder "
+                               "this user can write") from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

@@ -8,16 +8,23 @@ goal on the shipped embedding.
 from __future__ import annotations
 
 import hashlib
+import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 import torch
 
 from g2v_envs.collect import CollectConfig, collect
+from g2v_sb3.instance.algorithm1 import LoopConfig, run_loop
+from g2v_sb3.instance.algorithm1.learner import Diverged
+from g2v_sb3.instance.algorithm1.pool import CollectorDied
 from g2v_sb3.representation import evaluate as evaluate_cli
 from g2v_sb3.representation import train as train_cli
 from g2v_sb3.representation.train import TrainConfig, train
-from g2v_sb3.runfiles import RunFileError
+from g2v_sb3.reward.labels import LabelScheme
+from g2v_sb3.runfiles import FolderBusy, RunFileError
 
 torch.set_num_threads(1)
 
@@ -119,3 +126,126 @@ def test_eval_cli_refuses_a_max_triplets_below_one(n: str, tmp_path: Path,
     status, err = _cli(evaluate_cli.cli, ["--model", "pretrained", "--data", str(tmp_path), "--max-triplets", n],
                        capsys)
     assert status == 2 and f"--max-triplets={n}: expected an integer >= 1" in err
+
+
+# -- Algorithm 1: every setting checked, a diverged critic stops the run, one process a folder, named files ----
+
+#: A loop of one or two one-bin chunks (as tests/test_algorithm1.py's), a batch small enough to train on its grasps.
+TINY = {"bins": 1, "bins_per_chunk": 1, "goal_tries": 4, "n_goals": 3, "instance_grasps": 3, "steps_per_grasp": 1.0,
+        "batch_size": 2, "validate_every": 1, "val_trials": 2, "eval_trials": 2, "goals_per_eval_bin": 2,
+        "cem": (16, 4, 2), "conditioning": "embedding", "labels": LabelScheme(pl=True, es=True)}
+NAN, INF = float("nan"), float("inf")
+
+
+@pytest.mark.parametrize(("setting", "value", "expected"), [
+    ("lr", INF, "lr=inf: expected a finite number"),
+    ("lr", NAN, "lr=nan: expected a finite number"),
+    ("refit_lr", -INF, "refit_lr=-inf: expected a finite number"),
+    ("steps_per_grasp", NAN, "steps_per_grasp=nan: expected a finite number"),
+    ("explore_final", NAN, "explore_final=nan: expected a probability in [0, 1]"),
+    ("cem", (64, 6), "cem=(64, 6): expected (samples, elites, iterations)"),
+    ("cem", "64,6,3", "cem='64,6,3': expected (samples, elites, iterations)"),
+    ("cem", (64, 100, 3), "cem=(64, 100, 3): n_elites=100: expected an integer in [2, n_samples=64]"),
+    ("n_proposals", 0, "n_proposals=0: expected an integer >= 1"),
+    ("seed", "a", "seed='a': expected an integer >= 0"),
+    ("seed", -1, "seed=-1: expected an integer >= 0"),
+    ("image_size", 64.0, "image_size=64.0: expected an integer >= 1"),
+    ("selection", "best", "selection='best': expected one of ('cem', 'proposals')"),
+    ("ae_steps", 0, "ae_steps=0: expected an integer >= 1"),
+])
+def test_loop_config_names_every_bad_setting(setting: str, value: object, expected: str) -> None:
+    with pytest.raises(ValueError) as e:
+        LoopConfig(**{setting: value})  # type: ignore[arg-type]
+    assert str(e.value).startswith(expected)
+
+
+def test_a_saved_configs_cem_list_still_reads_as_its_tuple() -> None:
+    config = LoopConfig(cem=(16, 4, 2))
+    assert LoopConfig.from_dict(config.to_dict()) == config and LoopConfig(cem=[16, 4, 2]).cem == (16, 4, 2)  # type: ignore[arg-type]
+
+
+def test_a_diverged_critic_stops_the_run_and_keeps_its_last_good_state(tmp_path: Path) -> None:
+    """Chunk 1 learns at a sane rate and is validated (best.pt, state.pt); chunk 2's refit runs at 1e36 and
+    diverges: the run stops naming the rate, and the files of chunk 1 are left as they were."""
+    out = tmp_path / "run"
+    config = LoopConfig(**{**TINY, "bins": 2}, refit_steps=5, refit_lr=1e36)
+    run_loop(config, out, workers=0, stop_after_chunks=1, log=None)
+    kept = {k: v for k, v in _hashes(out).items() if k in ("state.pt", "best.pt")}
+    assert set(kept) == {"state.pt", "best.pt"}
+    with pytest.raises(Diverged) as e:
+        run_loop(config, out, workers=0, log=None)
+    message = str(e.value)
+    assert "chunk 2 of 2" in message and "refit_lr=1e+36" in message and "the run diverged" in message
+    assert f"{out / 'state.pt'} keeps the state after chunk 1" in message
+    assert {k: v for k, v in _hashes(out).items() if k in kept} == kept
+    assert not (out / "result.json").exists()
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[BaseException]]:
+    """A tiny run to its end, its log trying a second run_loop on its folder while it holds it."""
+    out = tmp_path_factory.mktemp("loop") / "run"
+    config = LoopConfig(**TINY)
+    refused: list[BaseException] = []
+
+    def log(line: str) -> None:
+        try:
+            run_loop(config, out, workers=0, log=None)
+        except FolderBusy as e:
+            refused.append(e)
+
+    run_loop(config, out, workers=0, log=log)
+    return out, refused
+
+
+def test_a_second_run_loop_on_a_folder_in_use_is_refused(finished_run: tuple[Path, list[BaseException]]) -> None:
+    out, refused = finished_run
+    assert refused, "the second run_loop was not refused"
+    assert all(f"{out}: another run_loop is writing this folder (process " in str(e) for e in refused)
+    assert (out / "result.json").exists()  # the first went on to its end
+    assert run_loop(LoopConfig(**TINY), out, workers=0, log=None) == json.loads((out / "result.json").read_text())
+
+
+@pytest.mark.parametrize(("name", "expected"), [("state.pt", "cannot read the run's state"),
+                                                ("chunks/chunk_0000.pt", "cannot read the chunk 0's grasps"),
+                                                ("best.pt", "cannot read the run's best critic"),
+                                                ("config.json", "cannot read the run's settings")])
+def test_a_damaged_file_of_a_run_is_named(finished_run: tuple[Path, list[BaseException]], name: str,
+                                          expected: str) -> None:
+    out, _ = finished_run
+    result = (out / "result.json").read_bytes()
+    (out / "result.json").unlink()  # the run killed as it evaluated: the rerun reads all its files again
+    path = out / name
+    good = path.read_bytes()
+    try:
+        path.write_bytes(good[: len(good) // 2] if name.endswith(".pt") else b"{not json")
+        before = _hashes(out)
+        with pytest.raises(RunFileError) as e:
+            run_loop(LoopConfig(**TINY), out, workers=0, log=None)
+        assert str(e.value).startswith(f"{path}: {expected}")
+        assert _hashes(out) == before
+    finally:
+        path.write_bytes(good)
+        (out / "result.json").write_bytes(result)
+
+
+def test_a_config_json_of_other_settings_is_named_with_every_difference(tmp_path: Path) -> None:
+    (tmp_path / "config.json").write_text(json.dumps([1, 2]))
+    with pytest.raises(RunFileError, match=r"config\.json: not the settings of an Algorithm 1 run"):
+        run_loop(LoopConfig(**TINY), tmp_path, workers=0, log=None)
+    (tmp_path / "config.json").write_text(json.dumps(LoopConfig(**TINY, seed=3, lr=1e-2).to_dict()))
+    with pytest.raises(RunFileError, match=r"other settings \(lr=0\.01, not 0\.001; seed=3, not 0\)"):
+        run_loop(LoopConfig(**TINY), tmp_path, workers=0, log=None)
+
+
+def test_run_loop_at_a_scripts_top_level_says_to_guard_it(tmp_path: Path) -> None:
+    script = tmp_path / "unguarded.py"
+    script.write_text("import sys\nfrom g2v_sb3.instance.algorithm1 import LoopConfig, run_loop\n"
+                      "from g2v_sb3.reward.labels import LabelScheme\n"
+                      f"run_loop(LoopConfig(**{ {k: v for k, v in TINY.items() if k != 'labels'} !r}, "
+                      "labels=LabelScheme(pl=True, es=True)), sys.argv[1], workers=1, log=None)\n")
+    done = subprocess.run([sys.executable, str(script), str(tmp_path / "run")], capture_output=True, text=True,
+                          timeout=600, cwd=tmp_path)
+    assert done.returncode != 0
+    assert "CollectorDied" in done.stderr and 'put that call under `if __name__ == "__main__":`' in done.stderr
+    assert CollectorDied.__name__ in done.stderr

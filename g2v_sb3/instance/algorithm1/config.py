@@ -17,15 +17,17 @@ import torch
 
 from g2v_envs.core import DEFAULT_PHYSICS, PHYSICS
 from g2v_envs.shards import ADDED_SETTINGS
-from g2v_sb3.checks import check_positive_int, check_probability
+from g2v_sb3.checks import check_finite, check_non_negative_int, check_positive_int, check_probability
 from g2v_sb3.instance.critic import (
     CONDITIONINGS,
     GOAL_ENCODERS,
     PROPOSERS,
     SCENES,
+    SELECTIONS,
     GoalGraspCritic,
     InstanceGraspPolicy,
 )
+from g2v_sb3.qtopt.cem import check_cem_settings
 from g2v_sb3.representation.embedding import DEFAULT_EMBEDDINGS, LEGACY_EMBEDDINGS, Grasp2Vec, check_embedding_name
 from g2v_sb3.reward.labels import LabelScheme
 
@@ -48,9 +50,9 @@ RECIPES: dict[str, dict[str, Any]] = {
     "10k": {"bins": 650, "bins_per_chunk": 10, "validate_every": 13, "val_trials": 90, "eval_trials": 300,
             "steps_per_grasp": 1.0, "refit_steps": 4500, "eval_proposer": "critic"},
 }
-_POSITIVE_INTS = ("goal_image_size", "bins", "bins_per_chunk", "goal_tries", "n_goals", "instance_grasps",
+_POSITIVE_INTS = ("image_size", "goal_image_size", "bins", "bins_per_chunk", "goal_tries", "n_goals", "instance_grasps",
                   "batch_size", "validate_every", "val_trials", "eval_trials", "goals_per_eval_bin", "n_objects",
-                  "refit_threads")
+                  "refit_threads", "n_proposals", "ae_bins", "ae_steps")
 _PROBABILITIES = ("explore_initial", "explore_final", "explore_fraction", "random_eps")
 
 
@@ -186,6 +188,31 @@ class LoopConfig:
     embedding: str | None = None
 
     def __post_init__(self) -> None:
+        # Every setting is checked, types first (a NaN, an inf, a string where a number goes, a malformed cem are
+        # refused here, by name, not met later as a diverged critic or a traceback).
+        for name in _POSITIVE_INTS:
+            check_positive_int(name, getattr(self, name))
+        check_non_negative_int("seed", self.seed)
+        check_non_negative_int("refit_steps", self.refit_steps)
+        for name in _PROBABILITIES:
+            check_probability(name, getattr(self, name))
+        for name in ("lr", "refit_lr"):
+            if not check_finite(name, getattr(self, name)) > 0:
+                raise ValueError(f"{name}={getattr(self, name)!r}: expected a finite number > 0")
+        if not check_finite("steps_per_grasp", self.steps_per_grasp) >= 0:
+            raise ValueError(f"steps_per_grasp={self.steps_per_grasp!r}: expected a finite number >= 0")
+        cem = self.cem
+        if isinstance(cem, list):  # a saved run's JSON form
+            cem = tuple(cem)
+            object.__setattr__(self, "cem", cem)
+        if not isinstance(cem, tuple) or len(cem) != 3:
+            raise ValueError(f"cem={self.cem!r}: expected (samples, elites, iterations)")
+        try:
+            check_cem_settings(*cem)
+        except ValueError as e:
+            raise ValueError(f"cem={self.cem!r}: {e}") from None
+        if self.selection not in SELECTIONS:
+            raise ValueError(f"selection={self.selection!r}: expected one of {SELECTIONS}")
         if self.embedding is None and self.image_size in DEFAULT_EMBEDDINGS:
             object.__setattr__(self, "embedding", DEFAULT_EMBEDDINGS[self.image_size])
         check_embedding_name(self.embedding, self.image_size)
@@ -225,16 +252,6 @@ class LoopConfig:
             raise ValueError(f"physics={self.physics!r}: expected one of {sorted(PHYSICS)}")
         if not isinstance(self.composite, bool):
             raise ValueError(f"composite={self.composite!r}: expected True or False")
-        for name in _POSITIVE_INTS:
-            check_positive_int(name, getattr(self, name))
-        for name in _PROBABILITIES:
-            check_probability(name, getattr(self, name))
-        if isinstance(self.refit_steps, bool) or not isinstance(self.refit_steps, int) or self.refit_steps < 0:
-            raise ValueError(f"refit_steps={self.refit_steps!r}: expected an integer >= 0")
-        if not self.refit_lr > 0:
-            raise ValueError(f"refit_lr={self.refit_lr!r}: expected > 0")
-        if self.steps_per_grasp < 0 or self.lr <= 0:
-            raise ValueError(f"steps_per_grasp={self.steps_per_grasp!r}, lr={self.lr!r}: expected >= 0 and > 0")
 
     @classmethod
     def recipe(cls, key: str = "10k", conditioning: str = "embedding", labels: LabelScheme | None = None,
@@ -304,6 +321,8 @@ class LoopConfig:
         """A saved :meth:`to_dict` with the settings added since it was saved filled in with their defaults (as
         :meth:`from_dict` reads them), for comparing a saved run's settings with a new one's.
         """
+        if not isinstance(d, dict):
+            raise ValueError(f"{d!r}: expected a dict of LoopConfig settings")
         return {**cls().to_dict(), **_added_settings(d), **d}
 
     @classmethod
@@ -313,14 +332,18 @@ class LoopConfig:
         Raises:
             ValueError: a dict without these settings (e.g. a run saved before runs named their settings).
         """
+        if not isinstance(d, dict):
+            raise ValueError(f"{d!r}: expected a dict of LoopConfig settings")
         d = {**_added_settings(d), **d}
         unknown = sorted(set(d) - {f.name for f in dataclasses.fields(cls)})
         if unknown:
             raise ValueError(f"settings {unknown} are not LoopConfig fields: a run saved by another version "
                              "(before runs named their conditioning and labels); rerun it")
-        d["cem"] = tuple(d["cem"])
         if isinstance(d.get("labels"), dict):
-            d["labels"] = LabelScheme(**d["labels"])
+            try:
+                d["labels"] = LabelScheme(**d["labels"])
+            except TypeError as e:
+                raise ValueError(f"labels={d['labels']!r}: not a LabelScheme's settings ({e})") from None
         return cls(**d)
 
     def learning_rate(self, chunk: int) -> float:

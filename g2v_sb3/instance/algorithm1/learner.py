@@ -26,6 +26,10 @@ LABEL_KINDS = {int(Label.COMMANDED): "commanded", int(Label.POSTHOC): "posthoc",
                3: "goal_set"}
 
 
+class Diverged(ValueError):
+    """The critic's loss or weights stopped being finite (a learning rate too high for the run, most often)."""
+
+
 class TupleStore:
     """Algorithm 1's replay buffer: grasps (scene input, action), goals (images, unit embeddings, what they show)
     and the labelled ``(grasp, goal, reward)`` tuples, each stored once.
@@ -183,12 +187,25 @@ class Learner:
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=c.precision == "bfloat16"):
             logits = self.critic(scene, torch.from_numpy(actions[grasp]), goal_input)
         loss = F.binary_cross_entropy_with_logits(logits.float(), torch.from_numpy(t_reward[idx]))
+        value = float(loss.item())
+        if not np.isfinite(value):  # before the step: the weights are still the last finite ones
+            raise Diverged(f"the critic's loss is {value} at update {self.n_updates + 1} (lr={c.lr}, "
+                           f"refit_lr={c.refit_lr}): the run diverged; expected a finite loss (try a lower rate)")
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(self.critic.parameters(), 10.0)
         self.optimizer.step()
         self.n_updates += 1
-        return float(loss.item())
+        return value
+
+    def check_finite(self) -> None:
+        """Raise :class:`Diverged` naming the first of the critic's weights that is not finite."""
+        for name, p in self.critic.state_dict().items():
+            if p.is_floating_point() and not bool(torch.isfinite(p).all()):
+                c = self.config
+                raise Diverged(f"the critic's weight {name!r} is not finite after update {self.n_updates} "
+                               f"(lr={c.lr}, refit_lr={c.refit_lr}): the run diverged; expected finite weights "
+                               "(try a lower rate)")
 
     def refit(self, store: TupleStore) -> list[float]:
         """``config.refit_steps`` on a fresh critic (initialised as the first) and optimiser, over the whole store,
@@ -223,4 +240,4 @@ class Learner:
         return self.config.make_policy(critic, self.g2v, evaluate=True)
 
 
-__all__ = ["LABEL_KINDS", "Learner", "TupleStore"]
+__all__ = ["LABEL_KINDS", "Diverged", "Learner", "TupleStore"]

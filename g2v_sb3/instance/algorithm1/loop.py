@@ -30,9 +30,10 @@ import torch
 
 from g2v_sb3.instance.algorithm1.config import VALIDATION_WORKER, LoopConfig, make_env
 from g2v_sb3.instance.algorithm1.evaluation import evaluate, evaluate_file, success_rate
-from g2v_sb3.instance.algorithm1.learner import Learner, TupleStore
+from g2v_sb3.instance.algorithm1.learner import Diverged, Learner, TupleStore
 from g2v_sb3.instance.algorithm1.pool import BACKENDS, CollectorPool
 from g2v_sb3.representation.embedding import Grasp2Vec
+from g2v_sb3.runfiles import FolderLock, RunFileError, load_checkpoint, read_json
 
 #: The weights (and the learner's update count then) of each submitted chunk not yet learned.
 Inflight = collections.deque[tuple[dict[str, torch.Tensor], int]]
@@ -68,16 +69,25 @@ def _chunk_path(out: Path, chunk: int) -> Path:
 
 
 def check_run_folder(out: Path, config: LoopConfig) -> None:
-    """Raise if ``out`` holds a run made with other settings (naming the first that differs)."""
+    """Raise if ``out`` holds a run made with other settings (naming every one that differs), or settings that
+    cannot be read (naming the file).
+    """
     path = out / "config.json"
     if not path.exists():
         return
-    saved = LoopConfig.with_defaults(json.loads(path.read_text()))
+    raw = read_json(path, "run's settings")
+    try:
+        LoopConfig.from_dict(raw)
+        saved = LoopConfig.with_defaults(raw)
+    except (ValueError, TypeError) as e:
+        raise RunFileError(f"{path}: not the settings of an Algorithm 1 run ({e}); delete the folder, or use "
+                           "another") from None
     mine = config.to_dict()
-    for key in sorted(set(saved) | set(mine)):
-        if saved.get(key) != mine.get(key):
-            raise ValueError(f"{out} holds a run made with {key}={saved.get(key)!r}, not {mine.get(key)!r}: "
-                             "use another folder, delete it, or rerun with the same settings")
+    diffs = [f"{key}={saved.get(key)!r}, not {mine.get(key)!r}" for key in sorted(set(saved) | set(mine))
+             if saved.get(key) != mine.get(key)]
+    if diffs:
+        raise RunFileError(f"{out} holds a run made with other settings ({'; '.join(diffs)}): use another folder, "
+                           "delete it, or rerun with the same settings")
 
 
 def run_loop(config: LoopConfig, out: str | Path, workers: int = 1, stop_after_chunks: int | None = None,
@@ -105,7 +115,12 @@ def run_loop(config: LoopConfig, out: str | Path, workers: int = 1, stop_after_c
         The run's result (also ``out/result.json``).
 
     Raises:
-        ValueError: a bad ``workers`` or ``backend``, or ``out`` holding a run with other settings.
+        ValueError: a bad ``workers`` or ``backend``;
+            :class:`~g2v_sb3.runfiles.RunFileError`: ``out`` holding a run with other settings, a file of the run
+            that cannot be read (named), or ``out`` locked by another process
+            (:class:`~g2v_sb3.runfiles.FolderBusy`);
+            :class:`~g2v_sb3.instance.algorithm1.learner.Diverged`: the critic's loss or weights stopped being
+            finite (the run stops; ``out`` keeps its state after the last good chunk).
     """
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
         raise ValueError(f"workers={workers!r}: expected an integer >= 0")
@@ -115,9 +130,18 @@ def run_loop(config: LoopConfig, out: str | Path, workers: int = 1, stop_after_c
     window = CollectorPool.window_for(n_collectors)
     torch.set_num_threads(1)
     out = Path(out)
+    with FolderLock(out, "run_loop"):  # one process writes a run's folder (its .tmp names, its state)
+        return _run_locked(config, out, workers, n_collectors, backend, window, stop_after_chunks, autoencoder_path,
+                           log, ray_address)
+
+
+def _run_locked(config: LoopConfig, out: Path, workers: int, n_collectors: int, backend: str, window: int,
+                stop_after_chunks: int | None, autoencoder_path: str | Path | None,
+                log: Callable[[str], None] | None, ray_address: str | None) -> dict[str, Any]:
+    """:func:`run_loop` in its locked folder."""
     check_run_folder(out, config)
     if (out / "result.json").exists():
-        return json.loads((out / "result.json").read_text())
+        return read_json(out / "result.json", "run's result")
     (out / "chunks").mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(config.to_dict(), indent=1))
     say = log or (lambda _: None)
@@ -142,7 +166,14 @@ def run_loop(config: LoopConfig, out: str | Path, workers: int = 1, stop_after_c
                 pool.submit(state.chunk + c, w, u)
         mark = time.perf_counter()  # the loop's wall time, after the collectors' start
         for k in range(state.chunk, config.n_chunks):
-            line, loss = _learn_chunk(k, out, config, pool, learner, store, state, inflight, window)
+            try:
+                line, loss = _learn_chunk(k, out, config, pool, learner, store, state, inflight, window)
+            except Diverged as e:
+                kept = (f"{out / 'state.pt'} keeps the state after chunk {state.chunk}" if state.chunk else
+                        "no chunk was learned")
+                raise Diverged(f"{config.name}: chunk {k + 1} of {config.n_chunks}: {e}. The run stopped: {kept}"
+                               f"{', best.pt the best critic validated' if state.best else ''}; rerun it in "
+                               "another folder with a lower rate") from None
             if (k + 1) % config.validate_every == 0 or k + 1 == config.n_chunks:
                 if val_env is None:
                     val_env = make_env("train", config)
@@ -181,12 +212,16 @@ def _resume(out: Path, config: LoopConfig, learner: Learner, store: TupleStore, 
         for _ in range(min(window, config.n_chunks)):
             inflight.append((learner.weights(), 0))
         return LoopState(), inflight
-    saved = torch.load(state_path, map_location="cpu", weights_only=False)
-    learner.critic.load_state_dict(saved["critic"])
-    learner.optimizer.load_state_dict(saved["optimizer"])
-    learner.rng.bit_generator.state = saved["rng"]
-    learner.n_updates = saved["n_updates"]
-    state = LoopState(**saved["state"])
+    saved = load_checkpoint(state_path, "run's state (state.pt)")
+    try:
+        learner.critic.load_state_dict(saved["critic"])
+        learner.optimizer.load_state_dict(saved["optimizer"])
+        learner.rng.bit_generator.state = saved["rng"]
+        learner.n_updates = saved["n_updates"]
+        state = LoopState(**saved["state"])
+    except (KeyError, TypeError, ValueError, RuntimeError) as e:
+        raise RunFileError(f"{state_path}: not the state of this run ({type(e).__name__}: {e}); delete the "
+                           "folder to start again, or use another") from None
     if "inflight" in saved:
         if saved["window"] != window:
             was = saved["window"] // CollectorPool.depth
@@ -201,7 +236,11 @@ def _resume(out: Path, config: LoopConfig, learner: Learner, store: TupleStore, 
         if state.chunk + 1 < config.n_chunks:
             inflight.append((learner.weights(), learner.n_updates))
     for k in range(state.chunk):
-        store.add_chunk(torch.load(_chunk_path(out, k), map_location="cpu", weights_only=False)["records"])
+        chunk = load_checkpoint(_chunk_path(out, k), f"chunk {k}'s grasps")
+        if not isinstance(chunk, dict) or "records" not in chunk:
+            raise RunFileError(f"{_chunk_path(out, k)}: not a chunk of grasps (no 'records'); delete the folder to "
+                               "start again, or use another")
+        store.add_chunk(chunk["records"])
     say(f"{config.name}: resumed after chunk {state.chunk} of {config.n_chunks}")
     return state, inflight
 
@@ -239,6 +278,7 @@ def _learn_chunk(k: int, out: Path, config: LoopConfig, pool: CollectorPool, lea
         for group in learner.optimizer.param_groups:
             group["lr"] = config.learning_rate(k)
         losses = [learner.step(store) for _ in range(int(round(config.steps_per_grasp * len(records))))]
+    learner.check_finite()  # before these weights are handed to a collector, validated or saved
     state.learn_s += time.perf_counter() - t0
     if k + window < config.n_chunks:
         inflight.append((learner.weights(), learner.n_updates))
@@ -287,6 +327,7 @@ def _finish(config: LoopConfig, out: Path, state: LoopState, store: TupleStore, 
     the trials and ``result.json``.
     """
     assert state.best is not None  # noqa: S101 - the last chunk always validates
+    load_checkpoint(out / "best.pt", "run's best critic (best.pt)")  # a damaged file named here, not in a worker
     say(f"{config.name}: evaluating the best checkpoint (chunk {state.best['chunk']}) on "
         f"{config.eval_trials} trials a split")
     t0 = time.perf_counter()

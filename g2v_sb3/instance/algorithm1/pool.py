@@ -37,6 +37,13 @@ from g2v_sb3.instance.algorithm1.config import LoopConfig
 BACKENDS = ("inline", "local", "ray")
 
 
+#: What to do when a spawned collector dies as it starts: most often the script that called ``run_loop`` did so at
+#: its top level, and the collector, importing that script's ``__main__`` again, ran it again.
+SPAWN_HINT = ("a spawned collector imports the calling script's __main__ module again; if the script calls run_loop "
+              "(or makes a CollectorPool) at its top level, put that call under `if __name__ == \"__main__\":` "
+              "(the collector's own error is printed above)")
+
+
 class CollectorDied(RuntimeError):
     """A collector's process or actor is gone (killed, out of memory, its node lost)."""
 
@@ -106,7 +113,12 @@ class _ProcessHandle:
 
     def ready(self) -> None:
         """Wait until the collector has started (its env made, its models loaded)."""
-        kind, value = self._recv(timeout=600)
+        try:
+            kind, value = self._recv(timeout=600)
+        except CollectorDied:
+            self.close()  # reaps it: its exit code is known after
+            raise CollectorDied(f"the collector process (pid {self.process.pid}) died before it started (exit code "
+                                f"{self.process.exitcode}): {SPAWN_HINT}") from None
         if kind == "error":
             self.close()
             raise CollectorFailed(f"the collector could not start:\n{value}")
