@@ -12,18 +12,27 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
+import cv2
+import gymnasium as gym
+import numpy as np
 import pytest
 import torch
 
+import g2v_envs  # noqa: F401
 from g2v_envs.collect import CollectConfig, collect
 from g2v_sb3.instance.algorithm1 import LoopConfig, run_loop
 from g2v_sb3.instance.algorithm1.learner import Diverged
 from g2v_sb3.instance.algorithm1.pool import CollectorDied
+from g2v_sb3.instance.critic import InstanceGraspPolicy
+from g2v_sb3.instance.localise import LocalisingGrasper
 from g2v_sb3.representation import evaluate as evaluate_cli
 from g2v_sb3.representation import train as train_cli
+from g2v_sb3.representation.embedding import Grasp2Vec
 from g2v_sb3.representation.train import TrainConfig, train
 from g2v_sb3.reward.labels import LabelScheme
+from g2v_sb3.reward.rewards import Grasp2VecReward
 from g2v_sb3.runfiles import FolderBusy, RunFileError
 
 torch.set_num_threads(1)
@@ -249,3 +258,75 @@ def test_run_loop_at_a_scripts_top_level_says_to_guard_it(tmp_path: Path) -> Non
     assert done.returncode != 0
     assert "CollectorDied" in done.stderr and 'put that call under `if __name__ == "__main__":`' in done.stderr
     assert CollectorDied.__name__ in done.stderr
+
+
+# -- instance grasping: goals it cannot use are refused, naming what it expected ------------------------------
+@pytest.fixture(scope="module")
+def instance_env() -> Any:
+    env = gym.make("g2v/KukaInstanceGrasp-v0", control="pose", depth=True, n_objects=3)
+    obs, info = env.reset(seed=0)
+    yield env, obs, info
+    env.close()
+
+
+@pytest.fixture(scope="module")
+def g2v() -> Grasp2Vec:
+    return Grasp2Vec.pretrained()
+
+
+def test_the_localising_grasper_refuses_goals_it_cannot_use(instance_env: Any, g2v: Grasp2Vec) -> None:
+    env, obs, info = instance_env
+    grasper = LocalisingGrasper(g2v, planner="depth")
+    width = g2v.embedding_dim
+    with pytest.raises(ValueError, match=f"goal vector of width {width} holds nan: expected finite numbers"):
+        grasper.run(env, obs, info, goal=np.full(width, np.nan))
+    with pytest.raises(ValueError, match=rf"goal vector of shape \(64,\): expected width {width}"):
+        grasper.run(env, obs, info, goal=np.ones(64))
+    small = cv2.resize(obs["desired_goal"], (32, 32), interpolation=cv2.INTER_AREA)
+    with pytest.raises(ValueError, match=r"goal image of shape \(32, 32, 3\): expected \(64, 64, 3\)"):
+        grasper.run(env, obs, info, goal_images=small)
+    with pytest.raises(ValueError, match=r"goal image of shape \(32, 32, 3\)"):
+        grasper.run(env, {**obs, "desired_goal": small}, info)
+    with pytest.raises(ValueError, match=f"goal vector of width {width} holds inf"):
+        grasper.heatmap(obs["observation"], np.full(width, np.inf))
+
+
+def test_the_localising_grasper_refuses_no_model_and_an_env_without_goals(g2v: Grasp2Vec) -> None:
+    with pytest.raises(ValueError, match=r"model=None: expected a Grasp2Vec model"):
+        LocalisingGrasper(None)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"check_model='x': expected a Grasp2Vec model"):
+        LocalisingGrasper(g2v, check_model="x")  # type: ignore[arg-type]
+    env = gym.make("g2v/KukaBinGrasp-v0", control="pose", depth=True, n_objects=2)
+    try:
+        obs, info = env.reset(seed=0)
+        with pytest.raises(ValueError, match="without a desired_goal: expected a goal-conditioned env"):
+            LocalisingGrasper(g2v, planner="depth").run(env, obs, info)  # type: ignore[arg-type]
+    finally:
+        env.close()
+
+
+def test_the_instance_policy_refuses_goals_it_cannot_use(instance_env: Any) -> None:
+    env, obs, info = instance_env
+    policy = InstanceGraspPolicy.pretrained()
+    width = policy.critic.feature_dim
+    with pytest.raises(ValueError, match=f"goal vector of width {width} holds nan"):
+        policy.grasp(env, obs, info, goal_vector=np.full(width, np.nan))
+    with pytest.raises(ValueError, match=rf"goal vector of shape \(1, 3\): expected width {width}"):
+        policy.grasp(env, obs, info, goal_vector=np.ones(3))
+    small = {**obs, "desired_goal": obs["desired_goal"][::2, ::2]}
+    with pytest.raises(ValueError, match=r"goal image of shape \(1, 32, 32, 3\): expected \(64, 64, 3\)"):
+        policy.grasp(env, small, info)
+    with pytest.raises(ValueError, match=r"goal image of shape \(1, 32, 32, 3\): expected \(64, 64, 3\)"):
+        policy.predict(small)
+    action, _ = policy.predict(obs)  # the goal it can use still gives a grasp
+    assert action.shape == (3,) and np.isfinite(action).all()
+
+
+def test_the_reward_refuses_a_model_of_another_outcome_size(g2v: Grasp2Vec) -> None:
+    env = gym.make("g2v/KukaInstanceGrasp-v0", control="pose", n_objects=2, image_size=32)
+    try:
+        with pytest.raises(ValueError, match=r"model was trained on 64 px outcomes; the env's goal images are 32 x 32 "
+                                             r"px: make the env with outcome_size=64"):
+            Grasp2VecReward(env, g2v)
+    finally:
+        env.close()

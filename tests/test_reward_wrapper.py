@@ -15,7 +15,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecTran
 
 import g2v_envs  # noqa: F401
 from g2v_envs.scripted import scripted_pose_action
-from g2v_sb3.representation.embedding import Grasp2Vec
+from g2v_sb3.representation.embedding import Grasp2Vec, Grasp2VecConfig
 from g2v_sb3.reward.rewards import Grasp2VecReward
 from tests.goal_toy_env import (
     BLUE,
@@ -168,7 +168,8 @@ def test_grasp2vec_model_pickles_with_identical_embeddings() -> None:
 
 def test_real_instance_env_with_grasp2vec() -> None:
     base = gym.make("g2v/KukaInstanceGrasp-v0", control="pose", n_objects=2, image_size=32)
-    env = Grasp2VecReward(base, Grasp2Vec().eval())
+    # a model of the env's 32 px outcomes (one of another size is refused: test_probes_learning.py)
+    env = Grasp2VecReward(base, Grasp2Vec(Grasp2VecConfig(image_size=32, outcome_size=32)).eval())
     try:
         obs, _ = env.reset(seed=0)
         assert np.array_equal(obs["achieved_goal"], base.unwrapped.world.empty_outcome)  # type: ignore[attr-defined]

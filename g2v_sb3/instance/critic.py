@@ -36,6 +36,7 @@ import torch
 import torch.nn.functional as F  # noqa: N812 - the usual torch alias
 from torch import nn
 
+from g2v_sb3.instance.goal_checks import check_goal_images, check_goal_vectors
 from g2v_sb3.instance.shipped import DEFAULT_POLICY, PRETRAINED_POLICIES
 from g2v_sb3.qtopt.cem import cem_maximize, check_cem_settings
 from g2v_sb3.qtopt.networks import GoalImageEncoder, QNetwork
@@ -318,18 +319,24 @@ class InstanceGraspPolicy:
     def goal_input(self, goals: np.ndarray | None, goal_vectors: np.ndarray | None = None) -> torch.Tensor | None:
         """The critic's goal input: goal images ``[B, H, W, 3]`` uint8, or (``"embedding"`` conditioning only)
         goal vectors ``[B, D]`` (e.g. the mean of two unit embeddings: a composite goal).
+
+        Raises:
+            ValueError: goal images of another size than the model's outcomes, goal vectors of another width than
+                the critic's, or values that are not finite (each named).
         """
         if self.critic.conditioning == "none":
             return None
         if goal_vectors is not None:
             if self.critic.conditioning != "embedding":
                 raise ValueError("goal_vectors given to a conditioning='image' critic: it reads goal images")
-            return torch.as_tensor(np.asarray(goal_vectors, dtype=np.float32))
+            vectors = check_goal_vectors(goal_vectors, self.critic.feature_dim)
+            return torch.as_tensor(vectors.astype(np.float32))
         if goals is None:
             raise ValueError(f"a conditioning={self.critic.conditioning!r} policy needs goal images")
+        goals = check_goal_images(goals, int(self.model.config.outcome_size))  # the env's outcome images
         if self.critic.conditioning == "image":
-            return to_float_images(np.asarray(goals)).contiguous()
-        return torch.as_tensor(self.unit_embedding(np.asarray(goals)))
+            return to_float_images(goals).contiguous()
+        return torch.as_tensor(self.unit_embedding(goals))
 
     # -- acting -----------------------------------------------------------------------------------------------
     @torch.no_grad()

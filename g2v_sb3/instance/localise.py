@@ -36,6 +36,7 @@ import numpy as np
 import torch
 
 from g2v_sb3.instance.depth_grasp import DepthPoints, GraspPlan, across, depth_points, plan_grasp
+from g2v_sb3.instance.goal_checks import check_goal_images, check_goal_vectors
 from g2v_sb3.instance.grasp_critic import GraspCritic, bin_inputs, load_critic
 from g2v_sb3.representation.embedding import Grasp2Vec, upsample_heatmap
 
@@ -185,6 +186,9 @@ class LocalisingGrasper:
                  max_attempts: int = DEFAULT_MAX_ATTEMPTS, planner: str = DEFAULT_PLANNER,
                  avoid_rejected: float = DEFAULT_AVOID_REJECTED, critic: GraspCritic | None = None,
                  check_model: Grasp2Vec | None = None, hold_power: float = 1.0) -> None:
+        for name, m in (("model", model), ("check_model", check_model)):
+            if not isinstance(m, Grasp2Vec) and not (name == "check_model" and m is None):
+                raise ValueError(f"{name}={m!r}: expected a Grasp2Vec model (e.g. Grasp2Vec.pretrained())")
         if threshold is not None and not (np.isfinite(threshold) and -1.0 <= threshold <= 1.0):
             raise ValueError(f"threshold={threshold!r}: expected None or a cosine in [-1, 1]")
         if isinstance(max_attempts, bool) or not isinstance(max_attempts, int) or max_attempts < 1:
@@ -229,10 +233,19 @@ class LocalisingGrasper:
     @torch.no_grad()
     def heatmap(self, scene: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """``(H, W)`` the goal vector's dot product with every cell of ``phi_spatial(scene)``, on the pixel grid."""
+        goal = self._goal_vector(goal)
         spatial = self.model.scene_spatial(np.asarray(scene)[None])  # [1, D, h, w]
         query = torch.as_tensor(goal, dtype=spatial.dtype, device=spatial.device)
         cells = torch.einsum("d,bdhw->bhw", query, spatial)
         return upsample_heatmap(cells, scene.shape[:2], self.model.config.scene.stride)[0].cpu().numpy()
+
+    def _goal_vector(self, goal: Any) -> np.ndarray:
+        """``goal`` as one float ``(D,)`` vector of the model's width, finite (else a ValueError naming it)."""
+        vectors = check_goal_vectors(goal, self.model.embedding_dim)
+        if vectors.shape[0] != 1:
+            raise ValueError(f"goal vector of shape {np.shape(goal)}: expected one vector "
+                             f"({self.model.embedding_dim},); average several with goal_embedding(images)")
+        return vectors[0]
 
     # -- planning -------------------------------------------------------------------------------------------
     def plan(self, scene: np.ndarray, depth: np.ndarray | None, calibration: Any, goal: np.ndarray,
@@ -318,13 +331,20 @@ class LocalisingGrasper:
         base = env.unwrapped
         if getattr(base, "control", None) != "pose" or not getattr(base, "use_depth", False):
             raise ValueError(f"env={env!r}: expected g2v/KukaInstanceGrasp-v0 with control='pose' and depth=True")
-        if "scene_depth" not in info:
+        if not isinstance(obs, dict) or "desired_goal" not in obs:
+            raise ValueError(f"env={env!r} gives observations without a desired_goal: expected a goal-conditioned "
+                             "env, g2v/KukaInstanceGrasp-v0 (KukaBinGrasp grasps anything: it has no goal)")
+        if not isinstance(info, dict) or "scene_depth" not in info:
             raise ValueError("info without scene_depth: pass the info of the env's last reset")
+        size = self.model.config.image_size
+        if np.shape(obs["observation"])[:2] != (size, size):
+            raise ValueError(f"scene images of shape {np.shape(obs['observation'])}: the model reads {size} px scenes; "
+                             f"make the env with image_size={size}")
         images = obs["desired_goal"] if goal_images is None else goal_images
         if goal is not None and goal_images is None and self.check_model is not None:
             raise ValueError("a goal vector without goal_images: a check_model embeds the goal images itself; "
                              "pass goal_images (or no goal, to use obs['desired_goal'])")
-        goal_vec = self.goal_embedding(images) if goal is None else np.asarray(goal, np.float64)
+        goal_vec = self.goal_embedding(images) if goal is None else self._goal_vector(goal)
         check_vec = goal_vec if self.check_model is None else self.check_embedding(images)
         targets = tuple(int(o) for o in (goal_objects if goal_objects is not None else [info["goal_object"]]))
         attempts: list[Attempt] = []
@@ -363,8 +383,7 @@ class LocalisingGrasper:
 @torch.no_grad()
 def _mean_unit(model: Grasp2Vec, goal_images: np.ndarray | Sequence[np.ndarray]) -> np.ndarray:
     """The mean of the unit ``phi_o`` embeddings of one image ``(H, W, 3)`` or several."""
-    images = np.asarray(goal_images)
-    images = images[None] if images.ndim == 3 else images
+    images = check_goal_images(goal_images, model.config.outcome_size)
     z = model.embed_outcome(images).cpu().numpy().astype(np.float64)
     z /= np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-8)
     return z.mean(axis=0)

@@ -26,6 +26,18 @@ from g2v_sb3.reward.similarity import (
 )
 
 
+def _check_outcome_size(model: OutcomeEmbedder, shape: tuple[int, ...], layout: Layout) -> None:
+    """Refuse a model that records the outcome size it was trained on (``model.config.outcome_size``, as a
+    ``Grasp2Vec`` does) when the env's goal images are of another size, as ``g2v-eval-embedding`` refuses such
+    data: the towers are fully convolutional, so it would run, and score real-looking but meaningless rewards.
+    """
+    size = getattr(getattr(model, "config", None), "outcome_size", None)
+    h, w = shape[-3:-1] if layout == "hwc" else shape[-2:]
+    if isinstance(size, int) and (h, w) != (size, size):
+        raise ValueError(f"model was trained on {size} px outcomes; the env's goal images are {h} x {w} px: make the "
+                         f"env with outcome_size={size}, or use a model trained on {h} px outcomes")
+
+
 class Grasp2VecReward(gym.Wrapper):
     """Replace a goal-conditioned grasping env's reward with grasp2vec's embedding similarity (ES).
 
@@ -88,8 +100,9 @@ class Grasp2VecReward(gym.Wrapper):
         if not isinstance(goal, spaces.Box) or goal.shape != space.spaces["achieved_goal"].shape:
             raise ValueError(f"desired_goal {goal} and achieved_goal {space.spaces['achieved_goal']}: expected two "
                              "image Boxes of the same shape")
-        image_layout(goal.shape)  # raises for a non-image goal
+        layout = image_layout(goal.shape)  # raises for a non-image goal
         self.model = check_embedder(model)
+        _check_outcome_size(self.model, goal.shape, layout)
         self.threshold = check_threshold(threshold)
         if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
             raise ValueError(f"batch_size={batch_size!r}: expected an integer >= 1")
