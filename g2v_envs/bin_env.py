@@ -16,6 +16,7 @@ Example:
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -46,6 +47,16 @@ def _check_int(name: str, value: object, low: int, high: int | None = None) -> i
         bound = f"in [{low}, {high}]" if high is not None else f">= {low}"
         raise ValueError(f"{name}={value!r}: expected an integer {bound}")
     return int(value)
+
+
+def _check_real(name: str, value: object, low: float, high: float, low_open: bool = False) -> float:
+    """``value`` as a float if it is a finite real number in ``[low, high]`` (``(low, high]`` with ``low_open``)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real) or not np.isfinite(float(value)):
+        raise ValueError(f"{name}={value!r}: expected a finite number")
+    if float(value) < low or (low_open and float(value) == low) or float(value) > high:
+        bound = f">= {low}" if high == np.inf else f"in {'(' if low_open else '['}{low}, {high}]"
+        raise ValueError(f"{name}={value!r}: expected a number {bound}")
+    return float(value)
 
 
 def _check_choice(name: str, value: object, choices: tuple[str, ...]) -> str:
@@ -126,18 +137,14 @@ class KukaBinGraspEnv(gym.Env):
         self.auto_descend = bool(auto_descend)
         default_steps = 1 if control == "pose" else (8 if self.auto_descend else 20)
         self.max_steps = _check_int("max_steps", max_steps if max_steps is not None else default_steps, 1)
-        if not np.isfinite(camera_randomization) or camera_randomization < 0:
-            raise ValueError(f"camera_randomization={camera_randomization!r}: expected a finite value >= 0")
-        self.camera_randomization = float(camera_randomization)
+        self.camera_randomization = _check_real("camera_randomization", camera_randomization, 0.0, np.inf)
         self.scene_camera = SCENE_CAMERAS[_check_choice("scene_camera", scene_camera, tuple(SCENE_CAMERAS))]
         self.after_grasp = _check_choice("after_grasp", after_grasp, _AFTER_GRASP)
         self.episodes_per_bin = _check_int("episodes_per_bin", episodes_per_bin, 1)
         if render_mode is not None:
             _check_choice("render_mode", render_mode, _RENDER_MODES)
         self.render_mode = render_mode
-        if not 0.0 < dv <= 0.2:
-            raise ValueError(f"dv={dv!r}: expected a step length in (0, 0.2] metres")
-        self.dv = float(dv)
+        self.dv = _check_real("dv", dv, 0.0, 0.2, low_open=True)  # a step length, metres
         if not isinstance(depth, (bool, np.bool_)):
             raise ValueError(f"depth={depth!r}: expected True or False")
         self.use_depth = bool(depth)

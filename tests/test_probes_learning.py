@@ -32,6 +32,7 @@ from g2v_sb3.representation import train as train_cli
 from g2v_sb3.representation.embedding import Grasp2Vec
 from g2v_sb3.representation.train import TrainConfig, train
 from g2v_sb3.reward.labels import LabelScheme
+from g2v_sb3.reward.relabel import GoalRelabelingReplayBuffer
 from g2v_sb3.reward.rewards import Grasp2VecReward
 from g2v_sb3.runfiles import FolderBusy, RunFileError
 
@@ -330,3 +331,32 @@ def test_the_reward_refuses_a_model_of_another_outcome_size(g2v: Grasp2Vec) -> N
             Grasp2VecReward(env, g2v)
     finally:
         env.close()
+
+
+# -- tracebacks where a message is promised --------------------------------------------------------------------
+@pytest.mark.parametrize("env_id", ["g2v/KukaBinGrasp-v0", "g2v/KukaInstanceGrasp-v0"])
+@pytest.mark.parametrize(("kwargs", "expected"), [
+    ({"camera_randomization": "x"}, "camera_randomization='x': expected a finite number"),
+    ({"camera_randomization": NAN}, "camera_randomization=nan: expected a finite number"),
+    ({"camera_randomization": -1.0}, "camera_randomization=-1.0: expected a number >= 0.0"),
+    ({"dv": "a"}, "dv='a': expected a finite number"),
+    ({"dv": 0.5}, r"dv=0.5: expected a number in \(0.0, 0.2\]"),
+])
+def test_env_arguments_of_the_wrong_type_are_named(env_id: str, kwargs: dict[str, Any], expected: str) -> None:
+    with pytest.raises(ValueError, match=expected):
+        gym.make(env_id, **kwargs)
+
+
+@pytest.mark.parametrize(("size", "n_envs", "expected"), [
+    (0, 1, "buffer_size=0: expected an integer >= 1"),
+    (2, 4, r"buffer_size=2: expected at least one transition per env \(n_envs=4\)"),
+    (8, 0, "n_envs=0: expected an integer >= 1"),
+])
+def test_a_relabeling_buffer_of_no_room_is_refused(size: int, n_envs: int, expected: str) -> None:
+    from tests.goal_toy_env import QuadrantColourEmbedder
+
+    image = gym.spaces.Box(0, 255, (8, 8, 3), np.uint8)
+    space = gym.spaces.Dict({"observation": image, "desired_goal": image, "achieved_goal": image})
+    with pytest.raises(ValueError, match=expected):
+        GoalRelabelingReplayBuffer(size, space, gym.spaces.Discrete(5), env=None, device="cpu", n_envs=n_envs,
+                                   model=QuadrantColourEmbedder())

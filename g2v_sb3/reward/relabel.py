@@ -35,6 +35,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
 from g2v_envs.info import lifted_objects
+from g2v_sb3.checks import check_positive_int
 from g2v_sb3.protocols import OutcomeEmbedder, check_embedder
 from g2v_sb3.reward.image_store import ImageStore
 from g2v_sb3.reward.labels import AUX_REWARDS, SCHEMES, Label, LabelScheme
@@ -185,6 +186,9 @@ class GoalRelabelingReplayBuffer(HerReplayBuffer):
         seed: int | None = None,
         embed_batch_size: int = 64,
     ) -> None:
+        check_positive_int("n_envs", n_envs)
+        if check_positive_int("buffer_size", buffer_size) < n_envs:
+            raise ValueError(f"buffer_size={buffer_size}: expected at least one transition per env (n_envs={n_envs})")
         if not isinstance(observation_space, spaces.Dict) or not set(_GOAL_KEYS) <= set(observation_space.spaces):
             raise ValueError(f"observation_space={observation_space}: expected a Dict with 'desired_goal' and "
                              "'achieved_goal' keys")
