@@ -70,6 +70,26 @@ def import_minari() -> Any:
     return minari
 
 
+def check_dataset_id(dataset_id: object) -> str:
+    """``dataset_id`` if Minari can name a dataset so (``(namespace/)(env_name/)name-vN``), checked before any
+    episode is collected (Minari itself checks it only as it writes the first episodes).
+
+    Raises:
+        ValueError: a malformed id, named.
+    """
+    import_minari()
+    from minari.dataset.minari_dataset import parse_dataset_id
+
+    try:
+        if not isinstance(dataset_id, str):
+            raise TypeError
+        parse_dataset_id(dataset_id)
+    except (TypeError, ValueError):
+        raise ValueError(f"dataset_id={dataset_id!r}: expected a Minari id (namespace/)(env_name/)name-vN, e.g. "
+                         f"{DEFAULT_COLLECTION_ID!r}") from None
+    return dataset_id
+
+
 # -- writing ---------------------------------------------------------------------------------------------------
 def _stack(values: Sequence[Any]) -> Any:
     """A list of per-step values (arrays or dicts of arrays) as arrays stacked along a leading axis."""
@@ -126,6 +146,7 @@ class DatasetWriter:
     def __init__(self, dataset_id: str, env: gym.Env, *, overwrite: bool = False, algorithm_name: str = "",
                  description: str = "", flush_every: int = 100) -> None:
         self.minari = import_minari()
+        check_dataset_id(dataset_id)
         if flush_every < 1:
             raise ValueError(f"flush_every={flush_every}: expected an integer >= 1")
         from minari.storage import get_dataset_path
@@ -248,6 +269,7 @@ def record_collection(
         raise ValueError(f"n_bins={n_bins!r}: expected an integer >= 1")
     if not 0 <= worker < config.n_workers:
         raise ValueError(f"worker={worker}: expected an index in [0, {config.n_workers})")
+    check_dataset_id(dataset_id)  # before the first bin, not after the last
     env = gym.make(ENV_ID, **config.env_kwargs())
     description = (f"g2v-collect's protocol, every grasp recorded: {n_bins} bins of worker {worker} of the "
                    f"collection {config.shard_config(worker)}; infos as in g2v_envs.minari_io")

@@ -360,3 +360,43 @@ def test_a_relabeling_buffer_of_no_room_is_refused(size: int, n_envs: int, expec
     with pytest.raises(ValueError, match=expected):
         GoalRelabelingReplayBuffer(size, space, gym.spaces.Discrete(5), env=None, device="cpu", n_envs=n_envs,
                                    model=QuadrantColourEmbedder())
+
+
+# -- silent acceptances: g2v-minari -----------------------------------------------------------------------------
+def test_minari_collection_checks_the_id_before_collecting_any_bin(tmp_path: Path,
+                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("minari")
+    from g2v_envs.minari_io import record_collection
+    from g2v_envs.protocol import CollectConfig as ProtocolConfig
+    from g2v_sb3.instance.datasets import cli
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    bins_done: list[int] = []
+    config = ProtocolConfig(n_grasps=1, n_objects=2, image_size=32, grasps_per_bin=1)
+    with pytest.raises(ValueError, match=r"dataset_id='no version': expected a Minari id"):
+        record_collection(config, 2, "no version", progress=lambda done, _: bins_done.append(done))
+    assert bins_done == []  # refused before the first bin
+    with pytest.raises(SystemExit, match=r"g2v-minari: dataset_id='bad id': expected a Minari id"):
+        cli(["collection", "--n-bins", "1", "--id", "bad id", "--image-size", "32"])
+    assert not (tmp_path / "minari").exists()
+
+
+def test_minari_run_says_when_it_exports_a_partial_run(finished_run: tuple[Path, list[BaseException]],
+                                                       tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    minari = pytest.importorskip("minari")
+    from g2v_sb3.instance.datasets import cli
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    done, _ = finished_run
+    partial = tmp_path / "partial"  # the finished run's first chunk, of a run of two
+    (partial / "chunks").mkdir(parents=True)
+    (partial / "config.json").write_text(json.dumps(LoopConfig(**{**TINY, "bins": 2}).to_dict()))
+    (partial / "chunks" / "chunk_0000.pt").write_bytes((done / "chunks" / "chunk_0000.pt").read_bytes())
+    cli(["run", str(partial), "--id", "g2v/KukaInstanceGrasp/partial-v0"])
+    assert f"g2v-minari: note: {partial} is a partial run: 1 of 2 chunks exported" in capsys.readouterr().err
+    description = minari.load_dataset("g2v/KukaInstanceGrasp/partial-v0").storage.metadata["description"]
+    assert description.startswith("a partial run: 1 of 2 chunks")
+    cli(["run", str(done), "--id", "g2v/KukaInstanceGrasp/whole-v0"])  # a finished run: no note
+    assert "partial" not in capsys.readouterr().err
+    assert "partial" not in minari.load_dataset("g2v/KukaInstanceGrasp/whole-v0").storage.metadata["description"]

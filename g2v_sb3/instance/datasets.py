@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -51,6 +52,7 @@ from g2v_envs.minari_io import (
     DEFAULT_COLLECTION_ID,
     DatasetWriter,
     EpisodeRecord,
+    check_dataset_id,
     datasets_root,
     record_collection,
 )
@@ -58,6 +60,7 @@ from g2v_envs.protocol import CollectConfig
 from g2v_envs.shards import pad_ids
 from g2v_sb3.instance.algorithm1.config import LoopConfig, make_env
 from g2v_sb3.instance.algorithm1.labels import algorithm1_labels, grasp_score
+from g2v_sb3.runfiles import read_json
 
 #: The ``source`` info's codes.
 SOURCES = ("goal_phase", "indiscriminate", "random", "policy")
@@ -90,6 +93,14 @@ def _chunks(run: Path) -> list[Path]:
     return paths
 
 
+def run_progress(run: str | Path, config: LoopConfig | None = None) -> tuple[int, int]:
+    """(chunks of grasps on disk, chunks the run makes) of an Algorithm 1 run's folder."""
+    run = Path(run)
+    if config is None:
+        config = LoopConfig.from_dict(read_json(run / "config.json", "run's settings"))
+    return len(_chunks(run)), config.n_chunks
+
+
 def export_run(run: str | Path, dataset_id: str | None = None, *, overwrite: bool = False,
                progress: Callable[[int, int], None] | None = None) -> Any:
     """Write an Algorithm 1 run's grasps as a Minari dataset (see the module's docstring for its layout).
@@ -102,17 +113,22 @@ def export_run(run: str | Path, dataset_id: str | None = None, *, overwrite: boo
         progress: called with ``(chunks done, chunks)``.
 
     Returns:
-        The ``MinariDataset``.
+        The ``MinariDataset``. A run stopped (or still going) before its last chunk is exported as far as it got,
+        and says so: the dataset's description starts "a partial run: K of N chunks" (see :func:`run_progress`).
     """
     run = Path(run)
     paths = _chunks(run)
-    config = LoopConfig.from_dict(json.loads((run / "config.json").read_text()))
+    config = LoopConfig.from_dict(read_json(run / "config.json", "run's settings"))
+    done, total = run_progress(run, config)
     slug = "".join(ch for ch in config.name if ch.isalnum()) or "run"
     dataset_id = dataset_id or f"g2v/KukaInstanceGrasp/algorithm1-{slug}-v0"
     env = make_env("train", config)
     empty = np.array(env.unwrapped.world.empty_outcome)  # type: ignore[attr-defined]
     n = config.n_objects
-    description = (f"Algorithm 1 (Jang et al. 2018), run {config.name!r} (goal conditioning {config.conditioning}, "
+    partial = f"a partial run: {done} of {total} chunks (it was stopped before its end, or is still going). " \
+        if done < total else ""
+    description = (f"{partial}Algorithm 1 (Jang et al. 2018), run {config.name!r} "
+                   f"(goal conditioning {config.conditioning}, "
                    f"scene {config.scene}, labels {config.labels.name}): every grasp of {len(paths)} chunks of the run "
                    f"{json.dumps(config.to_dict())}; "
                    "one-step episodes, reward = instance success by identity; infos as in "
@@ -193,6 +209,7 @@ def cli(argv: list[str] | None = None) -> None:
     args = _parser().parse_args(argv)
     try:
         if args.what == "collection":
+            check_dataset_id(args.id)  # before any bin is collected
             config = CollectConfig(n_grasps=1, object_split=args.split, seed=args.seed, n_objects=args.n_objects,
                                    image_size=args.image_size, after_grasp=args.after_grasp,
                                    grasps_per_bin=args.grasps_per_bin, policy=args.policy)
@@ -207,6 +224,10 @@ def cli(argv: list[str] | None = None) -> None:
                     bar.update(done - bar.n)
                 dataset = export_run(args.folder, args.id, overwrite=args.overwrite, progress=step)
             dataset_id = dataset.spec.dataset_id
+            done, total = run_progress(args.folder)
+            if done < total:
+                print(f"g2v-minari: note: {args.folder} is a partial run: {done} of {total} chunks exported (it was "
+                      "stopped before its end, or is still going)", file=sys.stderr)
     except (ValueError, FileExistsError, FileNotFoundError, ImportError) as e:
         raise SystemExit(f"g2v-minari: {e}") from e
     print(f"{dataset_id}: {dataset.total_episodes} episodes, {dataset.total_steps} steps, in {datasets_root()}\n"
