@@ -130,6 +130,18 @@ def test_train_cli_names_the_checkpoint_it_will_not_overwrite(triplets: Path, tm
     assert _hashes(tmp_path) == before
 
 
+def test_a_truncated_resume_checkpoint_is_named(triplets: Path, tmp_path: Path) -> None:
+    train(_config(triplets, tmp_path / "m.pt", steps=1))
+    path = tmp_path / "m.pt.resume.pt"
+    path.write_bytes(path.read_bytes()[:1000])
+    before = _hashes(tmp_path)
+    with pytest.raises(RunFileError, match=rf"{path}: cannot read the resume checkpoint \(--resume\).*truncated"):
+        train(_config(triplets, tmp_path / "m.pt", steps=2), resume=True)
+    with pytest.raises(ValueError, match="--resume and --overwrite: expected one of them"):
+        train(_config(triplets, tmp_path / "m.pt", steps=2), resume=True, overwrite=True)
+    assert _hashes(tmp_path) == before
+
+
 @pytest.mark.parametrize("n", ["0", "-1"])
 def test_eval_cli_refuses_a_max_triplets_below_one(n: str, tmp_path: Path,
                                                    capsys: pytest.CaptureFixture[str]) -> None:
