@@ -114,6 +114,10 @@ def test_train_cli_refuses_bad_threads_and_a_folder_as_out_before_reading_any_da
     status, err = _cli(train_cli.cli, ["--data", str(tmp_path / "none"), "--out", str(tmp_path / "m.pt"), "--lr",
                                        "nan"], capsys)
     assert status == 2 and "lr=nan: expected a finite number" in err
+    (tmp_path / "file").write_text("")
+    status, err = _cli(train_cli.cli, ["--data", str(tmp_path / "none"), "--out", str(tmp_path / "file" / "m.pt")],
+                       capsys)
+    assert status == 2 and f"{tmp_path / 'file'} is a file, not a folder" in err
 
 
 def test_train_cli_names_the_checkpoint_it_will_not_overwrite(triplets: Path, tmp_path: Path,

@@ -41,6 +41,7 @@ from g2v_sb3.instance.shipped import DEFAULT_POLICY, PRETRAINED_POLICIES
 from g2v_sb3.qtopt.cem import cem_maximize, check_cem_settings
 from g2v_sb3.qtopt.networks import GoalImageEncoder, QNetwork
 from g2v_sb3.representation.embedding import LEGACY_EMBEDDINGS, Grasp2Vec, to_float_images
+from g2v_sb3.runfiles import load_checkpoint
 from g2v_sb3.weights import existing_weight_path
 
 CONDITIONINGS = ("none", "image", "embedding")
@@ -448,9 +449,10 @@ class InstanceGraspPolicy:
         saved before files named them: :data:`~g2v_sb3.representation.embedding.LEGACY_EMBEDDINGS`' of its size).
 
         Raises:
-            ValueError: a file saved with a model that is not shipped, and no ``model``.
+            ValueError: a file saved with a model that is not shipped, and no ``model``;
+                :class:`~g2v_sb3.runfiles.RunFileError`: no file there, or one that cannot be read (named).
         """
-        data = torch.load(Path(path), map_location="cpu", weights_only=False)
+        data = load_checkpoint(path, "instance-grasping policy")  # a missing or damaged file, named
         critic = GoalGraspCritic(**data["critic"])
         critic.load_state_dict(data["state_dict"])
         name = data.get("embedding", LEGACY_EMBEDDINGS.get(int(data["image_size"])))
