@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -34,7 +35,7 @@ from g2v_sb3.representation.train import TrainConfig, train
 from g2v_sb3.reward.labels import LabelScheme
 from g2v_sb3.reward.relabel import GoalRelabelingReplayBuffer
 from g2v_sb3.reward.rewards import Grasp2VecReward
-from g2v_sb3.runfiles import FolderBusy, RunFileError
+from g2v_sb3.runfiles import FolderBusy, FolderLock, RunFileError
 
 torch.set_num_threads(1)
 
@@ -273,8 +274,20 @@ def test_run_loop_at_a_scripts_top_level_says_to_guard_it(tmp_path: Path) -> Non
     done = subprocess.run([sys.executable, str(script), str(tmp_path / "run")], capture_output=True, text=True,
                           timeout=600, cwd=tmp_path)
     assert done.returncode != 0
-    assert "CollectorDied" in done.stderr and 'put that call under `if __name__ == "__main__":`' in done.stderr
-    assert CollectorDied.__name__ in done.stderr
+    assert CollectorDied.__name__ in done.stderr and 'put that call under `if __name__ == "__main__":`' in done.stderr
+    # the collector's own run_loop, a second process on the folder, was refused by the first's lock
+    assert f"{tmp_path / 'run'}: another run_loop is writing this folder" in done.stderr
+
+
+def test_a_killed_holder_leaves_no_stale_lock(tmp_path: Path) -> None:
+    """The lock is the kernel's: a process SIGKILLed while it holds a folder frees it (a rerun resumes at once)."""
+    code = ("import os, signal, sys\nfrom g2v_sb3.runfiles import FolderLock\n"
+            "FolderLock(sys.argv[1], 'run_loop').acquire()\nos.kill(os.getpid(), signal.SIGKILL)\n")
+    done = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True, timeout=120)
+    assert done.returncode == -9 and (tmp_path / ".lock").exists()
+    with FolderLock(tmp_path, "run_loop"):
+        with pytest.raises(FolderBusy, match=f"process {os.getpid()}"):  # held again, by this process
+            FolderLock(tmp_path, "run_loop").acquire()
 
 
 # -- instance grasping: goals it cannot use are refused, naming what it expected ------------------------------
