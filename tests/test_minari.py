@@ -185,5 +185,6 @@ def test_export_errors_name_the_problem(a1_run, tmp_path: Path, capsys: pytest.C
         export_run(old, "g2v/KukaInstanceGrasp/old-v0")
     cli(["run", str(out), "--id", "g2v/KukaInstanceGrasp/cli-v0"])
     assert "minari.load_dataset('g2v/KukaInstanceGrasp/cli-v0')" in capsys.readouterr().out
-    with pytest.raises(SystemExit, match="exists"):
+    with pytest.raises(SystemExit) as e:  # a message and exit status 2, as every CLI's error
         cli(["run", str(out), "--id", "g2v/KukaInstanceGrasp/cli-v0"])
+    assert e.value.code == 2 and "exists" in capsys.readouterr().err

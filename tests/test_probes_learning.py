@@ -392,8 +392,8 @@ def test_a_relabeling_buffer_of_no_room_is_refused(size: int, n_envs: int, expec
 
 
 # -- silent acceptances: g2v-minari -----------------------------------------------------------------------------
-def test_minari_collection_checks_the_id_before_collecting_any_bin(tmp_path: Path,
-                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+def test_minari_collection_checks_the_id_before_collecting_any_bin(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
     pytest.importorskip("minari")
     from g2v_envs.minari_io import record_collection
     from g2v_envs.protocol import CollectConfig as ProtocolConfig
@@ -405,8 +405,8 @@ def test_minari_collection_checks_the_id_before_collecting_any_bin(tmp_path: Pat
     with pytest.raises(ValueError, match=r"dataset_id='no version': expected a Minari id"):
         record_collection(config, 2, "no version", progress=lambda done, _: bins_done.append(done))
     assert bins_done == []  # refused before the first bin
-    with pytest.raises(SystemExit, match=r"g2v-minari: dataset_id='bad id': expected a Minari id"):
-        cli(["collection", "--n-bins", "1", "--id", "bad id", "--image-size", "32"])
+    status, err = _cli(cli, ["collection", "--n-bins", "1", "--id", "bad id", "--image-size", "32"], capsys)
+    assert status == 2 and "g2v-minari: error: dataset_id='bad id': expected a Minari id" in err
     assert not (tmp_path / "minari").exists()
 
 

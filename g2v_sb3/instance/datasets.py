@@ -229,7 +229,8 @@ def cli(argv: list[str] | None = None) -> None:
                 print(f"g2v-minari: note: {args.folder} is a partial run: {done} of {total} chunks exported (it was "
                       "stopped before its end, or is still going)", file=sys.stderr)
     except (ValueError, FileExistsError, FileNotFoundError, ImportError) as e:
-        raise SystemExit(f"g2v-minari: {e}") from e
+        print(f"g2v-minari: error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
     print(f"{dataset_id}: {dataset.total_episodes} episodes, {dataset.total_steps} steps, in {datasets_root()}\n"
           f"load it:  import minari; dataset = minari.load_dataset({dataset_id!r})")
 
