@@ -191,18 +191,19 @@ def test_a_saved_configs_cem_list_still_reads_as_its_tuple() -> None:
     assert LoopConfig.from_dict(config.to_dict()) == config and LoopConfig(cem=[16, 4, 2]).cem == (16, 4, 2)  # type: ignore[arg-type]
 
 
-def test_a_diverged_critic_stops_the_run_and_keeps_its_last_good_state(tmp_path: Path) -> None:
-    """Chunk 1 learns at a sane rate and is validated (best.pt, state.pt); chunk 2's refit runs at 1e36 and
+@pytest.mark.parametrize("rate", [1e36, 1e38])  # NaN weights; a step size beyond float32 (Adam's lr / 0.1)
+def test_a_diverged_critic_stops_the_run_and_keeps_its_last_good_state(rate: float, tmp_path: Path) -> None:
+    """Chunk 1 learns at a sane rate and is validated (best.pt, state.pt); chunk 2's refit runs at ``rate`` and
     diverges: the run stops naming the rate, and the files of chunk 1 are left as they were."""
     out = tmp_path / "run"
-    config = LoopConfig(**{**TINY, "bins": 2}, refit_steps=5, refit_lr=1e36)
+    config = LoopConfig(**{**TINY, "bins": 2}, refit_steps=5, refit_lr=rate)
     run_loop(config, out, workers=0, stop_after_chunks=1, log=None)
     kept = {k: v for k, v in _hashes(out).items() if k in ("state.pt", "best.pt")}
     assert set(kept) == {"state.pt", "best.pt"}
     with pytest.raises(Diverged) as e:
         run_loop(config, out, workers=0, log=None)
     message = str(e.value)
-    assert "chunk 2 of 2" in message and "refit_lr=1e+36" in message and "the run diverged" in message
+    assert "chunk 2 of 2" in message and f"refit_lr={rate}" in message and "the run diverged" in message
     assert f"{out / 'state.pt'} keeps the state after chunk 1" in message
     assert {k: v for k, v in _hashes(out).items() if k in kept} == kept
     assert not (out / "result.json").exists()

@@ -194,7 +194,12 @@ class Learner:
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(self.critic.parameters(), 10.0)
-        self.optimizer.step()
+        try:
+            self.optimizer.step()
+        except RuntimeError as e:  # e.g. Adam's step size lr / (1 - beta1) beyond float32
+            raise Diverged(f"the optimiser could not step at update {self.n_updates + 1} ({e}; lr={c.lr}, "
+                           f"refit_lr={c.refit_lr}): the run diverged; expected a rate it can step with (try a "
+                           "lower rate)") from None
         self.n_updates += 1
         return value
 
