@@ -36,10 +36,12 @@ import torch
 import torch.nn.functional as F  # noqa: N812 - the usual torch alias
 from torch import nn
 
+from g2v_sb3.instance.goal_checks import check_goal_images, check_goal_vectors
 from g2v_sb3.instance.shipped import DEFAULT_POLICY, PRETRAINED_POLICIES
 from g2v_sb3.qtopt.cem import cem_maximize, check_cem_settings
 from g2v_sb3.qtopt.networks import GoalImageEncoder, QNetwork
 from g2v_sb3.representation.embedding import LEGACY_EMBEDDINGS, Grasp2Vec, to_float_images
+from g2v_sb3.runfiles import load_checkpoint
 from g2v_sb3.weights import existing_weight_path
 
 CONDITIONINGS = ("none", "image", "embedding")
@@ -318,18 +320,24 @@ class InstanceGraspPolicy:
     def goal_input(self, goals: np.ndarray | None, goal_vectors: np.ndarray | None = None) -> torch.Tensor | None:
         """The critic's goal input: goal images ``[B, H, W, 3]`` uint8, or (``"embedding"`` conditioning only)
         goal vectors ``[B, D]`` (e.g. the mean of two unit embeddings: a composite goal).
+
+        Raises:
+            ValueError: goal images of another size than the model's outcomes, goal vectors of another width than
+                the critic's, or values that are not finite (each named).
         """
         if self.critic.conditioning == "none":
             return None
         if goal_vectors is not None:
             if self.critic.conditioning != "embedding":
                 raise ValueError("goal_vectors given to a conditioning='image' critic: it reads goal images")
-            return torch.as_tensor(np.asarray(goal_vectors, dtype=np.float32))
+            vectors = check_goal_vectors(goal_vectors, self.critic.feature_dim)
+            return torch.as_tensor(vectors.astype(np.float32))
         if goals is None:
             raise ValueError(f"a conditioning={self.critic.conditioning!r} policy needs goal images")
+        goals = check_goal_images(goals, int(self.model.config.outcome_size))  # the env's outcome images
         if self.critic.conditioning == "image":
-            return to_float_images(np.asarray(goals)).contiguous()
-        return torch.as_tensor(self.unit_embedding(np.asarray(goals)))
+            return to_float_images(goals).contiguous()
+        return torch.as_tensor(self.unit_embedding(goals))
 
     # -- acting -----------------------------------------------------------------------------------------------
     @torch.no_grad()
@@ -441,9 +449,10 @@ class InstanceGraspPolicy:
         saved before files named them: :data:`~g2v_sb3.representation.embedding.LEGACY_EMBEDDINGS`' of its size).
 
         Raises:
-            ValueError: a file saved with a model that is not shipped, and no ``model``.
+            ValueError: a file saved with a model that is not shipped, and no ``model``;
+                :class:`~g2v_sb3.runfiles.RunFileError`: no file there, or one that cannot be read (named).
         """
-        data = torch.load(Path(path), map_location="cpu", weights_only=False)
+        data = load_checkpoint(path, "instance-grasping policy")  # a missing or damaged file, named
         critic = GoalGraspCritic(**data["critic"])
         critic.load_state_dict(data["state_dict"])
         name = data.get("embedding", LEGACY_EMBEDDINGS.get(int(data["image_size"])))
