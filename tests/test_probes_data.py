@@ -428,3 +428,19 @@ def test_every_shard_error_is_a_value_error() -> None:
     for error in (ShardCorruptError, ShardBusyError, ShardPermissionError):
         assert issubclass(error, ShardError) and issubclass(error, ValueError)
     assert issubclass(FolderError, ValueError)
+
+
+def test_an_evaluation_never_skips_a_corrupt_split_and_max_triplets_below_one_is_refused(copy: Path) -> None:
+    """Only a split with no triplet is left out of the evaluation sets; a shard failing its checksum is an error
+    naming it (it used to be skipped as if the split were empty). ``max_triplets=-1`` read N-1 triplets."""
+    from g2v_sb3.representation.evaluate import evaluation_sets
+    from g2v_sb3.representation.triplets import load_triplets
+
+    assert set(evaluation_sets([copy])) == {"seen"}  # a train-split collection: no novel set, no error
+    with pytest.raises(ValueError, match=r"max_triplets=-1: expected an integer >= 1"):
+        load_triplets(copy, max_triplets=-1)
+    assert len(load_triplets(copy, max_triplets=N - 1)) == N - 1
+    path = shard_path(copy, 0)
+    _flip(path, _chunk_offset(path, "pregrasp", 2) + 8)
+    with pytest.raises(ShardCorruptError, match="dataset 'pregrasp', index 2"):
+        evaluation_sets([copy])

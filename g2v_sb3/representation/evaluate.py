@@ -32,7 +32,7 @@ from g2v_sb3.representation.metrics import (
     retrieval_accuracy,
     retrieve,
 )
-from g2v_sb3.representation.triplets import Triplets, load_triplets
+from g2v_sb3.representation.triplets import NoTripletsError, Triplets, load_triplets
 
 SIMILARITIES = ("dot", "cosine", "l2")
 
@@ -59,7 +59,7 @@ def evaluation_sets(folders: Sequence[str | Path], training: dict[str, Any] | No
     for name, split in (("seen", "train"), ("novel", "test")):
         try:
             data = load_triplets(folders, split=split)
-        except ValueError:  # no triplet of this split in the folders
+        except NoTripletsError:  # no triplet of this split in the folders (a broken shard is an error)
             continue
         keep = ~np.isin(data.source, list(trained)) | np.isin(data.bin_key, heldout)
         data = data.take(np.flatnonzero(keep)[:max_triplets])

@@ -23,6 +23,7 @@ import torch
 import torch.nn.functional as F
 
 from g2v_envs.data import TripletDataset
+from g2v_sb3.checks import check_positive_int
 
 #: Pixels by which the random crop may shift an image each way (the authors' crops moved 40 and 168 of 512 x 640
 #: pixels; 4 of 64 is a similar fraction of the tray's extent).
@@ -70,11 +71,14 @@ def load_triplets(folders: str | Path | Iterable[str | Path], split: str | None 
         max_triplets: read at most this many (the first in dataset order).
 
     Raises:
+        ValueError: ``max_triplets`` is not an integer >= 1.
         FileNotFoundError: a folder has no shards.
         NoTripletsError: the folders hold no triplet (of that split).
         ShardError: a shard cannot be opened or read (a :class:`~g2v_envs.shard_checks.ShardCorruptError` names
             the shard, dataset and index of a record that fails its checksum).
     """
+    if max_triplets is not None:
+        check_positive_int("max_triplets", max_triplets)
     with TripletDataset(folders, split=split) as data:
         n = len(data) if max_triplets is None else min(len(data), max_triplets)
         if n == 0:
