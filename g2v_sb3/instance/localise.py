@@ -55,7 +55,8 @@ RETRY_RADIUS = 0.02
 PLANNERS = ("depth", "heatmap", "critic")
 #: The planner of :class:`LocalisingGrasper` (since 1.0.0; ``"depth"`` before): the grasp critic's candidate on
 #: the heatmap's blob that most likely holds. With the default embedding and threshold it fetched 94.3 / 83.3 %
-#: within 5 grasps (seen / novel objects), where ``"depth"`` fetched 90.9 / 69.0 % (docs/localisation.md).
+#: within 5 grasps (seen / novel objects), where ``"depth"`` fetched 92.3 / 83.3 %; its first grasp held the goal
+#: 69.5 / 53.0 % of the time, the depth planner's 63.4 / 50.0 % (docs/localisation.md).
 DEFAULT_PLANNER = "critic"
 
 

@@ -5,9 +5,9 @@ configured as the measured one (one call each for the env and the algorithm).
 observation (:class:`~g2v_sb3.instance.proposals.GraspProposals`), as an SB3 ``VecEnv``. :func:`instance_qtopt`
 is QT-Opt reading grasp2vec's frozen scene map and ``phi_o(g)`` through Algorithm 1's critic
 (:class:`~g2v_sb3.instance.critic.GoalGraspCritic`, the goal matched against each cell of the scene map), relabeled
-with posthoc labels and embedding-similarity rewards (PL + ES): at 3,076 grasps it read 52.0 / 40.3 % on Table 2's
-trials (seen / novel objects), where QT-Opt's own ``QNetwork`` read 13.7 / 16.3 (``benchmarks/sb3_door.py``;
-``QTOpt("MultiInputPolicy", env)`` is that plain configuration).
+with posthoc labels and embedding-similarity rewards (PL + ES): at 3,076 grasps it reads 48.3 / 41.7 % on Table 2's
+trials (seen / novel objects; ``g2v-bench run sb3_door``), where QT-Opt's own ``QNetwork`` read 13.7 / 16.3
+(``QTOpt("MultiInputPolicy", env)`` is that plain configuration).
 
 Example:
     >>> from g2v_sb3.instance import instance_qtopt, make_instance_env
