@@ -12,7 +12,7 @@ from stable_baselines3.common.buffers import DictReplayBuffer
 import g2v_envs  # noqa: F401  (registers the ids)
 from g2v_sb3.instance.proposals import PROPOSAL_SOURCES, PROPOSALS_KEY, GraspProposals, pose_proposals
 from g2v_sb3.qtopt import QTOpt
-from tests.test_qtopt import ColorGoalBandit, TinyEmbedder
+from tests.qtopt_toys import ColorGoalBandit, TinyEmbedder
 
 torch.set_num_threads(1)
 
