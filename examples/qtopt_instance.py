@@ -5,8 +5,8 @@ grasp critic's ranked candidates in each observation (``make_instance_env``). Th
 ``GoalRelabelingReplayBuffer`` (posthoc labels and embedding-similarity rewards; no object identity reaches the
 learner), configured as the measured one (``instance_qtopt``: Algorithm 1's critic, the goal ``phi_o(g)`` matched
 against grasp2vec's frozen scene map; 48.3 / 41.7 % at 3,076 grasps on Table 2's trials). ``--plain`` trains QT-Opt's
-own ``QNetwork`` on the bare pose env instead (13.7 / 16.3 % there, under the defaults of 2026-12-20). Evaluation reports the oracle instance success
-and the grasp success of the greedy policy on novel objects.
+own ``QNetwork`` on the bare pose env instead (13.7 / 16.3 % there, under the defaults of 2026-12-20). Evaluation
+reports the oracle instance success and the grasp success of the greedy policy on novel objects.
 
 Usage: ``python examples/qtopt_instance.py --timesteps 3076 --schemes pl,es``
 """
