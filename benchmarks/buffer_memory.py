@@ -33,7 +33,7 @@ if __package__ in (None, ""):  # run as `python benchmarks/<name>.py`: `benchmar
 
 import g2v_envs  # noqa: F401  (registers the ids)
 from benchmarks.common import parse_script_args, results_path, write_results
-from g2v_sb3.representation.embedding import Grasp2Vec
+from g2v_sb3.representation.embedding import Grasp2Vec, Grasp2VecConfig
 from g2v_sb3.reward.relabel import GoalRelabelingReplayBuffer, replay_buffer_nbytes
 
 RESULTS = results_path("buffer_memory")
@@ -127,8 +127,10 @@ def measure(control: str, args: Args) -> dict[str, Any]:
     stock = HerReplayBuffer(n, space, action_space, env=None, device="cpu")  # type: ignore[arg-type]
     fill(stock, episodes, n)
     torch.manual_seed(args.seed)
-    ours = GoalRelabelingReplayBuffer(n, space, action_space, device="cpu", model=Grasp2Vec().eval(),
-                                      schemes=("pl", "es"), seed=args.seed)
+    # an untrained model of the goals' size (the memory does not depend on its weights)
+    model = Grasp2Vec(Grasp2VecConfig(image_size=args.image_size, outcome_size=args.image_size)).eval()
+    ours = GoalRelabelingReplayBuffer(n, space, action_space, device="cpu", model=model, schemes=("pl", "es"),
+                                      seed=args.seed)
     fill(ours, episodes, n)
     ours.sample(32)  # allocates the embedding table
     lengths = [len(steps) for steps in episodes]

@@ -37,7 +37,9 @@ class Args:
     oracle: bool = False
     """score goals by the simulation's identities (upper bound)"""
     image_size: int = 64
-    """scene and goal image side (pixels; at least 36 for SB3's CNN)"""
+    """scene image side (pixels; at least 36 for SB3's CNN)"""
+    outcome_size: int = 64
+    """goal and outcome image side (the shipped embedding's: 64)"""
     n_objects: int = 5
     """objects per bin"""
     buffer_size: int = 20_000
@@ -62,7 +64,7 @@ def load_embedder(seed: int) -> Grasp2Vec:
 def evaluate(model: DQN, args: Args) -> tuple[float, float]:
     """Oracle success and grasp success of the greedy policy over ``args.eval_episodes`` fresh episodes."""
     env = gym.make("g2v/KukaInstanceGrasp-v0", control="discrete", image_size=args.image_size,
-                   n_objects=args.n_objects)
+                   outcome_size=args.outcome_size, n_objects=args.n_objects)
     wins = grasps = 0
     for episode in range(args.eval_episodes):
         obs, _ = env.reset(seed=10_000 + args.seed * 1_000 + episode)
@@ -86,7 +88,7 @@ def main(args: Args) -> dict[str, float]:
     print("args " + " ".join(f"{k}={v}" for k, v in asdict(args).items()))
     env = make_vec_env("g2v/KukaInstanceGrasp-v0", n_envs=1, seed=args.seed,
                        env_kwargs={"control": "discrete", "image_size": args.image_size,
-                                   "n_objects": args.n_objects})
+                                   "outcome_size": args.outcome_size, "n_objects": args.n_objects})
     buffer_kwargs = {"schemes": schemes, "aux_reward": args.aux_reward, "oracle": args.oracle, "seed": args.seed,
                      "model": None if args.oracle else load_embedder(args.seed)}
     model = DQN("MultiInputPolicy", env, buffer_size=args.buffer_size, learning_starts=args.learning_starts,

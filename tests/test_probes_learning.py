@@ -353,12 +353,21 @@ def test_the_instance_policy_refuses_goals_it_cannot_use(instance_env: Any) -> N
     assert action.shape == (3,) and np.isfinite(action).all()
 
 
-def test_the_reward_refuses_a_model_of_another_outcome_size(g2v: Grasp2Vec) -> None:
+def test_the_reward_and_the_buffer_refuse_a_model_of_another_outcome_size(g2v: Grasp2Vec) -> None:
+    from g2v_sb3.reward.relabel import GoalRelabelingReplayBuffer
+
     env = gym.make("g2v/KukaInstanceGrasp-v0", control="pose", n_objects=2, image_size=32)
+    message = r"model was trained on 64 px outcomes; the env's goal images are 32 x 32 px: make the env with " \
+              r"outcome_size=64"
     try:
-        with pytest.raises(ValueError, match=r"model was trained on 64 px outcomes; the env's goal images are 32 x 32 "
-                                             r"px: make the env with outcome_size=64"):
+        with pytest.raises(ValueError, match=message):
             Grasp2VecReward(env, g2v)
+        with pytest.raises(ValueError, match=message):
+            GoalRelabelingReplayBuffer(8, env.observation_space, env.action_space, schemes=("pl", "es"), model=g2v)
+        # 64 px outcomes beside 32 px scenes: the model's outcome tower reads them, both accept it
+        ok = gym.make("g2v/KukaInstanceGrasp-v0", control="pose", n_objects=2, image_size=32, outcome_size=64)
+        GoalRelabelingReplayBuffer(8, ok.observation_space, ok.action_space, schemes=("pl", "es"), model=g2v)
+        Grasp2VecReward(ok, g2v).close()
     finally:
         env.close()
 

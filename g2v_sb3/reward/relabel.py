@@ -39,7 +39,13 @@ from g2v_sb3.checks import check_positive_int
 from g2v_sb3.protocols import OutcomeEmbedder, check_embedder
 from g2v_sb3.reward.image_store import ImageStore
 from g2v_sb3.reward.labels import AUX_REWARDS, SCHEMES, Label, LabelScheme
-from g2v_sb3.reward.similarity import check_threshold, embed_unit, image_layout, similarity_reward
+from g2v_sb3.reward.similarity import (
+    check_outcome_size,
+    check_threshold,
+    embed_unit,
+    image_layout,
+    similarity_reward,
+)
 
 _GOAL_KEYS = ("desired_goal", "achieved_goal")
 #: Lifted objects the oracle keeps per grasp (a grasp lifts one, sometimes two).
@@ -206,6 +212,8 @@ class GoalRelabelingReplayBuffer(HerReplayBuffer):
         self.oracle = bool(oracle)
         self.threshold = check_threshold(threshold)
         self.model = None if model is None else check_embedder(model)
+        if self.model is not None:  # the rewards would be real-looking and meaningless (Grasp2VecReward refuses too)
+            check_outcome_size(self.model, desired.shape, self.goal_layout)
         if isinstance(embed_batch_size, bool) or not isinstance(embed_batch_size, int) or embed_batch_size < 1:
             raise ValueError(f"embed_batch_size={embed_batch_size!r}: expected an integer >= 1")
         self.embed_batch_size = embed_batch_size

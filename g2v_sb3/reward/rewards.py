@@ -19,23 +19,12 @@ from g2v_sb3.reward.similarity import (
     CacheInfo,
     EmbeddingCache,
     Layout,
+    check_outcome_size,
     check_threshold,
     embed_unit,
     image_layout,
     similarity_reward,
 )
-
-
-def _check_outcome_size(model: OutcomeEmbedder, shape: tuple[int, ...], layout: Layout) -> None:
-    """Refuse a model that records the outcome size it was trained on (``model.config.outcome_size``, as a
-    ``Grasp2Vec`` does) when the env's goal images are of another size, as ``g2v-eval-embedding`` refuses such
-    data: the towers are fully convolutional, so it would run, and score real-looking but meaningless rewards.
-    """
-    size = getattr(getattr(model, "config", None), "outcome_size", None)
-    h, w = shape[-3:-1] if layout == "hwc" else shape[-2:]
-    if isinstance(size, int) and (h, w) != (size, size):
-        raise ValueError(f"model was trained on {size} px outcomes; the env's goal images are {h} x {w} px: make the "
-                         f"env with outcome_size={size}, or use a model trained on {h} px outcomes")
 
 
 class Grasp2VecReward(gym.Wrapper):
@@ -102,7 +91,7 @@ class Grasp2VecReward(gym.Wrapper):
                              "image Boxes of the same shape")
         layout = image_layout(goal.shape)  # raises for a non-image goal
         self.model = check_embedder(model)
-        _check_outcome_size(self.model, goal.shape, layout)
+        check_outcome_size(self.model, goal.shape, layout)
         self.threshold = check_threshold(threshold)
         if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
             raise ValueError(f"batch_size={batch_size!r}: expected an integer >= 1")

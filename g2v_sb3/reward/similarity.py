@@ -171,5 +171,18 @@ class EmbeddingCache:
         self._hits = self._misses = 0
 
 
-__all__ = ["CacheInfo", "EmbeddingCache", "embed_unit", "image_digest", "image_layout", "similarity_reward",
-           "to_embedder_input"]
+def check_outcome_size(model: OutcomeEmbedder, shape: tuple[int, ...], layout: Layout) -> None:
+    """Refuse a model that records the outcome size it was trained on (``model.config.outcome_size``, as a
+    ``Grasp2Vec`` does) when the env's goal images (``shape``, in ``layout``) are of another size, as
+    ``g2v-eval-embedding`` refuses such data: the towers are fully convolutional, so it would run, and score
+    real-looking but meaningless rewards.
+    """
+    size = getattr(getattr(model, "config", None), "outcome_size", None)
+    h, w = shape[-3:-1] if layout == "hwc" else shape[-2:]
+    if isinstance(size, int) and (h, w) != (size, size):
+        raise ValueError(f"model was trained on {size} px outcomes; the env's goal images are {h} x {w} px: make the "
+                         f"env with outcome_size={size}, or use a model trained on {h} px outcomes")
+
+
+__all__ = ["CacheInfo", "EmbeddingCache", "check_outcome_size", "embed_unit", "image_digest", "image_layout",
+           "similarity_reward", "to_embedder_input"]
