@@ -10,6 +10,9 @@ on them pairs with every row. Subcommands (:mod:`benchmarks.table2` holds their 
   report pairs the rows with it (``localiser_<physics>_<embedding>``).
 - ``hold-weight``: a row's saved policy choosing by ``log Q + w log P(hold)``, ``w`` tuned on bins apart from the
   evaluation's. Writes ``hold_weight.json``.
+- ``rule``: a row's saved critic choosing by a choice rule (a gate on Q and the goal's heatmap, then the likeliest
+  hold; :mod:`g2v_sb3.instance.choice`) among all of the grasp critic's candidates, the rule tuned on bins of their
+  own (``benchmarks/studies/choice_rules.py``). Writes ``choice_rule.json``.
 - ``proposers``: a row's saved critic choosing among another proposer's grasps (the grasp-success critic's ranked
   candidates, or the depth planner's). Writes ``proposer_swap.json``.
 - ``refit``: a finished run's store (its chunks) refitted with other refit settings. Writes ``refit_run.json``.
@@ -28,6 +31,8 @@ Usage:
     python benchmarks/table2_eval.py hold-weight benchmarks/results/ablation_cpu10k/row_8u --n-proposals 64 \
         --save g2v_sb3/weights/row8_fast.pt            # the shipped row8_fast (trials read back)
     python benchmarks/table2_eval.py hold-weight benchmarks/studies/results/ablation_cpu10k_paper44/row_7u --weights 1
+    python benchmarks/table2_eval.py rule benchmarks/results/ablation_cpu10k/row_8u \
+        --tuned benchmarks/studies/results/choice_rules_ablation_cpu10k_row_8u.json
     python benchmarks/table2_eval.py proposers benchmarks/studies/results/ablation_cpu3k/row_6r --proposer critic
     python benchmarks/table2_eval.py refit out/ablation/cpu10k_paper44/row_6t \
         --row benchmarks/studies/results/ablation_cpu10k_paper44/row_6t --steps 4500
@@ -49,7 +54,7 @@ from benchmarks.table2 import BadArgument  # noqa: E402
 
 #: Each subcommand's JSON (its stem), as the scripts it replaced named them.
 OUTPUTS = {"shipped": "shipped_policies", "localiser": "table2_localiser", "hold-weight": "hold_weight",
-           "proposers": "proposer_swap", "refit": "refit_run"}
+           "proposers": "proposer_swap", "refit": "refit_run", "rule": "choice_rule"}
 #: The cached row ``shipped`` pairs with by default: today's row 8u.
 DEFAULT_ROW = common.RESULTS_DIR / "ablation_cpu10k" / "row_8u"
 
@@ -82,7 +87,7 @@ def parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
     sub = p.add_subparsers(dest="command", required=True, metavar="{headline,shipped,localiser,hold-weight,"
-                           "proposers,refit}")
+                           "rule,proposers,refit}")
     subs: dict[str, argparse.ArgumentParser] = {}
     with_row = argparse.ArgumentParser(add_help=False)
     with_row.add_argument("row", type=Path, help="a cached row's folder (best.pt, result.json, trials_*.json)")
@@ -117,6 +122,13 @@ def parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser
     s.add_argument("--save", type=Path, default=None,
                    help="also save the policy with the chosen weight here (InstanceGraspPolicy; its meta names the "
                         "row, the weight and the tuning), e.g. g2v_sb3/weights/row8_fast.pt")
+
+    s = subs["rule"] = sub.add_parser("rule", parents=[with_row, _shared(300)],
+                                      help="a choice rule among all the grasp critic's candidates")
+    s.add_argument("--rule", default=None, help='the rule\'s settings as JSON, e.g. \'{"q_margin": 0.1}\'')
+    s.add_argument("--tuned", type=Path, default=None, help="or the best rule of choice_rules.py's JSON")
+    s.add_argument("--workers", type=int, default=2, help="splits evaluated side by side (processes)")
+    s.add_argument("--save", type=Path, default=None, help="also save the policy with the rule here")
 
     s = subs["proposers"] = sub.add_parser("proposers", parents=[with_row, _shared(300), _proposals()],
                                            help="a row's critic among another proposer's grasps")
@@ -179,11 +191,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     from benchmarks.table2.localiser import localiser
     from benchmarks.table2.policies import hold_weight, proposers, shipped
     from benchmarks.table2.refit import refit
+    from benchmarks.table2.rule import rule_eval
 
     args, sub = parse_args(argv)
     run: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
         "headline": headline, "shipped": shipped, "localiser": localiser, "hold-weight": hold_weight,
-        "proposers": proposers, "refit": refit}
+        "rule": rule_eval, "proposers": proposers, "refit": refit}
     try:
         return run[args.command](args)
     except BadArgument as e:

@@ -34,7 +34,8 @@ def _with(policy: Any, **changes: Any) -> Any:
     settings = {"cem_samples": policy.cem_samples, "cem_elites": policy.cem_elites,
                 "cem_iterations": policy.cem_iterations, "seed": policy.seed, "selection": policy.selection,
                 "n_proposals": policy.n_proposals, "jitter": policy.jitter, "jitter_scale": policy.jitter_scale,
-                "proposer": policy.proposer, "grasp_critic": policy.grasp_critic, "hold_weight": policy.hold_weight}
+                "proposer": policy.proposer, "grasp_critic": policy.grasp_critic, "hold_weight": policy.hold_weight,
+                "rule": policy.rule}
     return InstanceGraspPolicy(policy.critic, policy.model, **{**settings, **changes})
 
 

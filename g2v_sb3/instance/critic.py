@@ -36,6 +36,7 @@ import torch
 import torch.nn.functional as F  # noqa: N812 - the usual torch alias
 from torch import nn
 
+from g2v_sb3.instance.choice import ChoiceRule, rule_grasp
 from g2v_sb3.instance.goal_checks import check_goal_images, check_goal_vectors
 from g2v_sb3.instance.shipped import DEFAULT_POLICY, PRETRAINED_POLICIES
 from g2v_sb3.qtopt.cem import cem_maximize, check_cem_settings
@@ -52,10 +53,8 @@ GOAL_ENCODERS = ("flat", "pooled", "pooled_s2")
 #: How the policy picks its action: the CEM over the whole action box, or the best of the indiscriminate
 #: grasper's proposals (and small perturbations of them).
 SELECTIONS = ("cem", "proposals")
-#: Where ``selection="proposals"``'s grasps come from: the depth planner's object pixels
-#: (:func:`~g2v_sb3.instance.depth_grasp.grasp_proposals`), or the depth segments' candidates ranked by the
-#: grasp-success critic (:func:`~g2v_sb3.instance.grasp_critic.ranked_candidates`: their first grasp holds 94-96 %
-#: of the time in bins of 6, the planner's 51-65 %).
+#: Where ``selection="proposals"``'s grasps come from: the depth planner's object pixels (:func:`~g2v_sb3.instance.
+#: depth_grasp.grasp_proposals`), or the depth segments' candidates ranked by the grasp-success critic.
 PROPOSERS = ("depth", "critic")
 SCENES = ("grasp2vec", "own")
 #: The pose action's size (x, y, yaw, each in [-1, 1]).
@@ -257,21 +256,26 @@ class InstanceGraspPolicy:
         n_proposals: proposals a state.
         jitter: perturbed copies of each proposal.
         jitter_scale: their standard deviation.
-        proposer: where the proposals come from (:data:`PROPOSERS`): ``"critic"`` takes the ``n_proposals``
-            candidates the grasp-success critic ranks first (repeated in order where a bin has fewer; the depth
-            planner's where it has none).
+        proposer: where the proposals come from (:data:`PROPOSERS`): ``"critic"``, the ``n_proposals`` candidates
+            the grasp-success critic ranks first (cycled where a bin has fewer; the depth planner's where none).
         grasp_critic: the grasp-success critic of ``proposer="critic"`` (default: the shipped one).
-        hold_weight: how much the grasp-success critic's probability that a proposal holds something counts in
-            the choice (``proposer="critic"``): the proposal maximising ``log Q + hold_weight * log P(hold)``
-            (0: the critic's Q alone, as every policy chose before; 1: the product ``Q * P(hold)``). A jittered copy
-            has its proposal's ``P(hold)``.
+        hold_weight: with ``proposer="critic"``, the proposal maximising ``log Q + hold_weight * log P(hold)``
+            (0: Q alone; 1: ``Q * P(hold)``), ``P(hold)`` the grasp-success critic's (a jittered copy's: its
+            proposal's).
+        rule: a :class:`~g2v_sb3.instance.choice.ChoiceRule` (or its dict): :meth:`grasp` then picks among *all*
+            the grasp critic's candidates by it (gates on Q and grasp2vec's heatmap, then the likeliest hold), and
+            ``n_proposals``, ``jitter`` and ``hold_weight`` only serve bins without candidates.
     """
 
     def __init__(self, critic: GoalGraspCritic, model: Grasp2Vec, cem_samples: int = 64, cem_elites: int = 6,
                  cem_iterations: int = 3, seed: int = 0, selection: str = "cem", n_proposals: int = 16,
                  jitter: int = 3, jitter_scale: float = 0.04, proposer: str = "depth",
-                 grasp_critic: Any = None, hold_weight: float = 0.0) -> None:
+                 grasp_critic: Any = None, hold_weight: float = 0.0, rule: Any = None) -> None:
         check_cem_settings(cem_samples, cem_elites, cem_iterations)
+        self.rule = ChoiceRule.from_dict(rule) if isinstance(rule, dict) else rule
+        if self.rule is not None and (not isinstance(self.rule, ChoiceRule) or proposer != "critic"):
+            raise ValueError(f"rule={rule!r}, proposer={proposer!r}: expected a ChoiceRule (or its dict) and the "
+                             "grasp critic's candidates (proposer='critic')")
         if selection not in SELECTIONS:
             raise ValueError(f"selection={selection!r}: expected one of {SELECTIONS}")
         if proposer not in PROPOSERS:
@@ -405,6 +409,8 @@ class InstanceGraspPolicy:
         goal_input = self.goal_input(goal, None if goal_vector is None else np.asarray(goal_vector)[None])
         if self.selection == "cem":
             return self.act(scene, goal_input, deterministic, generator)[0][0]
+        if self.rule is not None and (chosen := rule_grasp(self, env, observation, info, goal_vector)) is not None:
+            return chosen
         proposals, hold = self.propose_with_hold(
             env, info, np.random.default_rng(self.seed) if deterministic or rng is None else rng)
         if self.hold_weight > 0 and hold is None:  # a bin with no candidate: the depth planner's, all alike
@@ -438,7 +444,8 @@ class InstanceGraspPolicy:
                     "cem": [self.cem_samples, self.cem_elites, self.cem_iterations], "seed": self.seed,
                     "selection": {"selection": self.selection, "n_proposals": self.n_proposals,
                                   "jitter": self.jitter, "jitter_scale": self.jitter_scale,
-                                  "proposer": self.proposer, "hold_weight": self.hold_weight},
+                                  "proposer": self.proposer, "hold_weight": self.hold_weight,
+                                  "rule": None if self.rule is None else self.rule.to_dict()},
                     "image_size": int(self.model.config.image_size), "embedding": self.model.pretrained_name,
                     "meta": meta or {}}, path)
         return path
@@ -480,7 +487,7 @@ class InstanceGraspPolicy:
         weights, overrides = PRETRAINED_POLICIES[name]
         saved = cls.load(existing_weight_path(weights))
         settings = {"jitter": saved.jitter, "jitter_scale": saved.jitter_scale, "proposer": saved.proposer,
-                    "hold_weight": saved.hold_weight, **overrides}
+                    "hold_weight": saved.hold_weight, "rule": saved.rule, **overrides}
         policy = cls(saved.critic, saved.model, saved.cem_samples, saved.cem_elites, saved.cem_iterations,
                      saved.seed, saved.selection, saved.n_proposals, **settings)
         policy.meta = {**saved.meta, "pretrained": name}
