@@ -129,6 +129,8 @@ def parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser
     s.add_argument("--tuned", type=Path, default=None, help="or the best rule of choice_rules.py's JSON")
     s.add_argument("--workers", type=int, default=2, help="splits evaluated side by side (processes)")
     s.add_argument("--save", type=Path, default=None, help="also save the policy with the rule here")
+    s.add_argument("--grasp-critic", default=None, metavar="NAME",
+                   help="the grasp critic's weights name (default: the shipped grasp_critic_64)")
 
     s = subs["proposers"] = sub.add_parser("proposers", parents=[with_row, _shared(300), _proposals()],
                                            help="a row's critic among another proposer's grasps")

@@ -39,8 +39,8 @@ from benchmarks.studies.candidate_outcomes import DATA, folder, load_tables  # n
 
 #: The grid: Q gate margins (None: none), heat gate, powers of Q and of the heat.
 MARGINS = (None, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5)
-Q_POWERS = (0.0, 0.5, 1.0, 2.0, 4.0)
-HEAT_POWERS = (0.0, 1.0)
+Q_POWERS = (0.0, 0.5, 1.0, 2.0, 4.0, 8.0)
+HEAT_POWERS = (0.0, 0.5, 1.0, 2.0)
 
 
 def grid() -> list[Any]:
@@ -82,11 +82,15 @@ def score(rule: Any, records: list[dict[str, np.ndarray]]) -> dict[str, Any]:
     """Success, wrong object and nothing held of ``rule`` over the records (shares, with success's s.e.)."""
     picks = [rule.choose(r["q"], r["p"], r["h"]) for r in records]
     goal = np.array([r["goal"][k] for r, k in zip(records, picks, strict=True)])
+    reference = type(rule)(heat_gate=True, heat_power=1.0)  # the localiser's choice
+    localiser = [reference.choose(r["q"], r["p"], r["h"]) for r in records]
+    diff = goal.astype(float) - np.array([r["goal"][k] for r, k in zip(records, localiser, strict=True)], float)
     other = np.array([r["other"][k] for r, k in zip(records, picks, strict=True)])
     n = len(records)
     p = float(goal.mean())
     se = float(np.sqrt(max(p * (1 - p), 1e-12) / n))
     return {"rule": rule.to_dict(), "name": rule.name(), "success": p, "se": se,
+            "vs_localiser": float(diff.mean()), "vs_localiser_se": float(diff.std(ddof=1) / np.sqrt(n)),
             "wrong": float(other.mean()), "nothing": float(1 - goal.mean() - other.mean()), "n": n,
             **aimed(records, picks)}
 
@@ -165,7 +169,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for name, s in [*references.items(), *[(s["name"], s) for s in scored[:12]]]:
         print(f"{name:34s} {100 * s['success']:5.1f} +- {100 * s['se']:.1f}  wrong {100 * s['wrong']:5.1f}  "
               f"nothing {100 * s['nothing']:5.1f}  aimed at goal {100 * s['aimed_at_goal']:5.1f}, held then "
-              f"{100 * s['goal_held_when_aimed']:5.1f}")
+              f"{100 * s['goal_held_when_aimed']:5.1f}; against the localiser {100 * s['vs_localiser']:+.1f} +- "
+              f"{100 * s['vs_localiser_se']:.1f}")
     told = privileged(records)
     print(f"oracle (some candidate lifts the goal): {100 * oracle:.1f} %, {len(records)} goals of {len(tables)} bins; "
           f"the likeliest hold on the goal's object (told): {100 * told['success']:.1f} % "

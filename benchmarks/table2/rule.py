@@ -61,13 +61,17 @@ def rule_eval(args: argparse.Namespace) -> dict[str, Any]:
         raise BadArgument(f"--trials {args.trials}: expected at least 2 (a paired standard error)")
     result = read_row(args.row)
     saved = InstanceGraspPolicy.load(args.row / "best.pt")
+    grasp_critic = None if args.grasp_critic is None else str(args.grasp_critic)
     policy = InstanceGraspPolicy(saved.critic, saved.model, saved.cem_samples, saved.cem_elites,
                                  saved.cem_iterations, saved.seed, "proposals", 64, jitter=0,
-                                 jitter_scale=saved.jitter_scale, proposer="critic", rule=rule)
-    kept = args.out.parent / args.out.stem / f"{args.row.parent.name}_{args.row.name}_{rule.name()}"
+                                 jitter_scale=saved.jitter_scale, proposer="critic", rule=rule,
+                                 grasp_critic=grasp_critic, hold_weight=saved.hold_weight)
+    critic_tag = "" if grasp_critic is None else f"_{grasp_critic}"
+    kept = args.out.parent / args.out.stem / f"{args.row.parent.name}_{args.row.name}_{rule.name()}{critic_tag}"
     kept.mkdir(parents=True, exist_ok=True)
     entry: dict[str, Any] = {"row": common.repo_relative(args.row), "name": result["name"], "rule": rule.to_dict(),
-                             "rule_name": rule.name(), **source, "date": time.strftime("%Y-%m-%d")}
+                             "rule_name": rule.name(), "grasp_critic": grasp_critic or "grasp_critic_64", **source,
+                             "date": time.strftime("%Y-%m-%d")}
     meta = {**saved.meta, "row": common.repo_relative(args.row), "rule": rule.to_dict(), **source}
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
@@ -92,7 +96,8 @@ def rule_eval(args: argparse.Namespace) -> dict[str, Any]:
                       f"{100 * cell[ref]['difference_se']:.1f} (it: {100 * cell[ref]['row_success']:.1f})")
         entry[name] = cell
     entry["wall_s"] = time.perf_counter() - t0
-    return common.replace_run(args.out, entry, lambda r: (r["row"], r["rule_name"]), keep=SPLITS)
+    return common.replace_run(args.out, entry, lambda r: (r["row"], r["rule_name"], r.get("grasp_critic")),
+                              keep=SPLITS)
 
 
 __all__ = ["REFERENCES", "breakdown", "parse_rule", "rule_eval"]

@@ -53,14 +53,21 @@ class ChoiceRule:
         heat_gate: keep only candidates on the goal heatmap's blob (dropped where that leaves none).
         q_power: the exponent of ``Q`` in the score (>= 0).
         heat_power: the exponent of ``H`` in the score (>= 0).
+        dense_parents: perturb the rule's best this many candidates (turned and shifted:
+            :func:`~g2v_sb3.instance.grasp_critic.perturbed_inputs`, each with its parent's ``H`` and its own ``Q``
+            and ``P``), then choose again among all (0: the candidates as planned).
     """
 
     q_margin: float | None = None
     heat_gate: bool = False
     q_power: float = 0.0
     heat_power: float = 0.0
+    dense_parents: int = 0
 
     def __post_init__(self) -> None:
+        d = self.dense_parents
+        if isinstance(d, bool) or not isinstance(d, int) or d < 0:
+            raise ValueError(f"dense_parents={d!r}: expected an integer >= 0")
         for name in ("q_power", "heat_power"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
@@ -95,6 +102,7 @@ class ChoiceRule:
         parts += ["heatgate"] if self.heat_gate else []
         parts += [f"q{self.q_power:g}"] if self.q_power else []
         parts += [f"h{self.heat_power:g}"] if self.heat_power else []
+        parts += [f"dense{self.dense_parents}"] if self.dense_parents else []
         return "_".join(parts) or "hold"
 
     def allowed(self, q: np.ndarray, heat: np.ndarray) -> np.ndarray:
@@ -186,21 +194,35 @@ def rule_grasp(policy: Any, env: Any, observation: dict[str, np.ndarray], info: 
     """The pose action ``policy.rule`` picks among all of the grasp critic's candidates for the observation's goal
     (or ``goal_vector``); None where the bin has no candidate (the caller falls back to its proposals).
     """
-    from g2v_sb3.instance.grasp_critic import bin_inputs
+    from g2v_sb3.instance.depth_grasp import depth_points
+    from g2v_sb3.instance.grasp_critic import bin_inputs, perturbed_inputs
 
     if "scene_depth" not in info:
         raise ValueError("info without 'scene_depth': make the env with depth=True (the candidates read the depth "
                          "image)")
-    base = env.unwrapped
-    candidates, crops, scalars = bin_inputs(info["scene_depth"], info["scene_calibration"], base.pose_workspace)
+    base, rule = env.unwrapped, policy.rule
+    depth, calibration = info["scene_depth"], info["scene_calibration"]
+    points = depth_points(depth, calibration)
+    candidates, crops, scalars = bin_inputs(depth, calibration, base.pose_workspace, scene=points)
     if not candidates:
         return None
     p_hold = policy.grasp_critic.probabilities(crops, scalars)
     actions = np.stack([base.pose_action(c.plan.x, c.plan.y, c.plan.yaw) for c in candidates]).astype(np.float32)
     pixels = np.asarray([c.plan.seed_pixel for c in candidates])
-    q, heat = candidate_evidence(policy, observation["observation"], observation.get("desired_goal"), actions,
-                                 pixels, goal_vector)
-    return actions[policy.rule.choose(q, p_hold, heat)]
+    scene, goal_image = observation["observation"], observation.get("desired_goal")
+    q, heat = candidate_evidence(policy, scene, goal_image, actions, pixels, goal_vector)
+    if rule.dense_parents == 0:
+        return actions[rule.choose(q, p_hold, heat)]
+    parents = np.argsort(-rule.scores(q, p_hold, heat), kind="stable")[:rule.dense_parents]
+    made, crops_d, scalars_d = perturbed_inputs(depth, calibration, base.pose_workspace,
+                                                [candidates[i] for i in parents], len(candidates), scene=points)
+    owners = np.repeat(parents, len(made) // len(parents))
+    actions_d = np.stack([base.pose_action(c.plan.x, c.plan.y, c.plan.yaw) for c in made]).astype(np.float32)
+    q_d = candidate_evidence(policy, scene, goal_image, actions_d, pixels[owners], goal_vector)[0]
+    every = np.concatenate([actions, actions_d])
+    pick = rule.choose(np.concatenate([q, q_d]), np.concatenate([p_hold, policy.grasp_critic.probabilities(
+        crops_d, scalars_d)]), np.concatenate([heat, heat[owners]]))
+    return every[pick]
 
 
 __all__ = ["EPS", "ChoiceRule", "blob_values", "candidate_evidence", "goal_heatmap", "rule_grasp"]

@@ -12,11 +12,9 @@ strided CNN trained with it (``scene="own"``). The goal enters as a vector ``v``
 ``v`` is dotted with every cell of the scene map (grasp2vec's localisation heatmap when ``v = phi_o(g)``), and the
 heatmap ``H``, standardised per image, is given to the critic twice: as one more input channel beside the scene
 features, and added, with a learned gain, to the per-cell values that the spatial readout averages where the grasp
-points: ``Q(s, a, g) = sum_c w_c(a) (v_c(s, a, g) + gain * H_c)``. An experiment here found the heatmap is what lets
-a few thousand grasps teach *which* object: the goal vector added to, or multiplied into, the features left the
-critic at chance among a bin's objects (issue 17's notes); the direct term lets the goal's evidence at the grasped
-cell count from the first updates. The rest is :class:`~g2v_sb3.qtopt.networks.QNetwork` at the feature map's grid
-with the spatial readout (a value per cell, read where the grasp position points).
+points: ``Q(s, a, g) = sum_c w_c(a) (v_c(s, a, g) + gain * H_c)`` (the goal vector added to, or multiplied into, the
+features left the critic at chance among a bin's objects: issue 17's notes). The rest is
+:class:`~g2v_sb3.qtopt.networks.QNetwork` at the feature map's grid with the spatial readout.
 
 Example:
     >>> import torch
@@ -249,16 +247,15 @@ class InstanceGraspPolicy:
         cem_iterations: CEM iterations.
         seed: seeds the CEM and the proposals of non-deterministic calls.
         selection: ``"cem"`` (the CEM over the action box, QT-Opt's) or ``"proposals"``: the best of
-            ``n_proposals`` indiscriminate grasps planned from the depth image
-            (:func:`~g2v_sb3.instance.depth_grasp.grasp_proposals`) and ``jitter`` perturbations of each (standard
-            deviation ``jitter_scale`` in action units); it needs the scene's depth and calibration
-            (:meth:`grasp`), so :meth:`predict`, which sees the observation alone, uses the CEM.
+            ``n_proposals`` grasps planned from the depth image and ``jitter`` perturbations of each (s.d.
+            ``jitter_scale``); it needs the depth (:meth:`grasp`: :meth:`predict` uses the CEM).
         n_proposals: proposals a state.
         jitter: perturbed copies of each proposal.
         jitter_scale: their standard deviation.
         proposer: where the proposals come from (:data:`PROPOSERS`): ``"critic"``, the ``n_proposals`` candidates
             the grasp-success critic ranks first (cycled where a bin has fewer; the depth planner's where none).
-        grasp_critic: the grasp-success critic of ``proposer="critic"`` (default: the shipped one).
+        grasp_critic: the grasp-success critic of ``proposer="critic"``, or its weights' name (default: the
+            shipped ``grasp_critic_64``).
         hold_weight: with ``proposer="critic"``, the proposal maximising ``log Q + hold_weight * log P(hold)``
             (0: Q alone; 1: ``Q * P(hold)``), ``P(hold)`` the grasp-success critic's (a jittered copy's: its
             proposal's).
@@ -288,10 +285,11 @@ class InstanceGraspPolicy:
                              "hold probabilities come from the grasp-success critic's proposals; expected "
                              "selection='proposals' and proposer='critic'")
         self.hold_weight = float(hold_weight)
-        if proposer == "critic" and grasp_critic is None:
+        self.grasp_critic_name = grasp_critic if isinstance(grasp_critic, str) else None
+        if proposer == "critic" and (grasp_critic is None or isinstance(grasp_critic, str)):
             from g2v_sb3.instance.grasp_critic import load_critic
 
-            grasp_critic = load_critic()
+            grasp_critic = load_critic() if grasp_critic is None else load_critic(existing_weight_path(grasp_critic))
         self.grasp_critic = grasp_critic
         if n_proposals < 1 or jitter < 0 or jitter_scale < 0:
             raise ValueError(f"n_proposals={n_proposals}, jitter={jitter}, jitter_scale={jitter_scale}: expected "
@@ -445,7 +443,8 @@ class InstanceGraspPolicy:
                     "selection": {"selection": self.selection, "n_proposals": self.n_proposals,
                                   "jitter": self.jitter, "jitter_scale": self.jitter_scale,
                                   "proposer": self.proposer, "hold_weight": self.hold_weight,
-                                  "rule": None if self.rule is None else self.rule.to_dict()},
+                                  "rule": None if self.rule is None else self.rule.to_dict(),
+                                  "grasp_critic": self.grasp_critic_name},
                     "image_size": int(self.model.config.image_size), "embedding": self.model.pretrained_name,
                     "meta": meta or {}}, path)
         return path
@@ -487,7 +486,8 @@ class InstanceGraspPolicy:
         weights, overrides = PRETRAINED_POLICIES[name]
         saved = cls.load(existing_weight_path(weights))
         settings = {"jitter": saved.jitter, "jitter_scale": saved.jitter_scale, "proposer": saved.proposer,
-                    "hold_weight": saved.hold_weight, "rule": saved.rule, **overrides}
+                    "hold_weight": saved.hold_weight, "rule": saved.rule,
+                    "grasp_critic": saved.grasp_critic_name or saved.grasp_critic, **overrides}
         policy = cls(saved.critic, saved.model, saved.cem_samples, saved.cem_elites, saved.cem_iterations,
                      saved.seed, saved.selection, saved.n_proposals, **settings)
         policy.meta = {**saved.meta, "pretrained": name}

@@ -16,7 +16,7 @@ Example:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -72,6 +72,38 @@ def bin_inputs(depth: np.ndarray, calibration: CameraCalibration, workspace: tup
         crops[i] = grasp_crop(heights, origin, c.plan) / HEIGHT_UNIT
         scalars[i] = candidate_scalars(c, len(candidates))
     return candidates, crops, scalars
+
+
+#: The perturbations of :func:`perturbed_inputs`: yaw turns (radians), and shifts (metres) across and along the
+#: fingers.
+TURNS = (-0.4, -0.2, 0.2, 0.4)
+SHIFTS = (-0.008, 0.008)
+
+
+def perturbed_inputs(depth: np.ndarray, calibration: CameraCalibration, workspace: tuple[np.ndarray, np.ndarray],
+                     parents: list[Candidate], n_candidates: int, scene: DepthPoints | None = None
+                     ) -> tuple[list[Candidate], np.ndarray, np.ndarray]:
+    """Denser candidates on the objects of ``parents``: each parent turned by :data:`TURNS` and shifted by
+    :data:`SHIFTS` across and along its fingers (``len(TURNS) + 2 * len(SHIFTS)`` a parent, in that order, each
+    with its parent's segment and kind), and the critic's inputs for them, as :func:`bin_inputs` gives them
+    (``n_candidates``: the bin's count of ordinary candidates, a scalar the critic reads).
+    """
+    scene = scene if scene is not None else depth_points(depth, calibration)
+    heights, origin = height_map(scene.points, workspace, floor=scene.floor)
+    out: list[Candidate] = []
+    for c in parents:
+        p = c.plan
+        close = np.array([np.cos(-p.yaw), np.sin(-p.yaw)])
+        face = np.array([-close[1], close[0]])
+        plans = [replace(p, yaw=float((p.yaw + t + np.pi / 2) % np.pi - np.pi / 2)) for t in TURNS]
+        plans += [replace(p, x=float(p.x + d * v[0]), y=float(p.y + d * v[1])) for v in (close, face) for d in SHIFTS]
+        out += [Candidate(c.segment, q, c.kind) for q in plans]
+    crops = np.zeros((len(out), CROP, CROP), np.float32)
+    scalars = np.zeros((len(out), N_SCALARS), np.float32)
+    for i, c in enumerate(out):
+        crops[i] = grasp_crop(heights, origin, c.plan) / HEIGHT_UNIT
+        scalars[i] = candidate_scalars(c, n_candidates)
+    return out, crops, scalars
 
 
 class GraspCritic(nn.Module):
