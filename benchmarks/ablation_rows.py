@@ -160,6 +160,10 @@ ROWS: dict[str, Row] = {
        for k, (s, name, es) in _SCHEMES.items()},
     "8u": Row("8u", "embedding", _SCHEMES["6"][0], _SCHEMES["6"][1], composite=True, paper=PAPER["8"],
               learner=_u_learner(_SCHEMES["6"][0], "embedding")),
+    # Row 8u collecting with the grasp critic's candidates (all of them, cycled to 64) instead of the depth planner's
+    # jittered proposals: the critic learns on the actions it chooses among (issue 49).
+    "8k": Row("8k", "embedding", _SCHEMES["6"][0], _SCHEMES["6"][1], composite=True, paper=PAPER["8"],
+              learner=(*_u_learner(_SCHEMES["6"][0], "embedding"), ("proposer", "critic"), ("n_proposals", 64))),
     "7f": Row("7f", "image", *_SCHEMES["7"], paper=PAPER["7"],
               learner=(*_u_learner(_SCHEMES["7"][0], "image"), *FAST_LEARNER)),
 }

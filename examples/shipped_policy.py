@@ -1,10 +1,11 @@
-"""Grasp the object a goal image shows with the shipped policy, learned by Algorithm 1 without labels.
+"""Grasp the object a goal image shows with the shipped policy: one grasp, no training.
 
-``InstanceGraspPolicy.pretrained()`` (``row8_fast``): Table 2's row 8 (the goal read as ``phi_o(g)``, trained on
-posthoc labels and embedding-similarity rewards, ~10,000 grasps), choosing among all of the grasp critic's
-candidates by ``log Q + 0.5 log P(hold)``. One grasp a trial: it read 66.0 / 54.3 % on Table 2's evaluation trials
-(seen / novel objects). Here each trial's goal is the outcome image of a scripted grasp of the same bin (the env's
-own goals), so the figure differs a little.
+``InstanceGraspPolicy.pretrained()`` (``blob_hold``): of the grasp critic's candidates, the one that maximises
+``P(hold) * H^0.5`` (``grasp_critic_fast_64``'s hold probability, grasp2vec's heatmap blob of the goal), row 8u's
+learned critic breaking ties. One grasp a trial: it read 71.3 / 62.0 % on Table 2's evaluation trials (seen / novel
+objects); ``InstanceGraspPolicy.pretrained("row8_fast")``, learned by Algorithm 1 without labels, read 66.0 / 54.3.
+Here each trial's goal is the outcome image of a scripted grasp of the same bin (the env's own goals), so the figure
+differs a little.
 
 Usage: ``python examples/shipped_policy.py --trials 20 --split test``
 """

@@ -93,7 +93,7 @@ def test_smoke_run_writes_every_benchmark_json_with_plausible_figures(smoke: tup
     assert run["env_steps"] == 8 and run["env_steps_per_s"] > 0
     assert all(_rate(p[s]) for p in run["curve"] for s in ("train", "test"))
     (shipped,) = data["shipped_policies"]["runs"]  # the default policy on today's row 8u's first trials
-    assert shipped["name"] == "row8_fast" and shipped["row"] == "benchmarks/results/ablation_cpu10k/row_8u"
+    assert shipped["name"] == "blob_hold" and shipped["row"] == "benchmarks/results/ablation_cpu10k/row_8u"
     assert all(shipped[s]["n_paired"] == 2 and _rate(shipped[s]["success"]) for s in ("seen", "unseen"))
     (localiser,) = data["table2_localiser"]["runs"]
     assert localiser["preset"] == "cpu10k" and localiser["trials"] == 2
@@ -123,7 +123,7 @@ def test_report_puts_the_smoke_figures_beside_the_papers_anchors(smoke: tuple[Pa
     assert "78.4 / 45.4 % (paper)" in page  # Table 2's row 8, shown unmeasured: no ablation JSON in the folder
     assert page.count("\nMeasured: ") == len(list(results.glob("*.json")))  # a section a suite file
     assert data[f"embedding_table_{SHIPPED_64}"]["commit"] in page
-    assert "| shipped `row8_fast`: instance success" in page and "`LocalisingGrasper` (critic)" in page
+    assert "| shipped `blob_hold`: instance success" in page and "`LocalisingGrasper` (critic)" in page
     assert build_report(results) == build_report(results)  # no clock, no git: the same files, the same page
 
 

@@ -105,5 +105,96 @@ def test_a_policy_with_a_rule_picks_the_rules_candidate_in_the_env_and_keeps_the
         loaded = InstanceGraspPolicy.load(policy.save(tmp_path / "p.pt"))
         assert loaded.rule == rule
         np.testing.assert_allclose(loaded.grasp(env, obs, info), expected, atol=1e-6)
+        # With one perturbed parent: the rule's own pick or one of its 8 perturbations, whichever scores best.
+        from g2v_sb3.instance.grasp_critic import perturbed_inputs
+
+        dense = InstanceGraspPolicy(shipped.critic, shipped.model, selection="proposals", proposer="critic",
+                                    grasp_critic=shipped.grasp_critic,
+                                    rule={**rule.to_dict(), "dense_parents": 1})
+        best = rule.choose(q, p, heat)
+        made, crops_d, scalars_d = perturbed_inputs(info["scene_depth"], info["scene_calibration"],
+                                                    base.pose_workspace, [candidates[best]], len(candidates))
+        options = np.concatenate([actions, [base.pose_action(m.plan.x, m.plan.y, m.plan.yaw) for m in made]])
+        q_d, _ = candidate_evidence(policy, obs["observation"], obs["desired_goal"], options[len(actions):],
+                                    np.array([candidates[best].plan.seed_pixel] * len(made)))
+        pick = rule.choose(np.concatenate([q, q_d]), np.concatenate([p, shipped.grasp_critic.probabilities(
+            crops_d, scalars_d)]), np.concatenate([heat, np.full(len(made), heat[best])]))
+        np.testing.assert_allclose(dense.grasp(env, obs, info), options[pick], atol=1e-6)
     finally:
         env.close()
+
+
+def test_perturbed_candidates_are_their_parents_turned_and_shifted_with_the_parents_inputs() -> None:
+    """Each parent gives 4 turns (-0.4, -0.2, 0.2, 0.4 rad, folded into [-pi/2, pi/2)) and 4 shifts of 8 mm, across
+    then along its fingers; the crops are the height map's at the new plans, and the scalars the parent's."""
+    import g2v_envs  # noqa: F401
+    from g2v_sb3.instance.algorithm1 import LoopConfig, make_env
+    from g2v_sb3.instance.depth_grasp import depth_points, grasp_crop, height_map
+    from g2v_sb3.instance.grasp_critic import HEIGHT_UNIT, bin_inputs, perturbed_inputs
+
+    env = make_env("train", LoopConfig(conditioning="embedding"))
+    try:
+        _, info = env.reset(seed=5)
+        ws = env.unwrapped.pose_workspace
+        depth, cal = info["scene_depth"], info["scene_calibration"]
+        candidates, _, scalars = bin_inputs(depth, cal, ws)
+        parents = [0, len(candidates) - 1]
+        made, crops, made_scalars = perturbed_inputs(depth, cal, ws, [candidates[i] for i in parents],
+                                                     len(candidates))
+    finally:
+        env.close()
+    assert len(made) == 16
+    points = depth_points(depth, cal)
+    heights, origin = height_map(points.points, ws, floor=points.floor)
+    for j, parent in enumerate(parents):
+        p = candidates[parent].plan
+        mine = made[8 * j:8 * j + 8]
+        turns = [((m.plan.yaw - p.yaw + np.pi / 2) % np.pi) - np.pi / 2 for m in mine[:4]]
+        np.testing.assert_allclose(turns, [-0.4, -0.2, 0.2, 0.4], atol=1e-9)
+        assert all(-np.pi / 2 <= m.plan.yaw < np.pi / 2 for m in mine)
+        close = np.array([np.cos(-p.yaw), np.sin(-p.yaw)])
+        for k, m in enumerate(mine[4:]):
+            step = np.array([m.plan.x - p.x, m.plan.y - p.y])
+            along = close if k < 2 else np.array([-close[1], close[0]])
+            np.testing.assert_allclose(step, (-0.008 if k % 2 == 0 else 0.008) * along, atol=1e-12)
+            assert m.plan.yaw == p.yaw
+        for i, m in enumerate(mine):
+            np.testing.assert_allclose(crops[8 * j + i], grasp_crop(heights, origin, m.plan) / HEIGHT_UNIT)
+            np.testing.assert_allclose(made_scalars[8 * j + i], scalars[parent])
+
+
+@pytest.mark.slow
+def test_the_fast_grasp_critic_is_calibrated_on_bins_it_never_saw() -> None:
+    """Every candidate of 16 fresh bins (worker 9's seeds: neither the critic's training bins nor its tuning ones),
+    tried from the bin made afresh: ``grasp_critic_fast_64``'s mean P(hold) is within 8 points of the held rate in
+    each third of its predictions (about 130 grasps a third: 2-3 standard errors), and its log loss is below the
+    reference-physics ``grasp_critic_64``'s on the same grasps."""
+    import torch
+
+    from benchmarks.ablation import preset_config
+    from benchmarks.studies.candidate_outcomes import collect_bin
+    from benchmarks.studies.grasp_critic_fast import arrays
+    from g2v_envs.protocol import bin_seed
+    from g2v_sb3.instance.algorithm1.config import EVALUATION_SEED, make_env
+    from g2v_sb3.instance.grasp_critic import load_critic
+    from g2v_sb3.weights import weight_path
+
+    torch.set_num_threads(1)
+    fast, old = load_critic(weight_path("grasp_critic_fast_64")), load_critic()
+    env = make_env("train", preset_config("cpu10k", "8u"))
+    try:
+        tables = [collect_bin(env, old, bin_seed(EVALUATION_SEED, 9, b), goals=False) for b in range(16)]
+    finally:
+        env.close()
+    crops, scalars, held, _ = arrays(tables)
+    assert len(held) >= 300
+    held = held.astype(np.float64)
+
+    def log_loss(p: np.ndarray) -> float:
+        p = np.clip(p, 1e-6, 1 - 1e-6)
+        return float(-np.mean(held * np.log(p) + (1 - held) * np.log(1 - p)))
+
+    p = fast.probabilities(crops, scalars).astype(np.float64)
+    for third in np.array_split(np.argsort(p), 3):
+        assert abs(p[third].mean() - held[third].mean()) < 0.08, (p[third].mean(), held[third].mean())
+    assert log_loss(p) < log_loss(old.probabilities(crops, scalars).astype(np.float64))

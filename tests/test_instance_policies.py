@@ -144,5 +144,25 @@ def test_the_shipped_policies_load_by_name_and_differ_only_by_the_settings_named
                                    / "row_8u" / "best.pt")
     for key, value in row.critic.state_dict().items():
         assert torch.equal(value, fast.critic.state_dict()[key]), key
+    # The default blob_hold: row8_fast's file (its critic breaks ties) with the choice rule tuned on tuning bins
+    # (benchmarks/studies/choice_rules.py's best) and the grasp critic trained under today's physics.
+    import json
+
+    from g2v_sb3.instance.choice import ChoiceRule
+    from g2v_sb3.instance.grasp_critic import load_critic
+    from g2v_sb3.weights import weight_path
+
+    blob = policies["blob_hold"]
+    tuned = json.loads((Path(__file__).resolve().parents[1] / "benchmarks" / "studies" / "results"
+                        / "choice_rules_ablation_cpu10k_row_8u.json").read_text())
+    assert blob.rule == ChoiceRule.from_dict(tuned["best"]["rule"]) == ChoiceRule(heat_power=0.5)
+    assert tuned["grasp_critic"] == "g2v_sb3/weights/grasp_critic_fast_64.pt"
+    assert (blob.grasp_critic_name, blob.proposer, blob.n_proposals, blob.jitter) == (
+        "grasp_critic_fast_64", "critic", 64, 0)
+    fast_critic = load_critic(weight_path("grasp_critic_fast_64")).state_dict()
+    for key, value in blob.grasp_critic.state_dict().items():
+        assert torch.equal(value, fast_critic[key]), key
+    for key, value in blob.critic.state_dict().items():
+        assert torch.equal(value, fast.critic.state_dict()[key]), key
     with pytest.raises(ValueError, match="name='row9'"):
         InstanceGraspPolicy.pretrained("row9")

@@ -28,7 +28,7 @@ def test_the_package_ships_the_defaults_and_the_paper_faithful_weights_named_as_
     assert files == sorted(f"{name}.pt" for name in registry.PACKAGED)
     assert sum(p.stat().st_size for p in registry.PACKAGE_DIR.glob("*.pt")) <= 8 * 2**20
     assert Grasp2Vec.pretrained().pretrained_name == "mixloc32k_64"
-    assert InstanceGraspPolicy.pretrained().meta["pretrained"] == "row8_fast"
+    assert InstanceGraspPolicy.pretrained().meta["pretrained"] == "blob_hold"
     assert {weights for weights, _ in PRETRAINED_POLICIES.values()} <= {*registry.PACKAGED, *registry.ARCHIVED}
     for name in registry.ARCHIVED:  # a checkout holds every archived file
         assert registry.weight_path(name).is_file(), name
@@ -121,4 +121,4 @@ def test_the_localisation_example_fetches_and_draws(tmp_path: Path) -> None:
 
 def test_the_shipped_policy_example_grasps() -> None:
     stdout = _run("examples/shipped_policy.py", "--trials", "2", "--split", "train", "--n-objects", "3")
-    assert "2 trials (train), policy row8_fast: goal object lifted" in stdout
+    assert "2 trials (train), policy blob_hold: goal object lifted" in stdout

@@ -41,7 +41,8 @@ def test_the_wheel_installs_and_its_models_run_without_the_checkout(tmp_path: Pa
     wheel = next((tmp_path / "dist").glob("grasp2vec_gym-*.whl"))
     names = zipfile.ZipFile(wheel).namelist()
     shipped = sorted(n.rsplit("/", 1)[1] for n in names if n.endswith(".pt"))
-    assert shipped == ["grasp_critic_64.pt", "mixloc32k_64.pt", "paper44_64.pt", "paper44_96.pt", "row8_fast.pt"]
+    assert shipped == ["grasp_critic_64.pt", "grasp_critic_fast_64.pt", "mixloc32k_64.pt", "paper44_64.pt",
+                       "paper44_96.pt", "row8_fast.pt"]
     assert not any(n.startswith(("benchmarks/", "archive/", "tests/")) for n in names)
     assert sum(zipfile.ZipFile(wheel).getinfo(n).file_size for n in names) < 9 * 2**20
 
@@ -59,5 +60,5 @@ def test_the_wheel_installs_and_its_models_run_without_the_checkout(tmp_path: Pa
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     out = subprocess.run([str(py), "-c", USE], cwd=tmp_path, capture_output=True, text=True, timeout=600, env=env)
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "ok mixloc32k_64" in out.stdout and out.stdout.strip().endswith("True 1.0.0"), out.stdout
+    assert "ok mixloc32k_64" in out.stdout and out.stdout.strip().endswith("True 1.1.0"), out.stdout
     assert "archived: weights 'diverse_64'" in out.stdout and "archive/weights/diverse_64.pt" in out.stdout

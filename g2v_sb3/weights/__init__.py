@@ -1,8 +1,9 @@
 """Where each named weight file lies: in the package, or in a checkout's ``archive/weights/``.
 
 The wheel ships the defaults and the paper-faithful models only (:data:`PACKAGED`): the default embedding
-``mixloc32k_64``, the paper-faithful ``paper44_64`` and ``paper44_96``, the default instance policy ``row8_fast`` and
-the grasp critic ``grasp_critic_64``. Each file is named after its registry name. The other weights of the 0.x
+``mixloc32k_64``, the paper-faithful ``paper44_64`` and ``paper44_96``, the default instance policy's critic
+``row8_fast``, and the grasp critics ``grasp_critic_64`` (``LocalisingGrasper``'s) and ``grasp_critic_fast_64`` (the
+default instance policy's: trained under today's physics on the instance env's bins). Each file is named after its registry name. The other weights of the 0.x
 releases (:data:`ARCHIVED`) left the package in 1.0.0 for ``archive/weights/`` of the repository: a checkout
 (``pip install -e .``) still loads them by name, so old runs and cached Table 2 rows that name them load as they
 were made; an installed wheel says where they went.
@@ -11,7 +12,7 @@ Example:
     >>> weight_path("mixloc32k_64").name
     'mixloc32k_64.pt'
     >>> sorted(PACKAGED)
-    ['grasp_critic_64', 'mixloc32k_64', 'paper44_64', 'paper44_96', 'row8_fast']
+    ['grasp_critic_64', 'grasp_critic_fast_64', 'mixloc32k_64', 'paper44_64', 'paper44_96', 'row8_fast']
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 #: A checkout's archive of the weights that left the package (not in the wheel).
 ARCHIVE_DIR = PACKAGE_DIR.parents[1] / "archive" / "weights"
 #: The weights in the wheel.
-PACKAGED = ("grasp_critic_64", "mixloc32k_64", "paper44_64", "paper44_96", "row8_fast")
+PACKAGED = ("grasp_critic_64", "grasp_critic_fast_64", "mixloc32k_64", "paper44_64", "paper44_96", "row8_fast")
 #: The weights that left the wheel in 1.0.0, and what each was.
 ARCHIVED = {
     "diverse_64": "embedding trained on the procedural object set (~890 objects) and the paper set",
