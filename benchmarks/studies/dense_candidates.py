@@ -155,7 +155,8 @@ def evaluate(tables: list[dict[str, np.ndarray]], dense: list[dict[str, np.ndarr
     return {"goals": len(a), "ordinary": float(a.mean()), "dense": float(b.mean()), "difference": float(diff.mean()),
             "difference_se": float(diff.std(ddof=1) / np.sqrt(len(diff))),
             "chose_perturbed": float(np.mean(chose_perturbed)),
-            "held_when_aimed_ordinary": _rate(base_goal, base_aimed), "held_when_aimed_dense": _rate(dense_goal, dense_aimed)}
+            "held_when_aimed_ordinary": _rate(base_goal, base_aimed),
+            "held_when_aimed_dense": _rate(dense_goal, dense_aimed)}
 
 
 def _action(plan: Any, t: dict[str, np.ndarray]) -> np.ndarray:
