@@ -26,7 +26,11 @@ def test_rows_are_named_as_in_the_paper_and_are_settings_not_ids() -> None:
         "n/a", "oracle labels", "PL", "PL + Aux(0)", "PL + ES (autoencoder)", "PL + ES (grasp2vec)",
         "PL + Aux + ES (grasp2vec)", "PL + ES (grasp2vec)"]
     assert [rows[k].conditioning for k in "12345678"] == ["none", *["image"] * 6, "embedding"]
-    assert [k for k, r in rows.items() if r.composite] == ["1", "8", "1u", "8u"]
+    assert [k for k, r in rows.items() if r.composite] == ["1", "8", "1u", "8u", "8k"]
+    # 8k is 8u collecting with all of the grasp critic's candidates, and nothing else
+    u, k = ablation.preset_config("cpu10k", "8u").to_dict(), ablation.preset_config("cpu10k", "8k").to_dict()
+    assert {f for f in u if u[f] != k[f]} == {"name", "proposer", "n_proposals"}
+    assert (k["proposer"], k["n_proposals"], k["eval_proposer"]) == ("critic", 64, "critic")
     # Rows 6 and 8 differ by their conditioning only; 6 and 6s by the scene tower; 3 and 3e by the conditioning.
     six, eight = ablation.preset_config("cpu3k", "6"), ablation.preset_config("cpu3k", "8")
     assert six.labels == eight.labels == LabelScheme(pl=True, es=True) and six.es_model == eight.es_model
