@@ -22,7 +22,8 @@ Usage:
     python benchmarks/studies/candidate_outcomes.py --bins 150 --worker 7 --goals          # tuning bins
     python benchmarks/studies/candidate_outcomes.py --bins 400 --worker 8                  # grasp-critic data
 
-Writes ``out/candidate_outcomes/<split>_w<worker>/bin_<index>.npz``.
+Writes ``out/candidate_outcomes/<split>_w<worker>/bin_<index>.npz`` and a summary,
+``benchmarks/studies/results/candidate_outcomes_<split>_w<worker>.json``.
 """
 
 from __future__ import annotations
@@ -39,6 +40,8 @@ import numpy as np
 
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+from benchmarks import common  # noqa: E402
 
 #: Where the tables go (not committed: a study's data; its results are).
 DATA = Path("out/candidate_outcomes")
@@ -141,6 +144,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=2, help="processes")
     p.add_argument("--preset", default="cpu10k", help="the Table 2 preset whose env settings to use")
     p.add_argument("--root", type=Path, default=DATA, help=f"where the tables go (default: {DATA})")
+    p.add_argument("--results", type=Path, default=common.STUDIES_RESULTS,
+                   help="folder of the summary JSON (default: benchmarks/studies/results)")
     args = p.parse_args(argv)
     if args.bins < 1 or args.workers < 1:
         p.error(f"--bins {args.bins}, --workers {args.workers}: expected at least 1")
@@ -158,6 +163,12 @@ def main(argv: list[str] | None = None) -> int:
     held = sum(int(t["grasp_success"].sum()) for t in tables)
     print(f"{out}: {written} bins written ({len(tables)} in all), {n} candidates tried, {100 * held / max(n, 1):.1f} "
           f"% held, {time.perf_counter() - t0:.0f} s")
+    goals = sum(len(t["goal_ids"]) for t in tables)
+    common.write_results(f"candidate_outcomes_{out.name}", {
+        "tables": out.as_posix(), "split": args.split, "worker": args.worker, "preset": args.preset,
+        "bins": len(tables), "candidates": n, "held": held / max(n, 1), "goals": goals,
+        "candidates_per_bin": [int(np.min([len(t["plan"]) for t in tables])), float(n / len(tables)),
+                               int(np.max([len(t["plan"]) for t in tables]))]}, args.results)
     return written
 
 
