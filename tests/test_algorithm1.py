@@ -26,15 +26,10 @@ from g2v_sb3.instance.algorithm1 import (
 )
 from g2v_sb3.instance.critic import GoalGraspCritic, InstanceGraspPolicy
 from g2v_sb3.reward.labels import LabelScheme
-
-TINY = {"bins": 2, "bins_per_chunk": 1, "goal_tries": 4, "n_goals": 3, "instance_grasps": 3, "steps_per_grasp": 1.0,
-        "batch_size": 8, "validate_every": 1, "val_trials": 2, "eval_trials": 2, "goals_per_eval_bin": 2,
-        "cem": (16, 4, 2)}
-
+from tests.algorithm1_settings import ES, ES_EMBEDDING, TINY
 
 # -- labels: Algorithm 1 by hand ------------------------------------------------------------------------------
 PL = LabelScheme(pl=True)
-ES = LabelScheme(pl=True, es=True)
 AUX = LabelScheme(pl=True, es=True, aux="es")
 AUX0 = LabelScheme(pl=True, aux="zero")
 ORACLE = LabelScheme(pl=True, es=True, oracle=True)
@@ -42,7 +37,6 @@ INDISCRIMINATE = LabelScheme(goal_free=True)
 #: Settings of runs the tests make (Table 2's rows 2e, 6, 8 and 1 as benchmarks/ablation_rows.py names them).
 ORACLE_EMBEDDING = {"conditioning": "embedding", "labels": ORACLE}
 ES_IMAGE = {"conditioning": "image", "labels": ES}
-ES_EMBEDDING = {"conditioning": "embedding", "labels": ES, "composite": True}
 INDISCRIMINATE_RUN = {"conditioning": "none", "labels": INDISCRIMINATE, "composite": True}
 
 

@@ -15,14 +15,7 @@ from g2v_sb3.instance.algorithm1 import (
     make_env,
 )
 from g2v_sb3.instance.critic import InstanceGraspPolicy
-from g2v_sb3.reward.labels import LabelScheme
-
-TINY = {"bins": 2, "bins_per_chunk": 1, "goal_tries": 4, "n_goals": 3, "instance_grasps": 3, "steps_per_grasp": 1.0,
-        "batch_size": 8, "validate_every": 1, "val_trials": 2, "eval_trials": 2, "goals_per_eval_bin": 2,
-        "cem": (16, 4, 2)}
-
-ES = LabelScheme(pl=True, es=True)
-ES_EMBEDDING = {"conditioning": "embedding", "labels": ES, "composite": True}
+from tests.algorithm1_settings import ES_EMBEDDING, TINY
 
 
 @pytest.mark.parametrize(("name", "conditioning"),
