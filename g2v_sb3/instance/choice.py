@@ -141,17 +141,23 @@ class ChoiceRule:
         return int(order[0])
 
 
+def hot_map(weights: np.ndarray) -> np.ndarray:
+    """The blob's weights ``(H, W)`` (>= 0, the heatmap above half its peak) divided by their maximum and blurred over
+    3 x 3 pixels: how the localiser weighs a candidate at a pixel (all 0 where no weight is positive).
+    """
+    weights = np.asarray(weights)
+    if weights.max() <= 0:
+        return np.zeros(weights.shape, np.float32)
+    return cv2.blur((weights / weights.max()).astype(np.float32), (3, 3))
+
+
 def blob_values(heat: np.ndarray, pixels: np.ndarray) -> np.ndarray:
     """``[K]``: the heatmap's peak blob at ``[K, 2]`` (row, col) pixels, as the localiser weighs candidates: the part
-    of ``heat`` ``(H, W)`` above half its maximum, divided by its maximum, blurred over 3 x 3 pixels (all 0 where
-    the heatmap has no positive peak).
+    of ``heat`` ``(H, W)`` above half its maximum, through :func:`hot_map`.
     """
     heat = np.asarray(heat, np.float64)
-    weights = np.clip(heat - 0.5 * heat.max(), 0.0, None)
     pixels = np.asarray(pixels, np.int64).reshape(-1, 2)
-    if weights.max() <= 0:
-        return np.zeros(len(pixels))
-    hot = cv2.blur((weights / weights.max()).astype(np.float32), (3, 3))
+    hot = hot_map(np.clip(heat - 0.5 * heat.max(), 0.0, None))
     return hot[pixels[:, 0], pixels[:, 1]].astype(np.float64)
 
 
@@ -225,4 +231,4 @@ def rule_grasp(policy: Any, env: Any, observation: dict[str, np.ndarray], info: 
     return every[pick]
 
 
-__all__ = ["EPS", "ChoiceRule", "blob_values", "candidate_evidence", "goal_heatmap", "rule_grasp"]
+__all__ = ["EPS", "ChoiceRule", "blob_values", "candidate_evidence", "goal_heatmap", "hot_map", "rule_grasp"]

@@ -30,11 +30,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import cv2
 import gymnasium as gym
 import numpy as np
 import torch
 
+from g2v_sb3.instance.choice import hot_map
 from g2v_sb3.instance.depth_grasp import DepthPoints, GraspPlan, across, depth_points, plan_grasp
 from g2v_sb3.instance.goal_checks import check_goal_images, check_goal_vectors
 from g2v_sb3.instance.grasp_critic import GraspCritic, bin_inputs, load_critic
@@ -299,7 +299,7 @@ class LocalisingGrasper:
         candidates, crops, scalars = bin_inputs(depth, calibration, workspace, scene=points)
         if not candidates or weights.max() <= 0:
             return None
-        hot = cv2.blur((weights / weights.max()).astype(np.float32), (3, 3))
+        hot = hot_map(weights)
         score = self.critic.probabilities(crops, scalars) ** self.hold_power * np.array(
             [hot[c.plan.seed_pixel] for c in candidates])
         for i, c in enumerate(candidates):
