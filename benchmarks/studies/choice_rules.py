@@ -61,9 +61,12 @@ def rescored(tables: list[dict[str, np.ndarray]], critic: Any) -> list[dict[str,
 
 
 def evidence(policy: Any, tables: list[dict[str, np.ndarray]]) -> list[dict[str, np.ndarray]]:
-    """One record a goal: the candidates' ``q``, ``p``, ``h`` and outcome (``goal`` lifted, ``other`` lifted)."""
-    from g2v_sb3.instance.choice import candidate_evidence
+    """One record a goal: the candidates' ``q``, ``p``, ``h``, outcome (``goal`` lifted, ``other`` lifted), the
+    object each aims at (``aim``) and the localiser's pick.
+    """
+    from g2v_sb3.instance.choice import ChoiceRule, candidate_evidence
 
+    localiser = ChoiceRule(heat_gate=True, heat_power=1.0)  # the localiser's first grasp, which each rule pairs with
     out = []
     for t in tables:
         if len(t["plan"]) == 0:
@@ -73,8 +76,10 @@ def evidence(policy: Any, tables: list[dict[str, np.ndarray]]) -> list[dict[str,
             goal = (t["held"] == goal_id).any(axis=1)
             other = t["grasp_success"] & ~goal
             aim = t["mask"][t["pixel"][:, 0], t["pixel"][:, 1]] if "mask" in t else np.full(len(q), -2)
-            out.append({"q": q, "p": t["p_hold"].astype(np.float64), "h": h, "goal": goal, "other": other,
-                        "aim": aim, "bin_seed": int(t["bin_seed"]), "goal_id": int(goal_id)})
+            p = t["p_hold"].astype(np.float64)
+            out.append({"q": q, "p": p, "h": h, "goal": goal, "other": other, "aim": aim,
+                        "localiser": localiser.choose(q, p, h), "bin_seed": int(t["bin_seed"]),
+                        "goal_id": int(goal_id)})
     return out
 
 
@@ -82,8 +87,7 @@ def score(rule: Any, records: list[dict[str, np.ndarray]]) -> dict[str, Any]:
     """Success, wrong object and nothing held of ``rule`` over the records (shares, with success's s.e.)."""
     picks = [rule.choose(r["q"], r["p"], r["h"]) for r in records]
     goal = np.array([r["goal"][k] for r, k in zip(records, picks, strict=True)])
-    reference = type(rule)(heat_gate=True, heat_power=1.0)  # the localiser's choice
-    localiser = [reference.choose(r["q"], r["p"], r["h"]) for r in records]
+    localiser = [r["localiser"] for r in records]  # the localiser's pick (:func:`evidence`)
     diff = goal.astype(float) - np.array([r["goal"][k] for r, k in zip(records, localiser, strict=True)], float)
     other = np.array([r["other"][k] for r, k in zip(records, picks, strict=True)])
     n = len(records)
