@@ -9,11 +9,13 @@ and where failed trials' attempts went (the heatmap's peak off the goal, a grasp
 object, the goal rejected by the similarity check, a wrong object kept).
 
 Configurations: ``LocalisingGrasper`` as it comes (the critic planner: the grasp critic's choice among the depth
-segments' candidates on the heatmap's blob) with the default 64 px and 96 px weights (the main rows,
-``default_<size>px``); the same without steering later heatmaps away from dropped objects (``avoid_rejected=0``,
-64 px); the heatmap-only planner and the depth planner (the default before 1.0.0; 64 px); keep thresholds other than
-the paper's 0.7 (64 px; fewer trials); composite goals (the average of two goals' embeddings, success if either
-object is kept).
+segments' candidates on the heatmap's blob; the keep check on the outcome's colours and the goal's heatmap peak
+leaving the bin, since 1.2.0) with the default 64 px and 96 px weights (the main rows, ``default_<size>px``); the
+same without steering later heatmaps away from dropped objects (``avoid_rejected=0``, 64 px); the heatmap-only
+planner and the depth planner (the default before 1.0.0; 64 px); the paper's keep check, the cosine of the
+outcome's and the goal's embeddings at 0.7 (``cosine_check_64px``, the default before 1.2.0), and other thresholds
+of it (64 px; fewer trials); composite goals (the average of two goals' embeddings, success if either object is
+kept).
 
 Usage: ``python benchmarks/localise_grasp.py --trials 300 --workers 2`` (about 25 minutes on 2 cores).
 Writes ``benchmarks/results/localise_grasp.json`` and ``localise_grasp.md``.
@@ -60,7 +62,7 @@ from benchmarks.common import (
 )
 from g2v_envs.core import DEFAULT_PHYSICS
 from g2v_envs.scripted import reset_with_outcome_goals
-from g2v_sb3.instance.localise import DEFAULT_PLANNER, LocalisingGrasper, Trial
+from g2v_sb3.instance.localise import DEFAULT_KEEP_CHECK, DEFAULT_PLANNER, LocalisingGrasper, Trial
 from g2v_sb3.representation.embedding import Grasp2Vec
 
 RESULTS = RESULTS_DIR
@@ -92,6 +94,7 @@ class Config:
     seed_offset: int = 0  # added to SEEDS (a second, untouched range of bins)
     physics: str = DEFAULT_PHYSICS  # the env's (g2v_envs.core.PHYSICS; "reference": the figures before 2026-12-23)
     hold_power: float = 1.0  # the critic planner's exponent on P(hold) (LocalisingGrasper's hold_power)
+    keep_check: str = DEFAULT_KEEP_CHECK  # LocalisingGrasper's keep_check ("cosine": the paper's, at threshold)
 
 
 def _attempt_class(trial: Trial, k: int) -> str:
@@ -118,7 +121,7 @@ def run_config(config: Config) -> dict[str, Any]:
     grasper = LocalisingGrasper(model, threshold=config.threshold, planner=config.planner,
                                 avoid_rejected=config.avoid_rejected,
                                 check_model=Grasp2Vec.load(config.check_model) if config.check_model else None,
-                                hold_power=config.hold_power)
+                                hold_power=config.hold_power, keep_check=config.keep_check)
     trials, seconds, seeds, skipped = [], [], [], 0
     for t in range(config.n_trials):
         seed = SEEDS[config.split] + config.seed_offset + t
@@ -176,7 +179,7 @@ def configs(args: argparse.Namespace) -> list[Config]:
         name, path, threshold, check = candidate_spec(spec, args.candidate_threshold)
         for split in SPLITS:
             rows.append(Config(name, split, planner=args.candidate_planner, threshold=threshold,
-                               n_trials=args.trials, model=path, check_model=check,
+                               n_trials=args.trials, model=path, check_model=check, keep_check="cosine",
                                hold_power=args.candidate_hold_power, **off))
     for split in SPLITS:
         if args.ablation_trials:
@@ -186,9 +189,11 @@ def configs(args: argparse.Namespace) -> list[Config]:
             rows.append(Config("heatmap_planner_64px", split, planner="heatmap", n_trials=args.planner_trials, **off))
         if args.depth_trials:
             rows.append(Config("depth_planner_64px", split, planner="depth", n_trials=args.depth_trials, **off))
+        if args.cosine_trials:
+            rows.append(Config("cosine_check_64px", split, keep_check="cosine", n_trials=args.cosine_trials, **off))
         for thr in args.thresholds if args.curve_trials else ():
             rows.append(Config(f"threshold_{thr:.2f}_64px", split, threshold=thr, n_trials=args.curve_trials,
-                               **off))
+                               keep_check="cosine", **off))
         if args.composite_trials:
             rows.append(Config("composite_64px", split, n_goals=2, n_trials=args.composite_trials, **off))
     return rows
@@ -374,7 +379,10 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--depth-trials", type=int, default=300,
                    help="trials of the depth planner (the default before 1.0.0: the depth segment under the heatmap's "
                         "peak; 0: skip)")
-    p.add_argument("--curve-trials", type=int, default=100, help="trials per other keep threshold (0: skip)")
+    p.add_argument("--cosine-trials", type=int, default=300,
+                   help="trials of the paper's keep check (the cosine at 0.7; the default before 1.2.0; 0: skip)")
+    p.add_argument("--curve-trials", type=int, default=100,
+                   help="trials per other threshold of the cosine check (0: skip)")
     p.add_argument("--thresholds", type=float, nargs="+", default=[0.6, 0.8, 0.9])
     p.add_argument("--composite-trials", type=int, default=150, help="trials of composite goals (0: skip)")
     p.add_argument("--candidate", nargs="*", default=[], metavar="NAME=CHECKPOINT[,CHECK_CHECKPOINT][@THRESHOLD]",
@@ -412,7 +420,8 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
             candidate_spec(spec, args.candidate_threshold)
         except ValueError as e:
             p.error(str(e))
-    for name in ("trials", "ablation_trials", "planner_trials", "depth_trials", "curve_trials", "composite_trials"):
+    for name in ("trials", "ablation_trials", "planner_trials", "depth_trials", "cosine_trials", "curve_trials",
+                 "composite_trials"):
         if getattr(args, name) < 0:
             p.error(f"--{name.replace('_', '-')}={getattr(args, name)}: expected a count >= 0")
     if args.trials < 1 or args.workers < 1:

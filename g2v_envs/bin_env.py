@@ -38,6 +38,10 @@ _RENDER_MODES = ("rgb_array", "human")
 GRASP_TIP_HEIGHT = 0.02
 #: Fingertip height above the floor where closed-loop episodes start.
 START_TIP_HEIGHT = 0.32
+#: ``grasp_when_arrived``: the arm counts as arrived within this distance (metres) of its target, and is waited for
+#: at most this many physics substeps.
+ARRIVE_TOLERANCE = 0.003
+ARRIVE_SUBSTEPS = 120
 
 
 def _check_int(name: str, value: object, low: int, high: int | None = None) -> int:
@@ -100,6 +104,15 @@ class KukaBinGraspEnv(gym.Env):
         physics: ``"fast"`` (the default) or ``"reference"``, the physics every figure before 2026-12-23 was made
             with (a longer close and twice the solver iterations): see
             :data:`g2v_envs.core.PHYSICS`.
+        yaw_step: in closed-loop control, the largest yaw change of one step (radians; the anchor's 0.25).
+        hover_steps: with automatic descent, the first this many steps of an episode move in x, y and yaw without
+            descending (0, the anchor's design: the gripper descends from the first step and reaches the bottom
+            in 5); the default ``max_steps`` grows by as many.
+        grasp_when_arrived: in closed-loop control, a grasp attempt (the close command, or the automatic descent
+            reaching the bottom) first lets the arm arrive where it was sent (within 3 mm, at most 120 more physics
+            substeps at its motors' speed), as the pose grasp's descent does. False (the anchor's design) closes at
+            once, where the lagging arm is: on average 2.8 cm above the bottom it was sent to.
+            ``benchmarks/closed_loop_ceiling.py`` measures what each of these three allows.
     """
 
     #: ``reset`` options this env accepts.
@@ -124,6 +137,9 @@ class KukaBinGraspEnv(gym.Env):
         dv: float = 0.06,
         depth: bool = False,
         physics: str = DEFAULT_PHYSICS,
+        yaw_step: float = 0.25,
+        hover_steps: int = 0,
+        grasp_when_arrived: bool = False,
     ) -> None:
         self.object_split = _check_choice("object_split", object_split, SPLITS)
         self.object_set_name = _check_choice("object_set", object_set, OBJECT_SETS)
@@ -135,7 +151,15 @@ class KukaBinGraspEnv(gym.Env):
         if not isinstance(auto_descend, (bool, np.bool_)):
             raise ValueError(f"auto_descend={auto_descend!r}: expected True or False")
         self.auto_descend = bool(auto_descend)
-        default_steps = 1 if control == "pose" else (8 if self.auto_descend else 20)
+        self.yaw_step = _check_real("yaw_step", yaw_step, 0.0, np.pi / 2, low_open=True)  # radians a step
+        self.hover_steps = _check_int("hover_steps", hover_steps, 0, 20)
+        if self.hover_steps and not (self.auto_descend and control != "pose"):
+            raise ValueError(f"hover_steps={hover_steps}: only closed-loop control with automatic descent descends "
+                             f"by itself (control={control!r}, auto_descend={auto_descend!r})")
+        if not isinstance(grasp_when_arrived, (bool, np.bool_)):
+            raise ValueError(f"grasp_when_arrived={grasp_when_arrived!r}: expected True or False")
+        self.grasp_when_arrived = bool(grasp_when_arrived)
+        default_steps = 1 if control == "pose" else (8 + self.hover_steps if self.auto_descend else 20)
         self.max_steps = _check_int("max_steps", max_steps if max_steps is not None else default_steps, 1)
         self.camera_randomization = _check_real("camera_randomization", camera_randomization, 0.0, np.inf)
         self.scene_camera = SCENE_CAMERAS[_check_choice("scene_camera", scene_camera, tuple(SCENE_CAMERAS))]
@@ -290,10 +314,12 @@ class KukaBinGraspEnv(gym.Env):
 
     def _closed_loop_step(self, action: np.ndarray | int) -> GraspOutcome | None:
         w = self.world
-        cmd = controls.decode(action, self.control, self.auto_descend, self.dv, 0.25)
+        cmd = controls.decode(action, self.control, self.auto_descend, self.dv, self.yaw_step)
         r = w.robot
         lo, hi = w.workspace()
         target = r.target_position + cmd.delta
+        if self.auto_descend and self._n_steps <= self.hover_steps:
+            target[2] = r.target_position[2]  # hovering: no descent yet
         target[:2] = np.clip(target[:2], lo, hi)
         bottom = w.floor_z + GRASP_TIP_HEIGHT + w.fingertip_drop
         top = w.floor_z + START_TIP_HEIGHT + w.fingertip_drop
@@ -301,6 +327,9 @@ class KukaBinGraspEnv(gym.Env):
         yaw = float(np.clip(r.target_yaw + cmd.delta_yaw, -np.pi / 2, np.pi / 2))
         w.move_to(target, yaw, w.timing.action_repeat)
         if cmd.close or (self.auto_descend and target[2] <= bottom + 1e-9):
+            if self.grasp_when_arrived:
+                r.move(target, yaw, ARRIVE_SUBSTEPS,
+                       until=lambda: float(np.linalg.norm(r.end_effector_position() - target)) < ARRIVE_TOLERANCE)
             return w.grasp()
         return None
 

@@ -93,8 +93,9 @@ def _trials(grasper: LocalisingGrasper, split: str, seeds: range, n_goals: int =
 def test_localising_grasper_fetches_seen_goals_and_checks_each_outcome() -> None:
     """Bins of 6 seen objects, goals from outcome images. A grasp at a random object of the bin lifts the goal ~1 in
     6 times (less: grasps fail); the method must fetch the goal in most trials, and keep only outcomes whose cosine
-    reaches the threshold, ending the trial there. (The depth planner, the default before 1.0.0, by name.)"""
-    grasper = LocalisingGrasper(Grasp2Vec.pretrained(), planner="depth")
+    reaches the threshold, ending the trial there. (The depth planner, the default before 1.0.0, and the cosine
+    check, the default before 1.2.0, by name.)"""
+    grasper = LocalisingGrasper(Grasp2Vec.pretrained(), planner="depth", keep_check="cosine")
     trials = _trials(grasper, "train", range(100, 112))
     assert len(trials) >= 10
     success = np.mean([t.success for t in trials])
@@ -152,6 +153,10 @@ def test_bad_arguments_say_what_was_expected() -> None:
         LocalisingGrasper(model, max_attempts=0)
     with pytest.raises(ValueError, match="planner"):
         LocalisingGrasper(model, planner="magic")
+    with pytest.raises(ValueError, match=r"keep_check='magic': expected one of \('colour_gone', 'cosine'\)"):
+        LocalisingGrasper(model, keep_check="magic")
+    with pytest.raises(ValueError, match="check_model with keep_check='colour_gone'"):
+        LocalisingGrasper(model, check_model=model)
     env = gym.make("g2v/KukaInstanceGrasp-v0", control="pose")  # no depth
     obs, info = env.reset(seed=0)
     with pytest.raises(ValueError, match="depth=True"):
@@ -164,7 +169,7 @@ def test_a_check_model_makes_the_keep_check_and_the_first_model_still_localises(
     similarity is the check model's cosine of its embeddings of the outcome and the goal image, by hand."""
     model, checker = Grasp2Vec.pretrained(), Grasp2Vec.pretrained(name="diverse_64")
     env = gym.make("g2v/KukaInstanceGrasp-v0", control="pose", depth=True, n_objects=4, after_grasp="return")
-    grasper = LocalisingGrasper(model, threshold=0.99, max_attempts=2, check_model=checker)
+    grasper = LocalisingGrasper(model, threshold=0.99, max_attempts=2, check_model=checker, keep_check="cosine")
     for seed in range(10_003, 10_013):  # the first bin where a grasp holds something (the check needs an outcome)
         start = reset_with_outcome_goals(env, seed, 1)
         assert start is not None

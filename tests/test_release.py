@@ -52,6 +52,7 @@ def test_archived_weights_say_where_they_went_outside_a_checkout(monkeypatch: py
 def test_localising_graspers_default_planner_is_the_critic() -> None:
     grasper = LocalisingGrasper(Grasp2Vec.pretrained())
     assert grasper.planner == "critic" and grasper.critic is not None and grasper.threshold == 0.7
+    assert grasper.keep_check == "colour_gone"  # since 1.2.0 ("cosine" before)
     assert LocalisingGrasper(Grasp2Vec.pretrained(), planner="depth").critic is None  # the old default, by name
 
 

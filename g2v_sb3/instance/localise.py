@@ -38,6 +38,7 @@ from g2v_sb3.instance.choice import hot_map
 from g2v_sb3.instance.depth_grasp import DepthPoints, GraspPlan, across, depth_points, plan_grasp
 from g2v_sb3.instance.goal_checks import check_goal_images, check_goal_vectors
 from g2v_sb3.instance.grasp_critic import GraspCritic, bin_inputs, load_critic
+from g2v_sb3.instance.outcome_check import colour_overlap, goal_gone, keep_score
 from g2v_sb3.representation.embedding import Grasp2Vec, upsample_heatmap
 
 #: The paper's keep threshold on the cosine of the outcome's and the goal's embeddings.
@@ -53,6 +54,12 @@ DEFAULT_AVOID_REJECTED = 0.5
 #: A plan this close (metres) to a grasp that held nothing is turned and shifted before it is tried again.
 RETRY_RADIUS = 0.02
 PLANNERS = ("depth", "heatmap", "critic")
+#: The keep checks of :class:`LocalisingGrasper`.
+KEEP_CHECKS = ("colour_gone", "cosine")
+#: Its default since 1.2.0 (``"cosine"`` at 0.7 before): on the same evaluation trials it kept the goal within 5 grasps
+#: in 96.0 / 90.0 % of them (seen / novel) and the wrong object in 0.3 / 5.0 %, against 94.3 / 83.3 and 1.7 / 11.7
+#: (``benchmarks/studies/keep_checks.py``: chosen and calibrated on tuning bins).
+DEFAULT_KEEP_CHECK = "colour_gone"
 #: The planner of :class:`LocalisingGrasper` (since 1.0.0; ``"depth"`` before): the grasp critic's candidate on
 #: the heatmap's blob that most likely holds. With the default embedding and threshold it fetched 94.3 / 83.3 %
 #: within 5 grasps (seen / novel objects), where ``"depth"`` fetched 92.3 / 83.3 %; its first grasp held the goal
@@ -76,8 +83,13 @@ class Attempt:
             -1 where the peak fell on no object.
         outcome: ``(h, w, 3)`` outcome image.
         similarity: cosine of the outcome's embedding and the goal's (NaN after a grasp that held nothing).
-        kept: the similarity reached the threshold; the trial ended with this object.
+        kept: the keep check passed (the grasper's ``keep_check``); the trial ended with this object.
         scene_depth: ``(H, W)`` the depth image it was planned on.
+        colour: the overlap of the outcome's and the goal's colours
+            (:func:`~g2v_sb3.instance.outcome_check.colour_overlap`; the best of several goal images; NaN after a
+            grasp that held nothing).
+        gone: the share of the goal's heatmap peak that left the bin with the grasp
+            (:func:`~g2v_sb3.instance.outcome_check.goal_gone`; NaN after a grasp that held nothing).
     """
 
     plan: GraspPlan
@@ -92,6 +104,8 @@ class Attempt:
     similarity: float
     kept: bool
     scene_depth: np.ndarray | None = None
+    colour: float = float("nan")
+    gone: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -142,8 +156,8 @@ class Trial:
 
     def success_within(self, n: int, threshold: float | None = None) -> bool:
         """Whether the trial, cut after ``n`` attempts, and kept at ``threshold`` (None: as run) would succeed:
-        the first attempt whose similarity reaches the threshold lifted a goal object. Only meaningful for
-        thresholds at or above the one run with (a lower one would have stopped earlier, differently).
+        the first attempt whose similarity reaches the threshold (the cosine check) lifted a goal object. Only
+        meaningful for a cosine check run at a threshold at or below it (a higher one would have stopped later).
         """
         a = self._first_kept(n, threshold)
         return a is not None and self._hits_goal(a)
@@ -181,12 +195,18 @@ class LocalisingGrasper:
             another check better (a check whose threshold, calibrated on seen objects, holds on novel ones).
         hold_power: the critic planner scores a candidate by ``P(hold) ** hold_power`` times the heatmap's height
             at it (1: the product; larger: a candidate that holds more often, a little off the peak, wins more).
+        keep_check: ``"colour_gone"`` (the default since 1.2.0, :data:`DEFAULT_KEEP_CHECK`: keep a grasp whose
+            outcome shows the goal's colours and that took the goal's heatmap peak out of the bin,
+            :func:`~g2v_sb3.instance.outcome_check.keep_score`) or ``"cosine"`` (the paper's: the cosine of the
+            outcome's and the goal's embeddings reaches ``threshold``). ``threshold=None`` keeps the first grasp that
+            holds something, whatever the check.
     """
 
     def __init__(self, model: Grasp2Vec, threshold: float | None = DEFAULT_THRESHOLD,
                  max_attempts: int = DEFAULT_MAX_ATTEMPTS, planner: str = DEFAULT_PLANNER,
                  avoid_rejected: float = DEFAULT_AVOID_REJECTED, critic: GraspCritic | None = None,
-                 check_model: Grasp2Vec | None = None, hold_power: float = 1.0) -> None:
+                 check_model: Grasp2Vec | None = None, hold_power: float = 1.0,
+                 keep_check: str = DEFAULT_KEEP_CHECK) -> None:
         for name, m in (("model", model), ("check_model", check_model)):
             if not isinstance(m, Grasp2Vec) and not (name == "check_model" and m is None):
                 raise ValueError(f"{name}={m!r}: expected a Grasp2Vec model (e.g. Grasp2Vec.pretrained())")
@@ -206,6 +226,12 @@ class LocalisingGrasper:
         if not (np.isfinite(hold_power) and hold_power > 0.0):
             raise ValueError(f"hold_power={hold_power!r}: expected an exponent > 0")
         self.hold_power = float(hold_power)
+        if keep_check not in KEEP_CHECKS:
+            raise ValueError(f"keep_check={keep_check!r}: expected one of {KEEP_CHECKS}")
+        if keep_check != "cosine" and check_model is not None:
+            raise ValueError(f"check_model with keep_check={keep_check!r}: a check model makes the cosine check; "
+                             "pass keep_check='cosine'")
+        self.keep_check = keep_check
         self.critic = critic if critic is not None or planner != "critic" else load_critic()
         self.check_model = check_model.eval() if check_model is not None else None
 
@@ -348,6 +374,7 @@ class LocalisingGrasper:
         goal_vec = self.goal_embedding(images) if goal is None else self._goal_vector(goal)
         check_vec = goal_vec if self.check_model is None else self.check_embedding(images)
         targets = tuple(int(o) for o in (goal_objects if goal_objects is not None else [info["goal_object"]]))
+        goal_list = list(np.asarray(images).reshape(-1, *np.shape(images)[-3:]))
         attempts: list[Attempt] = []
         failed: list[GraspPlan] = []
         rejected: list[np.ndarray] = []
@@ -366,11 +393,20 @@ class LocalisingGrasper:
                 sim = _cosine(outcome_unit, check_vec)
             else:
                 sim = self.similarity(obs["achieved_goal"], check_vec)
-            kept = held and (self.threshold is None or sim >= self.threshold)
+            colour, gone = float("nan"), float("nan")
+            if held:
+                colour = max(colour_overlap(obs["achieved_goal"], g) for g in goal_list)
+                gone = goal_gone(self.model, goal_vec, scene, obs["observation"])
+            if self.threshold is None:
+                kept = held
+            elif self.keep_check == "cosine":
+                kept = held and sim >= self.threshold
+            else:
+                kept = held and keep_score(colour, gone) >= 0.0
             mask = info.get("pregrasp_mask")
             seed_object = int(mask[plan.seed_pixel]) if mask is not None else -1
             attempts.append(Attempt(plan, action, heat, scene, calibration, held, tuple(info.get("held_objects", ())),
-                                    seed_object, obs["achieved_goal"], sim, kept, depth))
+                                    seed_object, obs["achieved_goal"], sim, kept, depth, colour, gone))
             if kept or k == self.max_attempts - 1:
                 break
             if not held:

@@ -1,0 +1,298 @@
+r"""Can QT-Opt learn closed-loop grasping from a fixed set of episodes? The offline study that decides the learner.
+
+``collect`` runs closed-loop episodes of ``g2v/KukaBinGrasp-v0`` (``control="continuous"``, automatic descent; a
+control variant by ``--variant``, as ``closed_loop_ceiling.py`` names them) on fresh seeded bins, each with one of two
+behaviour policies: uniform random actions, or the privileged steering controller of :mod:`g2v_envs.steering`
+aimed at a random object of the bin with a share of random steps (``--noise``): QT-Opt bootstrapped from scripted
+data the same way. Episodes go into chunk files (``chunk_NNNNN.npz``, written whole and renamed into place, so a killed
+run loses at most the chunk it was writing and a rerun goes on from the first missing chunk); each image is stored once
+(an episode's observations, the last one its post-grasp scene), with its actions and its terminal reward.
+
+``fit`` fits :class:`g2v_sb3.qtopt.QTOpt` critics offline on the first ``--episodes`` of them: Bellman targets through
+the CEM over the target critic, clipped double Q, Polyak-averaged targets (the algorithm's own ``train``), then reads
+the greedy policy (``predict(obs, deterministic=True)``) on the held-out bins of ``closed_loop_ceiling.py`` (the same
+episodes its privileged controllers ran). ``--scene-encoder g2v`` reads grasp2vec's frozen ``phi_spatial`` instead of
+the critic's own CNN. Each budget is fitted from scratch.
+
+Usage::
+
+    python benchmarks/closed_loop_offline.py collect --episodes 10000 --out out/closed_loop/default
+    python benchmarks/closed_loop_offline.py fit --data out/closed_loop/default --episodes 1000 3000 10000 \\
+        --steps 3000 --eval-episodes 100
+
+Writes ``benchmarks/results/closed_loop_offline.json`` (and a PNG of success against episodes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+if __package__ in (None, ""):  # run as `python benchmarks/<name>.py`: `benchmarks` is the checkout's, not installed
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import g2v_envs  # noqa: F401  (registers the ids)
+from benchmarks.closed_loop_ceiling import SEEDS, SPLITS, VARIANTS
+from benchmarks.common import parent_parser, results_path, write_results
+from g2v_envs.steering import SteeringController
+
+ENV_ID = "g2v/KukaBinGrasp-v0"
+#: Collection bins: episode e is bin COLLECT_SEED + e (far from the evaluation bins).
+COLLECT_SEED = 1_000_000
+
+
+def env_kwargs(variant: str, split: str = "train") -> dict[str, Any]:
+    """The env of a variant (seen objects for collection)."""
+    return {"object_split": split, "control": "continuous", **VARIANTS[variant]}
+
+
+def collect_chunk(job: tuple[str, int, int, str, float, float]) -> str:
+    """Episodes ``first .. first + n - 1`` into one chunk file (``job``: out, first, n, variant, scripted share,
+    noise); returns its path.
+    """
+    out, first, n, variant, scripted, noise = job
+    path = Path(out) / f"chunk_{first:07d}.npz"
+    env = gym.make(ENV_ID, **env_kwargs(variant))
+    frames, actions, rewards, episode_of, step_of, kinds = [], [], [], [], [], []
+    for e in range(first, first + n):
+        rng = np.random.default_rng(COLLECT_SEED + e)
+        obs, _ = env.reset(seed=COLLECT_SEED + e)
+        kind = int(rng.random() < scripted)  # 1: scripted, 0: random
+        controller = SteeringController(env, aim="grasp", target="random", noise=noise, rng=rng) if kind else None
+        frames.append(obs)
+        done, t = False, 0
+        while not done:
+            action = controller(obs) if controller is not None else rng.uniform(-1, 1, 3).astype(np.float32)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            frames.append(obs)
+            actions.append(np.asarray(action, np.float32))
+            rewards.append(float(reward))
+            episode_of.append(e)
+            step_of.append(t)
+            done, t = terminated or truncated, t + 1
+        kinds.append(kind)
+    env.close()
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez_compressed(tmp, frames=np.asarray(frames, np.uint8), actions=np.asarray(actions),
+                        rewards=np.asarray(rewards, np.float32), episode=np.asarray(episode_of, np.int64),
+                        step=np.asarray(step_of, np.int64), kinds=np.asarray(kinds, np.int8),
+                        first=np.int64(first), variant=np.array(variant))
+    os.replace(tmp, path)
+    return str(path)
+
+
+def collect(args: argparse.Namespace) -> None:
+    """Every missing chunk of the first ``--episodes`` episodes."""
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    jobs = [(args.out, f, min(args.chunk, args.episodes - f), args.variant, args.scripted, args.noise)
+            for f in range(0, args.episodes, args.chunk)]
+    todo = [j for j in jobs if not (Path(args.out) / f"chunk_{j[1]:07d}.npz").is_file()]
+    print(f"{len(jobs)} chunks of {args.chunk} episodes, {len(todo)} to run, {args.workers} worker(s)", flush=True)
+    start = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        for k, path in enumerate(pool.map(collect_chunk, todo), 1):
+            rate = k * args.chunk / (time.perf_counter() - start)
+            print(f"{time.perf_counter() - start:7.0f} s  {path}  ({rate:.1f} episodes/s)", flush=True)
+
+
+def load_transitions(folder: str, episodes: int) -> dict[str, np.ndarray]:
+    """The first ``episodes`` episodes' transitions: obs and next obs (indices into ``frames``), action, reward,
+    done.
+    """
+    files = sorted(Path(folder).glob("chunk_*.npz"))
+    frames, obs_i, next_i, actions, rewards, dones, kinds = [], [], [], [], [], [], []
+    base, n_ep = 0, 0
+    for f in files:
+        d = np.load(f)
+        ep, step = d["episode"], d["step"]
+        if n_ep >= episodes:
+            break
+        keep_eps = min(episodes - n_ep, len(d["kinds"]))
+        last_ep = int(d["first"]) + keep_eps
+        # frame index of transition k: each episode of m steps has m + 1 frames
+        frame_index, fi = [], 0
+        starts = np.flatnonzero(step == 0)
+        for s_idx, s in enumerate(starts):
+            end = starts[s_idx + 1] if s_idx + 1 < len(starts) else len(step)
+            m = end - s
+            frame_index.append(np.arange(fi, fi + m))
+            fi += m + 1
+        fidx = np.concatenate(frame_index)
+        sel = ep < last_ep
+        n_frames = int(fidx[sel].max()) + 2 if sel.any() else 0
+        frames.append(d["frames"][:n_frames])
+        obs_i.append(base + fidx[sel])
+        next_i.append(base + fidx[sel] + 1)
+        actions.append(d["actions"][sel])
+        rewards.append(d["rewards"][sel])
+        # with automatic descent every episode ends in a grasp (terminated): its last step is terminal
+        dones.append(np.r_[step[1:] == 0, True][sel])
+        kinds.append(d["kinds"][:keep_eps])
+        base += n_frames
+        n_ep += keep_eps
+    if n_ep < episodes:
+        raise ValueError(f"{folder} holds {n_ep} episodes: expected at least {episodes} (run collect first)")
+    return {"frames": np.concatenate(frames), "obs": np.concatenate(obs_i), "next": np.concatenate(next_i),
+            "actions": np.concatenate(actions), "rewards": np.concatenate(rewards),
+            "dones": np.concatenate(dones), "kinds": np.concatenate(kinds)}
+
+
+def make_model(env: gym.Env, n: int, args: argparse.Namespace) -> Any:
+    """A QT-Opt learner for ``n`` transitions."""
+    from g2v_sb3 import Grasp2Vec
+    from g2v_sb3.qtopt import QTOpt
+
+    policy_kwargs: dict[str, Any] = {}
+    if args.scene_encoder == "g2v":
+        policy_kwargs |= {"scene_encoder": Grasp2Vec.pretrained(), "action_readout": args.readout}
+    else:
+        policy_kwargs |= {"action_readout": args.readout}
+    from stable_baselines3.common.logger import Logger
+
+    model = QTOpt("CnnPolicy", env, buffer_size=n + 10, learning_starts=0, batch_size=args.batch_size,
+                  learning_rate=args.lr, gamma=0.9, tau=args.tau, policy_kwargs=policy_kwargs, seed=args.seed,
+                  device=args.device)
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
+
+
+def fill(model: Any, data: dict[str, np.ndarray]) -> None:
+    """Put every transition into the model's replay buffer (images channel-first, as SB3 stores them)."""
+    frames = data["frames"]
+    chw = frames.transpose(0, 3, 1, 2) if model.observation_space.shape[0] == 3 else frames
+    buf = model.replay_buffer
+    for k in range(len(data["obs"])):
+        buf.add(chw[data["obs"][k]][None], chw[data["next"][k]][None], data["actions"][k][None],
+                np.array([data["rewards"][k]]), np.array([bool(data["dones"][k])]), [{}])
+
+
+def evaluate(model: Any, variant: str, episodes: int) -> dict[str, Any]:
+    """Greedy success on the held-out bins of ``closed_loop_ceiling.py``, a split each."""
+    out = {}
+    for split in SPLITS:
+        env = gym.make(ENV_ID, **env_kwargs(variant, split))
+        wins = []
+        for t in range(episodes):
+            obs, _ = env.reset(seed=SEEDS[split] + t)
+            done = False
+            while not done:
+                action, _ = model.predict(obs, deterministic=True)
+                obs, reward, terminated, truncated, _ = env.step(action)
+                done = terminated or truncated
+            wins.append(int(reward > 0))
+        env.close()
+        out[SPLITS[split]] = {"success": float(np.mean(wins)), "episodes": len(wins), "outcomes": wins}
+    return out
+
+
+def fit(args: argparse.Namespace) -> dict[str, Any]:
+    """Fit a critic a budget, each from scratch, and read its greedy policy."""
+    torch.set_num_threads(args.threads)
+    rows = []
+    for budget in args.episodes:
+        data = load_transitions(args.data, budget)
+        env = gym.make(ENV_ID, **env_kwargs(args.variant))
+        model = make_model(env, len(data["obs"]), args)
+        fill(model, data)
+        model.policy.set_training_mode(True)
+        start, curve = time.perf_counter(), []
+        done_steps = 0
+        for _chunk in range(args.steps // args.log_every):
+            model.train(args.log_every, args.batch_size)
+            done_steps += args.log_every
+            curve.append({"steps": done_steps, "loss": float(model.logger.name_to_value.get("train/loss", np.nan))})
+        seconds = time.perf_counter() - start
+        model.policy.set_training_mode(False)
+        result = evaluate(model, args.variant, args.eval_episodes)
+        row = {"episodes": budget, "transitions": len(data["obs"]), "scripted_share": float(data["kinds"].mean()),
+               "data_success": float(data["rewards"].sum() / budget), "gradient_steps": args.steps,
+               "updates_per_second": args.steps / seconds, "result": result, "curve": curve}
+        rows.append(row)
+        print(f"{budget:>7} episodes ({len(data['obs'])} transitions, data success {row['data_success']:.3f}): "
+              f"greedy {result['seen']['success']:.3f} / {result['novel']['success']:.3f}, "
+              f"{row['updates_per_second']:.1f} updates/s", flush=True)
+        env.close()
+    payload = {"command": "python benchmarks/closed_loop_offline.py " + " ".join(args.argv),
+               "date": time.strftime("%Y-%m-%d"), "variant": args.variant, "scene_encoder": args.scene_encoder,
+               "readout": args.readout, "rows": rows}
+    out = write_results("closed_loop_offline", payload, out=args.out)
+    _plot(rows, out.with_suffix(".png"))
+    return payload
+
+
+def _plot(rows: list[dict[str, Any]], path: Path) -> None:
+    """Greedy success (%) against offline episodes (log scale): solid seen, thin novel."""
+    import cv2
+
+    w, h, m = 520, 360, 60
+    img = np.full((h, w, 3), 255, np.uint8)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    xs = np.log10([r["episodes"] for r in rows])
+    lo, hi = float(xs.min()) - 0.2, float(xs.max()) + 0.2
+
+    def px(x: float, y: float) -> tuple[int, int]:
+        return int(m + (x - lo) / (hi - lo) * (w - 2 * m)), int(h - m - y / 100 * (h - 2 * m))
+
+    cv2.rectangle(img, px(lo, 0), px(hi, 100), (0, 0, 0), 1)
+    for y in range(0, 101, 20):
+        cv2.putText(img, str(y), (m - 30, px(lo, y)[1] + 5), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    for r, x in zip(rows, xs, strict=True):
+        cv2.putText(img, str(r["episodes"]), (px(x, 0)[0] - 15, h - m + 18), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    for split, colour, width in (("seen", (200, 80, 0), 2), ("novel", (0, 120, 220), 1)):
+        pts = [px(x, 100 * r["result"][split]["success"]) for r, x in zip(rows, xs, strict=True)]
+        for a, b in zip(pts, pts[1:], strict=False):
+            cv2.line(img, a, b, colour, width, cv2.LINE_AA)
+        for p in pts:
+            cv2.circle(img, p, 4, colour, -1, cv2.LINE_AA)
+    cv2.putText(img, "greedy success (%), seen (thick) / novel", (m, m - 20), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, "offline episodes", (w // 2 - 50, h - 20), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.imwrite(str(path), img)
+
+
+def parse(argv: list[str] | None = None) -> argparse.Namespace:
+    """Command-line arguments."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    c = sub.add_parser("collect", help="closed-loop episodes into chunk files (resumable)")
+    c.add_argument("--episodes", type=int, default=10_000)
+    c.add_argument("--chunk", type=int, default=250)
+    c.add_argument("--variant", default="default", choices=list(VARIANTS))
+    c.add_argument("--scripted", type=float, default=0.5, help="share of episodes by the steering controller")
+    c.add_argument("--noise", type=float, default=0.3, help="share of the scripted episodes' steps taken at random")
+    c.add_argument("--workers", type=int, default=2)
+    c.add_argument("--out", required=True)
+    f = sub.add_parser("fit", help="fit QT-Opt critics offline and read the greedy policy", parents=[parent_parser()])
+    f.add_argument("--data", required=True)
+    f.add_argument("--episodes", type=int, nargs="+", default=[1000, 3000, 10_000])
+    f.add_argument("--variant", default="default", choices=list(VARIANTS))
+    f.add_argument("--steps", type=int, default=3000, help="gradient steps a budget")
+    f.add_argument("--log-every", type=int, default=500)
+    f.add_argument("--batch-size", type=int, default=64)
+    f.add_argument("--lr", type=float, default=3e-4)
+    f.add_argument("--tau", type=float, default=0.005)
+    f.add_argument("--scene-encoder", default="own", choices=["own", "g2v"])
+    f.add_argument("--readout", default="dense", choices=["dense", "spatial"])
+    f.add_argument("--eval-episodes", type=int, default=100)
+    f.add_argument("--threads", type=int, default=2)
+    f.add_argument("--seed", type=int, default=0)
+    f.add_argument("--device", default="cpu")
+    f.add_argument("--out", default=None)
+    args = p.parse_args(argv)
+    args.argv = list(argv) if argv is not None else sys.argv[1:]
+    if args.cmd == "fit":
+        args.out = str(args.out or results_path("closed_loop_offline", args.results))
+    return args
+
+
+if __name__ == "__main__":
+    ns = parse()
+    collect(ns) if ns.cmd == "collect" else fit(ns)
