@@ -12,7 +12,8 @@ and, beside them, the same privileged grasp pose sent as one ``control="pose"`` 
 grasps reach from the same bins. Controls: ``continuous`` and ``discrete``, with automatic descent (the default, the
 anchor's design: the gripper descends ``dv`` = 6 cm every step and grasps at the bottom, reached in 5 steps; yaw
 moves at most 0.25 rad a step), and variants of it set by the env's keyword arguments (``--variants``, and
-``--discrete-variants`` for the discrete control): ``arrive`` (``grasp_when_arrived=True``: the grasp at the bottom
+``--discrete-variants`` for the discrete control; random actions run on each, since a variant changes what they
+reach too): ``arrive`` (``grasp_when_arrived=True``: the grasp at the bottom
 waits for the lagging arm to get there), with ``hover2`` (``hover_steps=2``: the first 2 steps move without
 descending) and ``yaw0.5`` (``yaw_step=0.5``) added to it.
 
@@ -27,6 +28,7 @@ Writes ``benchmarks/results/closed_loop_ceiling.json`` and ``.md``.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -138,7 +140,7 @@ def cells(args: argparse.Namespace) -> list[Cell]:
             for control in args.controls:
                 for variant in args.variants if control == "continuous" else args.discrete_variants:
                     for controller in CONTROLLERS[env]:
-                        if controller == "pose" or (controller == "random" and variant != "default"):
+                        if controller == "pose":
                             continue
                         out.append(Cell(env, control, variant, controller, split, args.episodes))
     return out
@@ -174,18 +176,25 @@ def markdown(results: list[dict[str, Any]]) -> str:
 
 
 def main(args: argparse.Namespace) -> Any:
-    """Run every cell (``--workers`` at a time), print and write the results."""
-    todo = cells(args)
-    print(f"{len(todo)} cells, {sum(c.episodes for c in todo)} episodes, {args.workers} worker(s)", flush=True)
-    results = []
+    """Run every cell (``--workers`` at a time) that ``--out`` does not hold yet, print and write the results."""
+    results: list[dict[str, Any]] = []
+    commands: list[str] = []
+    if Path(args.out).is_file() and not args.fresh:
+        kept = json.loads(Path(args.out).read_text())
+        results, commands = kept["results"], kept.get("commands", [kept["command"]])
+    done = {tuple(sorted(r["cell"].items())) for r in results}
+    todo = [c for c in cells(args) if tuple(sorted(asdict(c).items())) not in done]
+    print(f"{len(todo)} cells to run ({len(results)} kept from {args.out}), {sum(c.episodes for c in todo)} "
+          f"episodes, {args.workers} worker(s)", flush=True)
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         for c, r in zip(todo, pool.map(run_cell, todo), strict=True):
             results.append(r)
             print(f"{c.env:>8} {c.control:>10} {c.variant:>13} {c.controller:>6} {SPLITS[c.split]:>5}: "
                   f"{100 * r['success']:5.1f} %  ({r['steps']:.1f} steps, {r['seconds_per_episode']:.2f} s)",
                   flush=True)
+    command = "python benchmarks/closed_loop_ceiling.py " + " ".join(args.argv)
     out = write_results("closed_loop_ceiling", {
-        "command": "python benchmarks/closed_loop_ceiling.py " + " ".join(args.argv),
+        "command": command, "commands": [*commands, command],
         "date": time.strftime("%Y-%m-%d"), "seeds": SEEDS, "variants": VARIANTS, "results": results}, out=args.out)
     table = markdown(results)
     out.with_suffix(".md").write_text(table)
@@ -204,7 +213,9 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--discrete-variants", nargs="+", default=["default", "arrive"], choices=list(VARIANTS),
                    help="variants of the discrete control")
     p.add_argument("--workers", type=int, default=2, help="processes (one core each)")
-    p.add_argument("--out", default=None, help="the JSON (default: closed_loop_ceiling.json in --results; and .md)")
+    p.add_argument("--out", default=None, help="the JSON (default: closed_loop_ceiling.json in --results; and .md); "
+                   "the cells it already holds are kept, not run again")
+    p.add_argument("--fresh", action="store_true", help="run every cell, ignoring what --out holds")
     args = p.parse_args(argv)
     args.argv = list(argv) if argv is not None else sys.argv[1:]
     if args.episodes < 1 or args.workers < 1:

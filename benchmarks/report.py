@@ -308,6 +308,22 @@ def learning_curves(d: dict[str, Any]) -> list[Row]:
     return rows
 
 
+def closed_loop_ceiling(d: dict[str, Any]) -> list[Row]:
+    """Each privileged closed-loop controller's success, beside the same grasp as one pose action."""
+    by = {(c["env"], c["control"], c["variant"], c["controller"], c["split"]): r
+          for r in d.get("results", []) for c in [r["cell"]]}
+    rows: list[Row] = []
+    for (env, control, variant, controller, split), r in sorted(by.items()):
+        other = by.get((env, control, variant, controller, "test"))
+        pose = [by.get((env, "pose", "default", "pose", s)) for s in ("train", "test")]
+        if split != "train" or other is None or control == "pose":
+            continue
+        anchor = _pair(*(p["success"] if p else None for p in pose)) + " (one pose action)"
+        rows.append((f"{env} env, {control} control ({variant}), {controller} controller, seen / novel",
+                     _pair(r["success"], other["success"]), anchor, f"{r['episodes']} episodes a split"))
+    return rows
+
+
 def other(d: dict[str, Any]) -> list[Row]:
     """A file no section knows: its top-level numbers."""
     return [(k, _num(v, 4), "—", "") for k, v in d.items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
@@ -328,8 +344,9 @@ SECTIONS: list[tuple[str, str, list[tuple[str, Handler]]]] = [
      [("localise_grasp.json", localise_grasp), ("grasp_hold.json", grasp_hold), ("ablation_*.json", ablation),
       ("shipped_policies.json", shipped_policies), ("table2_localiser.json", table2_localiser),
       ("sb3_door.json", sb3_door)]),
-    ("Learning to grasp", "a uniform random policy of the same control mode",
-     [("learning_curves.json", learning_curves)]),
+    ("Learning to grasp", "a uniform random policy of the same control mode; the same privileged grasp as one pose "
+     "action for the closed-loop controllers",
+     [("learning_curves.json", learning_curves), ("closed_loop_ceiling.json", closed_loop_ceiling)]),
 ]
 
 

@@ -3,7 +3,8 @@ of a preset, and one report.
 
 The suite is the top of ``benchmarks/``: ``throughput``, ``collect_throughput``, ``buffer_memory``,
 ``embedding_table`` (Table 1), ``localise_grasp``, ``grasp_hold``, ``ablation`` (Table 2), ``table2_eval``,
-``sb3_door``, ``learning_curves`` and ``distributed_loop``. Research probes live in ``benchmarks/studies/``.
+``sb3_door``, ``learning_curves``, ``closed_loop_ceiling`` and ``distributed_loop``. Research probes live in
+``benchmarks/studies/``.
 
 Presets:
 
@@ -175,6 +176,11 @@ BENCHMARKS: tuple[Benchmark, ...] = (
               paper=("--steps", "20000", "--eval-every", "2000", "--eval-episodes", "100", "--random-episodes", "300",
                      "--workers", "2"), outputs=("learning_curves.json",), has_seed=True,
               note="cpu: --workers 2, as today's JSON was made; paper: 10x the env steps, 100 evaluation episodes"),
+    Benchmark("closed_loop_ceiling", "what closed-loop control allows: privileged steering controllers on both "
+              "controls and their variants, beside the same grasp as one pose action", Costs(8, 1700, 1700),
+              ("--episodes", "1", "--envs", "bin", "--variants", "default", "arrive", "--discrete-variants",
+               "default", "--workers", "1"), outputs=("closed_loop_ceiling.json",),
+              note="cpu: 300 held-out bins a cell, both envs, every control variant"),
     Benchmark("distributed_loop", "Algorithm 1's loop: grasps/s and learner updates/s with 1 and 2 collectors "
               "beside the single-process loop", Costs(25, 420, 420),
               ("--bins", "6", "--instance-grasps", "2", "--variants", "inline"),

@@ -325,7 +325,8 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     a.add_argument("--tune", required=True)
     a.add_argument("--eval", default=None)
     a.add_argument("--max-wrong", type=float, default=0.02)
-    a.add_argument("--combos", nargs="*", default=["cosine+gone", "cosine+arith", "cosine+gone+arith+agree+margin"])
+    a.add_argument("--combos", nargs="*", default=["cosine+colour", "colour+gone", "cosine+colour+gone", "cosine+gone",
+                            "cosine+colour+gone+arith+agree+margin"])
     a.add_argument("--out", default=None)
     args = p.parse_args(argv)
     args.argv = list(argv) if argv is not None else sys.argv[1:]
@@ -334,6 +335,11 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     return args
 
 
+def main(argv: list[str] | None = None) -> Any:
+    """Run the subcommand the arguments name."""
+    args = parse(argv)
+    return collect(args) if args.cmd == "collect" else analyse(args)
+
+
 if __name__ == "__main__":
-    ns = parse()
-    collect(ns) if ns.cmd == "collect" else analyse(ns)
+    main()

@@ -1,11 +1,11 @@
 """The main job's instance-grasping part: fetch a commanded object from fresh bins of novel objects with the shipped
 grasp2vec model and no policy training (:class:`~g2v_sb3.instance.localise.LocalisingGrasper`, its best measured
-configuration: the critic planner, the keep threshold 0.7 that the default embedding calibrates at on seen objects).
+configuration: the critic planner and the keep check on the outcome's colours and the goal leaving the bin).
 
 For each trial a bin of six novel objects is dropped; the scripted grasper lifts one of them and drops it back,
 and that outcome image is the goal (as in the paper's real-robot experiment). Writes ``instance_grasping.png``
 (a row a trial: the goal; per attempt the heatmap over the scene with the chosen grasp, and the outcome with its
-cosine to the goal, kept or dropped; the result), ``instance_grasping.gif`` (one trial as it ran) and
+keep check's evidence, kept or dropped; the result), ``instance_grasping.gif`` (one trial as it ran) and
 ``instance_grasping.json`` (``python -m g2v_sb3.instance.demo --out out``).
 """
 
@@ -85,15 +85,18 @@ def heatmap_tile(a: Attempt, size: int = TILE) -> np.ndarray:
 
 
 def outcome_tile(a: Attempt, trial: Trial, size: int = TILE) -> np.ndarray:
-    """The outcome image, its cosine to the goal and the decision."""
+    """The outcome image, the keep check's evidence (colour overlap, share of the goal's peak gone) and the
+    decision.
+    """
     img = _tile(a.outcome, size)
     if not a.grasp_success:
         return _text(img, ["held nothing", "-> retry"], GREY)
     right = bool(set(a.held_objects) & set(trial.goal_objects))
     truth = "the goal" if right else "another object"
+    evidence = f"col {a.colour:.2f} gone {a.gone:.2f}"
     if a.kept:
-        return _text(img, [f"cos {a.similarity:.2f} >= 0.7", "kept", f"({truth})"], GREEN if right else RED)
-    return _text(img, [f"cos {a.similarity:.2f} < 0.7", "dropped back", f"({truth})"], GREY)
+        return _text(img, [evidence, "kept", f"({truth})"], GREEN if right else RED)
+    return _text(img, [evidence, "dropped back", f"({truth})"], GREY)
 
 
 def result_tile(trial: Trial, size: int = TILE) -> np.ndarray:
@@ -124,8 +127,8 @@ def save_picture(path: Path, rows: list[tuple[np.ndarray, Trial]]) -> Path:
     legend = np.full((44, width, 3), 255, np.uint8)
     legend = _text(legend, ["Instance grasping by localisation, shipped 64 px grasp2vec, novel objects, no RL: "
                             "heatmap of the goal over the scene (+ its peak; dot and line: the grasp centre and the",
-                            "fingers' closing line, chosen from depth), then the outcome and its cosine to the goal: "
-                            "kept at >= 0.7, else dropped back into the bin and tried again (at most 5 grasps)."])
+                            "fingers' closing line, chosen from depth), then the outcome: kept if its colours match "
+                            "the goal's and the goal's peak left the bin, else dropped back (at most 5 grasps)."])
     gap = np.full((6, width, 3), 255, np.uint8)
     picture = np.concatenate([legend] + [x for row in body for x in (gap, row)], axis=0)
     path.parent.mkdir(parents=True, exist_ok=True)

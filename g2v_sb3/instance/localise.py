@@ -61,9 +61,9 @@ KEEP_CHECKS = ("colour_gone", "cosine")
 #: (``benchmarks/studies/keep_checks.py``: chosen and calibrated on tuning bins).
 DEFAULT_KEEP_CHECK = "colour_gone"
 #: The planner of :class:`LocalisingGrasper` (since 1.0.0; ``"depth"`` before): the grasp critic's candidate on
-#: the heatmap's blob that most likely holds. With the default embedding and threshold it fetched 94.3 / 83.3 %
-#: within 5 grasps (seen / novel objects), where ``"depth"`` fetched 92.3 / 83.3 %; its first grasp held the goal
-#: 69.5 / 53.0 % of the time, the depth planner's 63.4 / 50.0 % (docs/localisation.md).
+#: the heatmap's blob that most likely holds. With the default embedding and the cosine check of then it fetched
+#: 94.3 / 83.3 % within 5 grasps (seen / novel objects), where ``"depth"`` fetched 92.3 / 83.3 %; its first grasp
+#: held the goal 69.5 / 53.0 % of the time, the depth planner's 63.4 / 50.0 % (docs/history.md).
 DEFAULT_PLANNER = "critic"
 
 

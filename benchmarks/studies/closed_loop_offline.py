@@ -16,11 +16,11 @@ the critic's own CNN. Each budget is fitted from scratch.
 
 Usage::
 
-    python benchmarks/closed_loop_offline.py collect --episodes 10000 --out out/closed_loop/default
-    python benchmarks/closed_loop_offline.py fit --data out/closed_loop/default --episodes 1000 3000 10000 \\
+    python benchmarks/studies/closed_loop_offline.py collect --episodes 10000 --out out/closed_loop/default
+    python benchmarks/studies/closed_loop_offline.py fit --data out/closed_loop/default --episodes 1000 3000 10000 \\
         --steps 3000 --eval-episodes 100
 
-Writes ``benchmarks/results/closed_loop_offline.json`` (and a PNG of success against episodes).
+Writes ``benchmarks/studies/results/closed_loop_offline.json`` (and a PNG of success against episodes).
 """
 
 from __future__ import annotations
@@ -37,12 +37,13 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-if __package__ in (None, ""):  # run as `python benchmarks/<name>.py`: `benchmarks` is the checkout's, not installed
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+if __package__ in (None, ""):  # run as `python benchmarks/studies/<name>.py`: the checkout's root on the path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import g2v_envs  # noqa: F401  (registers the ids)
 from benchmarks.closed_loop_ceiling import SEEDS, SPLITS, VARIANTS
-from benchmarks.common import parent_parser, results_path, write_results
+from benchmarks.common import results_path, write_results
+from benchmarks.studies.flags import parent_parser
 from g2v_envs.steering import SteeringController
 
 ENV_ID = "g2v/KukaBinGrasp-v0"
@@ -108,7 +109,7 @@ def load_transitions(folder: str, episodes: int) -> dict[str, np.ndarray]:
     """The first ``episodes`` episodes' transitions: obs and next obs (indices into ``frames``), action, reward,
     done.
     """
-    files = sorted(Path(folder).glob("chunk_*.npz"))
+    files = sorted(f for f in Path(folder).glob("chunk_*.npz") if f.name[6:-4].isdigit())  # not a .tmp.npz
     frames, obs_i, next_i, actions, rewards, dones, kinds = [], [], [], [], [], [], []
     base, n_ep = 0, 0
     for f in files:
@@ -221,7 +222,7 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
               f"greedy {result['seen']['success']:.3f} / {result['novel']['success']:.3f}, "
               f"{row['updates_per_second']:.1f} updates/s", flush=True)
         env.close()
-    payload = {"command": "python benchmarks/closed_loop_offline.py " + " ".join(args.argv),
+    payload = {"command": "python benchmarks/studies/closed_loop_offline.py " + " ".join(args.argv),
                "date": time.strftime("%Y-%m-%d"), "variant": args.variant, "scene_encoder": args.scene_encoder,
                "readout": args.readout, "rows": rows}
     out = write_results("closed_loop_offline", payload, out=args.out)
@@ -293,6 +294,11 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     return args
 
 
+def main(argv: list[str] | None = None) -> Any:
+    """Run the subcommand the arguments name."""
+    args = parse(argv)
+    return collect(args) if args.cmd == "collect" else fit(args)
+
+
 if __name__ == "__main__":
-    ns = parse()
-    collect(ns) if ns.cmd == "collect" else fit(ns)
+    main()

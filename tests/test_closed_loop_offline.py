@@ -1,0 +1,48 @@
+"""benchmarks/studies/closed_loop_offline.py: closed-loop episodes into chunk files (resumable, images once) and the
+transitions read back from them, checked against the env's own episodes replayed by hand."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import g2v_envs  # noqa: F401  (registers the ids)
+from benchmarks.studies import closed_loop_offline as clo
+
+
+def test_chunks_hold_each_image_once_and_transitions_index_them(tmp_path: Path) -> None:
+    out = tmp_path / "episodes"
+    args = clo.parse(["collect", "--episodes", "6", "--chunk", "3", "--workers", "1", "--scripted", "0.5",
+                      "--out", str(out)])
+    clo.collect(args)
+    files = sorted(out.glob("chunk_*.npz"))
+    assert [f.name for f in files] == ["chunk_0000000.npz", "chunk_0000003.npz"]
+    first = np.load(files[0])
+    steps = first["step"]
+    n_episodes = int((steps == 0).sum())
+    assert n_episodes == 3 and len(first["frames"]) == len(steps) + n_episodes  # m + 1 images an episode of m steps
+    # The first episode replayed by hand: the same seed and actions give the same images and reward.
+    env = gym.make(clo.ENV_ID, **clo.env_kwargs("default"))
+    obs, _ = env.reset(seed=clo.COLLECT_SEED + 0)
+    assert np.array_equal(obs, first["frames"][0])
+    m = int(np.flatnonzero(steps == 0)[1])
+    for t in range(m):
+        obs, reward, terminated, truncated, _ = env.step(first["actions"][t])
+        assert np.array_equal(obs, first["frames"][t + 1])
+    assert terminated and reward == first["rewards"][m - 1]
+    env.close()
+    # 4 episodes: the first chunk whole and one episode of the second.
+    data = clo.load_transitions(str(out), 4)
+    assert len(data["kinds"]) == 4 and data["dones"].sum() == 4
+    assert np.array_equal(data["obs"][:m], np.arange(m)) and np.array_equal(data["next"][:m], np.arange(1, m + 1))
+    assert data["obs"][m] == m + 1  # the second episode starts after the first's last (post-grasp) image
+    for k in range(len(data["obs"])):  # every transition's images are consecutive frames of one episode
+        assert data["next"][k] == data["obs"][k] + 1 < len(data["frames"])
+    # A rerun skips the chunks written; a half-written chunk (killed mid-write) is never read.
+    (out / "chunk_0000006.tmp.npz").write_bytes(b"partial")
+    mtimes = {f: f.stat().st_mtime for f in files}
+    clo.collect(args)
+    assert {f: f.stat().st_mtime for f in files} == mtimes
+    assert len(clo.load_transitions(str(out), 6)["kinds"]) == 6
