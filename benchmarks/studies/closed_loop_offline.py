@@ -26,6 +26,7 @@ Writes ``benchmarks/studies/results/closed_loop_offline.json`` (and a PNG of suc
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -42,7 +43,7 @@ if __package__ in (None, ""):  # run as `python benchmarks/studies/<name>.py`: t
 
 import g2v_envs  # noqa: F401  (registers the ids)
 from benchmarks.closed_loop_ceiling import SEEDS, SPLITS, VARIANTS
-from benchmarks.common import results_path, write_results
+from benchmarks.common import RESULTS_DIR, paired_difference, results_path, write_results
 from benchmarks.studies.flags import parent_parser
 from g2v_envs.steering import SteeringController
 
@@ -222,16 +223,46 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
               f"greedy {result['seen']['success']:.3f} / {result['novel']['success']:.3f}, "
               f"{row['updates_per_second']:.1f} updates/s", flush=True)
         env.close()
+    base = baselines(args.variant)
+    for row in rows:
+        row["against_random"] = against_random(row["result"], base)
     payload = {"command": "python benchmarks/studies/closed_loop_offline.py " + " ".join(args.argv),
                "date": time.strftime("%Y-%m-%d"), "variant": args.variant, "scene_encoder": args.scene_encoder,
-               "readout": args.readout, "rows": rows}
+               "readout": args.readout, "baselines": base, "rows": rows}
     out = write_results("closed_loop_offline", payload, out=args.out)
-    _plot(rows, out.with_suffix(".png"))
+    _plot(rows, out.with_suffix(".png"), payload["baselines"])
     return payload
 
 
-def _plot(rows: list[dict[str, Any]], path: Path) -> None:
-    """Greedy success (%) against offline episodes (log scale): solid seen, thin novel."""
+def baselines(variant: str) -> dict[str, Any]:
+    """The same bins' random and privileged (nearest grasp pose) success, from ``closed_loop_ceiling.json``."""
+    path = RESULTS_DIR / "closed_loop_ceiling.json"
+    if not path.is_file():
+        return {}
+    out: dict[str, Any] = {}
+    for r in json.loads(path.read_text())["results"]:
+        c = r["cell"]
+        if c["env"] == "bin" and c["control"] == "continuous" and c["variant"] == variant \
+                and c["controller"] in ("random", "grasp"):
+            out.setdefault(c["controller"], {})[SPLITS[c["split"]]] = r["success"]
+            out.setdefault("outcomes", {}).setdefault(c["controller"], {})[SPLITS[c["split"]]] = r["outcomes"]
+    return out
+
+
+def against_random(result: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
+    """Greedy success minus the random policy's on the same bins (the first bins of the ceiling's), paired."""
+    out = {}
+    for split, r in result.items():
+        b = base.get("outcomes", {}).get("random", {}).get(split)
+        if b is not None and len(r["outcomes"]) >= 2:
+            out[split] = paired_difference(dict(enumerate(r["outcomes"])), dict(enumerate(b[:len(r["outcomes"])])))
+    return out
+
+
+def _plot(rows: list[dict[str, Any]], path: Path, base: dict[str, Any] | None = None) -> None:
+    """Greedy success (%) against offline episodes (log scale): thick seen, thin novel; dotted the random policy,
+    dashed the privileged steering controller, on the same bins.
+    """
     import cv2
 
     w, h, m = 520, 360, 60
@@ -254,7 +285,15 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> None:
             cv2.line(img, a, b, colour, width, cv2.LINE_AA)
         for p in pts:
             cv2.circle(img, p, 4, colour, -1, cv2.LINE_AA)
+    for name, colour in (("random", (150, 150, 150)), ("grasp", (60, 160, 60))):
+        for split, width in (("seen", 2), ("novel", 1)):
+            y = (base or {}).get(name, {}).get(split)
+            if y is not None:
+                a, b = px(lo, 100 * y), px(hi, 100 * y)
+                for x0 in range(a[0], b[0], 12):
+                    cv2.line(img, (x0, a[1]), (min(x0 + 6, b[0]), a[1]), colour, width, cv2.LINE_AA)
     cv2.putText(img, "greedy success (%), seen (thick) / novel", (m, m - 20), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, "grey: random; green: privileged steering", (m, m - 6), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.putText(img, "offline episodes", (w // 2 - 50, h - 20), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.imwrite(str(path), img)
 
