@@ -162,7 +162,7 @@ def markdown(results: list[dict[str, Any]]) -> str:
         cell = f"{100 * seen['success']:.1f} / {100 * novel['success']:.1f}"
         diff = "—"
         base = [by.get((key[0], key[1], "default", key[3], s)) for s in SPLITS]
-        if key[2] != "default" and all(base):
+        if key[2] != "default" and all(base) and min(seen["episodes"], novel["episodes"]) >= 2:
             parts = []
             for r, b in zip((seen, novel), base, strict=True):
                 m, se, _ = paired_difference(dict(enumerate(r["outcomes"])), dict(enumerate(b["outcomes"])))

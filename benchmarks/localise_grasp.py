@@ -62,7 +62,7 @@ from benchmarks.common import (
 )
 from g2v_envs.core import DEFAULT_PHYSICS
 from g2v_envs.scripted import reset_with_outcome_goals
-from g2v_sb3.instance.localise import DEFAULT_KEEP_CHECK, DEFAULT_PLANNER, LocalisingGrasper, Trial
+from g2v_sb3.instance.localise import DEFAULT_KEEP_CHECK, DEFAULT_PLANNER, KEEP_CHECKS, LocalisingGrasper, Trial
 from g2v_sb3.representation.embedding import Grasp2Vec
 
 RESULTS = RESULTS_DIR
@@ -179,7 +179,8 @@ def configs(args: argparse.Namespace) -> list[Config]:
         name, path, threshold, check = candidate_spec(spec, args.candidate_threshold)
         for split in SPLITS:
             rows.append(Config(name, split, planner=args.candidate_planner, threshold=threshold,
-                               n_trials=args.trials, model=path, check_model=check, keep_check="cosine",
+                               n_trials=args.trials, model=path, check_model=check,
+                               keep_check="cosine" if check else args.candidate_keep_check,
                                hold_power=args.candidate_hold_power, **off))
     for split in SPLITS:
         if args.ablation_trials:
@@ -391,6 +392,8 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
                         "--candidate-threshold), paired against default_64px")
     p.add_argument("--candidate-planner", default="critic", choices=["depth", "heatmap", "critic"])
     p.add_argument("--candidate-threshold", type=float, default=0.7)
+    p.add_argument("--candidate-keep-check", default=DEFAULT_KEEP_CHECK, choices=list(KEEP_CHECKS),
+                   help="the candidates' keep check (a candidate with a check model: 'cosine')")
     p.add_argument("--candidate-hold-power", type=float, default=1.0,
                    help="the candidates' critic-planner exponent on P(hold) (LocalisingGrasper's hold_power)")
     p.add_argument("--seed-offset", type=int, default=0,

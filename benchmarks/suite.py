@@ -141,9 +141,9 @@ BENCHMARKS: tuple[Benchmark, ...] = (
     Benchmark("localise_grasp", "instance grasping by grasp2vec localisation with retries, beside the paper's "
               "80.8 / 62.9 %", Costs(8, 1500, 4000),
               ("--trials", "2", "--sizes", "64", "--planner-trials", "0", "--ablation-trials", "0", "--curve-trials",
-               "0", "--composite-trials", "1", "--depth-trials", "1", "--workers", "1"),
+               "0", "--composite-trials", "1", "--depth-trials", "1", "--cosine-trials", "1", "--workers", "1"),
               paper=("--trials", "700", "--ablation-trials", "700", "--planner-trials", "700", "--depth-trials", "700",
-                     "--curve-trials", "300",
+                     "--cosine-trials", "700", "--curve-trials", "300",
                      "--composite-trials", "700"), outputs=("localise_grasp.json",),
               note="paper: the paper's 700 trials a cell (300 per other threshold)"),
     Benchmark("grasp_hold", "how often the first grasp of a bin holds something: the depth-segment planner beside "

@@ -34,6 +34,34 @@ class MarkerBandit(gym.Env):
         return self.img, reward, True, False, {"is_success": reward > 0}
 
 
+class TwoStepMarker(gym.Env):
+    """Two-step chain: the marker image of :class:`MarkerBandit`, on a grey background at step 0 (black at step 1).
+    The first action only moves on (reward 0, not terminal); the second is rewarded as the bandit's and ends
+    the episode. So Q(s0, a) = gamma * max Q(s1, .) for every a, and Q(s1, a) = 1 near the marker, 0 far from it."""
+
+    def __init__(self, size: int = 32, radius: float = 0.3) -> None:
+        self.bandit = MarkerBandit(size, radius)
+        self.observation_space, self.action_space = self.bandit.observation_space, self.bandit.action_space
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self.bandit.reset(seed=seed)
+        img, _ = self.bandit.reset()
+        self.t = 0
+        return self.first(img), {}
+
+    @staticmethod
+    def first(img: np.ndarray) -> np.ndarray:
+        return np.where(img == 0, 96, img).astype(np.uint8)
+
+    def step(self, action):
+        if self.t == 0:
+            self.t = 1
+            return self.bandit.img, 0.0, False, False, {"is_success": False}
+        return self.bandit.step(action)
+
+
 class ColorGoalBandit(gym.Env):
     """Goal-conditioned one-step toy: a red and a green square; the goal image is a red or green frame; reward 1
     iff the action is near the square of the goal's colour. Dict obs as the instance env's."""

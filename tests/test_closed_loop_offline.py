@@ -15,7 +15,7 @@ from benchmarks.studies import closed_loop_offline as clo
 def test_chunks_hold_each_image_once_and_transitions_index_them(tmp_path: Path) -> None:
     out = tmp_path / "episodes"
     args = clo.parse(["collect", "--episodes", "6", "--chunk", "3", "--workers", "1", "--scripted", "0.5",
-                      "--out", str(out)])
+                      "--image-size", "32", "--out", str(out)])
     clo.collect(args)
     files = sorted(out.glob("chunk_*.npz"))
     assert [f.name for f in files] == ["chunk_0000000.npz", "chunk_0000003.npz"]
@@ -24,7 +24,8 @@ def test_chunks_hold_each_image_once_and_transitions_index_them(tmp_path: Path) 
     n_episodes = int((steps == 0).sum())
     assert n_episodes == 3 and len(first["frames"]) == len(steps) + n_episodes  # m + 1 images an episode of m steps
     # The first episode replayed by hand: the same seed and actions give the same images and reward.
-    env = gym.make(clo.ENV_ID, **clo.env_kwargs("default"))
+    assert first["frames"].shape[1:] == (32, 32, 3)  # at the size asked for
+    env = gym.make(clo.ENV_ID, **clo.env_kwargs("default", image_size=32))
     obs, _ = env.reset(seed=clo.COLLECT_SEED + 0)
     assert np.array_equal(obs, first["frames"][0])
     m = int(np.flatnonzero(steps == 0)[1])

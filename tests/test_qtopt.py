@@ -13,7 +13,7 @@ from torch import nn
 
 from g2v_sb3.instance.critic import GoalGraspCritic
 from g2v_sb3.qtopt import QNetwork, QTOpt, QTOptPolicy, cem_maximize
-from tests.qtopt_toys import ColorGoalBandit, MarkerBandit, PooledPixels, TinyEmbedder, success_rate
+from tests.qtopt_toys import ColorGoalBandit, MarkerBandit, PooledPixels, TinyEmbedder, TwoStepMarker, success_rate
 
 torch.set_num_threads(1)
 
@@ -274,6 +274,35 @@ def test_qtopt_learns_a_one_step_image_bandit():
     model.learn(800)
     rate = success_rate(model, MarkerBandit(size=32, radius=0.3), 200, seed=123)
     assert rate > 0.6 > 5 * random_rate, rate
+
+
+def test_bellman_targets_on_a_two_step_chain_one_step_and_two_step_returns():
+    """A hand-made chain s0 -(r=0)-> s1 -(r=1, terminal)-> end, and a second episode that misses (r=0 at the end),
+    through the algorithm's own buffer and target: one-step targets are 1 (or 0) at s1 and gamma * min(Q1', Q2') at
+    s0 (the stubs: sigmoid(2) and sigmoid(0) at the CEM argmax of Q1', so 0.9 * 0.5); with SB3's n-step buffer
+    (n = 2) s0's return is r0 + gamma * r1 and reaches the terminal step: gamma (or 0), with no bootstrap."""
+    from stable_baselines3.common.buffers import NStepReplayBuffer
+
+    gamma = 0.9
+    for buffer_class, kwargs, expected_s0 in ((ReplayBuffer, {}, (gamma * 0.5, gamma * 0.5)),
+                                              (NStepReplayBuffer, {"n_steps": 2, "gamma": gamma}, (gamma, 0.0))):
+        model = QTOpt("CnnPolicy", TwoStepMarker(size=32), seed=0, buffer_size=8, learning_starts=0, gamma=gamma,
+                      replay_buffer_class=buffer_class, replay_buffer_kwargs=kwargs)
+        model.policy.q_net1_target = PiecewiseCritic(hi=2.0, lo=-2.0)
+        model.policy.q_net2_target = PiecewiseCritic(hi=0.0, lo=4.0)
+        env = TwoStepMarker(size=32)
+        for seed, final_reward in ((0, 1.0), (1, 0.0)):
+            s0, _ = env.reset(seed=seed)
+            s1 = env.step(np.zeros(2))[0]
+            chw = [x.transpose(2, 0, 1)[None] for x in (s0, s1)]
+            model.replay_buffer.add(chw[0], chw[1], np.array([[0.0, 0.0]]), np.array([0.0]), np.array([False]), [{}])
+            model.replay_buffer.add(chw[1], chw[1], np.array([[0.5, 0.5]]), np.array([final_reward]),
+                                    np.array([True]), [{}])
+        data = model.replay_buffer._get_samples(np.arange(4))  # rows in order: (s0, s1) of each episode
+        discounts = data.discounts if data.discounts is not None else model.gamma  # as QTOpt.train reads them
+        with torch.no_grad():
+            targets = model.policy.target_q(data.next_observations, data.rewards, data.dones, discounts)[:, 0]
+        np.testing.assert_allclose(targets.numpy(), [expected_s0[0], 1.0, expected_s0[1], 0.0], rtol=1e-6)
 
 
 @pytest.mark.slow

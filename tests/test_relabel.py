@@ -190,6 +190,41 @@ def test_oracle_counts_an_auxiliary_goal_reached_when_a_grasp_lifted_it_with_ano
         assert {r for g, r in aux if g != BLUE} <= {0.0}
 
 
+def test_closed_loop_episodes_of_many_steps_are_labeled_as_a_hand_count_says() -> None:
+    """Closed-loop episodes: each step a tuple per label, the reward on the grasp step only. Hand count with PL, Aux
+    and ES: a 5-step hold of yellow asked for red (5 steps x 3 labels), a 4-step miss (4 commanded), a 5-step hold of
+    the goal, blue (15), a 3-step episode cut by the time limit (3 commanded, never terminal): 37 tuples, drawn
+    uniformly; 6 of them are grasp steps of a hold (a commanded, a posthoc and an auxiliary tuple each)."""
+    buf = make_buffer(size=64, schemes=("pl", "aux", "es"))
+    add_episode(buf, RED, YELLOW, n_steps=5)
+    add_episode(buf, GREEN, None, n_steps=4, scene0=10)
+    add_episode(buf, BLUE, BLUE, n_steps=5, scene0=20)
+    add_episode(buf, RED, None, n_steps=3, truncated=True, scene0=30)
+    n = 37_000
+    batch = buf.sample_labeled(n)
+    count: Counter[tuple[int, Label]] = Counter()
+    grasp_steps = 0
+    for i, (label, goal, _, step, reward, done) in enumerate(items(batch)):
+        episode = int(batch.samples.observations["observation"][i].reshape(-1)[0]) // 10
+        count[(episode, label)] += 1
+        last = step == (5, 4, 5, 3)[episode] - 1
+        assert done == (1.0 if last and episode != 3 else 0.0)
+        if not last or episode in (1, 3):
+            assert reward == 0.0
+        else:
+            grasp_steps += 1
+            if label == Label.POSTHOC:
+                assert reward == 1.0
+            elif label == Label.COMMANDED:
+                assert reward == pytest.approx(cos(goal, YELLOW if episode == 0 else BLUE), abs=1e-6)
+    expected = {(0, Label.COMMANDED): 5, (0, Label.POSTHOC): 5, (0, Label.AUXILIARY): 5, (1, Label.COMMANDED): 4,
+                (2, Label.COMMANDED): 5, (2, Label.POSTHOC): 5, (2, Label.AUXILIARY): 5, (3, Label.COMMANDED): 3}
+    assert set(count) == set(expected)
+    for key, k in expected.items():  # binomial: 4 standard errors is at most 0.004 of n here
+        assert abs(count[key] / n - k / 37) < 0.006, (key, count[key] / n, k / 37)
+    assert abs(grasp_steps / n - 6 / 37) < 0.008
+
+
 # -- episodes, truncation, seeding -------------------------------------------------------------------------------
 def test_episode_boundaries_unfinished_and_overwritten_episodes() -> None:
     buf = make_buffer(size=5, schemes=("pl",), model=None)

@@ -49,12 +49,12 @@ def test_localise_grasp_benchmark_writes_json_and_markdown(tmp_path: Path) -> No
     shipped = f"g2v_sb3/weights/{PRETRAINED_PATH.name}"  # the default 64 px weights, as a file
     _run("benchmarks/localise_grasp.py", "--trials", "2", "--sizes", "64", "--planner-trials", "0",
          "--ablation-trials", "0", "--curve-trials", "1", "--thresholds", "0.9", "--composite-trials", "1",
-         "--depth-trials", "1", "--workers", "1", "--out", str(out),
+         "--depth-trials", "1", "--cosine-trials", "1", "--workers", "1", "--out", str(out),
          "--candidate", f"same={shipped}", "--candidate-planner", "critic")
     result = json.loads(out.read_text())
     rows = {(r["config"]["name"], r["config"]["split"]): r for r in result["results"]}
     assert set(rows) == {(n, s) for n in ("default_64px", "same", "depth_planner_64px", "threshold_0.90_64px",
-                                          "composite_64px") for s in ("train", "test")}
+                                          "cosine_check_64px", "composite_64px") for s in ("train", "test")}
     assert rows["default_64px", "train"]["config"]["planner"] == "critic"  # LocalisingGrasper's default
     assert rows["depth_planner_64px", "train"]["config"]["planner"] == "depth"
     for split in ("train", "test"):  # the shipped weights loaded from their file, as the main row: the same trials
@@ -68,10 +68,10 @@ def test_localise_grasp_benchmark_writes_json_and_markdown(tmp_path: Path) -> No
     again = tmp_path / "again.json"
     _run("benchmarks/localise_grasp.py", "--trials", "2", "--sizes", "--reference", str(out), "--planner-trials", "0",
          "--ablation-trials", "0", "--curve-trials", "0", "--composite-trials", "0", "--depth-trials", "0",
-         "--workers", "1", "--out", str(again), "--candidate-threshold", "0.5",
+         "--cosine-trials", "0", "--workers", "1", "--out", str(again), "--candidate-threshold", "0.5",
          "--candidate", f"same={shipped}@0.7",
          f"self_check={shipped},{shipped}@0.7",
-         "--candidate-planner", "critic")
+         "--candidate-planner", "critic", "--candidate-keep-check", "cosine")
     rerun = {(r["config"]["name"], r["config"]["split"]): r for r in json.loads(again.read_text())["results"]}
     assert set(rerun) == {(n, s) for n in ("default_64px", "same", "self_check") for s in ("train", "test")}
     for split in ("train", "test"):  # a keep check by a second copy of the same weights: the same trials
@@ -80,7 +80,8 @@ def test_localise_grasp_benchmark_writes_json_and_markdown(tmp_path: Path) -> No
     for split in ("train", "test"):
         assert rerun["default_64px", split]["copied_from"] == str(out) and "copied_from" not in rerun["same", split]
         assert rerun["same", split]["config"]["threshold"] == 0.7  # its own threshold wins over the default
-        assert rerun["same", split]["trials"] == rows["same", split]["trials"]
+        assert rerun["same", split]["config"]["keep_check"] == "cosine"  # the paper's check at 0.7, as that row's
+        assert rerun["same", split]["trials"][:1] == rows["cosine_check_64px", split]["trials"]  # its one trial
     assert "| same | 2 / 2 |" in again.with_suffix(".md").read_text()
 
 

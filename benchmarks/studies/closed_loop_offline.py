@@ -52,18 +52,18 @@ ENV_ID = "g2v/KukaBinGrasp-v0"
 COLLECT_SEED = 1_000_000
 
 
-def env_kwargs(variant: str, split: str = "train") -> dict[str, Any]:
-    """The env of a variant (seen objects for collection)."""
-    return {"object_split": split, "control": "continuous", **VARIANTS[variant]}
+def env_kwargs(variant: str, split: str = "train", image_size: int = 64) -> dict[str, Any]:
+    """The env of a variant (seen objects for collection) at an image size."""
+    return {"object_split": split, "control": "continuous", "image_size": image_size, **VARIANTS[variant]}
 
 
-def collect_chunk(job: tuple[str, int, int, str, float, float]) -> str:
+def collect_chunk(job: tuple[str, int, int, str, float, float, int]) -> str:
     """Episodes ``first .. first + n - 1`` into one chunk file (``job``: out, first, n, variant, scripted share,
-    noise); returns its path.
+    noise, image size); returns its path.
     """
-    out, first, n, variant, scripted, noise = job
+    out, first, n, variant, scripted, noise, image_size = job
     path = Path(out) / f"chunk_{first:07d}.npz"
-    env = gym.make(ENV_ID, **env_kwargs(variant))
+    env = gym.make(ENV_ID, **env_kwargs(variant, image_size=image_size))
     frames, actions, rewards, episode_of, step_of, kinds = [], [], [], [], [], []
     for e in range(first, first + n):
         rng = np.random.default_rng(COLLECT_SEED + e)
@@ -95,8 +95,8 @@ def collect_chunk(job: tuple[str, int, int, str, float, float]) -> str:
 def collect(args: argparse.Namespace) -> None:
     """Every missing chunk of the first ``--episodes`` episodes."""
     Path(args.out).mkdir(parents=True, exist_ok=True)
-    jobs = [(args.out, f, min(args.chunk, args.episodes - f), args.variant, args.scripted, args.noise)
-            for f in range(0, args.episodes, args.chunk)]
+    jobs = [(args.out, f, min(args.chunk, args.episodes - f), args.variant, args.scripted, args.noise,
+             args.image_size) for f in range(0, args.episodes, args.chunk)]
     todo = [j for j in jobs if not (Path(args.out) / f"chunk_{j[1]:07d}.npz").is_file()]
     print(f"{len(jobs)} chunks of {args.chunk} episodes, {len(todo)} to run, {args.workers} worker(s)", flush=True)
     start = time.perf_counter()
@@ -177,11 +177,13 @@ def fill(model: Any, data: dict[str, np.ndarray]) -> None:
                 np.array([data["rewards"][k]]), np.array([bool(data["dones"][k])]), [{}])
 
 
-def evaluate(model: Any, variant: str, episodes: int) -> dict[str, Any]:
-    """Greedy success on the held-out bins of ``closed_loop_ceiling.py``, a split each."""
+def evaluate(model: Any, variant: str, episodes: int, image_size: int = 64) -> dict[str, Any]:
+    """Greedy success on the held-out bins of ``closed_loop_ceiling.py``, a split each (their images at
+    ``image_size``: the same scenes, rendered at the data's size).
+    """
     out = {}
     for split in SPLITS:
-        env = gym.make(ENV_ID, **env_kwargs(variant, split))
+        env = gym.make(ENV_ID, **env_kwargs(variant, split, image_size))
         wins = []
         for t in range(episodes):
             obs, _ = env.reset(seed=SEEDS[split] + t)
@@ -202,7 +204,8 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
     rows = []
     for budget in args.episodes:
         data = load_transitions(args.data, budget)
-        env = gym.make(ENV_ID, **env_kwargs(args.variant))
+        image_size = int(data["frames"].shape[1])
+        env = gym.make(ENV_ID, **env_kwargs(args.variant, image_size=image_size))
         model = make_model(env, len(data["obs"]), args)
         fill(model, data)
         model.policy.set_training_mode(True)
@@ -214,8 +217,9 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
             curve.append({"steps": done_steps, "loss": float(model.logger.name_to_value.get("train/loss", np.nan))})
         seconds = time.perf_counter() - start
         model.policy.set_training_mode(False)
-        result = evaluate(model, args.variant, args.eval_episodes)
-        row = {"episodes": budget, "transitions": len(data["obs"]), "scripted_share": float(data["kinds"].mean()),
+        result = evaluate(model, args.variant, args.eval_episodes, image_size)
+        row = {"episodes": budget, "image_size": image_size, "transitions": len(data["obs"]),
+               "scripted_share": float(data["kinds"].mean()),
                "data_success": float(data["rewards"].sum() / budget), "gradient_steps": args.steps,
                "updates_per_second": args.steps / seconds, "result": result, "curve": curve}
         rows.append(row)
@@ -308,6 +312,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     c.add_argument("--variant", default="default", choices=list(VARIANTS))
     c.add_argument("--scripted", type=float, default=0.5, help="share of episodes by the steering controller")
     c.add_argument("--noise", type=float, default=0.3, help="share of the scripted episodes' steps taken at random")
+    c.add_argument("--image-size", type=int, default=64, help="the scene images' side (px)")
     c.add_argument("--workers", type=int, default=2)
     c.add_argument("--out", required=True)
     f = sub.add_parser("fit", help="fit QT-Opt critics offline and read the greedy policy", parents=[parent_parser()])
