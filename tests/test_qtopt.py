@@ -13,6 +13,7 @@ from torch import nn
 
 from g2v_sb3.instance.critic import GoalGraspCritic
 from g2v_sb3.qtopt import QNetwork, QTOpt, QTOptPolicy, cem_maximize
+from g2v_sb3.qtopt.qtopt import random_shift
 from tests.qtopt_toys import ColorGoalBandit, MarkerBandit, PooledPixels, TinyEmbedder, TwoStepMarker, success_rate
 
 torch.set_num_threads(1)
@@ -117,6 +118,44 @@ def test_target_ignores_the_online_critics_and_clamps_for_a_sigmoid_q():
     after = policy.target_q(next_obs, torch.tensor([[0.0], [1.0]]), torch.zeros(2, 1), 0.9)
     assert torch.equal(before, after)
     np.testing.assert_allclose(after[:, 0].numpy(), [0.9 / (1 + np.exp(-3.0)), 1.0], rtol=1e-6)  # 1.857 -> 1
+
+
+# -- image augmentation ----------------------------------------------------------------------------------------
+def test_random_shift_moves_each_image_by_its_own_offset_and_repeats_the_border():
+    rng = np.random.default_rng(0)
+    images = torch.as_tensor(rng.integers(0, 256, (200, 3, 5, 6)), dtype=torch.float32)
+    pad = 2
+    out = random_shift(images, pad, torch.Generator().manual_seed(3))
+    padded = np.pad(images.numpy(), ((0, 0), (0, 0), (pad, pad), (pad, pad)), mode="edge")
+    seen = set()
+    for k in range(len(images)):  # by hand: the window of the edge-padded image at one of the 25 offsets
+        hits = [(dy, dx) for dy in range(2 * pad + 1) for dx in range(2 * pad + 1)
+                if np.array_equal(out[k].numpy(), padded[k, :, dy:dy + 5, dx:dx + 6])]
+        assert hits, k
+        seen.add(hits[0])
+    assert len(seen) == 25  # every offset in [-2, 2]^2 drawn among 200 images
+    assert torch.equal(out, random_shift(images, pad, torch.Generator().manual_seed(3)))  # seeded
+    assert out.dtype == images.dtype and out.shape == images.shape
+
+
+def test_image_shift_trains_on_shifted_scenes_acts_on_raw_ones_and_saves(tmp_path):
+    env = MarkerBandit(size=32)
+    model = QTOpt("CnnPolicy", env, seed=0, buffer_size=100, learning_starts=0, image_shift=3)
+    model.learn(40)
+    batch = model.replay_buffer.sample(8)
+    shifted = model._shifted(batch)
+    assert not torch.equal(shifted.observations, batch.observations)
+    assert torch.equal(shifted.actions, batch.actions) and torch.equal(shifted.rewards, batch.rewards)
+    obs, _ = env.reset(seed=1)
+    a = model.predict(obs, deterministic=True)[0]
+    model.save(tmp_path / "m.zip")
+    loaded = QTOpt.load(tmp_path / "m.zip", env=env)
+    assert loaded.image_shift == 3
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], a)
+    loaded.learn(10, reset_num_timesteps=False)  # trains on after the load (a fresh shift generator)
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ValueError, match=f"image_shift={bad!r}"):
+            QTOpt("CnnPolicy", env, buffer_size=10, image_shift=bad)
 
 
 # -- policy construction -------------------------------------------------------------------------------------------

@@ -12,7 +12,10 @@ run loses at most the chunk it was writing and a rerun goes on from the first mi
 the CEM over the target critic, clipped double Q, Polyak-averaged targets (the algorithm's own ``train``), then reads
 the greedy policy (``predict(obs, deterministic=True)``) on the held-out bins of ``closed_loop_ceiling.py`` (the same
 episodes its privileged controllers ran). ``--scene-encoder g2v`` reads grasp2vec's frozen ``phi_spatial`` instead of
-the critic's own CNN. Each budget is fitted from scratch.
+the critic's own CNN. ``--n-steps`` trains on SB3's n-step returns instead (``NStepReplayBuffer``): with n at least
+the episode length they are the behaviour data's Monte Carlo returns, the targets need no CEM and an update costs a
+fifth as much; the greedy policy is then one step of policy improvement over the data's. Each budget is fitted from
+scratch.
 
 Usage::
 
@@ -50,6 +53,8 @@ from g2v_envs.steering import SteeringController
 ENV_ID = "g2v/KukaBinGrasp-v0"
 #: Collection bins: episode e is bin COLLECT_SEED + e (far from the evaluation bins).
 COLLECT_SEED = 1_000_000
+#: The critics' discount (QTOpt's default).
+GAMMA = 0.9
 
 
 def env_kwargs(variant: str, split: str = "train", image_size: int = 64) -> dict[str, Any]:
@@ -160,9 +165,15 @@ def make_model(env: gym.Env, n: int, args: argparse.Namespace) -> Any:
         policy_kwargs |= {"action_readout": args.readout}
     from stable_baselines3.common.logger import Logger
 
+    buffer: dict[str, Any] = {}
+    if args.n_steps > 1:  # SB3's n-step returns; n >= the episode length: Monte Carlo returns, never a bootstrap
+        from stable_baselines3.common.buffers import NStepReplayBuffer
+
+        buffer = {"replay_buffer_class": NStepReplayBuffer,
+                  "replay_buffer_kwargs": {"n_steps": args.n_steps, "gamma": GAMMA}}
     model = QTOpt("CnnPolicy", env, buffer_size=n + 10, learning_starts=0, batch_size=args.batch_size,
-                  learning_rate=args.lr, gamma=0.9, tau=args.tau, policy_kwargs=policy_kwargs, seed=args.seed,
-                  device=args.device)
+                  learning_rate=args.lr, gamma=GAMMA, tau=args.tau, policy_kwargs=policy_kwargs, seed=args.seed,
+                  device=args.device, image_shift=args.image_shift, **buffer)
     model.set_logger(Logger(folder=None, output_formats=[]))
     return model
 
@@ -215,6 +226,8 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
             model.train(args.log_every, args.batch_size)
             done_steps += args.log_every
             curve.append({"steps": done_steps, "loss": float(model.logger.name_to_value.get("train/loss", np.nan))})
+            print(f"  {budget} episodes, {done_steps} steps: loss {curve[-1]['loss']:.4f} "
+                  f"({done_steps / (time.perf_counter() - start):.1f} updates/s)", flush=True)
         seconds = time.perf_counter() - start
         model.policy.set_training_mode(False)
         result = evaluate(model, args.variant, args.eval_episodes, image_size)
@@ -232,7 +245,9 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
         row["against_random"] = against_random(row["result"], base)
     payload = {"command": "python benchmarks/studies/closed_loop_offline.py " + " ".join(args.argv),
                "date": time.strftime("%Y-%m-%d"), "variant": args.variant, "scene_encoder": args.scene_encoder,
-               "readout": args.readout, "baselines": base, "rows": rows}
+               "readout": args.readout, "n_steps": args.n_steps,
+               "image_shift": args.image_shift, "lr": args.lr, "batch_size": args.batch_size, "baselines": base,
+               "rows": rows}
     out = write_results("closed_loop_offline", payload, out=args.out)
     _plot(rows, out.with_suffix(".png"), payload["baselines"])
     return payload
@@ -324,6 +339,11 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     f.add_argument("--batch-size", type=int, default=64)
     f.add_argument("--lr", type=float, default=3e-4)
     f.add_argument("--tau", type=float, default=0.005)
+    f.add_argument("--image-shift", type=int, default=0,
+                   help="train on scenes shifted by up to this many pixels (QTOpt's image_shift; random crops)")
+    f.add_argument("--n-steps", type=int, default=1,
+                   help="n-step returns (SB3's NStepReplayBuffer); at least the episode length (8 with automatic "
+                        "descent): Monte Carlo returns of the behaviour data, no CEM in the targets")
     f.add_argument("--scene-encoder", default="own", choices=["own", "g2v"])
     f.add_argument("--readout", default="dense", choices=["dense", "spatial"])
     f.add_argument("--eval-episodes", type=int, default=100)

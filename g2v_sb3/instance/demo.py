@@ -124,11 +124,11 @@ def save_picture(path: Path, rows: list[tuple[np.ndarray, Trial]]) -> Path:
     n_columns = 2 + 2 * max(t.n_attempts for _, t in rows)
     body = [trial_row(goal, trial, n_columns) for goal, trial in rows]
     width = body[0].shape[1]
-    legend = np.full((44, width, 3), 255, np.uint8)
-    legend = _text(legend, ["Instance grasping by localisation, shipped 64 px grasp2vec, novel objects, no RL: "
-                            "heatmap of the goal over the scene (+ its peak; dot and line: the grasp centre and the",
-                            "fingers' closing line, chosen from depth), then the outcome: kept if its colours match "
-                            "the goal's and the goal's peak left the bin, else dropped back (at most 5 grasps)."])
+    lines = ["Instance grasping by localisation: shipped 64 px grasp2vec, novel objects, no RL.",
+             "Heatmap of the goal over the scene (+: its peak; dot and line: the grasp centre and the fingers'",
+             "closing line, chosen by the grasp critic), then the outcome: kept if its colours match the goal's",
+             "and the goal's peak left the bin (col, gone), else dropped back; at most 5 grasps."]
+    legend = _text(np.full((12 + 16 * len(lines), width, 3), 255, np.uint8), lines)
     gap = np.full((6, width, 3), 255, np.uint8)
     picture = np.concatenate([legend] + [x for row in body for x in (gap, row)], axis=0)
     path.parent.mkdir(parents=True, exist_ok=True)

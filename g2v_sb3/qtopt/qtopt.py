@@ -62,6 +62,9 @@ class QTOpt(OffPolicyAlgorithm):
         exploration_initial_eps: epsilon at the start.
         exploration_final_eps: epsilon at the end of the decay.
         max_grad_norm: gradient-norm clip.
+        image_shift: train on scene images shifted by up to this many pixels each way (each image of a batch its
+            own shift, ``s`` and ``s'`` independently; the border repeated: DrQ's random shift, QT-Opt's random
+            crops). 0: no augmentation. Acting never shifts. Goal images are left as they are.
         stats_window_size: episodes averaged in the rollout logs.
         tensorboard_log: tensorboard folder, or None.
         policy_kwargs: :class:`QTOptPolicy` keyword arguments (``goal_conditioning``, ``embedder``, CEM
@@ -100,6 +103,7 @@ class QTOpt(OffPolicyAlgorithm):
         exploration_initial_eps: float = 1.0,
         exploration_final_eps: float = 0.1,
         max_grad_norm: float = 10.0,
+        image_shift: int = 0,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -124,8 +128,12 @@ class QTOpt(OffPolicyAlgorithm):
         self.exploration_initial_eps = exploration_initial_eps
         self.exploration_final_eps = exploration_final_eps
         self.max_grad_norm = max_grad_norm
+        if isinstance(image_shift, bool) or not isinstance(image_shift, int | np.integer) or image_shift < 0:
+            raise ValueError(f"image_shift={image_shift!r}: expected an integer number of pixels >= 0")
+        self.image_shift = int(image_shift)
         self.exploration_rate = exploration_initial_eps
         self._explore_rng: np.random.Generator | None = None
+        self._shift_gen: torch.Generator | None = None
         if _init_setup_model:
             self._setup_model()
 
@@ -140,8 +148,9 @@ class QTOpt(OffPolicyAlgorithm):
         # Exploration draws from its own numpy generator and the CEM from its own torch generator, both derived
         # from the algorithm's seed (or from OS entropy when there is none), never from the global generators.
         sequence = np.random.SeedSequence(seed)
-        explore, cem = sequence.spawn(2)
+        explore, cem, shift = sequence.spawn(3)
         self._explore_rng = np.random.default_rng(explore)
+        self._shift_gen = torch.Generator().manual_seed(int(shift.generate_state(1)[0]))
         if getattr(self, "policy", None) is not None:
             self.policy.set_cem_seed(int(cem.generate_state(1)[0]))
 
@@ -222,6 +231,8 @@ class QTOpt(OffPolicyAlgorithm):
         losses, q_means, target_means = [], [], []
         for _ in range(gradient_steps):
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            if self.image_shift:
+                data = self._shifted(data)
             discounts = data.discounts if data.discounts is not None else self.gamma
             with torch.no_grad():
                 targets = policy.target_q(data.next_observations, data.rewards, data.dones, discounts)[:, 0]
@@ -262,8 +273,46 @@ class QTOpt(OffPolicyAlgorithm):
                              tb_log_name=tb_log_name, reset_num_timesteps=reset_num_timesteps,
                              progress_bar=progress_bar)
 
+    def _shifted(self, data: Any) -> Any:
+        """The batch with its scene images (``observations`` and ``next_observations``) randomly shifted."""
+        key = self.policy.scene_key
+        if self._shift_gen is None:  # after a load (a generator is not saved): from the exploration generator
+            assert self._explore_rng is not None  # noqa: S101 - set with the model
+            self._shift_gen = torch.Generator().manual_seed(int(self._explore_rng.integers(2**31)))
+        gen = self._shift_gen
+
+        def shift(obs: Any) -> Any:
+            if isinstance(obs, dict):
+                return {**obs, key: random_shift(obs[key], self.image_shift, gen)}
+            return random_shift(obs, self.image_shift, gen)
+
+        return data._replace(observations=shift(data.observations), next_observations=shift(data.next_observations))
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_shift_gen"]
+
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer"], []
+
+
+def random_shift(images: torch.Tensor, pad: int, generator: torch.Generator) -> torch.Tensor:
+    """Each ``[B, C, H, W]`` image moved by its own integer offset in ``[-pad, pad]`` on both axes, the border
+    pixels repeated into the space it leaves (DrQ's augmentation).
+
+    >>> x = torch.arange(9.0).reshape(1, 1, 3, 3)
+    >>> random_shift(x, 0, torch.Generator()).equal(x)
+    True
+    """
+    if pad == 0:
+        return images
+    b, _, h, w = images.shape
+    padded = F.pad(images.float(), (pad, pad, pad, pad), mode="replicate")
+    offsets = torch.randint(0, 2 * pad + 1, (b, 2), generator=generator)
+    rows = (offsets[:, 0:1] + torch.arange(h)[None]).to(images.device)  # [B, H]
+    cols = (offsets[:, 1:2] + torch.arange(w)[None]).to(images.device)  # [B, W]
+    idx = torch.arange(b, device=images.device)[:, None, None]
+    out = padded.permute(0, 2, 3, 1)[idx, rows[:, :, None], cols[:, None, :]]  # [B, H, W, C]
+    return out.permute(0, 3, 1, 2).to(images.dtype)
 
 
 def _check_settings(**values: float) -> None:
