@@ -253,6 +253,61 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
     return payload
 
 
+def last_step(args: argparse.Namespace) -> dict[str, Any]:
+    """How well the critic's network predicts an episode's outcome from its last step alone, supervised: the final
+    ``(s_T, a_T)`` of the first ``--episodes`` episodes into held / not held, a sixth of them held out. An upper
+    reference for what the Q-learners must learn at that step, from the same images and network.
+    """
+    import torch.nn.functional as F  # noqa: N812, PLC0415 - the usual torch alias, only this subcommand
+
+    from g2v_sb3.qtopt import QNetwork
+
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    data = load_transitions(args.data, args.episodes)
+    last = np.flatnonzero(data["dones"])
+    x = torch.as_tensor(data["frames"][data["obs"][last]]).permute(0, 3, 1, 2).float() / 255
+    a, y = torch.as_tensor(data["actions"][last]), torch.as_tensor(data["rewards"][last])
+    perm = torch.randperm(len(last))
+    val, train = perm[: len(last) // 6], perm[len(last) // 6:]
+    net = QNetwork(tuple(x.shape[1:]), a.shape[1])  # type: ignore[arg-type]
+    opt = torch.optim.Adam(net.parameters(), lr=args.lr)
+    curve = []
+    for step in range(1, args.steps + 1):
+        b = train[torch.randint(len(train), (args.batch_size,))]
+        loss = F.binary_cross_entropy_with_logits(net(x[b], a[b]), y[b])
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if step % args.log_every == 0:
+            with torch.no_grad():
+                sv, st = net(x[val], a[val]).numpy(), net(x[train[: len(val)]], a[train[: len(val)]]).numpy()
+            curve.append({"steps": step, "val_auc": roc_auc(sv, y[val].numpy()),
+                          "train_auc": roc_auc(st, y[train[: len(val)]].numpy()),
+                          "val_loss": float(F.binary_cross_entropy_with_logits(torch.as_tensor(sv), y[val]))})
+            print(curve[-1], flush=True)
+    rate = float(y.mean())
+    entropy = float(-(rate * np.log(rate) + (1 - rate) * np.log(1 - rate)))
+    payload = {"command": "python benchmarks/studies/closed_loop_offline.py " + " ".join(args.argv),
+               "date": time.strftime("%Y-%m-%d"), "episodes": args.episodes, "held_out": len(val),
+               "held_rate": rate, "entropy": entropy, "curve": curve}
+    write_results("closed_loop_last_step", payload, out=args.out)
+    return payload
+
+
+def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:
+    """The ROC AUC of ``scores`` against 0/1 ``labels`` (rank form; ties broken by order).
+
+    >>> roc_auc(np.array([0.1, 0.4, 0.35, 0.8]), np.array([0, 0, 1, 1]))
+    0.75
+    """
+    order = np.argsort(scores, kind="stable")
+    ranks = np.empty(len(scores))
+    ranks[order] = np.arange(len(scores))
+    pos = labels > 0.5
+    return float((ranks[pos].mean() - (pos.sum() - 1) / 2) / (~pos).sum())
+
+
 def baselines(variant: str) -> dict[str, Any]:
     """The same bins' random and privileged (nearest grasp pose) success, from ``closed_loop_ceiling.json``."""
     path = RESULTS_DIR / "closed_loop_ceiling.json"
@@ -351,17 +406,30 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     f.add_argument("--seed", type=int, default=0)
     f.add_argument("--device", default="cpu")
     f.add_argument("--out", default=None)
+    s = sub.add_parser("last-step", help="the final step's outcome predicted by the critic's network, supervised",
+                       parents=[parent_parser()])
+    s.add_argument("--data", required=True)
+    s.add_argument("--episodes", type=int, default=6000)
+    s.add_argument("--steps", type=int, default=3000)
+    s.add_argument("--log-every", type=int, default=500)
+    s.add_argument("--batch-size", type=int, default=64)
+    s.add_argument("--lr", type=float, default=5e-4)
+    s.add_argument("--threads", type=int, default=1)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--out", default=None)
     args = p.parse_args(argv)
     args.argv = list(argv) if argv is not None else sys.argv[1:]
     if args.cmd == "fit":
         args.out = str(args.out or results_path("closed_loop_offline", args.results))
+    if args.cmd == "last-step":
+        args.out = str(args.out or results_path("closed_loop_last_step", args.results))
     return args
 
 
 def main(argv: list[str] | None = None) -> Any:
     """Run the subcommand the arguments name."""
     args = parse(argv)
-    return collect(args) if args.cmd == "collect" else fit(args)
+    return {"collect": collect, "fit": fit, "last-step": last_step}[args.cmd](args)
 
 
 if __name__ == "__main__":
