@@ -48,11 +48,3 @@ def test_chunks_hold_each_image_once_and_transitions_index_them(tmp_path: Path) 
     assert {f: f.stat().st_mtime for f in files} == mtimes
     assert len(clo.load_transitions(str(out), 6)["kinds"]) == 6
 
-
-def test_roc_auc_is_the_share_of_held_not_held_pairs_ranked_right() -> None:
-    rng = np.random.default_rng(0)
-    scores, labels = rng.random(200), (rng.random(200) < 0.3).astype(float)
-    pos, neg = scores[labels > 0.5], scores[labels < 0.5]
-    by_pairs = float(np.mean(pos[:, None] > neg[None, :]))  # no ties among continuous scores
-    assert abs(clo.roc_auc(scores, labels) - by_pairs) < 1e-12
-    assert clo.roc_auc(labels, labels) == 1.0 and clo.roc_auc(-labels, labels) == 0.0

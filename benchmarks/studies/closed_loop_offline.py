@@ -46,7 +46,7 @@ if __package__ in (None, ""):  # run as `python benchmarks/studies/<name>.py`: t
 
 import g2v_envs  # noqa: F401  (registers the ids)
 from benchmarks.closed_loop_ceiling import SEEDS, SPLITS, VARIANTS
-from benchmarks.common import RESULTS_DIR, paired_difference, results_path, write_results
+from benchmarks.common import RESULTS_DIR, paired_difference, results_path, roc_auc, write_results
 from benchmarks.studies.flags import parent_parser
 from g2v_envs.steering import SteeringController
 
@@ -282,8 +282,8 @@ def last_step(args: argparse.Namespace) -> dict[str, Any]:
         if step % args.log_every == 0:
             with torch.no_grad():
                 sv, st = net(x[val], a[val]).numpy(), net(x[train[: len(val)]], a[train[: len(val)]]).numpy()
-            curve.append({"steps": step, "val_auc": roc_auc(sv, y[val].numpy()),
-                          "train_auc": roc_auc(st, y[train[: len(val)]].numpy()),
+            curve.append({"steps": step, "val_auc": roc_auc(sv, y[val].numpy() > 0.5),
+                          "train_auc": roc_auc(st, y[train[: len(val)]].numpy() > 0.5),
                           "val_loss": float(F.binary_cross_entropy_with_logits(torch.as_tensor(sv), y[val]))})
             print(curve[-1], flush=True)
     rate = float(y.mean())
@@ -293,19 +293,6 @@ def last_step(args: argparse.Namespace) -> dict[str, Any]:
                "held_rate": rate, "entropy": entropy, "curve": curve}
     write_results("closed_loop_last_step", payload, out=args.out)
     return payload
-
-
-def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:
-    """The ROC AUC of ``scores`` against 0/1 ``labels`` (rank form; ties broken by order).
-
-    >>> roc_auc(np.array([0.1, 0.4, 0.35, 0.8]), np.array([0, 0, 1, 1]))
-    0.75
-    """
-    order = np.argsort(scores, kind="stable")
-    ranks = np.empty(len(scores))
-    ranks[order] = np.arange(len(scores))
-    pos = labels > 0.5
-    return float((ranks[pos].mean() - (pos.sum() - 1) / 2) / (~pos).sum())
 
 
 def baselines(variant: str) -> dict[str, Any]:

@@ -64,7 +64,8 @@ class QTOpt(OffPolicyAlgorithm):
         max_grad_norm: gradient-norm clip.
         image_shift: train on scene images shifted by up to this many pixels each way (each image of a batch its
             own shift, ``s`` and ``s'`` independently; the border repeated: DrQ's random shift, QT-Opt's random
-            crops). 0: no augmentation. Acting never shifts. Goal images are left as they are.
+            crops). 0: no augmentation. Acting never shifts. Goal images are left as they are. With a frozen
+            ``scene_encoder`` the shifted images are new to it: a ``CachedEncoder`` then computes every batch.
         stats_window_size: episodes averaged in the rollout logs.
         tensorboard_log: tensorboard folder, or None.
         policy_kwargs: :class:`QTOptPolicy` keyword arguments (``goal_conditioning``, ``embedder``, CEM
@@ -275,11 +276,8 @@ class QTOpt(OffPolicyAlgorithm):
 
     def _shifted(self, data: Any) -> Any:
         """The batch with its scene images (``observations`` and ``next_observations``) randomly shifted."""
-        key = self.policy.scene_key
-        if self._shift_gen is None:  # after a load (a generator is not saved): from the exploration generator
-            assert self._explore_rng is not None  # noqa: S101 - set with the model
-            self._shift_gen = torch.Generator().manual_seed(int(self._explore_rng.integers(2**31)))
-        gen = self._shift_gen
+        key, gen = self.policy.scene_key, self._shift_gen
+        assert gen is not None  # noqa: S101 - _setup_model seeds it (after a load too)
 
         def shift(obs: Any) -> Any:
             if isinstance(obs, dict):
