@@ -23,6 +23,7 @@ from g2v_envs.data import TripletDataset
 from g2v_envs.policies import RandomPolicy, ScriptedGrasper
 from g2v_envs.protocol import CollectConfig, bin_seed, collect_bin
 from g2v_envs.shards import SHARD_GLOB, ShardError, ShardWriter, TripletShapes, shard_path
+from tests.processes import spawned_workers
 
 N, WORKERS, SEED = 24, 2, 3
 SMALL = {"image_size": 32, "n_objects": 4}
@@ -144,7 +145,7 @@ def test_sigkill_mid_run_then_rerun_gives_exactly_the_uninterrupted_triplets(ref
         assert proc.poll() is None, "the run ended before it could be killed"
         family = psutil.Process(proc.pid).children(recursive=True)
         if kill_one_worker:
-            workers = [c for c in family if "spawn_main" in " ".join(c.cmdline())]
+            workers = spawned_workers(psutil, proc.pid)
             assert workers, "no worker process found"
             os.kill(workers[0].pid, signal.SIGKILL)
             _, err = proc.communicate(timeout=60)

@@ -16,7 +16,6 @@ import textwrap
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
 import h5py
 import numpy as np
@@ -34,6 +33,7 @@ from g2v_envs.shard_checks import (
     check_out_folder,
 )
 from g2v_envs.shards import SHARD_GLOB, ShardError, read_shard_info, shard_path
+from tests.processes import spawned_workers
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = {"image_size": 32, "n_objects": 4, "grasps_per_bin": 3, "seed": 3}
@@ -337,23 +337,6 @@ def test_absurd_worker_counts_are_refused(tmp_path: Path, workers: int, grasps: 
 # defect 7: workers exit when the main process dies
 
 
-def _spawned_workers(psutil: Any, pid: int) -> list[Any]:
-    """The multiprocessing workers under ``pid``. A child can end (or turn zombie) between the listing and the
-    reading of its command line: such a child is no worker to watch, so it is skipped, not raised."""
-    workers: list[Any] = []
-    try:
-        children = psutil.Process(pid).children(recursive=True)
-    except psutil.Error:
-        return workers
-    for child in children:
-        try:
-            if "spawn_main" in " ".join(child.cmdline()):
-                workers.append(child)
-        except psutil.Error:  # NoSuchProcess, ZombieProcess, AccessDenied
-            continue
-    return workers
-
-
 def test_killing_the_main_process_ends_its_workers_and_a_rerun_resumes(tmp_path: Path) -> None:
     psutil = pytest.importorskip("psutil")
     out = tmp_path / "killed"
@@ -366,7 +349,7 @@ def test_killing_the_main_process_ends_its_workers_and_a_rerun_resumes(tmp_path:
         deadline = time.monotonic() + 120
         workers: list = []
         while time.monotonic() < deadline and proc.poll() is None:
-            workers = _spawned_workers(psutil, proc.pid)
+            workers = spawned_workers(psutil, proc.pid)
             if len(workers) == 2 and any(out.glob(SHARD_GLOB)):
                 break
             time.sleep(0.05)
