@@ -113,6 +113,13 @@ class KukaBinGraspEnv(gym.Env):
             substeps at its motors' speed), as the pose grasp's descent does. False (the anchor's design) closes at
             once, where the lagging arm is: on average 2.8 cm above the bottom it was sent to.
             ``benchmarks/closed_loop_ceiling.py`` measures what each of these three allows.
+        gripper_state: in closed-loop control, the observation also carries the gripper's state, as the paper's
+            QT-Opt reads it (tensor2robot's ``gripper_closed`` and ``height_to_bottom``): a ``Dict`` whose
+            ``"observation"`` is the scene image and whose ``"gripper"`` is a float32 ``[height, closed]``, the
+            fingertips' measured height between the bottom a grasp descends to (0) and the start height (1),
+            clipped to [0, 1], and 1.0 once the gripper has closed (the observation after a grasp), else 0.0. The
+            goal-conditioned env adds the key to its own ``Dict``. False (the default, the anchor's design): the
+            image alone.
     """
 
     #: ``reset`` options this env accepts.
@@ -140,6 +147,7 @@ class KukaBinGraspEnv(gym.Env):
         yaw_step: float = 0.25,
         hover_steps: int = 0,
         grasp_when_arrived: bool = False,
+        gripper_state: bool = False,
     ) -> None:
         self.object_split = _check_choice("object_split", object_split, SPLITS)
         self.object_set_name = _check_choice("object_set", object_set, OBJECT_SETS)
@@ -159,6 +167,12 @@ class KukaBinGraspEnv(gym.Env):
         if not isinstance(grasp_when_arrived, (bool, np.bool_)):
             raise ValueError(f"grasp_when_arrived={grasp_when_arrived!r}: expected True or False")
         self.grasp_when_arrived = bool(grasp_when_arrived)
+        if not isinstance(gripper_state, (bool, np.bool_)):
+            raise ValueError(f"gripper_state={gripper_state!r}: expected True or False")
+        if gripper_state and control == "pose":
+            raise ValueError("gripper_state=True with control='pose': a pose grasp's one observation is the arm-free "
+                             "scene, before the gripper is anywhere; expected a closed-loop control")
+        self.gripper_state = bool(gripper_state)
         default_steps = 1 if control == "pose" else (8 + self.hover_steps if self.auto_descend else 20)
         self.max_steps = _check_int("max_steps", max_steps if max_steps is not None else default_steps, 1)
         self.camera_randomization = _check_real("camera_randomization", camera_randomization, 0.0, np.inf)
@@ -180,7 +194,12 @@ class KukaBinGraspEnv(gym.Env):
 
         self.action_space = controls.action_space(self.control, self.auto_descend)
         size = self.image_size
-        self.observation_space = self._make_observation_space(spaces.Box(0, 255, (size, size, 3), np.uint8))
+        space = self._make_observation_space(spaces.Box(0, 255, (size, size, 3), np.uint8))
+        if self.gripper_state:
+            gripper = spaces.Box(0.0, 1.0, (2,), np.float32)
+            space = spaces.Dict({**space.spaces, "gripper": gripper}) if isinstance(space, spaces.Dict) \
+                else spaces.Dict({"observation": space, "gripper": gripper})
+        self.observation_space = space
         self._world: GraspWorld | None = None
         self._world_used = False
         self._episodes_in_bin = 0
@@ -264,7 +283,7 @@ class KukaBinGraspEnv(gym.Env):
             w.robot.teleport(np.array([xy[0], xy[1], w.floor_z + START_TIP_HEIGHT + w.fingertip_drop]),
                              0.0, OPEN)
             scene = w.render_scene().rgb
-        return self._observation(scene, None), self._info(None)
+        return self._observe(scene, None), self._info(None)
 
     def _new_bin(self, rng: np.random.Generator) -> None:
         w = self.world
@@ -310,7 +329,7 @@ class KukaBinGraspEnv(gym.Env):
         else:
             scene = w.render_scene().rgb
         info = self._info(outcome)
-        return self._observation(scene, outcome), float(self._reward(info)), terminated, truncated, info
+        return self._observe(scene, outcome), float(self._reward(info)), terminated, truncated, info
 
     def _closed_loop_step(self, action: np.ndarray | int) -> GraspOutcome | None:
         w = self.world
@@ -386,6 +405,23 @@ class KukaBinGraspEnv(gym.Env):
         return np.clip(np.array([xy[0], xy[1], yaw / (np.pi / 2)]), -1.0, 1.0).astype(np.float32)
 
     # ------------------------------------------------------------------------------------------------------
+    def _observe(self, scene: np.ndarray, outcome: GraspOutcome | None) -> Any:
+        obs = self._observation(scene, outcome)
+        if not self.gripper_state:
+            return obs
+        state = {"gripper": self.gripper_vector(closed=outcome is not None)}
+        return {**obs, **state} if isinstance(obs, dict) else {"observation": obs, **state}
+
+    def gripper_vector(self, closed: bool = False) -> np.ndarray:
+        """The ``"gripper"`` observation (see ``gripper_state``): ``[height, closed]``, float32, from the
+        fingertips' measured position now.
+        """
+        w = self.world
+        bottom = w.floor_z + GRASP_TIP_HEIGHT + w.fingertip_drop
+        top = w.floor_z + START_TIP_HEIGHT + w.fingertip_drop
+        height = (float(w.robot.end_effector_position()[2]) - bottom) / (top - bottom)
+        return np.array([np.clip(height, 0.0, 1.0), float(closed)], dtype=np.float32)
+
     def _observation(self, scene: np.ndarray, outcome: GraspOutcome | None) -> Any:
         return scene
 

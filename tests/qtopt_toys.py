@@ -62,6 +62,31 @@ class TwoStepMarker(gym.Env):
         return self.bandit.step(action)
 
 
+class StateBandit(gym.Env):
+    """One-step toy whose answer is in the state, not the image: the image is blank grey, the ``"gripper"`` vector
+    is ``[s, 0]`` with s = 0 or 1 at random; reward 1 iff the action's first component is beyond 0.5 on s's side
+    (above for s = 1, below -0.5 for s = 0). Random actions succeed 25 % of the time; a policy blind to the state
+    at most 50 %; one that reads it, always."""
+
+    def __init__(self, size: int = 16) -> None:
+        self.size = size
+        img = spaces.Box(0, 255, (size, size, 3), np.uint8)
+        self.observation_space = spaces.Dict({"observation": img, "gripper": spaces.Box(0.0, 1.0, (2,), np.float32)})
+        self.action_space = spaces.Box(-1, 1, (2,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.s = int(self.np_random.integers(2))
+        img = np.full((self.size, self.size, 3), 128, np.uint8)
+        self.obs = {"observation": img, "gripper": np.array([self.s, 0.0], np.float32)}
+        return self.obs, {}
+
+    def step(self, action):
+        x = float(np.asarray(action)[0])
+        reward = float(x > 0.5 if self.s == 1 else x < -0.5)
+        return self.obs, reward, True, False, {"is_success": reward > 0}
+
+
 class ColorGoalBandit(gym.Env):
     """Goal-conditioned one-step toy: a red and a green square; the goal image is a red or green frame; reward 1
     iff the action is near the square of the goal's colour. Dict obs as the instance env's."""

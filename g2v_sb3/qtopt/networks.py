@@ -74,6 +74,9 @@ class QNetwork(nn.Module):
             points at: ``Q(s, a) = sum_c w_c(a) v_c(s, a)``).
         feature_input: the "image" is a feature map from a frozen encoder (any size): the tower is a 1x1 and a
             3x3 conv at that grid, instead of the strided image tower.
+        state_dim: size of a low-dimensional state vector read beside the image (the gripper's height and
+            closed flag, as QT-Opt's critic reads them): an MLP of it is broadcast-added to the grid, as a goal
+            vector is; 0 for none.
 
     Raises:
         ValueError: for an image smaller than 16 px, or both goal kinds at once.
@@ -89,6 +92,7 @@ class QNetwork(nn.Module):
         n_hidden: int = 64,
         action_readout: str = "dense",
         feature_input: bool = False,
+        state_dim: int = 0,
     ) -> None:
         super().__init__()
         if action_readout not in ACTION_READOUTS:
@@ -97,6 +101,8 @@ class QNetwork(nn.Module):
         min_side = 1 if feature_input else 16
         if min(h, w) < min_side:
             raise ValueError(f"scene input of shape {image_shape}: expected (C, H, W) with H, W >= {min_side}")
+        if isinstance(state_dim, bool) or not isinstance(state_dim, int) or state_dim < 0:
+            raise ValueError(f"state_dim={state_dim!r}: expected an integer >= 0")
         if goal_image_shape is not None and goal_vector_dim:
             raise ValueError("goal_image_shape and goal_vector_dim both given: expected at most one kind of goal")
         if feature_input:
@@ -127,6 +133,11 @@ class QNetwork(nn.Module):
         self.goal_fc = (
             nn.Sequential(nn.Linear(goal_in, n_hidden), nn.ReLU(), nn.Linear(n_hidden, n_channels)) if goal_in else None
         )
+        self.state_fc = (
+            nn.Sequential(nn.Linear(state_dim, n_hidden), nn.ReLU(), nn.Linear(n_hidden, n_channels)) if state_dim
+            else None
+        )
+        self.state_dim = state_dim
         self.action_readout = action_readout
         post_convs = [
             nn.ReLU(),
@@ -150,12 +161,14 @@ class QNetwork(nn.Module):
         self.action_dim = action_dim
         self.is_goal_conditioned = self.goal_fc is not None
 
-    def encode(self, scene: torch.Tensor, goal: torch.Tensor | None = None) -> torch.Tensor:
+    def encode(self, scene: torch.Tensor, goal: torch.Tensor | None = None,
+               state: torch.Tensor | None = None) -> torch.Tensor:
         """State (and goal) features, computed once per state.
 
         Args:
             scene: ``[B, C, H, W]`` float images in [0, 1].
             goal: ``[B, C, H, W]`` goal images or ``[B, D]`` goal vectors, as the network was built for.
+            state: ``[B, state_dim]`` low-dimensional state, for a network built with ``state_dim``.
 
         Returns:
             ``[B, n_channels, h, w]`` features, before the action is added.
@@ -167,6 +180,13 @@ class QNetwork(nn.Module):
                 raise ValueError("a goal-conditioned QNetwork called without a goal")
             g = self.goal_encoder(goal) if self.goal_encoder is not None else goal
             x = x + self.goal_fc(g)[:, :, None, None]
+        if self.state_fc is not None:
+            if state is None or state.shape[-1] != self.state_dim:
+                raise ValueError(f"a QNetwork built with state_dim={self.state_dim} called with state of shape "
+                                 f"{None if state is None else tuple(state.shape)}: expected [B, {self.state_dim}]")
+            x = x + self.state_fc(state)[:, :, None, None]
+        elif state is not None:
+            raise ValueError(f"a QNetwork built without a state called with state of shape {tuple(state.shape)}")
         return x
 
     def head(self, features: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
@@ -187,6 +207,7 @@ class QNetwork(nn.Module):
         weights = torch.softmax(self.action_attention(actions), dim=-1)  # [B, N, h*w]
         return (out.reshape(b, n, -1) * weights).sum(-1)
 
-    def forward(self, scene: torch.Tensor, actions: torch.Tensor, goal: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(self, scene: torch.Tensor, actions: torch.Tensor, goal: torch.Tensor | None = None,
+                state: torch.Tensor | None = None) -> torch.Tensor:
         """``[B]`` outputs for one ``[B, action_dim]`` action per state."""
-        return self.head(self.encode(scene, goal), actions[:, None])[:, 0]
+        return self.head(self.encode(scene, goal, state), actions[:, None])[:, 0]

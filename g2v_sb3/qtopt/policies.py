@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 from typing import Any, NamedTuple
 
+import numpy as np
 import torch
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
@@ -30,11 +31,18 @@ class SplitObs(NamedTuple):
             None (no goal).
         proposals: ``[B, K, d]`` candidate actions, scaled to [-1, 1], that the greedy action is chosen among
             (``proposals_key``), or None (the CEM over the whole box).
+        state: ``[B, k]`` low-dimensional state (the env's ``"gripper"``: height and closed, ``state_key``), or
+            None.
     """
 
     scene: torch.Tensor
     goal: torch.Tensor | None
     proposals: torch.Tensor | None = None
+    state: torch.Tensor | None = None
+
+    def rows(self, idx: torch.Tensor) -> SplitObs:
+        """The batch's rows ``idx``."""
+        return SplitObs(*(None if t is None else t[idx] for t in self))  # type: ignore[arg-type]
 
 
 class QTOptPolicy(BasePolicy):
@@ -47,7 +55,8 @@ class QTOptPolicy(BasePolicy):
 
     Args:
         observation_space: a Box image space (channels first, as SB3's ``VecTransposeImage`` gives it), or a Dict
-            with image keys ``scene_key`` and ``goal_key``.
+            with the image key ``scene_key``, the goal image key ``goal_key`` (none: no goal) and optionally a
+            low-dimensional state ``state_key``.
         action_space: a bounded Box.
         lr_schedule: learning-rate schedule (from the algorithm).
         goal_conditioning: for Dict observations, ``"image"`` (the goal image goes through each critic's own CNN)
@@ -60,7 +69,11 @@ class QTOptPolicy(BasePolicy):
             ``phi_spatial``): the critics then read its feature map, computed once per batch, instead of learning
             their own image tower. Eval mode, no gradients, saved with the model.
         scene_key: key of the scene image in a Dict observation.
-        goal_key: key of the goal image in a Dict observation.
+        goal_key: key of the goal image in a Dict observation (a Dict without it has no goal).
+        state_key: key of a 1-D float Box of low-dimensional state in a Dict observation, read by the critics
+            where the Dict has it: the envs' ``gripper_state=True`` gives ``"gripper"`` (height, closed), the
+            state QT-Opt's critic reads beside the image. It enters each critic as a goal vector does, through an
+            MLP broadcast-added to the image grid. Not supported with ``q_net_class``.
         proposals_key: key of a ``[K, d]`` Box of candidate actions in a Dict observation (e.g. the grasps of
             :class:`g2v_sb3.instance.proposals.GraspProposals`, which Algorithm 1 chooses among): the greedy
             action, and the target policy's, is the critic's best of them instead of the CEM's, and the
@@ -103,6 +116,7 @@ class QTOptPolicy(BasePolicy):
         scene_encoder: nn.Module | None = None,
         scene_key: str = "observation",
         goal_key: str = "desired_goal",
+        state_key: str = "gripper",
         proposals_key: str | None = None,
         q_net_class: type[nn.Module] | None = None,
         q_net_kwargs: dict[str, Any] | None = None,
@@ -130,6 +144,8 @@ class QTOptPolicy(BasePolicy):
         self.action_readout = action_readout  # checked by QNetwork when the critics are built
         self.goal_conditioning = self._check_spaces(observation_space, goal_conditioning, embedder, scene_key,
                                                     goal_key)
+        self.state_key = state_key
+        self.state_dim = self._check_state(observation_space, state_key)
         self.embedder = embedder
         if embedder is not None:
             embedder.requires_grad_(False)
@@ -147,6 +163,10 @@ class QTOptPolicy(BasePolicy):
             raise ValueError(f"q_net_class={q_net_class!r}: expected a torch.nn.Module subclass")
         if q_net_kwargs is not None and q_net_class is None:
             raise ValueError("q_net_kwargs without q_net_class: expected both, or neither")
+        if q_net_class is not None and self.state_dim:
+            raise ValueError(f"q_net_class={q_net_class.__name__} with a {state_key!r} state in the observation: a "
+                             "custom critic does not read the state; expected QNetwork (no q_net_class), or an "
+                             "observation without it")
         self.q_net_class, self.q_net_kwargs = q_net_class, dict(q_net_kwargs or {})
         self.n_channels, self.n_hidden = n_channels, n_hidden
         self.q_activation = q_activation
@@ -159,10 +179,18 @@ class QTOptPolicy(BasePolicy):
     def _check_spaces(observation_space: spaces.Space, goal_conditioning: str | None, embedder: nn.Module | None,
                       scene_key: str, goal_key: str) -> str | None:
         if isinstance(observation_space, spaces.Dict):
-            missing = [k for k in (scene_key, goal_key) if k not in observation_space.spaces]
-            if missing:
+            if scene_key not in observation_space.spaces:
                 raise ValueError(f"Dict observation with keys {sorted(observation_space.spaces)}: expected the "
                                  f"scene key {scene_key!r} and the goal key {goal_key!r} (see scene_key/goal_key)")
+            if goal_key not in observation_space.spaces:  # a scene (and a state): no goal
+                if not is_image_space(observation_space.spaces[scene_key], check_channels=True):
+                    raise ValueError(f"observation {scene_key!r} of space {observation_space.spaces[scene_key]}: "
+                                     "expected a channels-first uint8 image (SB3 transposes HWC images itself)")
+                if goal_conditioning is not None or embedder is not None:
+                    raise ValueError(f"goal_conditioning={goal_conditioning!r} for a Dict observation without the "
+                                     f"goal key {goal_key!r} (keys {sorted(observation_space.spaces)}): expected "
+                                     "None and no embedder, or a goal image under goal_key")
+                return None
             for key in (scene_key, goal_key):
                 if not is_image_space(observation_space.spaces[key], check_channels=True):
                     raise ValueError(f"observation {key!r} of space {observation_space.spaces[key]}: expected a "
@@ -186,6 +214,17 @@ class QTOptPolicy(BasePolicy):
         return None
 
     @staticmethod
+    def _check_state(observation_space: spaces.Space, state_key: str) -> int:
+        """The state's size (0: none in this observation)."""
+        if not isinstance(observation_space, spaces.Dict) or state_key not in observation_space.spaces:
+            return 0
+        space = observation_space.spaces[state_key]
+        if not isinstance(space, spaces.Box) or len(space.shape) != 1 or not np.issubdtype(space.dtype, np.floating):
+            raise ValueError(f"observation {state_key!r} of space {space}: expected a 1-D float Box of "
+                             "low-dimensional state (e.g. the envs' gripper_state=True)")
+        return int(space.shape[0])
+
+    @staticmethod
     def _check_proposals(observation_space: spaces.Space, action_space: spaces.Box,
                          proposals_key: str | None) -> str | None:
         if proposals_key is None:
@@ -204,7 +243,7 @@ class QTOptPolicy(BasePolicy):
         obs_space = self.observation_space
         if isinstance(obs_space, spaces.Dict):
             scene_shape = obs_space.spaces[self.scene_key].shape
-            goal_shape = obs_space.spaces[self.goal_key].shape
+            goal_shape = obs_space.spaces[self.goal_key].shape if self.goal_conditioning is not None else None
         else:
             scene_shape, goal_shape = obs_space.shape, None
         assert scene_shape is not None and isinstance(self.action_space, spaces.Box)  # noqa: S101 - checked above
@@ -219,14 +258,14 @@ class QTOptPolicy(BasePolicy):
             assert goal_shape is not None  # noqa: S101 - checked above
             return QNetwork(tuple(scene_shape), action_dim, goal_image_shape=tuple(goal_shape),  # type: ignore[arg-type]
                             n_channels=self.n_channels, n_hidden=self.n_hidden, action_readout=self.action_readout,
-                            feature_input=feature_input)
+                            feature_input=feature_input, state_dim=self.state_dim)
         goal_dim = 0
         if self.goal_conditioning == "embedding":
             assert isinstance(self.embedder, OutcomeEmbedder)  # noqa: S101 - checked in __init__
             goal_dim = int(self.embedder.embedding_dim)
         return QNetwork(tuple(scene_shape), action_dim, goal_vector_dim=goal_dim,  # type: ignore[arg-type]
                         n_channels=self.n_channels, n_hidden=self.n_hidden, action_readout=self.action_readout,
-                        feature_input=feature_input)
+                        feature_input=feature_input, state_dim=self.state_dim)
 
     def _custom_q_net(self) -> nn.Module:
         """``q_net_class(**q_net_kwargs)``, checked on one dummy state: ``head(encode(scene, goal), actions)``
@@ -277,7 +316,8 @@ class QTOptPolicy(BasePolicy):
         data.update(
             lr_schedule=self._dummy_schedule, goal_conditioning=self.goal_conditioning, embedder=self.embedder,
             scene_encoder=self.scene_encoder,
-            scene_key=self.scene_key, goal_key=self.goal_key, proposals_key=self.proposals_key,
+            scene_key=self.scene_key, goal_key=self.goal_key, state_key=self.state_key,
+            proposals_key=self.proposals_key,
             q_net_class=self.q_net_class, q_net_kwargs=self.q_net_kwargs or None,
             n_channels=self.n_channels, n_hidden=self.n_hidden,
             action_readout=self.action_readout, q_activation=self.q_activation, cem_samples=self.cem_samples,
@@ -316,7 +356,9 @@ class QTOptPolicy(BasePolicy):
         x = preprocess_obs(obs, self.observation_space, normalize_images=self.normalize_images)
         if not isinstance(x, dict):
             return SplitObs(self._scene_input(x.float()), None)
-        scene, goal = self._scene_input(x[self.scene_key].float()), x[self.goal_key].float()
+        scene = self._scene_input(x[self.scene_key].float())
+        goal = x[self.goal_key].float() if self.goal_conditioning is not None else None
+        state = x[self.state_key].float() if self.state_dim else None
         if self.goal_conditioning == "embedding":
             assert self.embedder is not None  # noqa: S101 - checked in __init__
             with torch.no_grad():
@@ -327,7 +369,15 @@ class QTOptPolicy(BasePolicy):
             low, high = (torch.as_tensor(b, dtype=torch.float32, device=scene.device)
                          for b in (self.action_space.low, self.action_space.high))
             proposals = 2.0 * (x[self.proposals_key].float() - low) / (high - low) - 1.0  # scaled, as SB3 stores
-        return SplitObs(scene, goal, proposals)
+        return SplitObs(scene, goal, proposals, state)
+
+    def encode(self, q_net: nn.Module, obs: SplitObs) -> Any:
+        """``q_net``'s per-state features of ``obs`` (the state passed only where there is one, so that custom
+        critics keep their ``encode(scene, goal)``).
+        """
+        if obs.state is None:
+            return q_net.encode(obs.scene, obs.goal)  # type: ignore[operator]
+        return q_net.encode(obs.scene, obs.goal, state=obs.state)  # type: ignore[operator]
 
     def _scene_input(self, scene: torch.Tensor) -> torch.Tensor:
         if self.scene_encoder is None:
@@ -357,7 +407,7 @@ class QTOptPolicy(BasePolicy):
             Best action ``[B, d]`` and its raw critic output ``[B]``.
         """
         if features is None:
-            features = q_net.encode(obs.scene, obs.goal)  # type: ignore[operator]
+            features = self.encode(q_net, obs)
         device = obs.scene.device
         low = -torch.ones(int(self.action_space.shape[0]), device=device)  # type: ignore[index]
         generator = torch.Generator(device=device).manual_seed(self.cem_seed) if deterministic \
@@ -376,7 +426,7 @@ class QTOptPolicy(BasePolicy):
         if obs.proposals is None:
             return self.cem_argmax(q_net, obs, features, deterministic)
         if features is None:
-            features = q_net.encode(obs.scene, obs.goal)  # type: ignore[operator]
+            features = self.encode(q_net, obs)
         values = q_net.head(features, obs.proposals)  # type: ignore[operator]
         best = values.argmax(dim=1)
         rows = torch.arange(values.shape[0], device=values.device)
@@ -405,11 +455,10 @@ class QTOptPolicy(BasePolicy):
         if bool(live.any()):
             split = self.split_obs(next_obs)
             idx = live.nonzero()[:, 0]
-            sub = SplitObs(split.scene[idx], None if split.goal is None else split.goal[idx],
-                           None if split.proposals is None else split.proposals[idx])
+            sub = split.rows(idx)
             best = self.best_action(self.q_net1_target, sub)  # action [b, d], value [b] = Q1' output there
             q1 = self.activation(best.value)
-            features2 = self.q_net2_target.encode(sub.scene, sub.goal)  # type: ignore[operator]
+            features2 = self.encode(self.q_net2_target, sub)
             q2 = self.activation(self.q_net2_target.head(features2, best.action[:, None]))[:, 0]  # type: ignore[operator]
             values[idx] = torch.minimum(q1, q2)[:, None]
         targets = rewards + (1.0 - dones) * discounts * values
@@ -418,12 +467,15 @@ class QTOptPolicy(BasePolicy):
     def critic_outputs(self, obs: PyTorchObs, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Raw ``[B]`` outputs of the two online critics for ``[B, d]`` scaled actions."""
         split = self.split_obs(obs)
-        return (self.q_net1(split.scene, actions, split.goal), self.q_net2(split.scene, actions, split.goal))
+        return self._outputs(self.q_net1, split, actions), self._outputs(self.q_net2, split, actions)
+
+    def _outputs(self, q_net: nn.Module, split: SplitObs, actions: torch.Tensor) -> torch.Tensor:
+        return q_net.head(self.encode(q_net, split), actions[:, None])[:, 0]  # type: ignore[operator]
 
     def q_values(self, obs: PyTorchObs, actions: torch.Tensor) -> torch.Tensor:
         """Q-values ``[B]`` of the first online critic for ``[B, d]`` scaled actions."""
         split = self.split_obs(obs)
-        return self.activation(self.q_net1(split.scene, actions, split.goal))
+        return self.activation(self._outputs(self.q_net1, split, actions))
 
     # -- acting --------------------------------------------------------------------------------------------------
     def forward(self, obs: PyTorchObs, deterministic: bool = True) -> torch.Tensor:
