@@ -12,10 +12,12 @@ run loses at most the chunk it was writing and a rerun goes on from the first mi
 the CEM over the target critic, clipped double Q, Polyak-averaged targets (the algorithm's own ``train``), then reads
 the greedy policy (``predict(obs, deterministic=True)``) on the held-out bins of ``closed_loop_ceiling.py`` (the same
 episodes its privileged controllers ran). ``--scene-encoder g2v`` reads grasp2vec's frozen ``phi_spatial`` instead of
-the critic's own CNN. ``--n-steps`` trains on SB3's n-step returns instead (``NStepReplayBuffer``): with n at least
-the episode length they are the behaviour data's Monte Carlo returns, the targets need no CEM and an update costs a
-fifth as much; the greedy policy is then one step of policy improvement over the data's. Each budget is fitted from
-scratch.
+the critic's own CNN. ``--gripper-state`` gives the critics the gripper's ``[height, closed]`` beside the image (the
+envs' ``gripper_state=True``, the state QT-Opt's critic reads; every chunk stores it, and the episodes are the same
+either way: reading the state does not touch the simulation). ``--n-steps`` trains on SB3's n-step returns instead
+(``NStepReplayBuffer``): with n at least the episode length they are the behaviour data's Monte Carlo returns, the
+targets need no CEM and an update costs a fifth as much; the greedy policy is then one step of policy improvement
+over the data's. Each budget is fitted from scratch.
 
 Usage::
 
@@ -62,25 +64,31 @@ def env_kwargs(variant: str, split: str = "train", image_size: int = 64) -> dict
     return {"object_split": split, "control": "continuous", "image_size": image_size, **VARIANTS[variant]}
 
 
+def _scene(obs: Any) -> np.ndarray:
+    return obs["observation"] if isinstance(obs, dict) else obs
+
+
 def collect_chunk(job: tuple[str, int, int, str, float, float, int]) -> str:
     """Episodes ``first .. first + n - 1`` into one chunk file (``job``: out, first, n, variant, scripted share,
     noise, image size); returns its path.
     """
     out, first, n, variant, scripted, noise, image_size = job
     path = Path(out) / f"chunk_{first:07d}.npz"
-    env = gym.make(ENV_ID, **env_kwargs(variant, image_size=image_size))
-    frames, actions, rewards, episode_of, step_of, kinds = [], [], [], [], [], []
+    env = gym.make(ENV_ID, gripper_state=True, **env_kwargs(variant, image_size=image_size))
+    frames, grippers, actions, rewards, episode_of, step_of, kinds = [], [], [], [], [], [], []
     for e in range(first, first + n):
         rng = np.random.default_rng(COLLECT_SEED + e)
         obs, _ = env.reset(seed=COLLECT_SEED + e)
         kind = int(rng.random() < scripted)  # 1: scripted, 0: random
         controller = SteeringController(env, aim="grasp", target="random", noise=noise, rng=rng) if kind else None
-        frames.append(obs)
+        frames.append(_scene(obs))
+        grippers.append(obs["gripper"])
         done, t = False, 0
         while not done:
             action = controller(obs) if controller is not None else rng.uniform(-1, 1, 3).astype(np.float32)
             obs, reward, terminated, truncated, _ = env.step(action)
-            frames.append(obs)
+            frames.append(_scene(obs))
+            grippers.append(obs["gripper"])
             actions.append(np.asarray(action, np.float32))
             rewards.append(float(reward))
             episode_of.append(e)
@@ -89,7 +97,8 @@ def collect_chunk(job: tuple[str, int, int, str, float, float, int]) -> str:
         kinds.append(kind)
     env.close()
     tmp = path.with_suffix(".tmp.npz")
-    np.savez_compressed(tmp, frames=np.asarray(frames, np.uint8), actions=np.asarray(actions),
+    np.savez_compressed(tmp, frames=np.asarray(frames, np.uint8), gripper=np.asarray(grippers, np.float32),
+                        actions=np.asarray(actions),
                         rewards=np.asarray(rewards, np.float32), episode=np.asarray(episode_of, np.int64),
                         step=np.asarray(step_of, np.int64), kinds=np.asarray(kinds, np.int8),
                         first=np.int64(first), variant=np.array(variant))
@@ -111,12 +120,12 @@ def collect(args: argparse.Namespace) -> None:
             print(f"{time.perf_counter() - start:7.0f} s  {path}  ({rate:.1f} episodes/s)", flush=True)
 
 
-def load_transitions(folder: str, episodes: int) -> dict[str, np.ndarray]:
-    """The first ``episodes`` episodes' transitions: obs and next obs (indices into ``frames``), action, reward,
-    done.
+def load_transitions(folder: str, episodes: int, gripper: bool = False) -> dict[str, np.ndarray]:
+    """The first ``episodes`` episodes' transitions: obs and next obs (indices into ``frames``, and ``gripper``
+    with ``gripper=True``: each frame's ``[height, closed]``), action, reward, done.
     """
     files = sorted(f for f in Path(folder).glob("chunk_*.npz") if f.name[6:-4].isdigit())  # not a .tmp.npz
-    frames, obs_i, next_i, actions, rewards, dones, kinds = [], [], [], [], [], [], []
+    frames, grippers, obs_i, next_i, actions, rewards, dones, kinds = [], [], [], [], [], [], [], []
     base, n_ep = 0, 0
     for f in files:
         d = np.load(f)
@@ -137,6 +146,11 @@ def load_transitions(folder: str, episodes: int) -> dict[str, np.ndarray]:
         sel = ep < last_ep
         n_frames = int(fidx[sel].max()) + 2 if sel.any() else 0
         frames.append(d["frames"][:n_frames])
+        if gripper:
+            if "gripper" not in d.files:
+                raise ValueError(f"{f} has no gripper states (collected before they were stored): expected chunks "
+                                 "that the current collect wrote; collect again into a new folder")
+            grippers.append(d["gripper"][:n_frames])
         obs_i.append(base + fidx[sel])
         next_i.append(base + fidx[sel] + 1)
         actions.append(d["actions"][sel])
@@ -148,9 +162,12 @@ def load_transitions(folder: str, episodes: int) -> dict[str, np.ndarray]:
         n_ep += keep_eps
     if n_ep < episodes:
         raise ValueError(f"{folder} holds {n_ep} episodes: expected at least {episodes} (run collect first)")
-    return {"frames": np.concatenate(frames), "obs": np.concatenate(obs_i), "next": np.concatenate(next_i),
-            "actions": np.concatenate(actions), "rewards": np.concatenate(rewards),
-            "dones": np.concatenate(dones), "kinds": np.concatenate(kinds)}
+    out = {"frames": np.concatenate(frames), "obs": np.concatenate(obs_i), "next": np.concatenate(next_i),
+           "actions": np.concatenate(actions), "rewards": np.concatenate(rewards),
+           "dones": np.concatenate(dones), "kinds": np.concatenate(kinds)}
+    if gripper:
+        out["gripper"] = np.concatenate(grippers)
+    return out
 
 
 def make_model(env: gym.Env, n: int, args: argparse.Namespace) -> Any:
@@ -171,7 +188,8 @@ def make_model(env: gym.Env, n: int, args: argparse.Namespace) -> Any:
 
         buffer = {"replay_buffer_class": NStepReplayBuffer,
                   "replay_buffer_kwargs": {"n_steps": args.n_steps, "gamma": GAMMA}}
-    model = QTOpt("CnnPolicy", env, buffer_size=n + 10, learning_starts=0, batch_size=args.batch_size,
+    policy = "MultiInputPolicy" if isinstance(env.observation_space, gym.spaces.Dict) else "CnnPolicy"
+    model = QTOpt(policy, env, buffer_size=n + 10, learning_starts=0, batch_size=args.batch_size,
                   learning_rate=args.lr, gamma=GAMMA, tau=args.tau, policy_kwargs=policy_kwargs, seed=args.seed,
                   device=args.device, image_shift=args.image_shift, **buffer)
     model.set_logger(Logger(folder=None, output_formats=[]))
@@ -179,22 +197,32 @@ def make_model(env: gym.Env, n: int, args: argparse.Namespace) -> Any:
 
 
 def fill(model: Any, data: dict[str, np.ndarray]) -> None:
-    """Put every transition into the model's replay buffer (images channel-first, as SB3 stores them)."""
+    """Put every transition into the model's replay buffer (images channel-first, as SB3 stores them; with the
+    gripper state, Dict observations as the ``gripper_state=True`` env gives them).
+    """
     frames = data["frames"]
-    chw = frames.transpose(0, 3, 1, 2) if model.observation_space.shape[0] == 3 else frames
+    space = model.observation_space
+    scene_space = space["observation"] if isinstance(space, gym.spaces.Dict) else space
+    chw = frames.transpose(0, 3, 1, 2) if scene_space.shape[0] == 3 else frames
     buf = model.replay_buffer
+
+    def obs(i: int) -> Any:
+        if isinstance(space, gym.spaces.Dict):
+            return {"observation": chw[i][None], "gripper": data["gripper"][i][None]}
+        return chw[i][None]
+
     for k in range(len(data["obs"])):
-        buf.add(chw[data["obs"][k]][None], chw[data["next"][k]][None], data["actions"][k][None],
+        buf.add(obs(data["obs"][k]), obs(data["next"][k]), data["actions"][k][None],
                 np.array([data["rewards"][k]]), np.array([bool(data["dones"][k])]), [{}])
 
 
-def evaluate(model: Any, variant: str, episodes: int, image_size: int = 64) -> dict[str, Any]:
+def evaluate(model: Any, variant: str, episodes: int, image_size: int = 64, gripper: bool = False) -> dict[str, Any]:
     """Greedy success on the held-out bins of ``closed_loop_ceiling.py``, a split each (their images at
     ``image_size``: the same scenes, rendered at the data's size).
     """
     out = {}
     for split in SPLITS:
-        env = gym.make(ENV_ID, **env_kwargs(variant, split, image_size))
+        env = gym.make(ENV_ID, gripper_state=gripper, **env_kwargs(variant, split, image_size))
         wins = []
         for t in range(episodes):
             obs, _ = env.reset(seed=SEEDS[split] + t)
@@ -214,9 +242,9 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
     torch.set_num_threads(args.threads)
     rows = []
     for budget in args.episodes:
-        data = load_transitions(args.data, budget)
+        data = load_transitions(args.data, budget, gripper=args.gripper_state)
         image_size = int(data["frames"].shape[1])
-        env = gym.make(ENV_ID, **env_kwargs(args.variant, image_size=image_size))
+        env = gym.make(ENV_ID, gripper_state=args.gripper_state, **env_kwargs(args.variant, image_size=image_size))
         model = make_model(env, len(data["obs"]), args)
         fill(model, data)
         model.policy.set_training_mode(True)
@@ -230,7 +258,7 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
                   f"({done_steps / (time.perf_counter() - start):.1f} updates/s)", flush=True)
         seconds = time.perf_counter() - start
         model.policy.set_training_mode(False)
-        result = evaluate(model, args.variant, args.eval_episodes, image_size)
+        result = evaluate(model, args.variant, args.eval_episodes, image_size, args.gripper_state)
         row = {"episodes": budget, "image_size": image_size, "transitions": len(data["obs"]),
                "scripted_share": float(data["kinds"].mean()),
                "data_success": float(data["rewards"].sum() / budget), "gradient_steps": args.steps,
@@ -245,7 +273,8 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
         row["against_random"] = against_random(row["result"], base)
     payload = {"command": "python benchmarks/studies/closed_loop_offline.py " + " ".join(args.argv),
                "date": time.strftime("%Y-%m-%d"), "variant": args.variant, "scene_encoder": args.scene_encoder,
-               "readout": args.readout, "n_steps": args.n_steps,
+               "readout": args.readout, "n_steps": args.n_steps, "gripper_state": args.gripper_state,
+               "seed": args.seed,
                "image_shift": args.image_shift, "lr": args.lr, "batch_size": args.batch_size, "baselines": base,
                "rows": rows}
     out = write_results("closed_loop_offline", payload, out=args.out)
@@ -387,6 +416,8 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
                    help="n-step returns (SB3's NStepReplayBuffer); at least the episode length (8 with automatic "
                         "descent): Monte Carlo returns of the behaviour data, no CEM in the targets")
     f.add_argument("--scene-encoder", default="own", choices=["own", "g2v"])
+    f.add_argument("--gripper-state", action="store_true",
+                   help="the critics read the gripper's [height, closed] beside the image (gripper_state=True)")
     f.add_argument("--readout", default="dense", choices=["dense", "spatial"])
     f.add_argument("--eval-episodes", type=int, default=100)
     f.add_argument("--threads", type=int, default=2)
