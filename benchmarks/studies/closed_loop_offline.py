@@ -239,6 +239,10 @@ def evaluate(model: Any, variant: str, episodes: int, image_size: int = 64, grip
 
 def fit(args: argparse.Namespace) -> dict[str, Any]:
     """Fit a critic a budget, each from scratch, and read its greedy policy."""
+    bad = [s for s in args.eval_at if s < 1 or s % args.log_every or s > args.steps]
+    if bad:
+        raise ValueError(f"--eval-at {' '.join(map(str, bad))}: expected multiples of --log-every {args.log_every} "
+                         f"up to --steps {args.steps}")
     torch.set_num_threads(args.threads)
     rows = []
     for budget in args.episodes:
@@ -248,21 +252,31 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
         model = make_model(env, len(data["obs"]), args)
         fill(model, data)
         model.policy.set_training_mode(True)
-        start, curve = time.perf_counter(), []
+        start, curve, evals, seconds = time.perf_counter(), [], [], 0.0
         done_steps = 0
         for _chunk in range(args.steps // args.log_every):
             model.train(args.log_every, args.batch_size)
             done_steps += args.log_every
             curve.append({"steps": done_steps, "loss": float(model.logger.name_to_value.get("train/loss", np.nan))})
             print(f"  {budget} episodes, {done_steps} steps: loss {curve[-1]['loss']:.4f} "
-                  f"({done_steps / (time.perf_counter() - start):.1f} updates/s)", flush=True)
-        seconds = time.perf_counter() - start
+                  f"({done_steps / (seconds + time.perf_counter() - start):.1f} updates/s)", flush=True)
+            if done_steps in args.eval_at or done_steps == args.steps:
+                seconds += time.perf_counter() - start
+                model.policy.set_training_mode(False)
+                result = evaluate(model, args.variant, args.eval_episodes, image_size, args.gripper_state)
+                evals.append({"steps": done_steps, "result": result})
+                print(f"  {budget} episodes, {done_steps} steps: greedy {result['seen']['success']:.3f} / "
+                      f"{result['novel']['success']:.3f}", flush=True)
+                model.policy.set_training_mode(True)
+                start = time.perf_counter()
+        seconds += time.perf_counter() - start
         model.policy.set_training_mode(False)
-        result = evaluate(model, args.variant, args.eval_episodes, image_size, args.gripper_state)
         row = {"episodes": budget, "image_size": image_size, "transitions": len(data["obs"]),
                "scripted_share": float(data["kinds"].mean()),
                "data_success": float(data["rewards"].sum() / budget), "gradient_steps": args.steps,
-               "updates_per_second": args.steps / seconds, "result": result, "curve": curve}
+               "updates_per_second": args.steps / seconds, "result": evals[-1]["result"], "curve": curve}
+        if len(evals) > 1:
+            row["evals"] = evals
         rows.append(row)
         print(f"{budget:>7} episodes ({len(data['obs'])} transitions, data success {row['data_success']:.3f}): "
               f"greedy {result['seen']['success']:.3f} / {result['novel']['success']:.3f}, "
@@ -271,6 +285,8 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
     base = baselines(args.variant)
     for row in rows:
         row["against_random"] = against_random(row["result"], base)
+        for e in row.get("evals", []):
+            e["against_random"] = against_random(e["result"], base)
     payload = {"command": "python benchmarks/studies/closed_loop_offline.py " + " ".join(args.argv),
                "date": time.strftime("%Y-%m-%d"), "variant": args.variant, "scene_encoder": args.scene_encoder,
                "readout": args.readout, "n_steps": args.n_steps, "gripper_state": args.gripper_state,
@@ -278,7 +294,11 @@ def fit(args: argparse.Namespace) -> dict[str, Any]:
                "image_shift": args.image_shift, "lr": args.lr, "batch_size": args.batch_size, "baselines": base,
                "rows": rows}
     out = write_results("closed_loop_offline", payload, out=args.out)
-    _plot(rows, out.with_suffix(".png"), payload["baselines"])
+    if len(rows) == 1 and "evals" in rows[0]:  # one budget read along its fit: success against gradient steps
+        points = [(e["steps"], e["result"]) for e in rows[0]["evals"]]
+        _plot(points, out.with_suffix(".png"), payload["baselines"], "gradient steps", log=False)
+    else:
+        _plot([(r["episodes"], r["result"]) for r in rows], out.with_suffix(".png"), payload["baselines"])
     return payload
 
 
@@ -349,17 +369,19 @@ def against_random(result: dict[str, Any], base: dict[str, Any]) -> dict[str, An
     return out
 
 
-def _plot(rows: list[dict[str, Any]], path: Path, base: dict[str, Any] | None = None) -> None:
-    """Greedy success (%) against offline episodes (log scale): thick seen, thin novel; dotted the random policy,
-    dashed the privileged steering controller, on the same bins.
+def _plot(points: list[tuple[int, dict[str, Any]]], path: Path, base: dict[str, Any] | None = None,
+          xlabel: str = "offline episodes", log: bool = True) -> None:
+    """Greedy success (%) of each ``(x, result)`` against x (offline episodes, log scale, or gradient steps): thick
+    seen, thin novel; dotted the random policy, dashed the privileged steering controller, on the same bins.
     """
     import cv2
 
     w, h, m = 520, 360, 60
     img = np.full((h, w, 3), 255, np.uint8)
     font = cv2.FONT_HERSHEY_SIMPLEX
-    xs = np.log10([r["episodes"] for r in rows])
-    lo, hi = float(xs.min()) - 0.2, float(xs.max()) + 0.2
+    xs = np.log10([x for x, _ in points]) if log else np.asarray([x for x, _ in points], float)
+    pad = 0.2 if log else 0.1 * max(float(xs.max() - xs.min()), float(xs.max()))
+    lo, hi = float(xs.min()) - pad, float(xs.max()) + pad
 
     def px(x: float, y: float) -> tuple[int, int]:
         return int(m + (x - lo) / (hi - lo) * (w - 2 * m)), int(h - m - y / 100 * (h - 2 * m))
@@ -367,10 +389,10 @@ def _plot(rows: list[dict[str, Any]], path: Path, base: dict[str, Any] | None = 
     cv2.rectangle(img, px(lo, 0), px(hi, 100), (0, 0, 0), 1)
     for y in range(0, 101, 20):
         cv2.putText(img, str(y), (m - 30, px(lo, y)[1] + 5), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-    for r, x in zip(rows, xs, strict=True):
-        cv2.putText(img, str(r["episodes"]), (px(x, 0)[0] - 15, h - m + 18), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    for (label, _), x in zip(points, xs, strict=True):
+        cv2.putText(img, str(label), (px(x, 0)[0] - 15, h - m + 18), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
     for split, colour, width in (("seen", (200, 80, 0), 2), ("novel", (0, 120, 220), 1)):
-        pts = [px(x, 100 * r["result"][split]["success"]) for r, x in zip(rows, xs, strict=True)]
+        pts = [px(x, 100 * r[split]["success"]) for (_, r), x in zip(points, xs, strict=True)]
         for a, b in zip(pts, pts[1:], strict=False):
             cv2.line(img, a, b, colour, width, cv2.LINE_AA)
         for p in pts:
@@ -384,7 +406,7 @@ def _plot(rows: list[dict[str, Any]], path: Path, base: dict[str, Any] | None = 
                     cv2.line(img, (x0, a[1]), (min(x0 + 6, b[0]), a[1]), colour, width, cv2.LINE_AA)
     cv2.putText(img, "greedy success (%), seen (thick) / novel", (m, m - 20), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.putText(img, "grey: random; green: privileged steering", (m, m - 6), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(img, "offline episodes", (w // 2 - 50, h - 20), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, xlabel, (w // 2 - 50, h - 20), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.imwrite(str(path), img)
 
 
@@ -407,6 +429,8 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     f.add_argument("--variant", default="default", choices=list(VARIANTS))
     f.add_argument("--steps", type=int, default=3000, help="gradient steps a budget")
     f.add_argument("--log-every", type=int, default=500)
+    f.add_argument("--eval-at", type=int, nargs="*", default=[],
+                   help="gradient steps (multiples of --log-every) at which the greedy policy is also read")
     f.add_argument("--batch-size", type=int, default=64)
     f.add_argument("--lr", type=float, default=3e-4)
     f.add_argument("--tau", type=float, default=0.005)
