@@ -101,3 +101,36 @@ def test_qtopt_learns_an_answer_that_only_the_state_holds(tmp_path) -> None:
     loaded = QTOpt.load(tmp_path / "m.zip")
     assert loaded.policy.state_key == "gripper" and loaded.policy.state_dim == 2
     np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], action)
+
+
+def test_the_relabeling_buffer_keeps_each_transitions_own_gripper_state_under_every_label() -> None:
+    from g2v_sb3.reward.relabel import GoalRelabelingReplayBuffer, Label
+    from tests.goal_toy_env import EMPTY, GREEN, RED, QuadrantColourEmbedder, image, outcome
+
+    size = 4
+    box = spaces.Box(0, 255, (size, size, 3), np.uint8)
+    space = spaces.Dict({"observation": box, "desired_goal": box, "achieved_goal": box,
+                         "gripper": spaces.Box(0.0, 1.0, (2,), np.float32)})
+    buf = GoalRelabelingReplayBuffer(64, space, spaces.Discrete(5), env=None, device="cpu",
+                                     model=QuadrantColourEmbedder(), seed=0)
+
+    def state(t: int, closed: bool = False) -> np.ndarray:
+        return np.array([[1.0 - 0.2 * t, float(closed)]], np.float32)
+
+    for t in range(3):  # three steps of descent, then a grasp that holds green while asked for red
+        last = t == 2
+        obs = {"observation": np.full((1, size, size, 3), t, np.uint8), "desired_goal": image(RED, size)[None],
+               "achieved_goal": image(EMPTY, size)[None], "gripper": state(t)}
+        next_obs = {**obs, "observation": np.full((1, size, size, 3), t + 1, np.uint8),
+                    "achieved_goal": (outcome(GREEN, size) if last else image(EMPTY, size))[None],
+                    "gripper": state(3, closed=True) if last else state(t + 1)}
+        info = {"grasp_success": last, "is_success": False, "goal_object": 0, "grasped_object": 1 if last else -1}
+        buf.add(obs, next_obs, np.array([[t]]), np.array([0.0]), np.array([last]), [info])
+    batch = buf.sample_labeled(300)
+    s = batch.samples
+    assert {Label(int(k)) for k in batch.labels} >= {Label.COMMANDED, Label.POSTHOC}
+    for i in range(300):
+        t = int(s.actions[i, 0])
+        np.testing.assert_allclose(s.observations["gripper"][i].numpy(), state(t)[0])
+        want = state(3, closed=True)[0] if t == 2 else state(t + 1)[0]
+        np.testing.assert_allclose(s.next_observations["gripper"][i].numpy(), want)
