@@ -1,0 +1,362 @@
+r"""Closed-loop indiscriminate grasping learned online on ``g2v/KukaBinGrasp-v0``: QT-Opt (continuous control),
+SB3's SAC (continuous) and DQN (discrete), on the same env, budget and evaluation bins; resumable, with TensorBoard.
+
+Each run trains on seen-object bins (``control="continuous"`` or ``"discrete"``, automatic descent: the default
+control) and reads its greedy policy (``predict(obs, deterministic=True)``) every ``--eval-every`` env steps on the
+first ``--eval-episodes`` held-out bins of ``closed_loop_ceiling.py`` a split (the bins its random policy and
+privileged controllers ran: the curve is read against them, paired). ``--prefill DATA`` first puts the first
+``--prefill-episodes`` episodes of a ``closed_loop_offline.py collect`` folder into the replay buffer (QT-Opt's
+offline data beside its online data; half of them by a scripted steering controller), for the QT-Opt run only (its
+continuous actions; the episodes' images must be at ``--image-size``, and with ``--gripper-state`` hold it).
+
+Resumable: after every evaluation a run writes a checkpoint folder (``OUT/RUN/ckpt_<steps>/``: the model, its replay
+buffer) and then ``OUT/RUN/progress.json`` (the curve so far and the checkpoint's name), each by a rename, so a run
+killed at any moment goes on from its last checkpoint when rerun with the same arguments (its epsilon schedule is
+the whole run's; a larger ``--steps`` extends it). The steps after the checkpoint, the episode running at the kill
+and the checkpoint step's one gradient update are lost, and with them the byte-for-byte equality with an
+uninterrupted run. TensorBoard logs (SB3's train/rollout figures and ``eval/seen``, ``eval/novel``) go to
+``OUT/RUN/tb``: ``tensorboard --logdir OUT``.
+
+SB3's ``NatureCNN`` needs 36 px images or more: SAC and DQN read the scene through :class:`SmallCnn` (the QT-Opt
+critic's own image tower, flattened), and the gripper state, where there is one, beside it.
+
+Usage::
+
+    python benchmarks/studies/closed_loop_online.py --runs qtopt sac dqn --steps 20000 --eval-every 5000
+    python benchmarks/studies/closed_loop_online.py --runs qtopt --steps 20000 --prefill out/closed_loop/g32 \\
+        --prefill-episodes 6000 --gripper-state --image-size 32
+
+Writes ``benchmarks/studies/results/closed_loop_online.json`` (``--results``) and a PNG of success against env steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from torch import nn
+
+if __package__ in (None, ""):  # run as `python benchmarks/studies/<name>.py`: the checkout's root on the path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+import g2v_envs  # noqa: F401  (registers the ids)
+from benchmarks.closed_loop_ceiling import SEEDS, SPLITS
+from benchmarks.common import RESULTS_DIR, STUDIES_RESULTS, paired_difference, write_results
+from benchmarks.studies import closed_loop_offline as offline
+
+ENV_ID = "g2v/KukaBinGrasp-v0"
+#: Each run's algorithm and control.
+RUNS = {"qtopt": ("QTOpt", "continuous"), "sac": ("SAC", "continuous"), "dqn": ("DQN", "discrete")}
+#: Training bins: env seed TRAIN_SEED + the run's seed (far from the evaluation and offline bins).
+TRAIN_SEED = 2_000_000
+
+
+class SmallCnn(BaseFeaturesExtractor):
+    """A features extractor for SB3's SAC and DQN at any image size from 16 px: the QT-Opt critic's image tower
+    (a 5x5 stride-2 conv, two pools, 3x3 convs) flattened into ``features_dim``, with the ``"gripper"`` vector of a
+    Dict observation concatenated after it.
+    """
+
+    def __init__(self, observation_space: spaces.Space, features_dim: int = 128, n_channels: int = 32) -> None:
+        image = observation_space["observation"] if isinstance(observation_space, spaces.Dict) else observation_space
+        state = observation_space["gripper"].shape[0] if isinstance(observation_space, spaces.Dict) else 0
+        super().__init__(observation_space, features_dim + state)
+        c = image.shape[0]
+        self.cnn = nn.Sequential(
+            nn.Conv2d(c, n_channels, 5, stride=2, padding=2), nn.ReLU(), nn.MaxPool2d(2),
+            nn.Conv2d(n_channels, n_channels, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),
+            nn.Conv2d(n_channels, n_channels, 3, padding=1), nn.ReLU(), nn.Flatten(),
+        )
+        with torch.no_grad():
+            n = self.cnn(torch.zeros(1, *image.shape)).shape[1]
+        self.fc = nn.Sequential(nn.Linear(n, features_dim), nn.ReLU())
+        self.has_state = state > 0
+
+    def forward(self, obs: Any) -> torch.Tensor:
+        """``[B, features_dim (+ state)]`` features of a batch."""
+        if not self.has_state:
+            return self.fc(self.cnn(obs))
+        return torch.cat([self.fc(self.cnn(obs["observation"])), obs["gripper"]], dim=1)
+
+
+def make_env(control: str, split: str, args: argparse.Namespace) -> gym.Env:
+    """The default closed-loop control of ``control`` (automatic descent), at the run's image size and state."""
+    return gym.make(ENV_ID, object_split=split, control=control, image_size=args.image_size,
+                    gripper_state=args.gripper_state)
+
+
+def make_model(run: str, env: gym.Env, args: argparse.Namespace, tb: Path | None) -> Any:
+    """A fresh model of ``run``, with the buffer sized to the run (and the prefill)."""
+    from stable_baselines3 import DQN, SAC
+
+    from g2v_sb3.qtopt import QTOpt
+
+    policy = "MultiInputPolicy" if args.gripper_state else "CnnPolicy"
+    common: dict[str, Any] = {"seed": args.seed, "device": args.device, "tensorboard_log": None if tb is None
+                              else str(tb), "learning_starts": args.learning_starts, "gamma": offline.GAMMA,
+                              "batch_size": args.batch_size, "learning_rate": args.lr, "train_freq": 1,
+                              "gradient_steps": 1}
+    buffer = args.steps + (args.prefill_episodes * 8 if run == "qtopt" and args.prefill else 0) + 10
+    if run == "qtopt":
+        return QTOpt(policy, env, buffer_size=buffer, tau=args.tau, exploration_fraction=args.exploration_fraction,
+                     exploration_final_eps=args.final_eps, image_shift=args.image_shift, **common)
+    extractor = {"features_extractor_class": SmallCnn}
+    if run == "sac":
+        return SAC(policy, env, buffer_size=buffer, tau=args.tau, policy_kwargs=extractor, **common)
+    return DQN(policy, env, buffer_size=buffer, exploration_fraction=args.exploration_fraction,
+               exploration_final_eps=args.final_eps, target_update_interval=250, policy_kwargs=extractor, **common)
+
+
+def load_model(run: str, path: Path, env: gym.Env, args: argparse.Namespace) -> Any:
+    """A run's model from its checkpoint folder, with its replay buffer."""
+    from stable_baselines3 import DQN, SAC
+
+    from g2v_sb3.qtopt import QTOpt
+
+    cls = {"qtopt": QTOpt, "sac": SAC, "dqn": DQN}[run]
+    custom = {} if run == "qtopt" else {"policy_kwargs": {"features_extractor_class": SmallCnn}}
+    model = cls.load(path / "model.zip", env=env, device=args.device, custom_objects=custom)
+    model.load_replay_buffer(path / "buffer.pkl")
+    return model
+
+
+def greedy_success(model: Any, control: str, args: argparse.Namespace) -> dict[str, Any]:
+    """Greedy success on the first ``--eval-episodes`` held-out bins of ``closed_loop_ceiling.py``, a split each."""
+    out = {}
+    for split in SPLITS:
+        env = make_env(control, split, args)
+        wins = []
+        for t in range(args.eval_episodes):
+            obs, _ = env.reset(seed=SEEDS[split] + t)
+            done = False
+            while not done:
+                action, _ = model.predict(obs, deterministic=True)
+                obs, reward, terminated, truncated, _ = env.step(action)
+                done = terminated or truncated
+            wins.append(int(reward > 0))
+        env.close()
+        out[SPLITS[split]] = {"success": float(np.mean(wins)), "episodes": len(wins), "outcomes": wins}
+    return out
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=1))
+    os.replace(tmp, path)
+
+
+def train_run(run: str, args: argparse.Namespace) -> dict[str, Any]:
+    """Train (or go on training) one run to ``--steps`` env steps; returns its record."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    torch.set_num_threads(args.threads)
+    _, control = RUNS[run]
+    folder = Path(args.out) / run
+    folder.mkdir(parents=True, exist_ok=True)
+    progress_file = folder / "progress.json"
+    progress: dict[str, Any] = json.loads(progress_file.read_text()) if progress_file.is_file() else {}
+    # A rerun may raise --steps (the run goes on; its epsilon schedule stretches to the new total from there).
+    ignored = ("runs", "out", "results", "argv", "threads", "steps")
+    settings = {k: v for k, v in vars(args).items() if k not in ignored}
+    if progress and progress["settings"] != settings:
+        changed = sorted(k for k in settings if progress["settings"].get(k) != settings[k])
+        raise ValueError(f"{folder} holds a run with other settings ({', '.join(changed)} differ): expected the "
+                         "same arguments to resume, or another --out")
+    env = make_env(control, "train", args)
+    env.reset(seed=TRAIN_SEED + args.seed)
+    tb = folder / "tb"
+    if progress:
+        model = load_model(run, folder / progress["checkpoint"], env, args)
+        print(f"[{run}] resuming at {model.num_timesteps} env steps from {progress['checkpoint']}", flush=True)
+    else:
+        model = make_model(run, env, args, tb)
+        progress = {"settings": settings, "curve": [], "checkpoint": None, "learn_s": 0.0, "eval_s": 0.0,
+                    "prefilled": 0}
+        if run == "qtopt" and args.prefill:
+            data = offline.load_transitions(args.prefill, args.prefill_episodes, gripper=args.gripper_state)
+            if data["frames"].shape[1] != args.image_size:
+                raise ValueError(f"--prefill {args.prefill}: images of {data['frames'].shape[1]} px, expected "
+                                 f"--image-size {args.image_size}")
+            offline.fill(model, data)
+            progress["prefilled"] = len(data["obs"])
+    start = time.perf_counter()
+
+    def checkpoint() -> None:
+        name = f"ckpt_{model.num_timesteps:08d}"
+        tmp = folder / (name + ".tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir()
+        model.save(tmp / "model.zip")
+        model.save_replay_buffer(tmp / "buffer.pkl")
+        shutil.rmtree(folder / name, ignore_errors=True)
+        os.replace(tmp, folder / name)
+        old, progress["checkpoint"] = progress["checkpoint"], name
+        _write_json(progress_file, progress)
+        if old and old != name:
+            shutil.rmtree(folder / old, ignore_errors=True)
+
+    def evaluate() -> None:
+        t = time.perf_counter()
+        progress["learn_s"] += t - timers["since"]
+        result = greedy_success(model, control, args)
+        point = {"steps": int(model.num_timesteps), "episodes": int(model._episode_num),
+                 "updates": int(getattr(model, "_n_updates", 0)), "result": result}
+        progress["curve"].append(point)
+        if getattr(model, "_logger", None) is not None:  # set up by learn(): not yet at step 0
+            model.logger.record("eval/seen", result["seen"]["success"])
+            model.logger.record("eval/novel", result["novel"]["success"])
+            model.logger.dump(model.num_timesteps)
+        progress["eval_s"] += time.perf_counter() - t
+        print(f"[{run}] {model.num_timesteps} env steps, {point['updates']} updates: greedy "
+              f"{result['seen']['success']:.3f} / {result['novel']['success']:.3f} "
+              f"({progress['learn_s']:.0f} s learning)", flush=True)
+        checkpoint()
+        timers["since"] = time.perf_counter()
+
+    class Every(BaseCallback):
+        # SB3 calls on_step before it stores the step's transition, and on_rollout_end after (each step, with
+        # train_freq 1): the checkpoint then holds every transition its step count says, and misses only the
+        # step's gradient update, which a resumed run skips.
+        due = False
+
+        def _on_step(self) -> bool:
+            self.due = self.due or self.num_timesteps % args.eval_every == 0
+            return True
+
+        def _on_rollout_end(self) -> None:
+            if self.due:
+                self.due = False
+                evaluate()
+
+    timers = {"since": time.perf_counter()}
+    if not progress["curve"]:
+        evaluate()  # step 0 (after the prefill)
+    left = args.steps - model.num_timesteps
+    if left > 0:
+        model.learn(left, callback=Every(), reset_num_timesteps=False, tb_log_name=run)
+    if progress["curve"][-1]["steps"] != model.num_timesteps:
+        evaluate()
+    env.close()
+    learn_s = max(progress["learn_s"], 1e-9)
+    return {"run": run, "algorithm": RUNS[run][0], "control": control, "curve": progress["curve"],
+            "env_steps": int(model.num_timesteps), "updates": int(getattr(model, "_n_updates", 0)),
+            "prefilled_transitions": progress["prefilled"], "learn_s": progress["learn_s"],
+            "env_steps_per_s_learning": model.num_timesteps / learn_s,
+            "updates_per_s": getattr(model, "_n_updates", 0) / learn_s, "eval_s": progress["eval_s"],
+            "this_call_s": time.perf_counter() - start}
+
+
+def against_random(result: dict[str, Any], control: str) -> dict[str, Any]:
+    """The policy paired against the random policy of its control on the same bins (``closed_loop_ceiling.json``'s
+    default control): the random policy's success on them, the difference and its standard error.
+    """
+    path = RESULTS_DIR / "closed_loop_ceiling.json"
+    out: dict[str, Any] = {}
+    if not path.is_file():
+        return out
+    for r in json.loads(path.read_text())["results"]:
+        c = r["cell"]
+        if (c["env"], c["control"], c["variant"], c["controller"]) != ("bin", control, "default", "random"):
+            continue
+        split = SPLITS[c["split"]]
+        n = len(result[split]["outcomes"])
+        if n < 2:
+            continue
+        base = dict(enumerate(r["outcomes"][:n]))
+        d, se, m = paired_difference(dict(enumerate(result[split]["outcomes"])), base)
+        out[split] = {"random": float(np.mean(list(base.values()))), "difference": d, "se": se, "n": m}
+    return out
+
+
+def _plot(runs: list[dict[str, Any]], path: Path) -> None:
+    """Greedy success (%) against env steps, a colour a run: thick seen, thin novel."""
+    import cv2
+
+    w, h, m = 560, 360, 60
+    img = np.full((h, w, 3), 255, np.uint8)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    top = max(max(p["steps"] for p in r["curve"]) for r in runs) or 1
+
+    def px(x: float, y: float) -> tuple[int, int]:
+        return int(m + x / top * (w - 2 * m)), int(h - m - y / 100 * (h - 2 * m))
+
+    cv2.rectangle(img, px(0, 0), px(top, 100), (0, 0, 0), 1)
+    for y in range(0, 101, 20):
+        cv2.putText(img, str(y), (m - 30, px(0, y)[1] + 5), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, str(top), (px(top, 0)[0] - 20, h - m + 18), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    colours = {"qtopt": (200, 80, 0), "sac": (0, 120, 220), "dqn": (60, 160, 60)}
+    for k, r in enumerate(runs):
+        colour = colours.get(r["run"], (0, 0, 0))
+        for split, width in (("seen", 2), ("novel", 1)):
+            pts = [px(p["steps"], 100 * p["result"][split]["success"]) for p in r["curve"]]
+            for a, b in zip(pts, pts[1:], strict=False):
+                cv2.line(img, a, b, colour, width, cv2.LINE_AA)
+        cv2.putText(img, r["run"], (w - m - 60, m + 16 * k + 12), font, 0.45, colour, 1, cv2.LINE_AA)
+    cv2.putText(img, "greedy success (%), seen (thick) / novel", (m, m - 12), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, "env steps", (w // 2 - 30, h - 20), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.imwrite(str(path), img)
+
+
+def parse(argv: list[str] | None = None) -> argparse.Namespace:
+    """Command-line arguments."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--runs", nargs="+", default=list(RUNS), choices=list(RUNS))
+    p.add_argument("--steps", type=int, default=20_000, help="env steps of training per run")
+    p.add_argument("--eval-every", type=int, default=5000, help="env steps between evaluations (and checkpoints)")
+    p.add_argument("--eval-episodes", type=int, default=100, help="held-out bins a split an evaluation")
+    p.add_argument("--image-size", type=int, default=32)
+    p.add_argument("--gripper-state", action="store_true", help="observations carry the gripper's [height, closed]")
+    p.add_argument("--prefill", default=None, help="a closed_loop_offline.py collect folder (QT-Opt only)")
+    p.add_argument("--prefill-episodes", type=int, default=0)
+    p.add_argument("--learning-starts", type=int, default=500)
+    p.add_argument("--batch-size", type=int, default=64)
+    p.add_argument("--lr", type=float, default=5e-4)
+    p.add_argument("--tau", type=float, default=0.005)
+    p.add_argument("--exploration-fraction", type=float, default=0.3)
+    p.add_argument("--final-eps", type=float, default=0.1)
+    p.add_argument("--image-shift", type=int, default=0, help="QT-Opt only")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="cpu", help="the learner's device (cuda where there is one)")
+    p.add_argument("--out", default="out/closed_loop_online", help="checkpoints and TensorBoard logs")
+    p.add_argument("--results", default=str(STUDIES_RESULTS / "closed_loop_online.json"))
+    args = p.parse_args(argv)
+    for name in ("steps", "eval_every", "eval_episodes", "image_size"):
+        if getattr(args, name) < 1:
+            raise SystemExit(f"--{name.replace('_', '-')} {getattr(args, name)}: expected at least 1")
+    if args.prefill and args.prefill_episodes < 1:
+        raise SystemExit(f"--prefill {args.prefill} with --prefill-episodes {args.prefill_episodes}: expected at "
+                         "least 1 episode")
+    args.argv = list(sys.argv[1:] if argv is None else argv)
+    return args
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Run (or resume) every run, then write the JSON and the plot."""
+    args = parse(argv)
+    runs = []
+    for run in args.runs:
+        record = train_run(run, args)
+        record["against_random"] = against_random(record["curve"][-1]["result"], record["control"])
+        runs.append(record)
+    payload = {"command": "python benchmarks/studies/closed_loop_online.py " + " ".join(args.argv),
+               "image_size": args.image_size, "gripper_state": args.gripper_state, "prefill": args.prefill,
+               "prefill_episodes": args.prefill_episodes, "seed": args.seed, "runs": runs}
+    out = write_results("closed_loop_online", payload, out=args.results)
+    _plot(runs, out.with_suffix(".png"))
+    return payload
+
+
+if __name__ == "__main__":
+    main()

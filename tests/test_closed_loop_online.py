@@ -1,0 +1,73 @@
+"""benchmarks/studies/closed_loop_online.py: a run killed mid-way goes on from its last checkpoint, with its curve,
+replay buffer and env-step count; other settings are refused; SAC and DQN read 32 px images through SmallCnn."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from gymnasium import spaces
+
+from benchmarks.studies import closed_loop_online as clon
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ["--eval-episodes", "2", "--learning-starts", "10", "--batch-size", "8", "--eval-every", "20"]
+
+
+def test_a_killed_run_goes_on_from_its_last_checkpoint(tmp_path: Path) -> None:
+    out, results = tmp_path / "runs", tmp_path / "r.json"
+    args = [sys.executable, "benchmarks/studies/closed_loop_online.py", "--runs", "dqn", "--steps", "100", *TINY,
+            "--out", str(out), "--results", str(results)]
+    proc = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    progress = out / "dqn" / "progress.json"
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and proc.poll() is None:
+        if progress.is_file() and json.loads(progress.read_text())["curve"][-1]["steps"] >= 20:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run ended before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    before = json.loads(progress.read_text())
+    done = before["curve"][-1]["steps"]
+    assert 20 <= done < 100 and (out / "dqn" / before["checkpoint"] / "model.zip").is_file()
+    result = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert f"[dqn] resuming at {done} env steps" in result.stdout
+    record = json.loads(results.read_text())["runs"][0]
+    steps = [p["steps"] for p in record["curve"]]
+    assert steps == list(range(0, 101, 20)) and record["env_steps"] == 100
+    assert record["curve"][: len(before["curve"])] == before["curve"]  # the points before the kill, kept as they were
+    # The buffer went on from the checkpoint's (what ran after it, up to the kill, is lost): one transition an env
+    # step, the step the checkpoint was written at included.
+    model = clon.load_model("dqn", out / "dqn" / json.loads(progress.read_text())["checkpoint"],
+                            clon.make_env("discrete", "train", clon.parse(["--runs", "dqn"])), clon.parse([]))
+    assert model.num_timesteps == 100 and model.replay_buffer.size() == 100
+    assert sorted(p.name for p in (out / "dqn").iterdir()) == ["ckpt_00000100", "progress.json", "tb"]
+    with pytest.raises(ValueError, match="lr differ"):
+        clon.main(["--runs", "dqn", "--steps", "100", *TINY, "--lr", "1e-3", "--out", str(out),
+                   "--results", str(results)])
+
+
+@pytest.mark.parametrize("space", [
+    spaces.Box(0, 255, (3, 32, 32), np.uint8),
+    spaces.Dict({"observation": spaces.Box(0, 255, (3, 16, 16), np.uint8),
+                 "gripper": spaces.Box(0.0, 1.0, (2,), np.float32)}),
+])
+def test_small_cnn_reads_small_images_and_puts_the_gripper_state_beside_them(space: spaces.Space) -> None:
+    net = clon.SmallCnn(space, features_dim=16)
+    batch = {k: torch.as_tensor(np.stack([v.sample() for _ in range(2)])).float() for k, v in space.items()} \
+        if isinstance(space, spaces.Dict) else torch.as_tensor(np.stack([space.sample() for _ in range(2)])).float()
+    features = net(batch)
+    assert features.shape == (2, net.features_dim)
+    if isinstance(space, spaces.Dict):
+        assert net.features_dim == 18
+        torch.testing.assert_close(features[:, 16:], batch["gripper"])  # the state passes as it is
