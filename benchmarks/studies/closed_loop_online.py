@@ -110,12 +110,14 @@ def make_model(run: str, env: gym.Env, args: argparse.Namespace, tb: Path | None
     buffer = args.steps + (args.prefill_episodes * 8 if run == "qtopt" and args.prefill else 0) + 10
     if run == "qtopt":
         return QTOpt(policy, env, buffer_size=buffer, tau=args.tau, exploration_fraction=args.exploration_fraction,
-                     exploration_final_eps=args.final_eps, image_shift=args.image_shift, **common)
+                     exploration_initial_eps=args.initial_eps, exploration_final_eps=args.final_eps,
+                     image_shift=args.image_shift, **common)
     extractor = {"features_extractor_class": SmallCnn}
     if run == "sac":
         return SAC(policy, env, buffer_size=buffer, tau=args.tau, policy_kwargs=extractor, **common)
     return DQN(policy, env, buffer_size=buffer, exploration_fraction=args.exploration_fraction,
-               exploration_final_eps=args.final_eps, target_update_interval=250, policy_kwargs=extractor, **common)
+               exploration_initial_eps=args.initial_eps, exploration_final_eps=args.final_eps,
+               target_update_interval=250, policy_kwargs=extractor, **common)
 
 
 def load_model(run: str, path: Path, env: gym.Env, args: argparse.Namespace) -> Any:
@@ -324,6 +326,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--lr", type=float, default=5e-4)
     p.add_argument("--tau", type=float, default=0.005)
     p.add_argument("--exploration-fraction", type=float, default=0.3)
+    p.add_argument("--initial-eps", type=float, default=1.0, help="QT-Opt's and DQN's epsilon at the start")
     p.add_argument("--final-eps", type=float, default=0.1)
     p.add_argument("--image-shift", type=int, default=0, help="QT-Opt only")
     p.add_argument("--threads", type=int, default=1)

@@ -39,7 +39,9 @@ class QTOpt(OffPolicyAlgorithm):
     action, else the CEM's best action under Q1 (64 samples, 6 elites, 2 iterations by default); all of it seeded.
 
     Observations: a scene image (``"CnnPolicy"``: indiscriminate grasping), or a Dict with a scene image and a
-    goal (``"MultiInputPolicy"``; works with SB3's ``HerReplayBuffer`` and its subclasses). Replay buffers are
+    goal (``"MultiInputPolicy"``; works with SB3's ``HerReplayBuffer`` and its subclasses), or a Dict with a scene
+    image and the gripper's state (``"MultiInputPolicy"``; the envs' ``gripper_state=True``, with or without a
+    goal: the critics read the ``"gripper"`` vector beside the image). Replay buffers are
     sized explicitly: 64 px transitions are ~25 KB (Box) to ~74 KB (three-image Dict) each.
 
     Args:
