@@ -220,9 +220,18 @@ def evaluate(model: Any, variant: str, episodes: int, image_size: int = 64, grip
     """Greedy success on the held-out bins of ``closed_loop_ceiling.py``, a split each (their images at
     ``image_size``: the same scenes, rendered at the data's size).
     """
+    return greedy_on_ceiling_bins(
+        model, lambda split: gym.make(ENV_ID, gripper_state=gripper, **env_kwargs(variant, split, image_size)),
+        episodes)
+
+
+def greedy_on_ceiling_bins(model: Any, make_env: Any, episodes: int) -> dict[str, Any]:
+    """``model``'s greedy success (``predict(obs, deterministic=True)``) on the first ``episodes`` held-out bins of
+    ``closed_loop_ceiling.py`` a split, in ``make_env(split)``'s env; each episode's outcome kept for pairing.
+    """
     out = {}
     for split in SPLITS:
-        env = gym.make(ENV_ID, gripper_state=gripper, **env_kwargs(variant, split, image_size))
+        env = make_env(split)
         wins = []
         for t in range(episodes):
             obs, _ = env.reset(seed=SEEDS[split] + t)

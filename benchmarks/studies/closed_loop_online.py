@@ -51,7 +51,7 @@ if __package__ in (None, ""):  # run as `python benchmarks/studies/<name>.py`: t
     sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import g2v_envs  # noqa: F401  (registers the ids)
-from benchmarks.closed_loop_ceiling import SEEDS, SPLITS
+from benchmarks.closed_loop_ceiling import SPLITS
 from benchmarks.common import RESULTS_DIR, STUDIES_RESULTS, paired_difference, write_results
 from benchmarks.studies import closed_loop_offline as offline
 
@@ -135,21 +135,7 @@ def load_model(run: str, path: Path, env: gym.Env, args: argparse.Namespace) -> 
 
 def greedy_success(model: Any, control: str, args: argparse.Namespace) -> dict[str, Any]:
     """Greedy success on the first ``--eval-episodes`` held-out bins of ``closed_loop_ceiling.py``, a split each."""
-    out = {}
-    for split in SPLITS:
-        env = make_env(control, split, args)
-        wins = []
-        for t in range(args.eval_episodes):
-            obs, _ = env.reset(seed=SEEDS[split] + t)
-            done = False
-            while not done:
-                action, _ = model.predict(obs, deterministic=True)
-                obs, reward, terminated, truncated, _ = env.step(action)
-                done = terminated or truncated
-            wins.append(int(reward > 0))
-        env.close()
-        out[SPLITS[split]] = {"success": float(np.mean(wins)), "episodes": len(wins), "outcomes": wins}
-    return out
+    return offline.greedy_on_ceiling_bins(model, lambda split: make_env(control, split, args), args.eval_episodes)
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
