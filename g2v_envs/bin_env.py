@@ -280,7 +280,7 @@ class KukaBinGraspEnv(gym.Env):
         else:
             lo, hi = w.workspace()
             xy = 0.5 * (lo + hi)
-            w.robot.teleport(np.array([xy[0], xy[1], w.floor_z + START_TIP_HEIGHT + w.fingertip_drop]),
+            w.robot.teleport(np.array([xy[0], xy[1], self.descent_range()[1]]),
                              0.0, OPEN)
             scene = w.render_scene().rgb
         return self._observe(scene, None), self._info(None)
@@ -340,8 +340,7 @@ class KukaBinGraspEnv(gym.Env):
         if self.auto_descend and self._n_steps <= self.hover_steps:
             target[2] = r.target_position[2]  # hovering: no descent yet
         target[:2] = np.clip(target[:2], lo, hi)
-        bottom = w.floor_z + GRASP_TIP_HEIGHT + w.fingertip_drop
-        top = w.floor_z + START_TIP_HEIGHT + w.fingertip_drop
+        bottom, top = self.descent_range()
         target[2] = np.clip(target[2], bottom, top)
         yaw = float(np.clip(r.target_yaw + cmd.delta_yaw, -np.pi / 2, np.pi / 2))
         w.move_to(target, yaw, w.timing.action_repeat)
@@ -412,13 +411,19 @@ class KukaBinGraspEnv(gym.Env):
         state = {"gripper": self.gripper_vector(closed=outcome is not None)}
         return {**obs, **state} if isinstance(obs, dict) else {"observation": obs, **state}
 
+    def descent_range(self) -> tuple[float, float]:
+        """The end effector's commanded heights (world z, metres) at the bottom a closed-loop grasp descends to
+        and at the start of an episode.
+        """
+        w = self.world
+        return (w.floor_z + GRASP_TIP_HEIGHT + w.fingertip_drop, w.floor_z + START_TIP_HEIGHT + w.fingertip_drop)
+
     def gripper_vector(self, closed: bool = False) -> np.ndarray:
         """The ``"gripper"`` observation (see ``gripper_state``): ``[height, closed]``, float32, from the
         fingertips' measured position now.
         """
         w = self.world
-        bottom = w.floor_z + GRASP_TIP_HEIGHT + w.fingertip_drop
-        top = w.floor_z + START_TIP_HEIGHT + w.fingertip_drop
+        bottom, top = self.descent_range()
         height = (float(w.robot.end_effector_position()[2]) - bottom) / (top - bottom)
         return np.array([np.clip(height, 0.0, 1.0), float(closed)], dtype=np.float32)
 

@@ -26,7 +26,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from g2v_envs.bin_env import GRASP_TIP_HEIGHT, KukaBinGraspEnv
+from g2v_envs.bin_env import KukaBinGraspEnv
 
 #: What the controller steers to: the object's privileged grasp pose (its footprint's centre, the fingers across its
 #: narrowest direction), or its centre with the gripper's yaw left as it is.
@@ -121,7 +121,7 @@ class SteeringController:
         dv, d_yaw = base.dv, base.yaw_step
         exy, eyaw = self.errors()
         w = base.world
-        bottom = w.floor_z + GRASP_TIP_HEIGHT + w.fingertip_drop
+        bottom = base.descent_range()[0]
         at_bottom = w.robot.target_position[2] <= bottom + 1e-9
         aligned = bool(np.all(np.abs(exy) < 0.25 * dv) and abs(eyaw) < 0.5 * d_yaw)
         if base.control == "continuous":

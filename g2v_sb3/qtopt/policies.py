@@ -182,19 +182,17 @@ class QTOptPolicy(BasePolicy):
             if scene_key not in observation_space.spaces:
                 raise ValueError(f"Dict observation with keys {sorted(observation_space.spaces)}: expected the "
                                  f"scene key {scene_key!r} and the goal key {goal_key!r} (see scene_key/goal_key)")
-            if goal_key not in observation_space.spaces:  # a scene (and a state): no goal
-                if not is_image_space(observation_space.spaces[scene_key], check_channels=True):
-                    raise ValueError(f"observation {scene_key!r} of space {observation_space.spaces[scene_key]}: "
-                                     "expected a channels-first uint8 image (SB3 transposes HWC images itself)")
+            has_goal = goal_key in observation_space.spaces  # without it: a scene (and a state), no goal
+            for key in (scene_key, goal_key) if has_goal else (scene_key,):
+                if not is_image_space(observation_space.spaces[key], check_channels=True):
+                    raise ValueError(f"observation {key!r} of space {observation_space.spaces[key]}: expected a "
+                                     "channels-first uint8 image (SB3 transposes HWC images itself)")
+            if not has_goal:
                 if goal_conditioning is not None or embedder is not None:
                     raise ValueError(f"goal_conditioning={goal_conditioning!r} for a Dict observation without the "
                                      f"goal key {goal_key!r} (keys {sorted(observation_space.spaces)}): expected "
                                      "None and no embedder, or a goal image under goal_key")
                 return None
-            for key in (scene_key, goal_key):
-                if not is_image_space(observation_space.spaces[key], check_channels=True):
-                    raise ValueError(f"observation {key!r} of space {observation_space.spaces[key]}: expected a "
-                                     "channels-first uint8 image (SB3 transposes HWC images itself)")
             if goal_conditioning is None:
                 goal_conditioning = "embedding" if embedder is not None else "image"
             if goal_conditioning not in GOAL_CONDITIONING:
