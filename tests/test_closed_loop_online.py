@@ -17,9 +17,11 @@ import torch
 from gymnasium import spaces
 
 from benchmarks.studies import closed_loop_online as clon
+from g2v_sb3.qtopt import SmallCnn
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = ["--eval-episodes", "2", "--learning-starts", "10", "--batch-size", "8", "--eval-every", "20"]
+TINY = ["--eval-episodes", "2", "--tuning-episodes", "1", "--final-episodes", "3", "--learning-starts", "10",
+        "--batch-size", "8", "--eval-every", "20"]
 
 
 def test_a_killed_run_goes_on_from_its_last_checkpoint(tmp_path: Path) -> None:
@@ -51,7 +53,12 @@ def test_a_killed_run_goes_on_from_its_last_checkpoint(tmp_path: Path) -> None:
     model = clon.load_model("dqn", out / "dqn" / json.loads(progress.read_text())["checkpoint"],
                             clon.make_env("discrete", "train", clon.parse(["--runs", "dqn"])), clon.parse([]))
     assert model.num_timesteps == 100 and model.replay_buffer.size() == 100
-    assert sorted(p.name for p in (out / "dqn").iterdir()) == ["ckpt_00000100", "progress.json", "tb"]
+    assert sorted(p.name for p in (out / "dqn").iterdir()) == ["ckpt_00000100", "progress.json", "snapshots", "tb"]
+    # Every evaluated model is kept; the one reported is the best on the seen tuning bins, read on 3 held-out bins.
+    assert sorted(p.name for p in (out / "dqn" / "snapshots").iterdir()) == [
+        f"model_{s:08d}.zip" for s in range(0, 101, 20)]
+    assert record["selected"]["steps"] == clon.select(record["curve"])["steps"] > 0
+    assert len(record["selected"]["final_3"]["seen"]["outcomes"]) == 3
     with pytest.raises(ValueError, match="lr differ"):
         clon.main(["--runs", "dqn", "--steps", "100", *TINY, "--lr", "1e-3", "--out", str(out),
                    "--results", str(results)])
@@ -63,7 +70,7 @@ def test_a_killed_run_goes_on_from_its_last_checkpoint(tmp_path: Path) -> None:
                  "gripper": spaces.Box(0.0, 1.0, (2,), np.float32)}),
 ])
 def test_small_cnn_reads_small_images_and_puts_the_gripper_state_beside_them(space: spaces.Space) -> None:
-    net = clon.SmallCnn(space, features_dim=16)
+    net = SmallCnn(space, features_dim=16)
     batch = {k: torch.as_tensor(np.stack([v.sample() for _ in range(2)])).float() for k, v in space.items()} \
         if isinstance(space, spaces.Dict) else torch.as_tensor(np.stack([space.sample() for _ in range(2)])).float()
     features = net(batch)
@@ -71,3 +78,32 @@ def test_small_cnn_reads_small_images_and_puts_the_gripper_state_beside_them(spa
     if isinstance(space, spaces.Dict):
         assert net.features_dim == 18
         torch.testing.assert_close(features[:, 16:], batch["gripper"])  # the state passes as it is
+
+
+def test_the_reported_snapshot_is_the_best_on_seen_tuning_bins_never_step_0() -> None:
+    def point(steps: int, seen: float, novel: float) -> dict:
+        return {"steps": steps, "tuning": {"seen": {"success": seen}, "novel": {"success": novel}}}
+
+    curve = [point(0, 0.9, 0.9), point(10, 0.2, 0.9), point(20, 0.4, 0.1), point(30, 0.4, 0.5), point(40, 0.3, 0.8)]
+    assert clon.select(curve)["steps"] == 20  # the seen split decides; the earliest of ties; step 0 never
+    assert clon.select([{"steps": 10, "result": {}}]) is None
+
+
+@pytest.mark.parametrize("run", ["qtopt", "sac", "dqn"])
+def test_the_rl_zoo_hyperparameter_files_hold_the_settings_the_study_measured(run: str) -> None:
+    from g2v_sb3.qtopt import hyperparams
+
+    settings = hyperparams.load(run)
+    args = clon.parse(["--runs", run])
+    env = clon.make_env(clon.RUNS[run][1], "train", args)
+    assert {"control": env.unwrapped.control, "image_size": env.unwrapped.image_size} == hyperparams.ENV_KWARGS[run]
+    model = clon.make_model(run, env, args, None)
+    assert settings.pop("env_kwargs") == hyperparams.ENV_KWARGS[run]
+    assert settings.pop("n_timesteps") == args.steps and settings.pop("policy") == "CnnPolicy"
+    assert settings.pop("train_freq") == model.train_freq.frequency == 1
+    extractor = {k: v for k, v in model.policy_kwargs.items() if k == "features_extractor_class"}
+    assert settings.pop("policy_kwargs", {}) == extractor
+    assert {k: getattr(model, k) for k in settings} == settings
+    env.close()
+    with pytest.raises(ValueError, match="algo 'ppo': expected one of"):
+        hyperparams.load("ppo")

@@ -225,16 +225,19 @@ def evaluate(model: Any, variant: str, episodes: int, image_size: int = 64, grip
         episodes)
 
 
-def greedy_on_ceiling_bins(model: Any, make_env: Any, episodes: int) -> dict[str, Any]:
+def greedy_on_ceiling_bins(model: Any, make_env: Any, episodes: int,
+                           seeds: dict[str, int] | None = None) -> dict[str, Any]:
     """``model``'s greedy success (``predict(obs, deterministic=True)``) on the first ``episodes`` held-out bins of
-    ``closed_loop_ceiling.py`` a split, in ``make_env(split)``'s env; each episode's outcome kept for pairing.
+    ``closed_loop_ceiling.py`` a split (or of ``seeds``, a first seed a split), in ``make_env(split)``'s env; each
+    episode's outcome kept for pairing.
     """
+    seeds = SEEDS if seeds is None else seeds
     out = {}
     for split in SPLITS:
         env = make_env(split)
         wins = []
         for t in range(episodes):
-            obs, _ = env.reset(seed=SEEDS[split] + t)
+            obs, _ = env.reset(seed=seeds[split] + t)
             done = False
             while not done:
                 action, _ = model.predict(obs, deterministic=True)

@@ -17,8 +17,8 @@ and the checkpoint step's one gradient update are lost, and with them the byte-f
 uninterrupted run. TensorBoard logs (SB3's train/rollout figures and ``eval/seen``, ``eval/novel``) go to
 ``OUT/RUN/tb``: ``tensorboard --logdir OUT``.
 
-SB3's ``NatureCNN`` needs 36 px images or more: SAC and DQN read the scene through :class:`SmallCnn` (the QT-Opt
-critic's own image tower, flattened), and the gripper state, where there is one, beside it.
+SB3's ``NatureCNN`` needs 36 px images or more: SAC and DQN read the scene through ``g2v_sb3.qtopt.SmallCnn`` (the
+QT-Opt critic's own image tower, flattened), and the gripper state, where there is one, beside it.
 
 Usage::
 
@@ -43,9 +43,6 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-from gymnasium import spaces
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
-from torch import nn
 
 if __package__ in (None, ""):  # run as `python benchmarks/studies/<name>.py`: the checkout's root on the path
     sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
@@ -54,45 +51,24 @@ import g2v_envs  # noqa: F401  (registers the ids)
 from benchmarks.closed_loop_ceiling import SPLITS
 from benchmarks.common import RESULTS_DIR, STUDIES_RESULTS, paired_difference, write_results
 from benchmarks.studies import closed_loop_offline as offline
+from g2v_sb3.qtopt.extractors import SmallCnn
+from g2v_sb3.qtopt.hyperparams import COMMON
 
-ENV_ID = "g2v/KukaBinGrasp-v0"
+#: The envs: indiscriminate grasping, and instance grasping (a goal image an episode; QT-Opt only, the goal read
+#: by the critic's own CNN, the relabeling buffer's ``--schemes``).
+ENV_IDS = {"bin": "g2v/KukaBinGrasp-v0", "instance": "g2v/KukaInstanceGrasp-v0"}
 #: Each run's algorithm and control.
 RUNS = {"qtopt": ("QTOpt", "continuous"), "sac": ("SAC", "continuous"), "dqn": ("DQN", "discrete")}
 #: Training bins: env seed TRAIN_SEED + the run's seed (far from the evaluation and offline bins).
 TRAIN_SEED = 2_000_000
-
-
-class SmallCnn(BaseFeaturesExtractor):
-    """A features extractor for SB3's SAC and DQN at any image size from 16 px: the QT-Opt critic's image tower
-    (a 5x5 stride-2 conv, two pools, 3x3 convs) flattened into ``features_dim``, with the ``"gripper"`` vector of a
-    Dict observation concatenated after it.
-    """
-
-    def __init__(self, observation_space: spaces.Space, features_dim: int = 128, n_channels: int = 32) -> None:
-        image = observation_space["observation"] if isinstance(observation_space, spaces.Dict) else observation_space
-        state = observation_space["gripper"].shape[0] if isinstance(observation_space, spaces.Dict) else 0
-        super().__init__(observation_space, features_dim + state)
-        c = image.shape[0]
-        self.cnn = nn.Sequential(
-            nn.Conv2d(c, n_channels, 5, stride=2, padding=2), nn.ReLU(), nn.MaxPool2d(2),
-            nn.Conv2d(n_channels, n_channels, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),
-            nn.Conv2d(n_channels, n_channels, 3, padding=1), nn.ReLU(), nn.Flatten(),
-        )
-        with torch.no_grad():
-            n = self.cnn(torch.zeros(1, *image.shape)).shape[1]
-        self.fc = nn.Sequential(nn.Linear(n, features_dim), nn.ReLU())
-        self.has_state = state > 0
-
-    def forward(self, obs: Any) -> torch.Tensor:
-        """``[B, features_dim (+ state)]`` features of a batch."""
-        if not self.has_state:
-            return self.fc(self.cnn(obs))
-        return torch.cat([self.fc(self.cnn(obs["observation"])), obs["gripper"]], dim=1)
+#: Tuning bins (a first seed a split, as ``closed_loop_ceiling.SEEDS``; 5,000 past its evaluation bins): the
+#: snapshot a run reports is chosen on the seen split's tuning bins, never on the evaluation bins.
+TUNING_SEEDS = {"train": 35_000, "test": 45_000}
 
 
 def make_env(control: str, split: str, args: argparse.Namespace) -> gym.Env:
     """The default closed-loop control of ``control`` (automatic descent), at the run's image size and state."""
-    return gym.make(ENV_ID, object_split=split, control=control, image_size=args.image_size,
+    return gym.make(ENV_IDS[args.env], object_split=split, control=control, image_size=args.image_size,
                     gripper_state=args.gripper_state)
 
 
@@ -102,16 +78,23 @@ def make_model(run: str, env: gym.Env, args: argparse.Namespace, tb: Path | None
 
     from g2v_sb3.qtopt import QTOpt
 
-    policy = "MultiInputPolicy" if args.gripper_state else "CnnPolicy"
+    policy = "MultiInputPolicy" if args.gripper_state or args.env == "instance" else "CnnPolicy"
     common: dict[str, Any] = {"seed": args.seed, "device": args.device, "tensorboard_log": None if tb is None
                               else str(tb), "learning_starts": args.learning_starts, "gamma": offline.GAMMA,
                               "batch_size": args.batch_size, "learning_rate": args.lr, "train_freq": 1,
                               "gradient_steps": 1}
     buffer = args.steps + (args.prefill_episodes * 8 if run == "qtopt" and args.prefill else 0) + 10
     if run == "qtopt":
+        goal: dict[str, Any] = {}
+        if args.env == "instance":  # Table 2's rows 2-7: the goal image through the critic's own CNN, relabeled
+            from g2v_sb3.reward.relabel import GoalRelabelingReplayBuffer
+
+            goal = {"policy_kwargs": {"goal_conditioning": "image"},
+                    "replay_buffer_class": GoalRelabelingReplayBuffer,
+                    "replay_buffer_kwargs": {"schemes": tuple(args.schemes), "seed": args.seed}}
         return QTOpt(policy, env, buffer_size=buffer, tau=args.tau, exploration_fraction=args.exploration_fraction,
                      exploration_initial_eps=args.initial_eps, exploration_final_eps=args.final_eps,
-                     image_shift=args.image_shift, **common)
+                     image_shift=args.image_shift, **goal, **common)
     extractor = {"features_extractor_class": SmallCnn}
     if run == "sac":
         return SAC(policy, env, buffer_size=buffer, tau=args.tau, policy_kwargs=extractor, **common)
@@ -120,22 +103,74 @@ def make_model(run: str, env: gym.Env, args: argparse.Namespace, tb: Path | None
                target_update_interval=250, policy_kwargs=extractor, **common)
 
 
-def load_model(run: str, path: Path, env: gym.Env, args: argparse.Namespace) -> Any:
-    """A run's model from its checkpoint folder, with its replay buffer."""
+def load_model(run: str, path: Path, env: gym.Env, args: argparse.Namespace, zip_path: Path | None = None) -> Any:
+    """A run's model from its checkpoint folder, with its replay buffer (or, from ``zip_path``, a model alone)."""
     from stable_baselines3 import DQN, SAC
 
     from g2v_sb3.qtopt import QTOpt
 
     cls = {"qtopt": QTOpt, "sac": SAC, "dqn": DQN}[run]
     custom = {} if run == "qtopt" else {"policy_kwargs": {"features_extractor_class": SmallCnn}}
+    if zip_path is not None:
+        return cls.load(zip_path, env=env, device=args.device, custom_objects=custom)
     model = cls.load(path / "model.zip", env=env, device=args.device, custom_objects=custom)
     model.load_replay_buffer(path / "buffer.pkl")
     return model
 
 
-def greedy_success(model: Any, control: str, args: argparse.Namespace) -> dict[str, Any]:
-    """Greedy success on the first ``--eval-episodes`` held-out bins of ``closed_loop_ceiling.py``, a split each."""
-    return offline.greedy_on_ceiling_bins(model, lambda split: make_env(control, split, args), args.eval_episodes)
+def greedy_success(model: Any, control: str, args: argparse.Namespace, episodes: int,
+                   seeds: dict[str, int] | None = None) -> dict[str, Any]:
+    """Greedy success on the first ``episodes`` held-out bins of ``closed_loop_ceiling.py`` (or of ``seeds``), a
+    split each.
+    """
+    return offline.greedy_on_ceiling_bins(model, lambda split: make_env(control, split, args), episodes, seeds)
+
+
+def select(curve: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The curve's point with the best greedy success on the seen tuning bins (the earliest of ties), or None when
+    the points carry no tuning reading.
+    """
+    tuned = [p for p in curve if "tuning" in p and p["steps"] > 0]
+    return max(tuned, key=lambda p: (p["tuning"]["seen"]["success"], -p["steps"])) if tuned else None
+
+
+def ship(model: Any, path: Path) -> Path:
+    """Write ``model`` as a policy file for the package (:mod:`g2v_sb3.qtopt.shipped`): an SB3 zip without replay
+    buffer, TensorBoard folder or optimizer moments (a fresh optimizer of the same settings), so it is ~half the
+    size of a checkpoint's and names no path of this machine.
+    """
+    policy = model.policy
+    params = [p for group in policy.optimizer.param_groups for p in group["params"]]
+    policy.optimizer = policy.optimizer_class(params, lr=model.lr_schedule(1), **policy.optimizer_kwargs)
+    model.tensorboard_log = None
+    model.replay_buffer = None
+    path.parent.mkdir(parents=True, exist_ok=True)
+    model.save(path)
+    return path
+
+
+class SceneOnly:
+    """An indiscriminate model acting on instance observations: it reads the scene and ignores the goal (Table 2's
+    row 1, the indiscriminate policy scored on the instance trials).
+    """
+
+    def __init__(self, model: Any) -> None:
+        self.model = model
+
+    def predict(self, obs: dict[str, np.ndarray], deterministic: bool = False) -> Any:
+        """The indiscriminate model's action on the scene alone."""
+        return self.model.predict(obs["observation"], deterministic=deterministic)
+
+
+def indiscriminate_on_instance(path: str, args: argparse.Namespace) -> dict[str, Any]:
+    """Row 1: a QT-Opt model of the bin env (a policy zip, or a shipped name) read on the instance env's held-out
+    bins (``--final-episodes`` a split), paired against the instance env's random policy.
+    """
+    from g2v_sb3.qtopt import QTOpt
+
+    model = QTOpt.load(path, device=args.device) if path.endswith(".zip") else QTOpt.pretrained(path)
+    result = greedy_success(SceneOnly(model), "continuous", args, args.final_episodes)
+    return {"model": path, "result": result, "against_random": against_random(result, "continuous", "instance")}
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
@@ -155,7 +190,7 @@ def train_run(run: str, args: argparse.Namespace) -> dict[str, Any]:
     progress_file = folder / "progress.json"
     progress: dict[str, Any] = json.loads(progress_file.read_text()) if progress_file.is_file() else {}
     # A rerun may raise --steps (the run goes on; its epsilon schedule stretches to the new total from there).
-    ignored = ("runs", "out", "results", "argv", "threads", "steps")
+    ignored = ("runs", "out", "results", "argv", "threads", "steps", "final_episodes", "indiscriminate")
     settings = {k: v for k, v in vars(args).items() if k not in ignored}
     if progress and progress["settings"] != settings:
         changed = sorted(k for k in settings if progress["settings"].get(k) != settings[k])
@@ -189,6 +224,8 @@ def train_run(run: str, args: argparse.Namespace) -> dict[str, Any]:
         model.save_replay_buffer(tmp / "buffer.pkl")
         shutil.rmtree(folder / name, ignore_errors=True)
         os.replace(tmp, folder / name)
+        (folder / "snapshots").mkdir(exist_ok=True)  # every evaluated model is kept (the buffer only the last's)
+        shutil.copyfile(folder / name / "model.zip", folder / "snapshots" / f"model_{model.num_timesteps:08d}.zip")
         old, progress["checkpoint"] = progress["checkpoint"], name
         _write_json(progress_file, progress)
         if old and old != name:
@@ -197,9 +234,11 @@ def train_run(run: str, args: argparse.Namespace) -> dict[str, Any]:
     def evaluate() -> None:
         t = time.perf_counter()
         progress["learn_s"] += t - timers["since"]
-        result = greedy_success(model, control, args)
+        result = greedy_success(model, control, args, args.eval_episodes)
         point = {"steps": int(model.num_timesteps), "episodes": int(model._episode_num),
                  "updates": int(getattr(model, "_n_updates", 0)), "result": result}
+        if args.tuning_episodes:
+            point["tuning"] = greedy_success(model, control, args, args.tuning_episodes, TUNING_SEEDS)
         progress["curve"].append(point)
         if getattr(model, "_logger", None) is not None:  # set up by learn(): not yet at step 0
             model.logger.record("eval/seen", result["seen"]["success"])
@@ -236,16 +275,27 @@ def train_run(run: str, args: argparse.Namespace) -> dict[str, Any]:
     if progress["curve"][-1]["steps"] != model.num_timesteps:
         evaluate()
     env.close()
+    chosen = select(progress["curve"])
+    if chosen is not None and args.final_episodes:
+        key = f"final_{args.final_episodes}"
+        if progress.get("selected", {}).get("steps") != chosen["steps"] or key not in progress["selected"]:
+            snap = load_model(run, folder, env, args, zip_path=folder / "snapshots" /
+                              f"model_{chosen['steps']:08d}.zip")
+            t = time.perf_counter()
+            progress["selected"] = {"steps": chosen["steps"],
+                                    key: greedy_success(snap, control, args, args.final_episodes)}
+            progress["eval_s"] += time.perf_counter() - t
+            _write_json(progress_file, progress)
     learn_s = max(progress["learn_s"], 1e-9)
     return {"run": run, "algorithm": RUNS[run][0], "control": control, "curve": progress["curve"],
             "env_steps": int(model.num_timesteps), "updates": int(getattr(model, "_n_updates", 0)),
             "prefilled_transitions": progress["prefilled"], "learn_s": progress["learn_s"],
             "env_steps_per_s_learning": model.num_timesteps / learn_s,
             "updates_per_s": getattr(model, "_n_updates", 0) / learn_s, "eval_s": progress["eval_s"],
-            "this_call_s": time.perf_counter() - start}
+            "selected": progress.get("selected"), "this_call_s": time.perf_counter() - start}
 
 
-def against_random(result: dict[str, Any], control: str) -> dict[str, Any]:
+def against_random(result: dict[str, Any], control: str, env: str = "bin") -> dict[str, Any]:
     """The policy paired against the random policy of its control on the same bins (``closed_loop_ceiling.json``'s
     default control): the random policy's success on them, the difference and its standard error.
     """
@@ -255,7 +305,7 @@ def against_random(result: dict[str, Any], control: str) -> dict[str, Any]:
         return out
     for r in json.loads(path.read_text())["results"]:
         c = r["cell"]
-        if (c["env"], c["control"], c["variant"], c["controller"]) != ("bin", control, "default", "random"):
+        if (c["env"], c["control"], c["variant"], c["controller"]) != (env, control, "default", "random"):
             continue
         split = SPLITS[c["split"]]
         n = len(result[split]["outcomes"])
@@ -300,16 +350,28 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     """Command-line arguments."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--runs", nargs="+", default=list(RUNS), choices=list(RUNS))
-    p.add_argument("--steps", type=int, default=20_000, help="env steps of training per run")
+    p.add_argument("--env", default="bin", choices=list(ENV_IDS),
+                   help="bin: indiscriminate; instance: goal-conditioned (QT-Opt with the relabeling buffer)")
+    p.add_argument("--indiscriminate", default=None,
+                   help="--env instance: also read this bin-env QT-Opt model (a .zip, or a QTOpt.pretrained name) on "
+                        "the instance bins, the goal ignored (Table 2's row 1)")
+    p.add_argument("--schemes", nargs="+", default=["pl"], choices=["pl", "aux"],
+                   help="the relabeling buffer's label schemes (--env instance): pl = posthoc labels (Table 2's row "
+                        "3); ES needs a grasp2vec embedding at the run's image size, none is shipped at 32 px")
+    p.add_argument("--steps", type=int, default=COMMON["n_timesteps"], help="env steps of training per run")
     p.add_argument("--eval-every", type=int, default=5000, help="env steps between evaluations (and checkpoints)")
     p.add_argument("--eval-episodes", type=int, default=100, help="held-out bins a split an evaluation")
+    p.add_argument("--tuning-episodes", type=int, default=100,
+                   help="tuning bins a split an evaluation (0: none); the reported snapshot is the best on seen ones")
+    p.add_argument("--final-episodes", type=int, default=300,
+                   help="held-out bins a split the chosen snapshot is read on at the end (0: none)")
     p.add_argument("--image-size", type=int, default=32)
     p.add_argument("--gripper-state", action="store_true", help="observations carry the gripper's [height, closed]")
     p.add_argument("--prefill", default=None, help="a closed_loop_offline.py collect folder (QT-Opt only)")
     p.add_argument("--prefill-episodes", type=int, default=0)
-    p.add_argument("--learning-starts", type=int, default=500)
-    p.add_argument("--batch-size", type=int, default=64)
-    p.add_argument("--lr", type=float, default=5e-4)
+    p.add_argument("--learning-starts", type=int, default=COMMON["learning_starts"])
+    p.add_argument("--batch-size", type=int, default=COMMON["batch_size"])
+    p.add_argument("--lr", type=float, default=COMMON["learning_rate"])
     p.add_argument("--tau", type=float, default=0.005)
     p.add_argument("--exploration-fraction", type=float, default=0.3)
     p.add_argument("--initial-eps", type=float, default=1.0, help="QT-Opt's and DQN's epsilon at the start")
@@ -324,6 +386,15 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     for name in ("steps", "eval_every", "eval_episodes", "image_size"):
         if getattr(args, name) < 1:
             raise SystemExit(f"--{name.replace('_', '-')} {getattr(args, name)}: expected at least 1")
+    for name in ("tuning_episodes", "final_episodes"):
+        if getattr(args, name) < 0:
+            raise SystemExit(f"--{name.replace('_', '-')} {getattr(args, name)}: expected 0 or more")
+    if args.indiscriminate and args.env != "instance":
+        raise SystemExit(f"--indiscriminate {args.indiscriminate}: expected --env instance")
+    if args.env == "instance" and (set(args.runs) != {"qtopt"} or args.prefill or args.gripper_state):
+        raise SystemExit(f"--env instance with --runs {' '.join(args.runs)}"
+                         f"{' --prefill' if args.prefill else ''}{' --gripper-state' if args.gripper_state else ''}: "
+                         "expected --runs qtopt alone, without --prefill or --gripper-state")
     if args.prefill and args.prefill_episodes < 1:
         raise SystemExit(f"--prefill {args.prefill} with --prefill-episodes {args.prefill_episodes}: expected at "
                          "least 1 episode")
@@ -335,13 +406,20 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Run (or resume) every run, then write the JSON and the plot."""
     args = parse(argv)
     runs = []
+    indiscriminate = indiscriminate_on_instance(args.indiscriminate, args) if args.indiscriminate else None
     for run in args.runs:
         record = train_run(run, args)
-        record["against_random"] = against_random(record["curve"][-1]["result"], record["control"])
+        record["against_random"] = against_random(record["curve"][-1]["result"], record["control"], args.env)
+        final = (record["selected"] or {}).get(f"final_{args.final_episodes}")
+        if final is not None:  # the snapshot chosen on tuning bins, on the evaluation bins
+            record["selected"]["against_random"] = against_random(final, record["control"], args.env)
         runs.append(record)
     payload = {"command": "python benchmarks/studies/closed_loop_online.py " + " ".join(args.argv),
+               "env": ENV_IDS[args.env], "schemes": args.schemes if args.env == "instance" else None,
                "image_size": args.image_size, "gripper_state": args.gripper_state, "prefill": args.prefill,
                "prefill_episodes": args.prefill_episodes, "seed": args.seed, "runs": runs}
+    if indiscriminate is not None:
+        payload["indiscriminate"] = indiscriminate
     out = write_results("closed_loop_online", payload, out=args.results)
     _plot(runs, out.with_suffix(".png"))
     return payload

@@ -6,12 +6,14 @@ conditioning, an :class:`~g2v_sb3.protocols.OutcomeEmbedder`. Out: a Q(s, a, g) 
 maximising it. It meets the reward stage only at :mod:`g2v_sb3.protocols`.
 
 Public names: :class:`QTOpt` (the algorithm), :class:`QTOptPolicy` (its policy, aliased ``"CnnPolicy"`` and
-``"MultiInputPolicy"``), :class:`QNetwork` (one critic), :func:`cem_maximize` and :class:`CEMResult`.
+``"MultiInputPolicy"``), :class:`QNetwork` (one critic), :func:`cem_maximize` and :class:`CEMResult`;
+:class:`SmallCnn`, a features extractor for SB3's own algorithms on images under NatureCNN's 36 px.
 """
 
 from g2v_sb3.qtopt.cem import CEMResult, cem_maximize
+from g2v_sb3.qtopt.extractors import SmallCnn
 from g2v_sb3.qtopt.networks import GoalImageEncoder, QNetwork
 from g2v_sb3.qtopt.policies import QTOptPolicy
 from g2v_sb3.qtopt.qtopt import QTOpt
 
-__all__ = ["CEMResult", "GoalImageEncoder", "QNetwork", "QTOpt", "QTOptPolicy", "cem_maximize"]
+__all__ = ["CEMResult", "GoalImageEncoder", "QNetwork", "QTOpt", "QTOptPolicy", "SmallCnn", "cem_maximize"]

@@ -140,6 +140,52 @@ class QTOpt(OffPolicyAlgorithm):
         if _init_setup_model:
             self._setup_model()
 
+    @classmethod
+    def pretrained(cls, name: str = "bin-continuous", env: GymEnv | None = None,
+                   device: torch.device | str = "cpu") -> QTOpt:
+        """A QT-Opt policy shipped in the package (:mod:`g2v_sb3.qtopt.shipped`), loaded as SB3 loads a model.
+
+        Example:
+            >>> model = QTOpt.pretrained("bin-continuous")  # doctest: +SKIP
+            >>> env = QTOpt.pretrained_env("bin-continuous")  # doctest: +SKIP
+            >>> obs, _ = env.reset(seed=0)  # doctest: +SKIP
+            >>> action, _ = model.predict(obs, deterministic=True)  # doctest: +SKIP
+
+        Args:
+            name: ``"bin-continuous"`` (indiscriminate grasping, ``g2v/KukaBinGrasp-v0``, ``control="continuous"``,
+                32 px scenes).
+            env: the env to attach (to go on training); None for acting through ``predict`` alone.
+            device: where the critics go.
+
+        Raises:
+            ValueError: an unknown name, or an env whose spaces differ from the policy's (naming both).
+        """
+        from g2v_sb3.qtopt.shipped import shipped
+
+        record = shipped(name)
+        model = cls.load(record.path, env=None, device=device)
+        if env is not None:
+            try:
+                model.set_env(env)  # SB3 transposes channel-last images, then checks the spaces
+            except ValueError as e:
+                space = getattr(env, "observation_space", None)
+                raise ValueError(f"env observation space {space}: the {name!r} policy reads "
+                                 f"{model.observation_space} (make the env with QTOpt.pretrained_env({name!r}))"
+                                 ) from e
+        return model
+
+    @staticmethod
+    def pretrained_env(name: str = "bin-continuous", **overrides: Any) -> Any:
+        """``gym.make`` of the env the shipped policy ``name`` acts in (its id and keywords; ``overrides`` replace
+        or add keywords, e.g. ``object_split="test"``).
+        """
+        import gymnasium as gym
+
+        from g2v_sb3.qtopt.shipped import shipped
+
+        record = shipped(name)  # "g2v_envs:<id>": gymnasium imports the env package, which registers the ids
+        return gym.make(f"g2v_envs:{record.env_id}", **{**record.env_kwargs, **overrides})
+
     def _setup_model(self) -> None:
         super()._setup_model()
         self.exploration_schedule = LinearSchedule(
