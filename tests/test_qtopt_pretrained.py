@@ -1,10 +1,12 @@
 """``QTOpt.pretrained``: the shipped closed-loop policy loads in one line, acts through ``predict(obs,
 deterministic=True)`` as any SB3 model (the same action for the same observation, whole episodes replayed exactly),
-beats the random policy on the closed-loop ceiling's held-out bins, and refuses what it cannot read."""
+beats the random policy on the closed-loop ceiling's held-out bins (as ``examples/closed_loop_policy.py`` shows it),
+and refuses what it cannot read."""
 
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -63,6 +65,12 @@ def test_the_shipped_policy_beats_random_on_the_held_out_bins(shipped) -> None:
                                                           r["cell"]["controller"], r["cell"]["split"])
                   == ("bin", "continuous", "default", "random", "train"))
     assert sum(wins) >= sum(random) + 3, (sum(wins), sum(random))
+    # The example acts the same way (its own env, the same bins).
+    sys.path.insert(0, str(ROOT / "examples"))
+    import closed_loop_policy
+
+    rates = closed_loop_policy.main(closed_loop_policy.Args(episodes=n, split="train", seed=SEEDS["train"]))
+    assert rates["qtopt"] == sum(wins) / n
 
 
 def test_pretrained_refuses_unknown_names_and_envs_it_cannot_read() -> None:

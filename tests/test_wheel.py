@@ -17,6 +17,7 @@ USE = textwrap.dedent("""
     import gymnasium as gym
     import g2v_envs, g2v_sb3
     from g2v_sb3 import Grasp2Vec, InstanceGraspPolicy, LocalisingGrasper
+    from g2v_sb3.qtopt import QTOpt
     from g2v_sb3.weights import ArchivedWeightsError
 
     assert "site-packages" in g2v_sb3.__file__, g2v_sb3.__file__
@@ -26,6 +27,9 @@ USE = textwrap.dedent("""
     trial = LocalisingGrasper(model).run(env, obs, info)
     obs, info = env.reset(seed=1)
     obs, reward, terminated, truncated, info = env.step(InstanceGraspPolicy.pretrained().grasp(env, obs, info))
+    closed_loop, scene = QTOpt.pretrained("bin-continuous"), QTOpt.pretrained_env("bin-continuous")
+    obs, _ = scene.reset(seed=0)
+    assert scene.action_space.contains(closed_loop.predict(obs, deterministic=True)[0])
     try:
         Grasp2Vec.pretrained(name="diverse_64")
     except ArchivedWeightsError as e:
@@ -43,8 +47,9 @@ def test_the_wheel_installs_and_its_models_run_without_the_checkout(tmp_path: Pa
     shipped = sorted(n.rsplit("/", 1)[1] for n in names if n.endswith(".pt"))
     assert shipped == ["grasp_critic_64.pt", "grasp_critic_fast_64.pt", "mixloc32k_64.pt", "paper44_64.pt",
                        "paper44_96.pt", "row8_fast.pt"]
+    assert sorted(n.rsplit("/", 1)[1] for n in names if n.endswith(".zip")) == ["qtopt_bin_continuous.zip"]
     assert not any(n.startswith(("benchmarks/", "archive/", "tests/")) for n in names)
-    assert sum(zipfile.ZipFile(wheel).getinfo(n).file_size for n in names) < 9 * 2**20
+    assert sum(zipfile.ZipFile(wheel).getinfo(n).file_size for n in names) < 10 * 2**20
 
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)

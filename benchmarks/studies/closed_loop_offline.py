@@ -176,8 +176,11 @@ def make_model(env: gym.Env, n: int, args: argparse.Namespace) -> Any:
     from g2v_sb3.qtopt import QTOpt
 
     policy_kwargs: dict[str, Any] = {}
-    if args.scene_encoder == "g2v":
-        policy_kwargs |= {"scene_encoder": Grasp2Vec.pretrained(), "action_readout": args.readout}
+    if args.scene_encoder == "g2v":  # each distinct frame through the frozen tower once (64 KiB a map in float16)
+        from g2v_sb3.representation.cache import CachedEncoder
+
+        encoder = CachedEncoder(Grasp2Vec.pretrained(), max_items=None, dtype=torch.float16)
+        policy_kwargs |= {"scene_encoder": encoder, "action_readout": args.readout}
     else:
         policy_kwargs |= {"action_readout": args.readout}
     from stable_baselines3.common.logger import Logger

@@ -1,30 +1,42 @@
-r"""Closed-loop indiscriminate grasping learned online on ``g2v/KukaBinGrasp-v0``: QT-Opt (continuous control),
-SB3's SAC (continuous) and DQN (discrete), on the same env, budget and evaluation bins; resumable, with TensorBoard.
+r"""Closed-loop grasping learned online: QT-Opt (continuous control), SB3's SAC (continuous) and DQN (discrete) on
+``g2v/KukaBinGrasp-v0``, on the same env, budget and evaluation bins; QT-Opt with the relabeling buffer on
+``g2v/KukaInstanceGrasp-v0`` (``--env instance``); resumable, with TensorBoard.
 
 Each run trains on seen-object bins (``control="continuous"`` or ``"discrete"``, automatic descent: the default
-control) and reads its greedy policy (``predict(obs, deterministic=True)``) every ``--eval-every`` env steps on the
-first ``--eval-episodes`` held-out bins of ``closed_loop_ceiling.py`` a split (the bins its random policy and
-privileged controllers ran: the curve is read against them, paired). ``--prefill DATA`` first puts the first
-``--prefill-episodes`` episodes of a ``closed_loop_offline.py collect`` folder into the replay buffer (QT-Opt's
-offline data beside its online data; half of them by a scripted steering controller), for the QT-Opt run only (its
-continuous actions; the episodes' images must be at ``--image-size``, and with ``--gripper-state`` hold it).
+control; settings from :mod:`g2v_sb3.qtopt.hyperparams`, RL Zoo3's files) and reads its greedy policy
+(``predict(obs, deterministic=True)``) every ``--eval-every`` env steps on the first ``--eval-episodes`` held-out bins
+of ``closed_loop_ceiling.py`` a split (the bins its random policy and privileged controllers ran: the curve is read
+against them, paired) and on as many tuning bins (``TUNING_SEEDS``). The snapshot a run reports is the one with the
+best greedy success on the seen tuning bins (never the evaluation bins), read at the end on ``--final-episodes``
+held-out bins a split (300: the issue's cells). ``--prefill DATA`` first puts the first ``--prefill-episodes``
+episodes of a ``closed_loop_offline.py collect`` folder into the replay buffer (QT-Opt's offline data beside its
+online data; half of them by a scripted steering controller), for the QT-Opt run only (its continuous actions; the
+episodes' images must be at ``--image-size``, and with ``--gripper-state`` hold it).
+
+``--env instance``: QT-Opt reads the goal image through its critic's own CNN (Table 2's rows 2-7) and learns from
+``GoalRelabelingReplayBuffer`` with ``--schemes`` (``pl``: row 3's posthoc labels; ES needs a grasp2vec embedding at
+the run's image size, and none is shipped at 32 px). ``--indiscriminate MODEL`` also reads a bin-env model (a zip,
+or a ``QTOpt.pretrained`` name) on the instance bins, the goal ignored: row 1.
 
 Resumable: after every evaluation a run writes a checkpoint folder (``OUT/RUN/ckpt_<steps>/``: the model, its replay
-buffer) and then ``OUT/RUN/progress.json`` (the curve so far and the checkpoint's name), each by a rename, so a run
-killed at any moment goes on from its last checkpoint when rerun with the same arguments (its epsilon schedule is
-the whole run's; a larger ``--steps`` extends it). The steps after the checkpoint, the episode running at the kill
-and the checkpoint step's one gradient update are lost, and with them the byte-for-byte equality with an
-uninterrupted run. TensorBoard logs (SB3's train/rollout figures and ``eval/seen``, ``eval/novel``) go to
-``OUT/RUN/tb``: ``tensorboard --logdir OUT``.
+buffer; the model also to ``OUT/RUN/snapshots/``, where every evaluated one is kept) and then
+``OUT/RUN/progress.json`` (the curve so far and the checkpoint's name), each by a rename, so a run killed at any
+moment goes on from its last checkpoint when rerun with the same arguments (its epsilon schedule is the whole run's;
+a larger ``--steps`` extends it). The steps after the checkpoint, the episode running at the kill and the checkpoint
+step's one gradient update are lost, and with them the byte-for-byte equality with an uninterrupted run. TensorBoard
+logs (SB3's train/rollout figures and ``eval/seen``, ``eval/novel``) go to ``OUT/RUN/tb``: ``tensorboard --logdir
+OUT``. :func:`ship` writes a model as the package's policy file.
 
 SB3's ``NatureCNN`` needs 36 px images or more: SAC and DQN read the scene through ``g2v_sb3.qtopt.SmallCnn`` (the
 QT-Opt critic's own image tower, flattened), and the gripper state, where there is one, beside it.
 
 Usage::
 
-    python benchmarks/studies/closed_loop_online.py --runs qtopt sac dqn --steps 20000 --eval-every 5000
-    python benchmarks/studies/closed_loop_online.py --runs qtopt --steps 20000 --prefill out/closed_loop/g32 \\
-        --prefill-episodes 6000 --gripper-state --image-size 32
+    python benchmarks/studies/closed_loop_online.py --runs qtopt sac dqn --steps 10000 --eval-every 2500
+    python benchmarks/studies/closed_loop_online.py --runs qtopt --steps 30000 --prefill out/closed_loop/g32 \
+        --prefill-episodes 6000 --learning-starts 0 --initial-eps 0.3 --seed 1
+    python benchmarks/studies/closed_loop_online.py --env instance --runs qtopt --steps 10000 \
+        --indiscriminate bin-continuous
 
 Writes ``benchmarks/studies/results/closed_loop_online.json`` (``--results``) and a PNG of success against env steps.
 """

@@ -4,9 +4,11 @@ The wheel ships the defaults and the paper-faithful models only (:data:`PACKAGED
 ``mixloc32k_64``, the paper-faithful ``paper44_64`` and ``paper44_96``, the default instance policy's critic
 ``row8_fast``, and the grasp critics ``grasp_critic_64`` (``LocalisingGrasper``'s) and ``grasp_critic_fast_64`` (the
 default instance policy's: trained under today's physics on the instance env's bins). Each file is named after its
-registry name. The other weights of the 0.x releases (:data:`ARCHIVED`) left the package in 1.0.0 for
-``archive/weights/`` of the repository: a checkout (``pip install -e .``) still loads them by name, so old runs and
-cached Table 2 rows that name them load as they were made; an installed wheel says where they went.
+registry name. Beside them, ``qtopt_bin_continuous.zip`` is the shipped closed-loop QT-Opt policy, an SB3 model
+file (``QTOpt.pretrained("bin-continuous")``, :mod:`g2v_sb3.qtopt.shipped`). The other weights of the 0.x releases
+(:data:`ARCHIVED`) left the package in 1.0.0 for ``archive/weights/`` of the repository: a checkout (``pip install
+-e .``) still loads them by name, so old runs and cached Table 2 rows that name them load as they were made; an
+installed wheel says where they went.
 
 Example:
     >>> weight_path("mixloc32k_64").name
