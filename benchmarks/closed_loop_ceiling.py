@@ -4,6 +4,8 @@ Each cell runs episodes on fresh seeded bins (episode ``t`` of a split is bin ``
 every cell, so cells pair episode by episode) with one controller of :mod:`g2v_envs.steering`:
 
 - ``random``: uniform random actions;
+- ``still``: no motion at all (zero or no-op actions): the automatic descent alone grasps below the start pose, what
+  a learned policy that outputs one constant action reaches;
 - ``centre``: steer to the nearest object's centre, the yaw left as it is;
 - ``grasp``: steer to the nearest object's privileged grasp pose (centre and yaw);
 - ``goal`` (instance env): steer to the goal object's privileged grasp pose.
@@ -60,7 +62,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "arrive_yaw0.5": {"grasp_when_arrived": True, "yaw_step": 0.5},
     "arrive_hover2_yaw0.5": {"grasp_when_arrived": True, "hover_steps": 2, "yaw_step": 0.5},
 }
-CONTROLLERS = {"bin": ("random", "centre", "grasp", "pose"), "instance": ("random", "goal", "pose")}
+CONTROLLERS = {"bin": ("random", "still", "centre", "grasp", "pose"), "instance": ("random", "still", "goal", "pose")}
 
 
 @dataclass(frozen=True)
@@ -96,14 +98,15 @@ def run_cell(cell: Cell) -> dict[str, Any]:
             steps.append(1)
             continue
         controller = None
-        if cell.controller != "random":
+        if cell.controller not in ("random", "still"):
             controller = SteeringController(env, aim="centre" if cell.controller == "centre" else "grasp",
                                             target="goal" if cell.controller == "goal" else "nearest")
         done, n, reward = False, 0, 0.0
         while not done:
             if controller is not None:
                 exy, eyaw = controller.errors()
-            action = controller(obs) if controller is not None else _random(env, rng)
+            action = controller(obs) if controller is not None else _still(env) if cell.controller == "still" \
+                else _random(env, rng)
             obs, reward, terminated, truncated, info = env.step(action)
             done, n = terminated or truncated, n + 1
         if controller is not None:  # at least what was left when the gripper closed: the last step's errors less a step
@@ -122,6 +125,13 @@ def run_cell(cell: Cell) -> dict[str, Any]:
         out["end_yaw_left_rad_mean"] = float(np.mean(end_yaw))
         out["end_yaw_left_share"] = float(np.mean(np.array(end_yaw) > 0.1))
     return out
+
+
+def _still(env: gym.Env) -> Any:
+    space = env.action_space
+    if isinstance(space, gym.spaces.Discrete):
+        return np.int64(0)  # noop
+    return np.zeros(space.shape, np.float32)
 
 
 def _random(env: gym.Env, rng: np.random.Generator) -> Any:

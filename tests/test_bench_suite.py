@@ -106,6 +106,7 @@ def test_smoke_run_writes_every_benchmark_json_with_plausible_figures(smoke: tup
     ceiling = {(r["cell"]["control"], r["cell"]["variant"], r["cell"]["controller"], r["cell"]["split"]): r
                for r in data["closed_loop_ceiling"]["results"]}
     assert ("continuous", "arrive", "grasp", "test") in ceiling and ("pose", "default", "pose", "train") in ceiling
+    assert ("discrete", "default", "still", "test") in ceiling
     assert all(r["episodes"] == 1 and r["outcomes"] == [int(r["success"])] for r in ceiling.values())
     one = data["distributed_loop"]["runs"][0]
     assert one["collectors"] == 1 and one["grasps"] > 0 and one["grasps_per_s"] > 0

@@ -142,3 +142,26 @@ def test_bad_controller_settings_are_named(kwargs: dict[str, Any], message: str)
 def test_bad_control_variants_are_named(kwargs: dict[str, Any], message: str) -> None:
     with pytest.raises(ValueError, match=message):
         gym.make("g2v/KukaBinGrasp-v0", **kwargs)
+
+
+@pytest.mark.parametrize("control", ["continuous", "discrete"])
+def test_the_still_controller_grasps_straight_below_the_start(control: str) -> None:
+    # closed_loop_ceiling's "still" baseline: zero (or no-op) actions leave the commanded xy and yaw where reset put
+    # them, and the automatic descent alone takes the gripper down to grasp there.
+    from benchmarks.closed_loop_ceiling import _still
+
+    env = gym.make("g2v/KukaBinGrasp-v0", control=control, n_objects=3)
+    env.reset(seed=3)
+    robot = env.unwrapped.world.robot
+    start, yaw, poses = robot.target_position.copy(), robot.target_yaw, []
+    done = False
+    while not done:
+        _, _, terminated, truncated, _ = env.step(_still(env))
+        done = terminated or truncated
+        if not done:  # the last step grasps and lifts
+            poses.append((robot.target_position.copy(), robot.target_yaw))
+    assert len(poses) == 4
+    for k, (target, target_yaw) in enumerate(poses):
+        np.testing.assert_allclose(target[:2], start[:2], atol=1e-9)
+        assert target_yaw == pytest.approx(yaw) and target[2] == pytest.approx(start[2] - (k + 1) * env.unwrapped.dv)
+    env.close()
