@@ -107,3 +107,22 @@ def test_the_rl_zoo_hyperparameter_files_hold_the_settings_the_study_measured(ru
     env.close()
     with pytest.raises(ValueError, match="algo 'ppo': expected one of"):
         hyperparams.load("ppo")
+
+
+def test_an_instance_run_ships_its_chosen_snapshot_as_a_policy_file_that_loads_without_env(tmp_path: Path) -> None:
+    from g2v_sb3.qtopt import QTOpt
+
+    out, ship = tmp_path / "runs", tmp_path / "policy.zip"
+    payload = clon.main(["--env", "instance", "--runs", "qtopt", "--steps", "40", *TINY, "--out", str(out),
+                         "--results", str(tmp_path / "r.json"), "--ship", str(ship)])
+    record = payload["runs"][0]
+    assert record["shipped"] == {"file": "policy.zip", "steps": record["selected"]["steps"]}
+    shipped = QTOpt.load(ship)  # no env needed: the relabeling buffer's class is not kept
+    snapshot = out / "qtopt" / "snapshots" / f"model_{record['selected']['steps']:08d}.zip"
+    env = clon.make_env("continuous", "test", clon.parse(["--env", "instance", "--runs", "qtopt"]))
+    chosen = QTOpt.load(snapshot, env=env)
+    obs, _ = env.reset(seed=7)
+    action = shipped.predict(obs, deterministic=True)[0]
+    np.testing.assert_array_equal(action, chosen.predict(obs, deterministic=True)[0])
+    assert ship.stat().st_size < 0.7 * snapshot.stat().st_size  # no optimizer moments
+    env.close()

@@ -156,6 +156,12 @@ def ship(model: Any, path: Path) -> Path:
     policy.optimizer = policy.optimizer_class(params, lr=model.lr_schedule(1), **policy.optimizer_kwargs)
     model.tensorboard_log = None
     model.replay_buffer = None
+    from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
+
+    if isinstance(model.replay_buffer_class, type) and issubclass(model.replay_buffer_class, HerReplayBuffer):
+        from stable_baselines3.common.buffers import DictReplayBuffer  # a relabeling buffer needs an env to load
+
+        model.replay_buffer_class, model.replay_buffer_kwargs = DictReplayBuffer, {}
     path.parent.mkdir(parents=True, exist_ok=True)
     model.save(path)
     return path
@@ -202,7 +208,8 @@ def train_run(run: str, args: argparse.Namespace) -> dict[str, Any]:
     progress_file = folder / "progress.json"
     progress: dict[str, Any] = json.loads(progress_file.read_text()) if progress_file.is_file() else {}
     # A rerun may raise --steps (the run goes on; its epsilon schedule stretches to the new total from there).
-    ignored = ("runs", "out", "results", "argv", "threads", "steps", "final_episodes", "indiscriminate")
+    ignored = ("runs", "out", "results", "argv", "threads", "steps", "final_episodes", "indiscriminate",
+               "ship")
     settings = {k: v for k, v in vars(args).items() if k not in ignored}
     if progress and progress["settings"] != settings:
         changed = sorted(k for k in settings if progress["settings"].get(k) != settings[k])
@@ -364,6 +371,8 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--runs", nargs="+", default=list(RUNS), choices=list(RUNS))
     p.add_argument("--env", default="bin", choices=list(ENV_IDS),
                    help="bin: indiscriminate; instance: goal-conditioned (QT-Opt with the relabeling buffer)")
+    p.add_argument("--ship", default=None,
+                   help="write the QT-Opt run's chosen snapshot there as a package policy file (see ship())")
     p.add_argument("--indiscriminate", default=None,
                    help="--env instance: also read this bin-env QT-Opt model (a .zip, or a QTOpt.pretrained name) on "
                         "the instance bins, the goal ignored (Table 2's row 1)")
@@ -422,6 +431,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for run in args.runs:
         record = train_run(run, args)
         record["against_random"] = against_random(record["curve"][-1]["result"], record["control"], args.env)
+        if args.ship and run == "qtopt" and record["selected"]:  # the chosen snapshot, as the package's policy file
+            from g2v_sb3.qtopt import QTOpt
+
+            snapshot = Path(args.out) / run / "snapshots" / f"model_{record['selected']['steps']:08d}.zip"
+            record["shipped"] = {"file": Path(args.ship).name, "steps": record["selected"]["steps"]}
+            env = make_env(RUNS[run][1], "train", args)  # SB3 loads a HER-buffer model only with an env
+            print(f"[{run}] shipped {ship(QTOpt.load(snapshot, env=env, device='cpu'), Path(args.ship))}", flush=True)
+            env.close()
         final = (record["selected"] or {}).get(f"final_{args.final_episodes}")
         if final is not None:  # the snapshot chosen on tuning bins, on the evaluation bins
             record["selected"]["against_random"] = against_random(final, record["control"], args.env)
