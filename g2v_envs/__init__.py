@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import gymnasium
 
-__version__ = "1.4.0"
+__version__ = "1.5.0"
 
 _ENVS = {
     "g2v/KukaBinGrasp-v0": "g2v_envs.bin_env:KukaBinGraspEnv",

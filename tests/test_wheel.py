@@ -65,5 +65,5 @@ def test_the_wheel_installs_and_its_models_run_without_the_checkout(tmp_path: Pa
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     out = subprocess.run([str(py), "-c", USE], cwd=tmp_path, capture_output=True, text=True, timeout=600, env=env)
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "ok mixloc32k_64" in out.stdout and out.stdout.strip().endswith("True 1.4.0"), out.stdout
+    assert "ok mixloc32k_64" in out.stdout and out.stdout.strip().endswith("True 1.5.0"), out.stdout
     assert "archived: weights 'diverse_64'" in out.stdout and "archive/weights/diverse_64.pt" in out.stdout

@@ -211,8 +211,9 @@ def train_run(run: str, args: argparse.Namespace) -> dict[str, Any]:
     ignored = ("runs", "out", "results", "argv", "threads", "steps", "final_episodes", "indiscriminate",
                "ship")
     settings = {k: v for k, v in vars(args).items() if k not in ignored}
-    if progress and progress["settings"] != settings:
-        changed = sorted(k for k in settings if progress["settings"].get(k) != settings[k])
+    defaults = vars(parse(["--runs", run]))  # a setting added after a run began holds its default there
+    changed = sorted(k for k in settings if progress and progress["settings"].get(k, defaults[k]) != settings[k])
+    if changed:
         raise ValueError(f"{folder} holds a run with other settings ({', '.join(changed)} differ): expected the "
                          "same arguments to resume, or another --out")
     env = make_env(control, "train", args)
