@@ -337,8 +337,23 @@ def against_random(result: dict[str, Any], control: str, env: str = "bin") -> di
     return out
 
 
-def _plot(runs: list[dict[str, Any]], path: Path) -> None:
-    """Greedy success (%) against env steps, a colour a run: thick seen, thin novel."""
+def baselines(env: str, control: str, episodes: int) -> dict[str, float]:
+    """Seen success (%) of the ceiling's random, still and privileged controllers on its first ``episodes`` bins."""
+    path = RESULTS_DIR / "closed_loop_ceiling.json"
+    out: dict[str, float] = {}
+    for r in json.loads(path.read_text())["results"] if path.is_file() else []:
+        c = r["cell"]
+        if (c["env"], c["control"], c["variant"], c["split"]) == (env, control, "default", "train") \
+                and c["controller"] in ("random", "still", "grasp", "goal"):
+            name = "privileged" if c["controller"] in ("grasp", "goal") else c["controller"]
+            out[name] = 100 * float(np.mean(r["outcomes"][:episodes]))
+    return out
+
+
+def _plot(runs: list[dict[str, Any]], path: Path, lines: dict[str, float] | None = None) -> None:
+    """Greedy success (%) against env steps, a colour a run: thick seen, thin novel; grey: ``lines`` (the
+    baselines' seen success on the same bins).
+    """
     import cv2
 
     w, h, m = 560, 360, 60
@@ -353,6 +368,9 @@ def _plot(runs: list[dict[str, Any]], path: Path) -> None:
     for y in range(0, 101, 20):
         cv2.putText(img, str(y), (m - 30, px(0, y)[1] + 5), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.putText(img, str(top), (px(top, 0)[0] - 20, h - m + 18), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    for name, y in (lines or {}).items():
+        cv2.line(img, px(0, y), px(top, y), (170, 170, 170), 1, cv2.LINE_AA)
+        cv2.putText(img, name, (px(0, y)[0] + 4, px(0, y)[1] - 4), font, 0.35, (120, 120, 120), 1, cv2.LINE_AA)
     colours = {"qtopt": (200, 80, 0), "sac": (0, 120, 220), "dqn": (60, 160, 60)}
     for k, r in enumerate(runs):
         colour = colours.get(r["run"], (0, 0, 0))
@@ -451,7 +469,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if indiscriminate is not None:
         payload["indiscriminate"] = indiscriminate
     out = write_results("closed_loop_online", payload, out=args.results)
-    _plot(runs, out.with_suffix(".png"))
+    _plot(runs, out.with_suffix(".png"), baselines(args.env, runs[0]["control"], args.eval_episodes))
     return payload
 
 
