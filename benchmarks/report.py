@@ -324,6 +324,24 @@ def closed_loop_ceiling(d: dict[str, Any]) -> list[Row]:
     return rows
 
 
+def closed_loop_learning(d: dict[str, Any]) -> list[Row]:
+    """The run's snapshot chosen on tuning bins, on the held-out bins, beside the random and still controllers."""
+    rows: list[Row] = []
+    for run in d.get("runs", []):
+        chosen = run.get("selected") or {}
+        final = next((v for k, v in chosen.items() if k.startswith("final_")), None)
+        if final is None:
+            continue
+        against = chosen.get("against_random", {})
+        base = _pair(*(against.get(s, {}).get("random") for s in ("seen", "novel"))) + " (random)"
+        rows.append((f"{run['algorithm']}, {run['control']} control, {run['prefilled_transitions']} offline "
+                     f"transitions + {run['env_steps']} env steps (snapshot at {chosen['steps']}), seen / novel",
+                     _pair(final["seen"]["success"], final["novel"]["success"]), base,
+                     f"{final['seen']['episodes']} episodes a split, "
+                     f"{_num(run['env_steps_per_s_learning'], 1)} env steps/s with learning"))
+    return rows
+
+
 def other(d: dict[str, Any]) -> list[Row]:
     """A file no section knows: its top-level numbers."""
     return [(k, _num(v, 4), "—", "") for k, v in d.items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
@@ -346,7 +364,8 @@ SECTIONS: list[tuple[str, str, list[tuple[str, Handler]]]] = [
       ("sb3_door.json", sb3_door)]),
     ("Learning to grasp", "a uniform random policy of the same control mode; the same privileged grasp as one pose "
      "action for the closed-loop controllers",
-     [("learning_curves.json", learning_curves), ("closed_loop_ceiling.json", closed_loop_ceiling)]),
+     [("learning_curves.json", learning_curves), ("closed_loop_ceiling.json", closed_loop_ceiling),
+      ("closed_loop_learning.json", closed_loop_learning)]),
 ]
 
 

@@ -3,7 +3,7 @@ of a preset, and one report.
 
 The suite is the top of ``benchmarks/``: ``throughput``, ``collect_throughput``, ``buffer_memory``,
 ``embedding_table`` (Table 1), ``localise_grasp``, ``grasp_hold``, ``ablation`` (Table 2), ``table2_eval``,
-``sb3_door``, ``learning_curves``, ``closed_loop_ceiling`` and ``distributed_loop``. Research probes live in
+``sb3_door``, ``learning_curves``, ``closed_loop_ceiling``, ``closed_loop_learning`` and ``distributed_loop``. Research probes live in
 ``benchmarks/studies/``.
 
 Presets:
@@ -181,6 +181,13 @@ BENCHMARKS: tuple[Benchmark, ...] = (
               ("--episodes", "1", "--envs", "bin", "--variants", "default", "arrive", "--discrete-variants",
                "default", "--workers", "1"), outputs=("closed_loop_ceiling.json",),
               note="cpu: 300 held-out bins a cell, both envs, every control variant"),
+    Benchmark("closed_loop_learning", "closed-loop grasping learned from RGB: QT-Opt from offline episodes, then "
+              "online (the shipped bin-continuous policy's recipe), on held-out bins", Costs(30, 6000, 6000),
+              ("--episodes", "4", "--steps", "20", "--eval-every", "10", "--eval-episodes", "1", "--tuning-episodes",
+               "1", "--final-episodes", "1", "--workers", "1", "--data", "{work}/closed_loop/episodes", "--out",
+               "{work}/closed_loop/runs"), outputs=("closed_loop_learning.json",), has_seed=True,
+              note="cpu: today's JSON read the run made in out/closed_loop/g32 and out/closed_loop_online/"
+                   "prefill6k_s1 by the same recipe"),
     Benchmark("distributed_loop", "Algorithm 1's loop: grasps/s and learner updates/s with 1 and 2 collectors "
               "beside the single-process loop", Costs(25, 420, 420),
               ("--bins", "6", "--instance-grasps", "2", "--variants", "inline"),

@@ -28,7 +28,8 @@ SMOKE = [n for n in NAMES if n != "ablation"]
 RESULTS = ROOT / "benchmarks" / "results"
 #: The suite: one script a table or headline figure of the front page.
 SUITE = ("throughput", "collect_throughput", "buffer_memory", "embedding_table", "localise_grasp", "grasp_hold",
-         "ablation", "table2_eval", "sb3_door", "learning_curves", "closed_loop_ceiling", "distributed_loop")
+         "ablation", "table2_eval", "sb3_door", "learning_curves", "closed_loop_ceiling", "closed_loop_learning",
+         "distributed_loop")
 
 
 def _bench(*args: str, ok: bool = True) -> subprocess.CompletedProcess[str]:
@@ -67,7 +68,8 @@ def test_smoke_run_writes_every_benchmark_json_with_plausible_figures(smoke: tup
     results, data = smoke
     table1 = f"embedding_table_{SHIPPED_64}"
     expected = {"throughput", "collect_throughput", "buffer_memory", table1, f"embedding_table_{PAPER_64}",
-                "localise_grasp", "learning_curves", "distributed_loop", "grasp_hold", "closed_loop_ceiling"}
+                "localise_grasp", "learning_curves", "distributed_loop", "grasp_hold", "closed_loop_ceiling",
+                "closed_loop_learning"}
     assert expected | {"shipped_policies", "table2_localiser", "sb3_door"} <= set(data), sorted(data)
     for name in expected:  # the provenance write_results stamps
         assert data[name]["commit"] and len(data[name]["date"]) == 10 and data[name]["machine"], name
@@ -108,6 +110,9 @@ def test_smoke_run_writes_every_benchmark_json_with_plausible_figures(smoke: tup
     assert ("continuous", "arrive", "grasp", "test") in ceiling and ("pose", "default", "pose", "train") in ceiling
     assert ("discrete", "default", "still", "test") in ceiling
     assert all(r["episodes"] == 1 and r["outcomes"] == [int(r["success"])] for r in ceiling.values())
+    learned = data["closed_loop_learning"]["runs"][0]
+    assert learned["env_steps"] == 20 and learned["selected"]["steps"] in (10, 20)
+    assert len(learned["selected"]["final_1"]["seen"]["outcomes"]) == 1
     one = data["distributed_loop"]["runs"][0]
     assert one["collectors"] == 1 and one["grasps"] > 0 and one["grasps_per_s"] > 0
     assert one["ratio_over_one_process"] == 1
