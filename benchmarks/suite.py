@@ -3,8 +3,8 @@ of a preset, and one report.
 
 The suite is the top of ``benchmarks/``: ``throughput``, ``collect_throughput``, ``buffer_memory``,
 ``embedding_table`` (Table 1), ``localise_grasp``, ``grasp_hold``, ``ablation`` (Table 2), ``table2_eval``,
-``sb3_door``, ``learning_curves``, ``closed_loop_ceiling``, ``closed_loop_learning`` and ``distributed_loop``. Research probes live in
-``benchmarks/studies/``.
+``sb3_door``, ``learning_curves``, ``closed_loop_ceiling``, ``closed_loop_learning`` and ``distributed_loop``.
+Research probes live in ``benchmarks/studies/``.
 
 Presets:
 
