@@ -114,8 +114,10 @@ def test_an_instance_run_ships_its_chosen_snapshot_as_a_policy_file_that_loads_w
 
     out, ship = tmp_path / "runs", tmp_path / "policy.zip"
     payload = clon.main(["--env", "instance", "--runs", "qtopt", "--steps", "40", *TINY, "--out", str(out),
-                         "--results", str(tmp_path / "r.json"), "--ship", str(ship)])
+                         "--results", str(tmp_path / "r.json"), "--ship", str(ship), "--read-variant", "arrive"])
     record = payload["runs"][0]
+    arrive = record["selected"]["variants"]["arrive"]  # the chosen snapshot on grasp_when_arrived=True, same bins
+    assert len(arrive["result"]["novel"]["outcomes"]) == 3 and set(arrive["ceiling"]) >= {"random", "goal"}
     assert record["shipped"] == {"file": "policy.zip", "steps": record["selected"]["steps"]}
     shipped = QTOpt.load(ship)  # no env needed: the relabeling buffer's class is not kept
     snapshot = out / "qtopt" / "snapshots" / f"model_{record['selected']['steps']:08d}.zip"

@@ -18,14 +18,10 @@ episodes' images must be at ``--image-size``, and with ``--gripper-state`` hold 
 the run's image size, and none is shipped at 32 px). ``--indiscriminate MODEL`` also reads a bin-env model (a zip,
 or a ``QTOpt.pretrained`` name) on the instance bins, the goal ignored: row 1.
 
-Resumable: after every evaluation a run writes a checkpoint folder (``OUT/RUN/ckpt_<steps>/``: the model, its replay
-buffer; the model also to ``OUT/RUN/snapshots/``, where every evaluated one is kept) and then
-``OUT/RUN/progress.json`` (the curve so far and the checkpoint's name), each by a rename, so a run killed at any
-moment goes on from its last checkpoint when rerun with the same arguments (its epsilon schedule is the whole run's;
-a larger ``--steps`` extends it). The steps after the checkpoint, the episode running at the kill and the checkpoint
-step's one gradient update are lost, and with them the byte-for-byte equality with an uninterrupted run. TensorBoard
-logs (SB3's train/rollout figures and ``eval/seen``, ``eval/novel``) go to ``OUT/RUN/tb``: ``tensorboard --logdir
-OUT``. :func:`ship` writes a model as the package's policy file.
+Resumable: after every evaluation a run writes ``OUT/RUN/ckpt_<steps>/`` (model, replay buffer; the model also to
+``OUT/RUN/snapshots/``), then ``OUT/RUN/progress.json``, each by a rename: a rerun with the same arguments goes on
+from the last checkpoint (a larger ``--steps`` extends it; the steps after it are lost). TensorBoard: ``OUT/RUN/tb``.
+:func:`ship` writes a model as the package's policy file; ``--read-variant`` reads the chosen one on control variants.
 
 SB3's ``NatureCNN`` needs 36 px images or more: SAC and DQN read the scene through ``g2v_sb3.qtopt.SmallCnn`` (the
 QT-Opt critic's own image tower, flattened), and the gripper state, where there is one, beside it.
@@ -50,6 +46,7 @@ import shutil
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import gymnasium as gym
@@ -167,19 +164,6 @@ def ship(model: Any, path: Path) -> Path:
     return path
 
 
-class SceneOnly:
-    """An indiscriminate model acting on instance observations: it reads the scene and ignores the goal (Table 2's
-    row 1, the indiscriminate policy scored on the instance trials).
-    """
-
-    def __init__(self, model: Any) -> None:
-        self.model = model
-
-    def predict(self, obs: dict[str, np.ndarray], deterministic: bool = False) -> Any:
-        """The indiscriminate model's action on the scene alone."""
-        return self.model.predict(obs["observation"], deterministic=deterministic)
-
-
 def indiscriminate_on_instance(path: str, args: argparse.Namespace) -> dict[str, Any]:
     """Row 1: a QT-Opt model of the bin env (a policy zip, or a shipped name) read on the instance env's held-out
     bins (``--final-episodes`` a split), paired against the instance env's random policy.
@@ -187,8 +171,39 @@ def indiscriminate_on_instance(path: str, args: argparse.Namespace) -> dict[str,
     from g2v_sb3.qtopt import QTOpt
 
     model = QTOpt.load(path, device=args.device) if path.endswith(".zip") else QTOpt.pretrained(path)
-    result = greedy_success(SceneOnly(model), "continuous", args, args.final_episodes)
+    scene_only = SimpleNamespace(predict=lambda obs, deterministic=False: model.predict(  # the goal ignored
+        obs["observation"], deterministic=deterministic))
+    result = greedy_success(scene_only, "continuous", args, args.final_episodes)
     return {"model": path, "result": result, "against_random": against_random(result, "continuous", "instance")}
+
+
+def read_variants(run: str, record: dict[str, Any], args: argparse.Namespace) -> dict[str, Any]:
+    """The chosen snapshot read on ``--read-variant`` control variants (``closed_loop_ceiling.VARIANTS``) of the
+    same bins, ``--final-episodes`` a split, beside the ceiling's random and privileged cells of that variant.
+    """
+    from benchmarks.closed_loop_ceiling import VARIANTS
+
+    control, out = RUNS[run][1], {}
+    snapshot = Path(args.out) / run / "snapshots" / f"model_{record['selected']['steps']:08d}.zip"
+    for variant in args.read_variant:
+        def make(split: str, variant: str = variant) -> gym.Env:
+            return gym.make(ENV_IDS[args.env], object_split=split, control=control, image_size=args.image_size,
+                            gripper_state=args.gripper_state, **VARIANTS[variant])
+
+        env = make("train")
+        model = load_model(run, Path(args.out) / run, env, args, zip_path=snapshot)
+        result = offline.greedy_on_ceiling_bins(model, make, args.final_episodes)
+        env.close()
+        cells = {}
+        path = RESULTS_DIR / "closed_loop_ceiling.json"
+        for r in json.loads(path.read_text())["results"] if path.is_file() else []:
+            c = r["cell"]
+            if (c["env"], c["control"], c["variant"]) == (args.env, control, variant):
+                cells.setdefault(c["controller"], {})[SPLITS[c["split"]]] = float(np.mean(r["outcomes"][
+                    :args.final_episodes]))
+        out[variant] = {"result": result, "ceiling": cells}
+        print(f"[{run}] on {variant}: {result['seen']['success']:.3f} / {result['novel']['success']:.3f}", flush=True)
+    return out
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
@@ -209,7 +224,7 @@ def train_run(run: str, args: argparse.Namespace) -> dict[str, Any]:
     progress: dict[str, Any] = json.loads(progress_file.read_text()) if progress_file.is_file() else {}
     # A rerun may raise --steps (the run goes on; its epsilon schedule stretches to the new total from there).
     ignored = ("runs", "out", "results", "argv", "threads", "steps", "final_episodes", "indiscriminate",
-               "ship")
+               "ship", "read_variant")
     settings = {k: v for k, v in vars(args).items() if k not in ignored}
     defaults = vars(parse(["--runs", run]))  # a setting added after a run began holds its default there
     changed = sorted(k for k in settings if progress and progress["settings"].get(k, defaults[k]) != settings[k])
@@ -390,6 +405,9 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--runs", nargs="+", default=list(RUNS), choices=list(RUNS))
     p.add_argument("--env", default="bin", choices=list(ENV_IDS),
                    help="bin: indiscriminate; instance: goal-conditioned (QT-Opt with the relabeling buffer)")
+    p.add_argument("--read-variant", nargs="*", default=[], choices=["arrive", "arrive_hover2", "arrive_yaw0.5",
+                                                                      "arrive_hover2_yaw0.5"],
+                   help="also read the chosen snapshot on these control variants (closed_loop_ceiling's names)")
     p.add_argument("--ship", default=None,
                    help="write the QT-Opt run's chosen snapshot there as a package policy file (see ship())")
     p.add_argument("--indiscriminate", default=None,
@@ -450,6 +468,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for run in args.runs:
         record = train_run(run, args)
         record["against_random"] = against_random(record["curve"][-1]["result"], record["control"], args.env)
+        if args.read_variant and record["selected"]:  # the chosen snapshot on a control variant, as trained
+            record["selected"]["variants"] = read_variants(run, record, args)
         if args.ship and run == "qtopt" and record["selected"]:  # the chosen snapshot, as the package's policy file
             from g2v_sb3.qtopt import QTOpt
 
