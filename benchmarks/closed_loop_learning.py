@@ -10,7 +10,7 @@ Two stages, each resumable, each its study's command (their docstrings say what 
    tuning bins; the snapshot chosen on the seen tuning bins is read on ``--final-episodes`` held-out bins a split,
    paired with the closed-loop ceiling's random and still controllers. ``--ship FILE`` writes it as a policy file.
 
-Usage: ``g2v-bench run closed_loop_learning --preset cpu`` (~100 minutes on 2 cores: the collection on both, the
+Usage: ``g2v-bench run closed_loop_learning --preset cpu`` (~75 minutes on 2 cores: the collection on both, the
 learner on one), or ``python benchmarks/closed_loop_learning.py --data out/closed_loop/g32 --out
 out/closed_loop_online/prefill6k_s1`` (the folders today's figure was made in: a finished run is read, not rerun).
 Writes ``closed_loop_learning.json`` (and ``.png``) into ``--results``.

@@ -182,7 +182,7 @@ BENCHMARKS: tuple[Benchmark, ...] = (
                "default", "--workers", "1"), outputs=("closed_loop_ceiling.json",),
               note="cpu: 300 held-out bins a cell, both envs, every control variant"),
     Benchmark("closed_loop_learning", "closed-loop grasping learned from RGB: QT-Opt from offline episodes, then "
-              "online (the shipped bin-continuous policy's recipe), on held-out bins", Costs(30, 6000, 6000),
+              "online (the shipped bin-continuous policy's recipe), on held-out bins", Costs(30, 4500, 4500),
               ("--episodes", "4", "--steps", "20", "--eval-every", "10", "--eval-episodes", "1", "--tuning-episodes",
                "1", "--final-episodes", "1", "--workers", "1", "--data", "{work}/closed_loop/episodes", "--out",
                "{work}/closed_loop/runs"), outputs=("closed_loop_learning.json",), has_seed=True,
