@@ -49,7 +49,7 @@ def test_the_wheel_installs_and_its_models_run_without_the_checkout(tmp_path: Pa
                        "paper44_96.pt", "row8_fast.pt"]
     assert sorted(n.rsplit("/", 1)[1] for n in names if n.endswith(".zip")) == ["qtopt_bin_continuous.zip"]
     assert not any(n.startswith(("benchmarks/", "archive/", "tests/")) for n in names)
-    assert sum(zipfile.ZipFile(wheel).getinfo(n).file_size for n in names) < 10 * 2**20
+    assert sum(zipfile.ZipFile(wheel).getinfo(n).file_size for n in names) < 9 * 2**20
 
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)

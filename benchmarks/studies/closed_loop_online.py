@@ -144,24 +144,10 @@ def select(curve: list[dict[str, Any]]) -> dict[str, Any] | None:
 
 
 def ship(model: Any, path: Path) -> Path:
-    """Write ``model`` as a policy file for the package (:mod:`g2v_sb3.qtopt.shipped`): an SB3 zip without replay
-    buffer, TensorBoard folder or optimizer moments (a fresh optimizer of the same settings), so it is ~half the
-    size of a checkpoint's and names no path of this machine.
-    """
-    policy = model.policy
-    params = [p for group in policy.optimizer.param_groups for p in group["params"]]
-    policy.optimizer = policy.optimizer_class(params, lr=model.lr_schedule(1), **policy.optimizer_kwargs)
-    model.tensorboard_log = None
-    model.replay_buffer = None
-    from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
+    """Write ``model`` as the package's policy file (:func:`g2v_sb3.qtopt.shipped.write_policy_file`)."""
+    from g2v_sb3.qtopt.shipped import write_policy_file
 
-    if isinstance(model.replay_buffer_class, type) and issubclass(model.replay_buffer_class, HerReplayBuffer):
-        from stable_baselines3.common.buffers import DictReplayBuffer  # a relabeling buffer needs an env to load
-
-        model.replay_buffer_class, model.replay_buffer_kwargs = DictReplayBuffer, {}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    model.save(path)
-    return path
+    return write_policy_file(model, path)
 
 
 def indiscriminate_on_instance(path: str, args: argparse.Namespace) -> dict[str, Any]:
